@@ -1,0 +1,11 @@
+"""mps: a compact Numba MPS solver for droplets and water flow on walls.
+
+Re-runs Kushiya, Koshizuka, Koyama & Nakajima, "Simulation of droplet sliding
+and water flow on wall surface using roughness parameter in particle method".
+"""
+
+__version__ = "0.1.0"
+
+from .api import constants, run_droplet  # noqa: E402,F401
+
+__all__ = ["constants", "run_droplet", "__version__"]

@@ -1,0 +1,191 @@
+"""Python API: the runs the CLI offers, as functions returning xarray Datasets.
+
+Units at this edge are the paper's: l0 in mm, angles in degrees, inflow in
+mm^2/s; everything inside is SI.
+"""
+
+import math
+
+import numpy as np
+import xarray as xr
+
+from . import kernels
+from . import params as P
+from .provenance import provenance_attrs
+from .scenes.droplet import DIAMETER_M, droplet_positions
+from .simulation import SAMPLE_FIELDS, Simulation
+from .wall import flat_wall, wall_fwet_direct, wall_z_direct
+
+U_F_REFERENCE_M_S = 0.47      # paper: terminal velocity at l0 = 0.2 mm, alpha = 50 deg
+ALPHA_REFERENCE_DEG = 50.0
+
+
+def make_params(l0_mm, k=1.0, angle_deg=50.0, dt_s=5.0e-5, theta_deg=90.0, **numerics):
+    """Params from the paper's units; unknown keywords raise ParameterError."""
+    for name, value in (("l0", l0_mm), ("k", k), ("angle", angle_deg), ("dt", dt_s),
+                        ("theta", theta_deg)):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise P.ParameterError(f"{name} must be a number, got {value!r}")
+    p = P.Params(l0_m=float(l0_mm) * 1e-3)
+    return p.replace(k=float(k), angle_deg=float(angle_deg), dt_s=float(dt_s),
+                     theta_deg=float(theta_deg), **numerics)
+
+
+def constants(l0_mm=1.0, re=3.1, re_grad=2.1, h_wall=1.0, sigma_n_m=0.07275,
+              theta_deg=90.0, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
+              g_m_s2=9.8, nu_m2_s=1.0e-6):
+    """The solver's own constants, and the Mode C coefficient of eq. 18-19.
+
+    Keys: n0, n0_grad, lambda0_l0sq (lambda0 / l0^2), lattice_sum_S_l0cube (S / l0^3),
+    c_ff_n_m3, c_fs_n_m3 (at l0_mm), resting_distance_l0, wall_z_rest (Z at the
+    resting distance), wall_fwet_rest (wettability force at rest / (C_fs l0^2)),
+    mode_c_coefficient (k / l0_mm^2 from eq. 18) and its inputs.
+    """
+    l0 = l0_mm * 1e-3
+    n0 = kernels.lattice_n0(re)
+    lam = kernels.lattice_lambda0(re)
+    s = kernels.surface_tension_lattice_sum(re)
+    c_ff = 2.0 * sigma_n_m * l0 / (s * l0 ** 3)
+    z_rest = wall_z_direct(h_wall, re)
+    # eq. 18: k = g sin(alpha) n0 lambda0 / (4 d nu u_f Z(r_w)), lambda0 = lam l0^2
+    coef_si = g_m_s2 * math.sin(math.radians(angle_deg)) * n0 * lam / (
+        4 * kernels.DIM * nu_m2_s * u_f_m_s * z_rest)
+    return {
+        "l0_mm": l0_mm,
+        "re": re,
+        "re_grad": re_grad,
+        "n0": n0,
+        "n0_grad": kernels.lattice_n0(re_grad),
+        "lambda0_l0sq": lam,
+        "lambda0_grad_l0sq": kernels.lattice_lambda0(re_grad),
+        "lattice_sum_S_l0cube": s,
+        "c_ff_n_m3": c_ff,
+        "c_fs_n_m3": c_ff * (1 + math.cos(math.radians(theta_deg))) / 2,
+        "resting_distance_l0": h_wall,
+        "wall_z_rest": z_rest,
+        "wall_fwet_rest": wall_fwet_direct(h_wall, re),
+        "mode_c_coefficient": coef_si * 1e-6,   # k / l0^2 with l0 in mm
+        "mode_c_inputs": {"u_f_m_s": u_f_m_s, "angle_deg": angle_deg, "g_m_s2": g_m_s2,
+                          "nu_m2_s": nu_m2_s},
+    }
+
+
+def terminal_velocity(times, vx, window_s):
+    """Mean of vx over the final window (t_end - window, t_end], and its drift.
+
+    Returns (mean, drift_m_s2, window_start_s); drift is the least-squares
+    slope of vx over the window, so |drift| * window / mean says how far from
+    terminal the droplet still is.
+    """
+    t_end = times[-1]
+    start = t_end - window_s
+    sel = times > start + 1e-12
+    if sel.sum() < 2:
+        return float("nan"), float("nan"), start
+    t = times[sel]
+    v = vx[sel]
+    slope = np.polyfit(t, v, 1)[0]
+    return float(v.mean()), float(slope), float(start)
+
+
+def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90.0,
+                sample_dt_s=0.005, terminal_window_s=0.5, progress=False, vtk_dir=None,
+                vtk_dt_s=0.01, positions=None, **numerics):
+    """Simulate one droplet on the slope; returns an xarray Dataset.
+
+    positions: optional (N, 2) start in metres (default: the Table 2 layout).
+    numerics: any Numerics field (collision=False, implicit_friction=False, ...).
+    """
+    p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
+    P.validate(p)
+    if not (isinstance(t_end_s, (int, float)) and t_end_s > 0):
+        raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range (0, inf) s")
+    if not (isinstance(sample_dt_s, (int, float)) and 0 < sample_dt_s <= t_end_s):
+        raise P.ParameterError(f"sample_dt = {sample_dt_s!r} s is outside its valid range (0, t_end]")
+    pos0 = droplet_positions(p.l0_m) if positions is None else np.asarray(positions, float)
+    # One segment, long enough for the run: sliding at a free-fall bound.
+    reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
+    segments = flat_wall(-0.1, reach)
+    sim = Simulation(p, pos0, segments)
+    bar = None
+    if progress:
+        from .progress import Progress
+        bar = Progress(round(t_end_s / dt_s), label=f"droplet l0={l0_mm:g}mm k={k:g}",
+                       enabled=None if progress == "auto" else bool(progress))
+    on_frame = None
+    writer = None
+    if vtk_dir is not None:
+        from .vtk import VTKSeries
+        writer = VTKSeries(vtk_dir)
+        on_frame = writer.frame
+    times, rows = sim.run(t_end_s, sample_dt_s, progress=bar,
+                          on_frame=on_frame, frame_dt_s=vtk_dt_s if writer else None)
+    if bar is not None:
+        bar.close()
+    if writer is not None:
+        writer.close()
+    return droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
+
+
+def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s):
+    status, div_step = sim.status()
+    window = min(terminal_window_s, 0.5 * t_end_s)
+    vx = rows[:, SAMPLE_FIELDS.index("vx")]
+    if status == "ok":
+        u_term, drift, w_start = terminal_velocity(times, vx, window)
+    else:
+        u_term, drift, w_start = float("nan"), float("nan"), t_end_s - window
+    n_det = rows[:, SAMPLE_FIELDS.index("n_detached")]
+    contact = rows[:, SAMPLE_FIELDS.index("contact_fraction")]
+    sel = times > w_start + 1e-12
+    stats = sim.stats()
+    meta = {
+        "vx": ("m s-1", "mean x-velocity (down the slope) of the main cluster"),
+        "vy": ("m s-1", "mean y-velocity (normal to the wall) of the main cluster"),
+        "cx": ("m", "centroid x of the main cluster"),
+        "cy": ("m", "centroid y (height above the wall) of the main cluster"),
+        "contact_fraction": ("1", "fraction of main-cluster particles within 1.5 l0 of the wall"),
+        "n_main": ("1", "particles in the main cluster"),
+        "n_detached": ("1", "particles outside the main cluster"),
+        "max_speed": ("m s-1", "largest particle speed"),
+    }
+    data = {}
+    for idx, name in enumerate(SAMPLE_FIELDS):
+        units, long_name = meta[name]
+        data[name] = ("time", rows[:, idx], {"units": units, "long_name": long_name})
+    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s", "long_name": "time"})})
+    ds["terminal_velocity"] = ((), u_term, {
+        "units": "m s-1",
+        "long_name": "terminal velocity: mean of vx over the final window",
+        "window_start_s": w_start, "window_end_s": float(times[-1]) if len(times) else 0.0})
+    ds["terminal_drift"] = ((), drift, {
+        "units": "m s-2", "long_name": "least-squares slope of vx over the terminal window"})
+    ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan,
+                                       {"units": "1", "long_name": "wall-contact fraction, mean over the terminal window"})
+    ds["n_particles"] = ((), sim.n, {"units": "1", "long_name": "particles in the droplet"})
+    ds["n_detached_max"] = ((), int(n_det.max()) if len(n_det) else 0,
+                            {"units": "1", "long_name": "largest number of detached particles seen"})
+    ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2,
+                        {"units": "mm2", "long_name": "droplet volume N l0^2 (2D: area)"})
+    ds["steps"] = ((), stats["steps"], {"units": "1", "long_name": "time steps taken"})
+    ds["wall_time_s"] = ((), sim.wall_time_s, {"units": "s", "long_name": "wall-clock time of the time loop (compile excluded if cached)"})
+    ds["particle_steps_per_s"] = ((), sim.n * stats["steps"] / max(sim.wall_time_s, 1e-12),
+                                  {"units": "s-1", "long_name": "particle-steps per second"})
+    ds["cg_iterations_mean"] = ((), stats["cg_iterations_mean"],
+                                {"units": "1", "long_name": "mean conjugate-gradient iterations per solve"})
+    ds.attrs.update({f"param_{k}": v for k, v in p.as_attrs().items()})
+    ds.attrs.update({
+        "title": "MPS droplet sliding on an inclined wall",
+        "scene": "droplet",
+        "diameter_mm": DIAMETER_M * 1e3,
+        "t_end_s": float(t_end_s),
+        "sample_dt_s": float(sample_dt_s),
+        "terminal_window_s": float(window),
+        "status": status,
+        "diverged_step": -1 if div_step is None else div_step,
+        "diverged_time_s": -1.0 if div_step is None else div_step * p.numerics.dt_s,
+        "Conventions": "CF-1.8",
+    })
+    ds.attrs.update({f"stat_{k}": v for k, v in stats.items()})
+    ds.attrs.update(provenance_attrs())
+    return ds

@@ -1,0 +1,61 @@
+"""Connected clusters of particles: the droplet is its main cluster.
+
+Two particles are connected when they are closer than re (3.1 l0), the reach
+of every force between them: a particle farther than that from all others
+feels nothing of the droplet, so it has detached. Union-find over the
+neighbour list; the main cluster is the largest, ties going to the one with
+the smallest particle index (deterministic).
+"""
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def label_clusters(pos, n, start, nbr, link, parent, size):
+    """parent[i] becomes the root of i's cluster. Returns the main root (-1 if n == 0)."""
+    link2 = link * link
+    for i in range(n):
+        parent[i] = i
+    for i in range(n):
+        for a in range(start[i], start[i + 1]):
+            j = nbr[a]
+            if j <= i:
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            if dx * dx + dy * dy < link2:
+                ri = _find(parent, i)
+                rj = _find(parent, j)
+                if ri != rj:
+                    if ri < rj:
+                        parent[rj] = ri
+                    else:
+                        parent[ri] = rj
+    for i in range(n):
+        size[i] = 0
+    for i in range(n):
+        r = _find(parent, i)
+        parent[i] = r
+        size[r] += 1
+    best = -1
+    best_size = 0
+    for i in range(n):
+        if size[i] > best_size:
+            best_size = size[i]
+            best = i
+    return best
+
+
+def cluster_sizes(parent, n):
+    """Sizes of all clusters, largest first (Python helper for reports/tests)."""
+    roots, counts = np.unique(parent[:n], return_counts=True)
+    return np.sort(counts)[::-1]

@@ -1,0 +1,46 @@
+"""Collision model for pairs that come too close (MPS textbook, ref. [5]).
+
+A pair closer than collision_distance * l0 and still approaching exchanges
+an inelastic impulse along its line of centres (restitution e, equal masses):
+each velocity changes by (1 + e)/2 of the normal approach speed. Velocities
+of the previous sweep are used for every pair (order-independent), and each
+position moves by dt times its velocity change, as in the textbook code.
+"""
+
+from numba import njit
+
+
+@njit(cache=True)
+def collide(cfg, pos, vel, n, start, nbr, dvel):
+    """Apply the collision impulses in place; returns the number of pairs hit."""
+    dist = cfg.collision_distance * cfg.l0
+    d2lim = dist * dist
+    coef = 0.5 * (1.0 + cfg.restitution)
+    hits = 0
+    for i in range(n):
+        dvel[i, 0] = 0.0
+        dvel[i, 1] = 0.0
+    for i in range(n):
+        for a in range(start[i], start[i + 1]):
+            j = nbr[a]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 >= d2lim or r2 == 0.0:
+                continue
+            r = r2 ** 0.5
+            ex = dx / r
+            ey = dy / r
+            approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+            if approach > 0.0:
+                dvel[i, 0] -= coef * approach * ex
+                dvel[i, 1] -= coef * approach * ey
+                if j > i:
+                    hits += 1
+    dt = cfg.dt
+    for i in range(n):
+        vel[i, 0] += dvel[i, 0]
+        vel[i, 1] += dvel[i, 1]
+        pos[i, 0] += dt * dvel[i, 0]
+        pos[i, 1] += dt * dvel[i, 1]
+    return hits

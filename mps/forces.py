@@ -1,0 +1,96 @@
+"""Explicit part of the step: viscosity, gravity, surface tension, wall terms.
+
+Fluid-fluid terms use re = 3.1 l0: the MPS Laplacian for viscosity and
+Kondo's potential force (eq. 7-9, 11). Wall terms come from the polygon wall
+tables (eq. 12): wettability (Kondo with C_fs, eq. 10) and Hattori's
+friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
+"""
+
+from numba import njit
+
+from .wall import nearest_wall, table_lookup
+
+
+@njit(cache=True)
+def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
+    """Signed wall distance and normal of every particle (nearest segment)."""
+    for i in range(n):
+        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
+        wall_d[i] = d
+        wall_nx[i] = nx
+        wall_ny[i] = ny
+        wall_on[i] = found
+
+
+@njit(cache=True)
+def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
+                    z_tab, fwet_tab, acc, gamma):
+    """Acceleration of every particle from all explicit terms but wall friction.
+
+    gamma[i] receives the wall friction rate (1/s) so the caller can apply it
+    explicitly or implicitly.
+    """
+    l0 = cfg.l0
+    re = cfg.re * l0
+    re2 = re * re
+    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
+    inv_m = 1.0 / cfg.mass
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        uxi = vel[i, 0]
+        uyi = vel[i, 1]
+        lap_x = 0.0
+        lap_y = 0.0
+        fx = 0.0
+        fy = 0.0
+        for a in range(start[i], start[i + 1]):
+            j = nbr[a]
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 >= re2 or r2 == 0.0:
+                continue
+            r = r2 ** 0.5
+            w = re / r - 1.0
+            lap_x += w * (vel[j, 0] - uxi)
+            lap_y += w * (vel[j, 1] - uyi)
+            # Kondo pair force c (r - l0)(r - re) (r_i - r_j)/r  (eq. 9)
+            f = cfg.c_ff * (r - l0) * (r - re) / r
+            fx += f * dx
+            fy += f * dy
+        ax = visc_coef * lap_x + cfg.gx + fx * inv_m
+        ay = visc_coef * lap_y + cfg.gy + fy * inv_m
+        g_i = 0.0
+        if wall_on[i]:
+            s = wall_d[i] / l0
+            if s < cfg.re:
+                z = table_lookup(z_tab, cfg.table_r0, cfg.table_dr, s)
+                fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, s)
+                ax += fw * wall_nx[i] * inv_m
+                ay += fw * wall_ny[i] * inv_m
+                g_i = cfg.friction_per_z * z
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        gamma[i] = g_i
+
+
+@njit(cache=True)
+def provisional_update(cfg, pos, vel, n, acc, gamma):
+    """u* and r* (semi-implicit Euler); friction explicit or implicit.
+
+    Implicit: u* = (u + dt a) / (1 + dt gamma), unconditionally stable and
+    monotone for any k dt; explicit: u* = u + dt (a - gamma u), stable only
+    for dt gamma < 2 (and without sign flips for dt gamma < 1).
+    """
+    dt = cfg.dt
+    for i in range(n):
+        if cfg.implicit_friction:
+            s = 1.0 / (1.0 + dt * gamma[i])
+            vel[i, 0] = (vel[i, 0] + dt * acc[i, 0]) * s
+            vel[i, 1] = (vel[i, 1] + dt * acc[i, 1]) * s
+        else:
+            vel[i, 0] += dt * (acc[i, 0] - gamma[i] * vel[i, 0])
+            vel[i, 1] += dt * (acc[i, 1] - gamma[i] * vel[i, 1])
+        pos[i, 0] += dt * vel[i, 0]
+        pos[i, 1] += dt * vel[i, 1]

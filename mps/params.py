@@ -1,0 +1,199 @@
+"""Physical and numerical parameters, their validation and stability limits.
+
+SI units inside (m, s, kg). Defaults are the paper's Table 1; the stabilisers
+the paper leaves unsaid (SPEC 1) follow the MPS textbook (Koshizuka et al.
+2014, ref. [5]) and can each be switched off.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+from . import kernels
+
+
+class ParameterError(ValueError):
+    """A parameter outside its valid range; the message names both."""
+
+
+@dataclass(frozen=True)
+class Physics:
+    rho_kg_m3: float = 1000.0
+    nu_m2_s: float = 1.0e-6
+    sigma_n_m: float = 0.07275
+    theta_deg: float = 90.0          # static contact angle (Young, eq. 10)
+    g_m_s2: float = 9.8
+    angle_deg: float = 50.0          # slope angle alpha, put into gravity
+    k: float = 1.0                   # Hattori's roughness (eq. 15)
+
+
+@dataclass(frozen=True)
+class Numerics:
+    dt_s: float = 5.0e-5
+    beta: float = 0.97               # free-surface threshold (eq. 5)
+    re_grad: float = 2.1             # in units of l0
+    re: float = 3.1                  # number density, Laplacian, surface tension
+    h_wall: float = 1.0              # eq. 13 distance h, in units of l0
+    # Stabilisers (textbook practice; see README "Stabilisers")
+    collision: bool = True
+    collision_distance: float = 0.5  # in units of l0
+    restitution: float = 0.2
+    clamp_negative_pressure: bool = True
+    compressibility_1_pa: float = 0.45e-9
+    relaxation: float = 1.0          # factor on the PPE source term
+    implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
+    # Linear solver and neighbour list
+    cg_tol: float = 1.0e-8
+    cg_max_iter: int = 500
+    skin: float = 0.5                # Verlet skin, in units of l0
+    # Runtime divergence guard: a particle moving more than this many l0 in a step
+    max_step_l0: float = 1.0
+    check_dt: bool = True            # refuse a dt past the stability limits
+
+
+@dataclass(frozen=True)
+class Params:
+    l0_m: float
+    physics: Physics = field(default_factory=Physics)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    def replace(self, **changes):
+        """A copy with fields changed by name, whichever group holds them."""
+        top, phys, num = {}, {}, {}
+        pf = {f.name for f in dataclasses.fields(Physics)}
+        nf = {f.name for f in dataclasses.fields(Numerics)}
+        for key, value in changes.items():
+            if key == "l0_m":
+                top[key] = value
+            elif key in pf:
+                phys[key] = value
+            elif key in nf:
+                num[key] = value
+            else:
+                raise ParameterError(f"unknown parameter '{key}'")
+        return Params(
+            l0_m=top.get("l0_m", self.l0_m),
+            physics=dataclasses.replace(self.physics, **phys),
+            numerics=dataclasses.replace(self.numerics, **num),
+        )
+
+    def as_attrs(self):
+        """Flat dict of every parameter, for netCDF attributes."""
+        out = {"l0_mm": self.l0_m * 1e3}
+        for group in (self.physics, self.numerics):
+            for f in dataclasses.fields(group):
+                v = getattr(group, f.name)
+                out[f.name] = int(v) if isinstance(v, bool) else v
+        return out
+
+
+@dataclass(frozen=True)
+class Derived:
+    """Constants every step needs, computed once from Params (SI units)."""
+    n0: float
+    n0_grad: float
+    lambda0_m2: float
+    lattice_sum_s_m3: float
+    c_ff: float                    # N/m^3 (per unit depth), eq. 7-9
+    c_fs: float                    # eq. 10
+    mass_kg_m: float               # rho l0^2, eq. 11
+    friction_per_z_1_s: float      # 4 d nu k / (lambda0 n0): times Z gives 1/s (eq. 16)
+    gx: float
+    gy: float
+
+
+def derive(p: Params) -> Derived:
+    l0 = p.l0_m
+    ph, nu = p.physics, p.numerics
+    n0 = kernels.lattice_n0(nu.re)
+    lam = kernels.lattice_lambda0(nu.re) * l0 * l0
+    s = kernels.surface_tension_lattice_sum(nu.re) * l0 ** 3
+    c_ff = 2.0 * ph.sigma_n_m * l0 / s
+    c_fs = c_ff * (1.0 + math.cos(math.radians(ph.theta_deg))) / 2.0
+    a = math.radians(ph.angle_deg)
+    return Derived(
+        n0=n0,
+        n0_grad=kernels.lattice_n0(nu.re_grad),
+        lambda0_m2=lam,
+        lattice_sum_s_m3=s,
+        c_ff=c_ff,
+        c_fs=c_fs,
+        mass_kg_m=ph.rho_kg_m3 * l0 * l0,
+        friction_per_z_1_s=4.0 * kernels.DIM * ph.nu_m2_s * ph.k / (lam * n0),
+        gx=ph.g_m_s2 * math.sin(a),
+        gy=-ph.g_m_s2 * math.cos(a),
+    )
+
+
+def stability_limits(p: Params, z_max: float) -> dict:
+    """Time-step limits (s) for the explicit parts of the step.
+
+    capillary: Brackbill's sqrt(rho l0^3 / (2 pi sigma)) for surface tension
+    resolved at l0; viscous: explicit diffusion with the MPS Laplacian,
+    dt < lambda0 n0 / (4 d nu sum w) = lambda0 / (4 d nu) (sum w = n0);
+    friction (explicit treatment only): dt * gamma_max < 1, gamma the eq. 16
+    rate at the wall table's largest Z, so the velocity never changes sign.
+    """
+    ph = p.physics
+    d = derive(p)
+    l0 = p.l0_m
+    out = {
+        "capillary": math.sqrt(ph.rho_kg_m3 * l0 ** 3 / (2.0 * math.pi * ph.sigma_n_m)),
+        "viscous": d.lambda0_m2 / (4.0 * kernels.DIM * ph.nu_m2_s),
+    }
+    gamma = d.friction_per_z_1_s * z_max
+    out["friction_explicit"] = math.inf if gamma == 0 else 1.0 / gamma
+    return out
+
+
+def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
+    bad = not (isinstance(value, (int, float)) and math.isfinite(value))
+    if not bad and lo is not None:
+        bad = value <= lo if lo_open else value < lo
+    if not bad and hi is not None:
+        bad = value >= hi if hi_open else value > hi
+    if bad:
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
+        raise ParameterError(f"{name} = {value!r}{unit} is outside its valid range {rng}{unit}")
+
+
+def validate(p: Params, z_max: float | None = None) -> None:
+    """Raise ParameterError naming the first parameter outside its range."""
+    ph, nu = p.physics, p.numerics
+    _check_range("l0", p.l0_m * 1e3, lo=0.0, lo_open=True, hi=100.0, unit=" mm")
+    _check_range("k", ph.k, lo=0.0)
+    _check_range("angle", ph.angle_deg, lo=0.0, hi=90.0, unit=" deg")
+    _check_range("theta", ph.theta_deg, lo=0.0, hi=180.0, unit=" deg")
+    _check_range("rho", ph.rho_kg_m3, lo=0.0, lo_open=True)
+    _check_range("nu", ph.nu_m2_s, lo=0.0)
+    _check_range("sigma", ph.sigma_n_m, lo=0.0)
+    _check_range("g", ph.g_m_s2, lo=0.0)
+    _check_range("dt", nu.dt_s, lo=0.0, lo_open=True, unit=" s")
+    _check_range("beta", nu.beta, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    _check_range("re", nu.re, lo=1.0, hi=6.0, lo_open=True)
+    _check_range("re_grad", nu.re_grad, lo=1.0, hi=nu.re, lo_open=True)
+    _check_range("h_wall", nu.h_wall, lo=0.0, hi=nu.re, lo_open=True)
+    _check_range("collision_distance", nu.collision_distance, lo=0.0, hi=1.0)
+    _check_range("restitution", nu.restitution, lo=0.0, hi=1.0)
+    _check_range("compressibility", nu.compressibility_1_pa, lo=0.0)
+    _check_range("relaxation", nu.relaxation, lo=0.0, hi=1.0, lo_open=True)
+    _check_range("cg_tol", nu.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    _check_range("cg_max_iter", nu.cg_max_iter, lo=1)
+    _check_range("skin", nu.skin, lo=0.0, hi=2.0, lo_open=True)
+    _check_range("max_step_l0", nu.max_step_l0, lo=0.0, lo_open=True)
+    if nu.check_dt:
+        if z_max is None:
+            from .wall import wall_z_direct
+            # particles sit at >= h after every step (eq. 13): Z(h) is the largest seen
+            z_max = wall_z_direct(nu.h_wall, nu.re)
+        lim = stability_limits(p, z_max)
+        names = ["capillary", "viscous"] + ([] if nu.implicit_friction else ["friction_explicit"])
+        for name in names:
+            if nu.dt_s > lim[name]:
+                raise ParameterError(
+                    f"dt = {nu.dt_s:g} s is outside its valid range (0, {lim[name]:.3g}] s: "
+                    f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
+                    "(pass check_dt=False / --allow-unstable-dt to run it anyway)"
+                )

@@ -1,0 +1,74 @@
+"""Provenance attributes for every output file, and atomic writes."""
+
+import datetime
+import os
+import platform
+import subprocess
+import tempfile
+from pathlib import Path
+
+from . import __version__
+
+
+def git_commit():
+    """The commit of the source tree this package runs from, or 'unknown'."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=5)
+        if out.returncode == 0:
+            commit = out.stdout.strip()
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                   cwd=here, capture_output=True, text=True, timeout=5)
+            return commit + ("-dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return os.environ.get("MPS_GIT_COMMIT", "unknown")
+
+
+def provenance_attrs():
+    import numba
+    import numpy
+    return {
+        "mps_version": __version__,
+        "git_commit": git_commit(),
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "python_version": platform.python_version(),
+        "numpy_version": numpy.__version__,
+        "numba_version": numba.__version__,
+        "host": platform.node(),
+    }
+
+
+def atomic_path(path):
+    """A temporary path beside `path`; rename it over `path` when complete."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_netcdf(ds, path):
+    """Write an xarray Dataset atomically (temp file, then rename)."""
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def write_text(text, path):
+    path = Path(path)
+    tmp = atomic_path(path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

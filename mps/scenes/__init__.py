@@ -1,0 +1,1 @@
+"""Scenes: what is simulated, and which physics it needs."""

@@ -1,0 +1,62 @@
+"""Droplet scene (paper 3, Table 2): a circle of d = 4.8 mm at rest on the wall.
+
+Layout. N = round(pi d^2 / (4 l0^2)) particles: the N sites of a square
+lattice of spacing l0 nearest the circle's centre. The lattice rows sit at
+y = l0, 2 l0, ... (the first row at the resting distance h = l0 from the
+wall, y = 0). The centre is at height l0/2 + d/2, so the circle's lowest
+point is where the first row's cells begin; horizontally it is at x = 0 and
+the lattice columns are either at x = i l0 or at x = (i + 1/2) l0.
+Ties at equal distance are broken by (|x|, y, x), and of the two column
+offsets we keep the one whose chosen set is mirror-symmetric about x = 0,
+then the one with the smaller sum of squared distances; this reproduces
+Table 2's N for all ten l0 and keeps every droplet symmetric where N allows.
+"""
+
+import math
+
+import numpy as np
+
+DIAMETER_M = 4.8e-3
+
+
+def droplet_particle_count(l0_m, diameter_m=DIAMETER_M):
+    return int(round(math.pi * diameter_m ** 2 / (4.0 * l0_m ** 2)))
+
+
+def _nearest_sites(l0, n, x_off, cy):
+    reach = int(math.ceil(math.sqrt(n))) + 3
+    i = np.arange(-reach, reach + 1)
+    j = np.arange(0, 2 * reach + 1)
+    ii, jj = np.meshgrid(i, j, indexing="ij")
+    x = (ii.ravel() + x_off) * l0
+    y = (jj.ravel() + 1.0) * l0
+    d2 = (x ** 2 + (y - cy) ** 2) / l0 ** 2
+    # round so that exact ties compare equal whatever the float noise
+    key_d2 = np.round(d2, 9)
+    order = np.lexsort((x, y, np.round(np.abs(x) / l0, 9), key_d2))
+    pick = order[:n]
+    return x[pick], y[pick], float(np.sum(d2[pick]))
+
+
+def _is_mirror_symmetric(x, y, l0):
+    a = {(round(xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y)}
+    b = {(round(-xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y)}
+    return a == b
+
+
+def droplet_positions(l0_m, diameter_m=DIAMETER_M):
+    """Initial particle positions (N, 2) in metres, sorted by (y, x)."""
+    n = droplet_particle_count(l0_m, diameter_m)
+    if n < 1:
+        raise ValueError(f"l0 = {l0_m * 1e3:g} mm gives no particle in a {diameter_m * 1e3:g} mm droplet")
+    cy = 0.5 * l0_m + 0.5 * diameter_m
+    best = None
+    for x_off in (0.0, 0.5):
+        x, y, cost = _nearest_sites(l0_m, n, x_off, cy)
+        sym = _is_mirror_symmetric(x, y, l0_m)
+        key = (not sym, round(cost, 9), x_off)
+        if best is None or key < best[0]:
+            best = (key, x, y)
+    _, x, y = best
+    order = np.lexsort((x, y))
+    return np.column_stack([x[order], y[order]])

@@ -1,0 +1,131 @@
+"""Python driver: builds the compiled configuration and runs blocks of steps.
+
+A Simulation holds particle arrays, the wall and its tables; `run` calls the
+compiled `advance` for one output interval at a time (the step loop itself is
+compiled) and samples the droplet observables between blocks.
+"""
+
+import time
+
+import numpy as np
+
+from . import params as P
+from .timestep import (C_CG_FAILED, C_CG_ITERS, C_CG_SOLVES, C_COLLISIONS, C_DIVERGED_STEP,
+                       C_REBUILDS, C_STATUS, C_STEPS, C_UNANCHORED, STATUS_OK, STATUS_TEXT,
+                       Config, advance, make_work, sample)
+from .wall import build_wall_tables
+
+CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
+SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
+
+_TABLE_CACHE = {}
+
+
+def wall_tables(re_over_l0):
+    key = float(re_over_l0)
+    if key not in _TABLE_CACHE:
+        _TABLE_CACHE[key] = build_wall_tables(key)
+    return _TABLE_CACHE[key]
+
+
+def make_config(p: P.Params, table_r0, table_dr) -> Config:
+    d = P.derive(p)
+    nu = p.numerics
+    return Config(
+        l0=p.l0_m, dt=nu.dt_s, rho=p.physics.rho_kg_m3, nu=p.physics.nu_m2_s,
+        mass=d.mass_kg_m, gx=d.gx, gy=d.gy, n0=d.n0, n0_grad=d.n0_grad,
+        lambda0=d.lambda0_m2, beta=nu.beta, re=nu.re, re_grad=nu.re_grad,
+        h_wall=nu.h_wall, skin=nu.skin, c_ff=d.c_ff, c_fs=d.c_fs,
+        friction_per_z=d.friction_per_z_1_s, table_r0=table_r0, table_dr=table_dr,
+        collision=bool(nu.collision), collision_distance=nu.collision_distance,
+        restitution=nu.restitution, clamp_negative_pressure=bool(nu.clamp_negative_pressure),
+        compressibility=nu.compressibility_1_pa, relaxation=nu.relaxation,
+        implicit_friction=bool(nu.implicit_friction), cg_tol=nu.cg_tol,
+        cg_max_iter=int(nu.cg_max_iter), max_step_l0=nu.max_step_l0,
+        contact_distance=CONTACT_DISTANCE_L0, profile=False,
+    )
+
+
+class Simulation:
+    def __init__(self, params: P.Params, positions, segments, velocities=None):
+        P.validate(params)
+        self.params = params
+        r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re)
+        self.cfg = make_config(params, r0, dr)
+        self.segments = np.ascontiguousarray(segments, dtype=np.float64)
+        self.n = len(positions)
+        self.pos = np.ascontiguousarray(positions, dtype=np.float64).copy()
+        self.vel = (np.zeros_like(self.pos) if velocities is None
+                    else np.ascontiguousarray(velocities, dtype=np.float64).copy())
+        self.press = np.zeros(self.n)
+        self.work, self.growable = make_work(max(self.n, 1))
+        self.time_s = 0.0
+
+    @property
+    def counters(self):
+        return self.work.counters
+
+    def advance(self, n_steps):
+        self.growable = advance(self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos,
+                                self.vel, self.press, self.n, self.work, *self.growable,
+                                int(n_steps))
+        self.time_s = self.counters[C_STEPS] * self.cfg.dt
+        return self.counters[C_STATUS] == STATUS_OK
+
+    def sample(self):
+        out = np.zeros(len(SAMPLE_FIELDS))
+        self.growable = sample(self.cfg, self.segments, self.pos, self.vel, self.n, self.work,
+                               *self.growable, out)
+        return out
+
+    def status(self):
+        code = int(self.counters[C_STATUS])
+        if code == STATUS_OK:
+            return "ok", None
+        step = int(self.counters[C_DIVERGED_STEP])
+        return STATUS_TEXT[code], step
+
+    def stats(self):
+        c = self.counters
+        solves = int(c[C_CG_SOLVES])
+        return {
+            "steps": int(c[C_STEPS]),
+            "cg_solves": solves,
+            "cg_iterations_mean": float(c[C_CG_ITERS]) / solves if solves else 0.0,
+            "cg_not_converged": int(c[C_CG_FAILED]),
+            "neighbour_rebuilds": int(c[C_REBUILDS]),
+            "unanchored_particle_steps": int(c[C_UNANCHORED]),
+            "collision_pairs": int(c[C_COLLISIONS]),
+        }
+
+    def run(self, t_end_s, sample_dt_s, progress=None, on_frame=None, frame_dt_s=None):
+        """Run to t_end; returns (times, samples) with samples[k] = SAMPLE_FIELDS."""
+        dt = self.cfg.dt
+        n_total = int(round(t_end_s / dt))
+        n_block = max(1, int(round(sample_dt_s / dt)))
+        frame_every = None if frame_dt_s is None else max(1, int(round(frame_dt_s / dt)))
+        times = [0.0]
+        rows = [self.sample()]
+        if on_frame is not None:
+            on_frame(self, 0.0)
+        t0 = time.perf_counter()
+        done = 0
+        next_frame = frame_every
+        while done < n_total:
+            todo = min(n_block, n_total - done)
+            if frame_every is not None:
+                todo = min(todo, next_frame - done)
+            ok = self.advance(todo)
+            done = int(self.counters[C_STEPS])
+            if not ok:
+                break
+            if done % n_block == 0 or done == n_total:
+                times.append(done * dt)
+                rows.append(self.sample())
+            if frame_every is not None and done >= next_frame:
+                on_frame(self, done * dt)
+                next_frame += frame_every
+            if progress is not None:
+                progress.update(done, f"t={done * dt:.3f}s")
+        self.wall_time_s = time.perf_counter() - t0
+        return np.array(times), np.array(rows)

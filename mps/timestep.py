@@ -1,0 +1,226 @@
+"""The compiled time loop: one semi-implicit MPS step, and runs of many steps.
+
+Order of one step (SPEC 1):
+  1. explicit viscosity + gravity + surface tension + wall terms -> u*, r*
+  2. collision model on approaching pairs (optional)
+  3. number density n* (fluid + wall table), free surface n* < beta n0
+  4. Poisson equation (eq. 6) by preconditioned CG; negative P -> 0 (optional)
+  5. minimum-pressure gradient (re = 2.1 l0) + wall term (eq. 13) -> u, r
+The Python side calls `advance` for a block of steps (one output interval),
+so the loop over steps runs in compiled code.
+"""
+
+import time
+from collections import namedtuple
+
+import numpy as np
+from numba import njit, objmode
+
+from .clusters import label_clusters
+from .collision import collide
+from .forces import explicit_forces, provisional_update, wall_geometry
+from .neighbours import build_list, needs_rebuild
+from .pressure import correct, number_density, solve_pressure
+
+# Scalars the compiled code needs, SI units (lengths relative to l0 are marked).
+Config = namedtuple(
+    "Config",
+    [
+        "l0", "dt", "rho", "nu", "mass", "gx", "gy",
+        "n0", "n0_grad", "lambda0", "beta",
+        "re", "re_grad", "h_wall", "skin",            # in units of l0
+        "c_ff", "c_fs", "friction_per_z",
+        "table_r0", "table_dr",                       # wall tables, units of l0
+        "collision", "collision_distance", "restitution",
+        "clamp_negative_pressure", "compressibility", "relaxation",
+        "implicit_friction", "cg_tol", "cg_max_iter", "max_step_l0",
+        "contact_distance",                           # units of l0
+        "profile",                                    # time the phases (mps profile)
+    ],
+)
+
+# Work arrays of fixed size (capacity = most particles a run can hold).
+Work = namedtuple(
+    "Work",
+    [
+        "ref_pos", "sort_buf", "cell_keys", "start", "acc", "gamma", "dvel",
+        "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "row_of", "queue",
+        "a_start", "a_diag", "rhs", "particle_of", "x", "r", "z", "p", "q",
+        "parent", "size", "counters", "press_raw", "timers",
+    ],
+)
+
+# counters[] slots
+C_STEPS, C_CG_ITERS, C_CG_SOLVES, C_REBUILDS, C_UNANCHORED, C_COLLISIONS, \
+    C_CG_FAILED, C_STATUS, C_DIVERGED_STEP = range(9)
+N_COUNTERS = 9
+STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST = 0, 1, 2
+PHASES = ["neighbour_list", "explicit_forces", "collision", "wall_geometry",
+          "number_density", "pressure_solve", "correction", "guard"]
+T_LIST, T_EXPLICIT, T_COLLISION, T_WALL, T_DENSITY, T_PRESSURE, T_CORRECT, T_GUARD = range(8)
+STATUS_TEXT = {
+    STATUS_OK: "ok",
+    STATUS_NONFINITE: "diverged: non-finite position, velocity or pressure",
+    STATUS_TOO_FAST: "diverged: a particle moved more than max_step_l0 * l0 in one step",
+}
+
+
+def make_work(capacity, nbr_per_particle=48):
+    c = int(capacity)
+    f = np.zeros
+    work = Work(
+        ref_pos=f((c, 2)) + np.inf, sort_buf=f(c, np.int64), cell_keys=f(c, np.int64),
+        start=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c), dvel=f((c, 2)),
+        wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
+        row_of=f(c, np.int64), queue=f(c, np.int64), a_start=f(c + 1, np.int64),
+        a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64), x=f(c), r=f(c), z=f(c),
+        p=f(c), q=f(c), parent=f(c, np.int64), size=f(c, np.int64),
+        counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
+    )
+    m = max(c * nbr_per_particle, 64)
+    growable = (f(m, np.int64), f(m), f(m, np.int64), f(m))  # nbr, wpair, a_col, a_val
+    return work, growable
+
+
+@njit(cache=True)
+def _now(profile):
+    if not profile:
+        return 0.0
+    with objmode(t="float64"):
+        t = time.perf_counter()
+    return t
+
+
+@njit(cache=True)
+def _lap(profile, timers, k, t_prev):
+    """Add the time since t_prev to timers[k] when profiling; returns now."""
+    if not profile:
+        return 0.0
+    with objmode(t="float64"):
+        t = time.perf_counter()
+    timers[k] += t - t_prev
+    return t
+
+
+@njit(cache=True)
+def _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val):
+    """Rebuild the Verlet list if needed; keep pair arrays as long as it."""
+    skin = cfg.skin * cfg.l0
+    if needs_rebuild(pos, n, ws.ref_pos, skin):
+        nbr = build_list(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos,
+                         ws.sort_buf, ws.cell_keys, ws.start, nbr)
+        ws.counters[C_REBUILDS] += 1
+        if wpair.shape[0] < nbr.shape[0]:
+            wpair = np.empty(nbr.shape[0])
+            a_col = np.empty(nbr.shape[0], dtype=np.int64)
+            a_val = np.empty(nbr.shape[0])
+    return nbr, wpair, a_col, a_val
+
+
+@njit(cache=True)
+def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col, a_val):
+    """One MPS step in place. Returns (status, nbr, wpair, a_col, a_val)."""
+    pf = cfg.profile
+    tm = ws.timers
+    t = _now(pf)
+    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    start = ws.start
+    t = _lap(pf, tm, T_LIST, t)
+    # 1. explicit terms at r^n
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    t = _lap(pf, tm, T_WALL, t)
+    explicit_forces(cfg, pos, vel, n, start, nbr, ws.wall_d, ws.wall_nx, ws.wall_ny,
+                    ws.wall_on, z_tab, fwet_tab, ws.acc, ws.gamma)
+    provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
+    t = _lap(pf, tm, T_EXPLICIT, t)
+    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    start = ws.start
+    t = _lap(pf, tm, T_LIST, t)
+    # 2. collisions at r*
+    if cfg.collision:
+        ws.counters[C_COLLISIONS] += collide(cfg, pos, vel, n, start, nbr, ws.dvel)
+    t = _lap(pf, tm, T_COLLISION, t)
+    # 3.-4. number density, surface, pressure at r*
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    t = _lap(pf, tm, T_WALL, t)
+    number_density(cfg, pos, n, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd, wpair)
+    t = _lap(pf, tm, T_DENSITY, t)
+    ok = solve_pressure(cfg, n, start, nbr, ws.nd, wpair, ws.row_of, ws.queue, ws.a_start,
+                        a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.r, ws.z,
+                        ws.p, ws.q, press, ws.press_raw, ws.counters)
+    t = _lap(pf, tm, T_PRESSURE, t)
+    if not ok:
+        return STATUS_NONFINITE, nbr, wpair, a_col, a_val
+    # 5. correction
+    correct(cfg, pos, vel, n, start, nbr, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
+            ws.wall_on, ws.dvel)
+    t = _lap(pf, tm, T_CORRECT, t)
+    # divergence guard: NaN anywhere, or a particle faster than max_step_l0 * l0 / dt
+    vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
+    for i in range(n):
+        v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+        if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
+                and np.isfinite(press[i])):
+            return STATUS_NONFINITE, nbr, wpair, a_col, a_val
+        if v2 > vmax2:
+            return STATUS_TOO_FAST, nbr, wpair, a_col, a_val
+    t = _lap(pf, tm, T_GUARD, t)
+    return STATUS_OK, nbr, wpair, a_col, a_val
+
+
+@njit(cache=True)
+def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col, a_val,
+            n_steps):
+    """Run n_steps steps; stops early on divergence (status in ws.counters)."""
+    for _ in range(n_steps):
+        status, nbr, wpair, a_col, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel,
+                                                press, n, ws, nbr, wpair, a_col, a_val)
+        ws.counters[C_STEPS] += 1
+        if status != STATUS_OK:
+            ws.counters[C_STATUS] = status
+            ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
+            break
+    return nbr, wpair, a_col, a_val
+
+
+@njit(cache=True)
+def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, a_col, a_val, out):
+    """Droplet observables of the main cluster into out[:]:
+
+    0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
+    5 particles in the main cluster, 6 detached particles, 7 max speed (all).
+    """
+    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    main = label_clusters(pos, n, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    su = 0.0
+    sv = 0.0
+    sx = 0.0
+    sy = 0.0
+    contact = 0
+    m = 0
+    vmax = 0.0
+    cdist = cfg.contact_distance * cfg.l0
+    for i in range(n):
+        sp = (vel[i, 0] ** 2 + vel[i, 1] ** 2) ** 0.5
+        if sp > vmax:
+            vmax = sp
+        if ws.parent[i] != main:
+            continue
+        m += 1
+        su += vel[i, 0]
+        sv += vel[i, 1]
+        sx += pos[i, 0]
+        sy += pos[i, 1]
+        if ws.wall_on[i] and ws.wall_d[i] < cdist:
+            contact += 1
+    if m > 0:
+        out[0] = su / m
+        out[1] = sv / m
+        out[2] = sx / m
+        out[3] = sy / m
+        out[4] = contact / m
+    out[5] = m
+    out[6] = n - m
+    out[7] = vmax
+    return nbr, wpair, a_col, a_val
