@@ -160,15 +160,17 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
         "window_start_s": w_start, "window_end_s": float(times[-1]) if len(times) else 0.0})
     ds["terminal_drift"] = ((), drift, {
         "units": "m s-2", "long_name": "least-squares slope of vx over the terminal window"})
-    ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan,
-                                       {"units": "1", "long_name": "wall-contact fraction, mean over the terminal window"})
+    ds["contact_fraction_terminal"] = (
+        (), float(np.mean(contact[sel])) if sel.any() else np.nan,
+        {"units": "1", "long_name": "wall-contact fraction, mean over the terminal window"})
     ds["n_particles"] = ((), sim.n, {"units": "1", "long_name": "particles in the droplet"})
     ds["n_detached_max"] = ((), int(n_det.max()) if len(n_det) else 0,
                             {"units": "1", "long_name": "largest number of detached particles seen"})
     ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2,
                         {"units": "mm2", "long_name": "droplet volume N l0^2 (2D: area)"})
     ds["steps"] = ((), stats["steps"], {"units": "1", "long_name": "time steps taken"})
-    ds["wall_time_s"] = ((), sim.wall_time_s, {"units": "s", "long_name": "wall-clock time of the time loop (compile excluded if cached)"})
+    ds["wall_time_s"] = ((), sim.wall_time_s, {
+        "units": "s", "long_name": "wall-clock time of the time loop (compile excluded if cached)"})
     ds["particle_steps_per_s"] = ((), sim.n * stats["steps"] / max(sim.wall_time_s, 1e-12),
                                   {"units": "s-1", "long_name": "particle-steps per second"})
     ds["cg_iterations_mean"] = ((), stats["cg_iterations_mean"],

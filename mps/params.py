@@ -40,7 +40,7 @@ class Numerics:
     restitution: float = 0.2
     clamp_negative_pressure: bool = True
     compressibility_1_pa: float = 0.45e-9
-    relaxation: float = 1.0          # factor on the PPE source term
+    relaxation: float = 0.2          # factor on the PPE source term (textbook value)
     implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
     # Linear solver and neighbour list
     cg_tol: float = 1.0e-8

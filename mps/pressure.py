@@ -21,7 +21,11 @@ from .wall import table_lookup
 
 @njit(cache=True)
 def number_density(cfg, pos, n, start, nbr, wall_d, wall_on, z_tab, nd, wpair):
-    """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12); pair weights kept in wpair."""
+    """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12).
+
+    wpair[a] keeps (w, r) of list entry a at r*, for the Poisson matrix and
+    the gradient of the same step (r = inf past re).
+    """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
@@ -33,9 +37,12 @@ def number_density(cfg, pos, n, start, nbr, wall_d, wall_on, z_tab, nd, wpair):
             dy = pos[j, 1] - pos[i, 1]
             r2 = dx * dx + dy * dy
             w = 0.0
+            r = np.inf
             if r2 < re2 and r2 > 0.0:
-                w = re / r2 ** 0.5 - 1.0
-            wpair[a] = w
+                r = r2 ** 0.5
+                w = re / r - 1.0
+            wpair[a, 0] = w
+            wpair[a, 1] = r
             s += w
         if wall_on[i]:
             d = wall_d[i] / l0
@@ -59,7 +66,7 @@ def classify(cfg, n, start, nbr, nd, wpair, row_of, queue):
     for i in range(n):
         if row_of[i] == -2:
             for a in range(start[i], start[i + 1]):
-                if wpair[a] > 0.0 and row_of[nbr[a]] == -1:
+                if wpair[a, 0] > 0.0 and row_of[nbr[a]] == -1:
                     row_of[i] = -3  # anchored, queued
                     queue[tail] = i
                     tail += 1
@@ -69,7 +76,7 @@ def classify(cfg, n, start, nbr, nd, wpair, row_of, queue):
         head += 1
         for a in range(start[i], start[i + 1]):
             j = nbr[a]
-            if wpair[a] > 0.0 and row_of[j] == -2:
+            if wpair[a, 0] > 0.0 and row_of[j] == -2:
                 row_of[j] = -3
                 queue[tail] = j
                 tail += 1
@@ -106,7 +113,7 @@ def assemble(cfg, n, start, nbr, nd, wpair, row_of, a_start, a_col, a_val, a_dia
         a_start[k] = nnz
         d = diag_c
         for a in range(start[i], start[i + 1]):
-            w = wpair[a]
+            w = wpair[a, 0]
             if w <= 0.0:
                 continue
             d += w
@@ -219,7 +226,7 @@ def solve_pressure(cfg, n, start, nbr, nd, wpair, row_of, queue, a_start, a_col,
 
 
 @njit(cache=True)
-def correct(cfg, pos, vel, n, start, nbr, press, wall_d, wall_nx, wall_ny, wall_on, dvel):
+def correct(cfg, pos, vel, n, start, nbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on, dvel):
     """Velocity and position correction from the pressure gradient.
 
     Fluid part: minimum-pressure gradient with re = 2.1 l0,
@@ -228,31 +235,24 @@ def correct(cfg, pos, vel, n, start, nbr, press, wall_d, wall_nx, wall_ny, wall_
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
-    re2 = re * re
     coef = -cfg.dt / cfg.rho * 2.0 / cfg.n0_grad
     h = cfg.h_wall * l0
     dt = cfg.dt
     for i in range(n):
         pmin = press[i]
         for a in range(start[i], start[i + 1]):
-            j = nbr[a]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            if dx * dx + dy * dy < re2 and press[j] < pmin:
-                pmin = press[j]
+            if wpair[a, 1] < re and press[nbr[a]] < pmin:
+                pmin = press[nbr[a]]
         gx = 0.0
         gy = 0.0
         for a in range(start[i], start[i + 1]):
-            j = nbr[a]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            if r2 >= re2 or r2 == 0.0:
+            r = wpair[a, 1]
+            if r >= re:
                 continue
-            w = re / r2 ** 0.5 - 1.0
-            f = (press[j] - pmin) * w / r2
-            gx += f * dx
-            gy += f * dy
+            j = nbr[a]
+            f = (press[j] - pmin) * (re / r - 1.0) / (r * r)
+            gx += f * (pos[j, 0] - pos[i, 0])
+            gy += f * (pos[j, 1] - pos[i, 1])
         du = coef * gx
         dv = coef * gy
         if wall_on[i] and wall_d[i] < h:

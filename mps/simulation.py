@@ -10,9 +10,23 @@ import time
 import numpy as np
 
 from . import params as P
-from .timestep import (C_CG_FAILED, C_CG_ITERS, C_CG_SOLVES, C_COLLISIONS, C_DIVERGED_STEP,
-                       C_REBUILDS, C_STATUS, C_STEPS, C_UNANCHORED, STATUS_OK, STATUS_TEXT,
-                       Config, advance, make_work, sample)
+from .timestep import (
+    C_CG_FAILED,
+    C_CG_ITERS,
+    C_CG_SOLVES,
+    C_COLLISIONS,
+    C_DIVERGED_STEP,
+    C_REBUILDS,
+    C_STATUS,
+    C_STEPS,
+    C_UNANCHORED,
+    STATUS_OK,
+    STATUS_TEXT,
+    Config,
+    advance,
+    make_work,
+    sample,
+)
 from .wall import build_wall_tables
 
 CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
@@ -108,24 +122,26 @@ class Simulation:
         rows = [self.sample()]
         if on_frame is not None:
             on_frame(self, 0.0)
-        t0 = time.perf_counter()
+        self.wall_time_s = 0.0
         done = 0
         next_frame = frame_every
         while done < n_total:
             todo = min(n_block, n_total - done)
             if frame_every is not None:
                 todo = min(todo, next_frame - done)
+            t0 = time.perf_counter()
             ok = self.advance(todo)
             done = int(self.counters[C_STEPS])
             if not ok:
+                self.wall_time_s += time.perf_counter() - t0
                 break
             if done % n_block == 0 or done == n_total:
                 times.append(done * dt)
                 rows.append(self.sample())
+            self.wall_time_s += time.perf_counter() - t0  # frames and progress excluded
             if frame_every is not None and done >= next_frame:
                 on_frame(self, done * dt)
                 next_frame += frame_every
             if progress is not None:
                 progress.update(done, f"t={done * dt:.3f}s")
-        self.wall_time_s = time.perf_counter() - t0
         return np.array(times), np.array(rows)

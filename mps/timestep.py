@@ -61,7 +61,7 @@ T_LIST, T_EXPLICIT, T_COLLISION, T_WALL, T_DENSITY, T_PRESSURE, T_CORRECT, T_GUA
 STATUS_TEXT = {
     STATUS_OK: "ok",
     STATUS_NONFINITE: "diverged: non-finite position, velocity or pressure",
-    STATUS_TOO_FAST: "diverged: a particle moved more than max_step_l0 * l0 in one step",
+    STATUS_TOO_FAST: "diverged: an interacting particle moved more than max_step_l0 * l0 in one step",
 }
 
 
@@ -78,7 +78,8 @@ def make_work(capacity, nbr_per_particle=48):
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
     )
     m = max(c * nbr_per_particle, 64)
-    growable = (f(m, np.int64), f(m), f(m, np.int64), f(m))  # nbr, wpair, a_col, a_val
+    # nbr, pair (w, r) per list entry, a_col, a_val
+    growable = (f(m, np.int64), f((m, 2)), f(m, np.int64), f(m))
     return work, growable
 
 
@@ -111,7 +112,7 @@ def _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val):
                          ws.sort_buf, ws.cell_keys, ws.start, nbr)
         ws.counters[C_REBUILDS] += 1
         if wpair.shape[0] < nbr.shape[0]:
-            wpair = np.empty(nbr.shape[0])
+            wpair = np.empty((nbr.shape[0], 2))
             a_col = np.empty(nbr.shape[0], dtype=np.int64)
             a_val = np.empty(nbr.shape[0])
     return nbr, wpair, a_col, a_val
@@ -152,18 +153,25 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
     if not ok:
         return STATUS_NONFINITE, nbr, wpair, a_col, a_val
     # 5. correction
-    correct(cfg, pos, vel, n, start, nbr, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
+    correct(cfg, pos, vel, n, start, nbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
             ws.wall_on, ws.dvel)
     t = _lap(pf, tm, T_CORRECT, t)
-    # divergence guard: NaN anywhere, or a particle faster than max_step_l0 * l0 / dt
+    # Divergence guard: NaN anywhere, or an *interacting* particle (one with a
+    # neighbour in the list, or within re of the wall) moving more than
+    # max_step_l0 * l0 in a step. A detached particle in free flight moves
+    # ballistically, which the step integrates exactly, so speed alone is no
+    # sign of trouble there.
     vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
+    wall_reach = cfg.re * cfg.l0
     for i in range(n):
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
         if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
                 and np.isfinite(press[i])):
             return STATUS_NONFINITE, nbr, wpair, a_col, a_val
         if v2 > vmax2:
-            return STATUS_TOO_FAST, nbr, wpair, a_col, a_val
+            near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
+            if near_wall or start[i + 1] > start[i]:
+                return STATUS_TOO_FAST, nbr, wpair, a_col, a_val
     t = _lap(pf, tm, T_GUARD, t)
     return STATUS_OK, nbr, wpair, a_col, a_val
 

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from ..params import ParameterError
+
 DIAMETER_M = 4.8e-3
 
 
@@ -39,8 +41,8 @@ def _nearest_sites(l0, n, x_off, cy):
 
 
 def _is_mirror_symmetric(x, y, l0):
-    a = {(round(xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y)}
-    b = {(round(-xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y)}
+    a = {(round(xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y, strict=True)}
+    b = {(round(-xi / l0, 6), round(yi / l0, 6)) for xi, yi in zip(x, y, strict=True)}
     return a == b
 
 
@@ -48,7 +50,10 @@ def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     """Initial particle positions (N, 2) in metres, sorted by (y, x)."""
     n = droplet_particle_count(l0_m, diameter_m)
     if n < 1:
-        raise ValueError(f"l0 = {l0_m * 1e3:g} mm gives no particle in a {diameter_m * 1e3:g} mm droplet")
+        l0_max = diameter_m * math.sqrt(math.pi / 2.0)  # where round(N) drops to 0
+        raise ParameterError(
+            f"l0 = {l0_m * 1e3:g} mm is outside its valid range (0, {l0_max * 1e3:.4g}) mm: "
+            f"a {diameter_m * 1e3:g} mm droplet would hold no particle")
     cy = 0.5 * l0_m + 0.5 * diameter_m
     best = None
     for x_off in (0.0, 0.5):

@@ -1,0 +1,222 @@
+"""The `mps` command: constants, droplet, bench, profile."""
+
+import argparse
+import json
+import sys
+import time
+
+from . import __version__
+from .params import ParameterError
+
+REFERENCE_K = 15.0  # bench default; see README "Reference k" for the measured value
+
+
+def _add_numerics(p):
+    g = p.add_argument_group("numerics and stabilisers (defaults: paper Table 1 + README)")
+    g.add_argument("--dt", type=float, default=5.0e-5, help="time step in s (default 5e-5)")
+    g.add_argument("--theta", type=float, default=90.0, help="contact angle in degrees (default 90)")
+    g.add_argument("--no-collision", action="store_true", help="switch off the collision model")
+    g.add_argument("--keep-negative-pressure", action="store_true",
+                   help="do not set negative pressures to zero")
+    g.add_argument("--compressibility", type=float, default=None,
+                   help="PPE compressibility in 1/Pa (default 0.45e-9)")
+    g.add_argument("--relaxation", type=float, default=None,
+                   help="factor on the PPE source term, in (0, 1] (default 0.2, the textbook value)")
+    g.add_argument("--explicit-friction", action="store_true",
+                   help="treat wall friction explicitly (default: implicit, stable for any k dt)")
+    g.add_argument("--cg-tol", type=float, default=None, help="relative CG tolerance (default 1e-8)")
+    g.add_argument("--allow-unstable-dt", action="store_true",
+                   help="run even when dt is past a derived stability limit")
+
+
+def _numerics(a):
+    out = {}
+    if a.no_collision:
+        out["collision"] = False
+    if a.keep_negative_pressure:
+        out["clamp_negative_pressure"] = False
+    if a.compressibility is not None:
+        out["compressibility_1_pa"] = a.compressibility
+    if a.relaxation is not None:
+        out["relaxation"] = a.relaxation
+    if a.explicit_friction:
+        out["implicit_friction"] = False
+    if a.cg_tol is not None:
+        out["cg_tol"] = a.cg_tol
+    if a.allow_unstable_dt:
+        out["check_dt"] = False
+    return out
+
+
+def _progress_flag(a):
+    return False if a.no_progress else "auto"
+
+
+def cmd_constants(a):
+    from .api import constants
+    c = constants(l0_mm=a.l0)
+    if a.json:
+        print(json.dumps(c, indent=2))
+        return 0
+    print(f"MPS constants at l0 = {a.l0:g} mm (re = {c['re']} l0, gradient re = {c['re_grad']} l0)")
+    print(f"  n0(re=3.1)            = {c['n0']:.4f}")
+    print(f"  n0(re=2.1)            = {c['n0_grad']:.4f}")
+    print(f"  lambda0(re=3.1)       = {c['lambda0_l0sq']:.4f} l0^2")
+    print(f"  S (potential cut sum) = {c['lattice_sum_S_l0cube']:.4f} l0^3")
+    print(f"  C_ff                  = {c['c_ff_n_m3']:.6g} N/m^3   C_fs = {c['c_fs_n_m3']:.6g} N/m^3")
+    print(f"  resting distance r_w  = {c['resting_distance_l0']:g} l0,  Z(r_w) = {c['wall_z_rest']:.4f}")
+    print(f"  Mode C, eq. 18-19     : k = {c['mode_c_coefficient']:.3f} l0^2 (l0 in mm; paper 13.63)")
+    return 0
+
+
+def _default_out(a):
+    return f"droplet_l0_mm={a.l0:.3f}_k={a.k:g}_angle_deg={a.angle:g}.nc"
+
+
+def cmd_droplet(a):
+    from .api import make_params, run_droplet
+    from .params import validate
+    from .provenance import write_netcdf
+    from .scenes.droplet import droplet_positions
+    numerics = _numerics(a)
+    # validate everything before any work, so a bad input leaves no file behind
+    validate(make_params(a.l0, a.k, a.angle, a.dt, a.theta, **numerics))
+    droplet_positions(a.l0 * 1e-3)  # raises for an l0 too large for the droplet
+    if not a.t_end > 0:
+        raise ParameterError(f"t_end = {a.t_end!r} s is outside its valid range (0, inf) s")
+    out = a.out or _default_out(a)
+    ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
+                     sample_dt_s=a.sample_dt, terminal_window_s=a.window,
+                     progress=_progress_flag(a), vtk_dir=a.vtk, **numerics)
+    write_netcdf(ds, out)
+    w = ds.terminal_velocity.attrs
+    print(f"droplet l0={a.l0:g}mm N={int(ds.n_particles)} k={a.k:g} angle={a.angle:g}deg: "
+          f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
+          f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
+          f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
+          f"contact {float(ds.contact_fraction_terminal):.2f}, status {ds.attrs['status']}, "
+          f"{int(ds.steps)} steps in {float(ds.wall_time_s):.1f} s -> {out}")
+    return 0 if ds.attrs["status"] == "ok" else 3
+
+
+def _compile_warmup():
+    """Load (or compile) the solver on a tiny case; returns seconds taken."""
+    from .api import run_droplet
+    t0 = time.perf_counter()
+    run_droplet(2.127, 1.0, t_end_s=2.0e-3, sample_dt_s=1.0e-3)
+    return time.perf_counter() - t0
+
+
+def cmd_bench(a):
+    from .api import run_droplet
+    compile_s = _compile_warmup()
+    ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a))
+    n, steps, wall = int(ds.n_particles), int(ds.steps), float(ds.wall_time_s)
+    res = {
+        "l0_mm": a.l0, "k": a.k, "angle_deg": a.angle, "t_end_s": a.t_end,
+        "n_particles": n, "steps": steps, "wall_time_s": wall,
+        "particle_steps_per_s": n * steps / wall, "ms_per_step": 1e3 * wall / steps,
+        "compile_or_load_s": compile_s, "cg_iterations_mean": float(ds.cg_iterations_mean),
+        "terminal_velocity_m_s": float(ds.terminal_velocity), "status": ds.attrs["status"],
+        "projected_2s_wall_time_s": wall * (2.0 / a.t_end),
+    }
+    if a.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(f"bench: droplet l0={a.l0:g}mm N={n} k={a.k:g}, {steps} steps in {wall:.2f} s: "
+              f"{res['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s, "
+              f"{res['ms_per_step']:.3f} ms/step, CG {res['cg_iterations_mean']:.1f} it/solve; "
+              f"compile/load {compile_s:.1f} s (apart); 2 s run projected "
+              f"{res['projected_2s_wall_time_s']:.1f} s")
+    return 0
+
+
+def cmd_profile(a):
+    from .api import make_params
+    from .profiling import profile_run
+    from .scenes.droplet import droplet_positions
+    from .simulation import Simulation
+    from .wall import flat_wall
+    _compile_warmup()
+    p = make_params(a.l0, a.k, a.angle)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    rows, total, loop = profile_run(sim, a.steps, warmup_steps=a.warmup)
+    print(f"profile: droplet l0={a.l0:g}mm N={sim.n} k={a.k:g}, {a.steps} steps after "
+          f"{a.warmup} warm-up steps; loop {loop:.3f} s ({1e3 * loop / a.steps:.3f} ms/step)")
+    for name, sec, us, pct in rows:
+        print(f"  {name:<16} {sec:8.3f} s {us:9.1f} us/step {pct:5.1f} %")
+    st = sim.stats()
+    print(f"  CG solves {st['cg_solves']} ({st['cg_iterations_mean']:.1f} it/solve), "
+          f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps")
+    return 0
+
+
+def build_parser():
+    ap = argparse.ArgumentParser(
+        prog="mps",
+        description="MPS simulation of droplets and water flow on walls (Kushiya et al.). "
+                    "Units: l0 in mm, angles in degrees, times in s.")
+    ap.add_argument("--version", action="version", version=f"mps {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    c = sub.add_parser("constants", help="lattice and wall constants, eq. 19 coefficient",
+                       description="Print n0, lambda0, S, C_ff, C_fs, the wall table at the "
+                                   "resting distance and the Mode C coefficient of eq. 18-19, "
+                                   "all computed from the solver's own constants. JSON keys: "
+                                   "see README 'mps constants'.")
+    c.add_argument("--l0", type=float, default=1.0, help="particle spacing in mm (default 1)")
+    c.add_argument("--json", action="store_true", help="print JSON")
+    c.set_defaults(func=cmd_constants)
+
+    d = sub.add_parser("droplet", help="simulate one droplet sliding down the wall",
+                       description="A 4.8 mm droplet (paper 3, Table 2) released at rest on a "
+                                   "wall tilted by ANGLE; writes a netCDF file with its time "
+                                   "series and terminal velocity.")
+    d.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
+    d.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
+    d.add_argument("--angle", type=float, default=50.0, help="slope angle in degrees, 0-90 (default 50)")
+    d.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
+    d.add_argument("--sample-dt", type=float, default=0.005, help="sampling interval in s (default 0.005)")
+    d.add_argument("--window", type=float, default=0.5,
+                   help="terminal-velocity window at the end of the run, s (default 0.5)")
+    d.add_argument("--out", default=None,
+                   help="netCDF output (default droplet_l0_mm=..._k=..._angle_deg=....nc)")
+    d.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_numerics(d)
+    d.set_defaults(func=cmd_droplet)
+
+    b = sub.add_parser("bench", help="time the reference droplet (l0 = 0.2 mm, 452 particles)",
+                       description="Times the reference droplet and prints particle-steps per "
+                                   "second; compile (or cache load) time is measured apart.")
+    b.add_argument("--l0", type=float, default=0.2)
+    b.add_argument("--k", type=float, default=REFERENCE_K)
+    b.add_argument("--angle", type=float, default=50.0)
+    b.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
+    b.add_argument("--json", action="store_true")
+    b.add_argument("--no-progress", action="store_true")
+    b.set_defaults(func=cmd_bench)
+
+    pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)")
+    pr.add_argument("--l0", type=float, default=0.2)
+    pr.add_argument("--k", type=float, default=REFERENCE_K)
+    pr.add_argument("--angle", type=float, default=50.0)
+    pr.add_argument("--steps", type=int, default=2000)
+    pr.add_argument("--warmup", type=int, default=2000)
+    pr.set_defaults(func=cmd_profile)
+    return ap
+
+
+def main(argv=None):
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    try:
+        return a.func(a)
+    except ParameterError as e:
+        print(f"mps {a.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,88 @@
+"""The mps command: outputs, summaries and clear errors for bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+from mps.cli import main
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "mps.cli", *args], capture_output=True, text=True)
+
+
+def test_constants_json_keys():
+    r = run_cli("constants", "--json", "--l0", "0.5")
+    assert r.returncode == 0
+    c = json.loads(r.stdout)
+    for key in ("n0", "n0_grad", "lambda0_l0sq", "lattice_sum_S_l0cube", "c_ff_n_m3", "c_fs_n_m3",
+                "wall_z_rest", "mode_c_coefficient", "resting_distance_l0"):
+        assert key in c
+    assert abs(c["mode_c_coefficient"] - 13.63) / 13.63 < 0.01
+    assert abs(c["c_fs_n_m3"] - c["c_ff_n_m3"] / 2) < 1e-9 * c["c_ff_n_m3"]  # theta = 90 deg
+
+
+def test_droplet_writes_netcdf_with_provenance(tmp_path, capsys):
+    out = tmp_path / "d.nc"
+    rc = main(["droplet", "--l0", "2.127", "--k", "60", "--t-end", "0.1", "--no-progress",
+               "--out", str(out), "--vtk", str(tmp_path / "vtk")])
+    assert rc == 0
+    line = capsys.readouterr().out
+    assert "terminal velocity" in line and "status ok" in line
+    ds = xr.open_dataset(out)
+    for name in ("terminal_velocity", "n_particles", "volume_mm2", "steps", "wall_time_s"):
+        assert name in ds
+    assert ds.terminal_velocity.attrs["units"] == "m s-1"
+    assert ds.vx.attrs["units"] == "m s-1" and "long_name" in ds.vx.attrs
+    for attr in ("mps_version", "git_commit", "created_utc", "status", "param_k", "param_l0_mm",
+                 "param_dt_s", "terminal_window_s"):
+        assert attr in ds.attrs
+    assert ds.attrs["status"] == "ok" and int(ds.steps) == 2000
+    assert (tmp_path / "vtk" / "series.pvd").exists()
+    assert len(list((tmp_path / "vtk").glob("frame_*.vtu"))) >= 10
+    ds.close()
+    assert not list(tmp_path.glob(".*.tmp"))   # no temp file left behind
+
+
+@pytest.mark.parametrize("args,word,rng", [
+    (["--l0", "0", "--k", "1"], "l0", "(0, 100]"),
+    (["--l0", "-0.5", "--k", "1"], "l0", "(0, 100]"),
+    (["--l0", "9", "--k", "1"], "l0", "(0, 6.016)"),
+    (["--l0", "1", "--k", "-1"], "k", "[0, inf)"),
+    (["--l0", "1", "--k", "1", "--angle", "91"], "angle", "[0, 90]"),
+    (["--l0", "1", "--k", "1", "--angle", "-5"], "angle", "[0, 90]"),
+    (["--l0", "1", "--k", "1", "--dt", "0"], "dt", "(0, inf)"),
+    (["--l0", "0.2", "--k", "1", "--dt", "2e-4"], "dt", "capillary"),
+    (["--l0", "1", "--k", "1", "--t-end", "-1"], "t_end", "(0, inf)"),
+    (["--l0", "1", "--k", "1", "--theta", "200"], "theta", "[0, 180]"),
+])
+def test_bad_input_names_parameter_and_range(tmp_path, args, word, rng):
+    out = tmp_path / "bad.nc"
+    r = run_cli("droplet", *args, "--no-progress", "--out", str(out))
+    assert r.returncode != 0
+    assert word in r.stderr and rng in r.stderr, r.stderr
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_option_fails(tmp_path):
+    r = run_cli("droplet", "--l0", "1", "--k", "1", "--bogus", "--out", str(tmp_path / "x.nc"))
+    assert r.returncode != 0 and "--bogus" in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_explicit_friction_past_its_limit_is_refused():
+    # l0 = 0.2 mm: gamma = 4 d nu k Z / (lambda0 n0) = 29.3 k 1/s, so k = 1000 gives
+    # dt gamma = 1.46 > 1 with dt = 5e-5: explicit friction refused, implicit accepted
+    r = run_cli("droplet", "--l0", "0.2", "--k", "1000", "--explicit-friction", "--t-end", "0.001")
+    assert r.returncode != 0 and "friction_explicit" in r.stderr
+
+
+def test_help_explains():
+    r = run_cli("droplet", "--help")
+    assert r.returncode == 0
+    for word in ("--l0", "--k", "--angle", "--t-end", "--out", "--vtk", "--no-progress", "mm"):
+        assert word in r.stdout
