@@ -6,6 +6,7 @@ tables (eq. 12): wettability (Kondo with C_fs, eq. 10) and Hattori's
 friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 """
 
+import numpy as np
 from numba import njit
 
 from .wall import nearest_wall, table_lookup
@@ -45,13 +46,15 @@ def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall
         fx = 0.0
         fy = 0.0
         for a in range(start[i], start[i + 1]):
-            j = nbr[a]
+            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
             r2 = dx * dx + dy * dy
-            if r2 >= re2 or r2 == 0.0:
-                continue
-            r = r2 ** 0.5
+            # Branch-free cut-off: a pair outside (0, re) is evaluated at r = re,
+            # where the weight and the potential force both vanish. (A branch
+            # here is mispredicted about a quarter of the time.)
+            inside = r2 < re2 and r2 > 0.0
+            r = r2 ** 0.5 if inside else re   # a select, not a branch
             w = re / r - 1.0
             lap_x += w * (vel[j, 0] - uxi)
             lap_y += w * (vel[j, 1] - uyi)

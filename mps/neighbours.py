@@ -82,23 +82,23 @@ def build_list(pos, n, cutoff, ref_pos, sort_buf, cell_keys, start, nbr):
         start[i] = cursor
         cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
         cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
+        xi = pos[i, 0]
+        yi = pos[i, 1]
         for ox in range(-1, 2):
             # the three cells of one column are contiguous in key order
             k_lo = (cx + ox) * ny + cy - 1
-            a = np.searchsorted(keys, k_lo)
-            while a < n and keys[a] <= k_lo + 2:
+            a0 = np.searchsorted(keys, k_lo)
+            a1 = np.searchsorted(keys, k_lo + 3)
+            if cursor + (a1 - a0) > nbr.shape[0]:
+                grown = np.empty(2 * nbr.shape[0] + (a1 - a0), dtype=nbr.dtype)
+                grown[:cursor] = nbr[:cursor]
+                nbr = grown
+            for a in range(a0, a1):
+                # branch-free append: write always, advance only for a pair
                 j = buf[a]
-                a += 1
-                if j == i:
-                    continue
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                if dx * dx + dy * dy < cut2:
-                    if cursor >= nbr.shape[0]:
-                        grown = np.empty(2 * nbr.shape[0] + 64, dtype=nbr.dtype)
-                        grown[:cursor] = nbr[:cursor]
-                        nbr = grown
-                    nbr[cursor] = j
-                    cursor += 1
+                dx = pos[np.uint64(j), 0] - xi
+                dy = pos[np.uint64(j), 1] - yi
+                nbr[cursor] = j
+                cursor += (dx * dx + dy * dy < cut2) & (j != i)
     start[n] = cursor
     return nbr
