@@ -90,10 +90,17 @@ def terminal_velocity(times, vx, window_s):
 
 def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90.0,
                 sample_dt_s=0.005, terminal_window_s=0.5, progress=False, vtk_dir=None,
-                vtk_dt_s=0.01, positions=None, **numerics):
+                vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
+                **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
 
     positions: optional (N, 2) start in metres (default: the Table 2 layout).
+    snapshot_times_s: times at which particle positions and velocities are kept
+      (variables snapshot_x, snapshot_y, snapshot_vx, snapshot_vy; dims snapshot, particle),
+      e.g. (1.0,) for the droplet shapes of Fig. 4.
+    perturb_l0, seed: displace every start position by a uniform random vector of up to
+      perturb_l0 * l0 in each direction, drawn from numpy's default_rng(seed) (for
+      repeating a bistable case with perturbed starts; 0 = the exact layout).
     numerics: any Numerics field (collision=False, implicit_friction=False, ...).
     """
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
@@ -102,7 +109,16 @@ def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90
         raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range (0, inf) s")
     if not (isinstance(sample_dt_s, (int, float)) and 0 < sample_dt_s <= t_end_s):
         raise P.ParameterError(f"sample_dt = {sample_dt_s!r} s is outside its valid range (0, t_end]")
+    if not 0.0 <= perturb_l0 <= 0.3:
+        raise P.ParameterError(f"perturb = {perturb_l0!r} l0 is outside its valid range [0, 0.3] l0")
+    snaps = sorted(float(t) for t in snapshot_times_s)
+    if snaps and not (0.0 <= snaps[0] and snaps[-1] <= t_end_s):
+        raise P.ParameterError(f"snapshot times {snaps} must lie within [0, t_end = {t_end_s}] s")
     pos0 = droplet_positions(p.l0_m) if positions is None else np.asarray(positions, float)
+    if perturb_l0 > 0.0:
+        rng = np.random.default_rng(seed)
+        pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
+        pos0[:, 1] = np.maximum(pos0[:, 1], p.l0_m)  # never start below the resting height
     # One segment, long enough for the run: sliding at a free-fall bound.
     reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
     segments = flat_wall(-0.1, reach)
@@ -112,19 +128,32 @@ def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90
         from .progress import Progress
         bar = Progress(round(t_end_s / dt_s), label=f"droplet l0={l0_mm:g}mm k={k:g}",
                        enabled=None if progress == "auto" else bool(progress))
-    on_frame = None
     writer = None
     if vtk_dir is not None:
         from .vtk import VTKSeries
         writer = VTKSeries(vtk_dir)
-        on_frame = writer.frame
-    times, rows = sim.run(t_end_s, sample_dt_s, progress=bar,
-                          on_frame=on_frame, frame_dt_s=vtk_dt_s if writer else None)
+    times, rows, snapshots = sim.run(t_end_s, sample_dt_s, progress=bar,
+                                     on_frame=None if writer is None else writer.frame,
+                                     frame_dt_s=vtk_dt_s if writer else None,
+                                     snapshot_times_s=snaps)
     if bar is not None:
         bar.close()
     if writer is not None:
         writer.close()
-    return droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
+    ds = droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
+    ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed)})
+    if snaps:
+        arr = np.array([s[1] for s in snapshots])  # (snapshot, particle, 4)
+        dims = ("snapshot", "particle")
+        ds = ds.assign_coords(snapshot_time=("snapshot", [s[0] for s in snapshots],
+                                             {"units": "s", "long_name": "snapshot time"}))
+        for idx, (name, units, long_name) in enumerate([
+                ("snapshot_x", "m", "particle x (along the slope)"),
+                ("snapshot_y", "m", "particle y (height above the wall)"),
+                ("snapshot_vx", "m s-1", "particle x-velocity"),
+                ("snapshot_vy", "m s-1", "particle y-velocity")]):
+            ds[name] = (dims, arr[:, :, idx], {"units": units, "long_name": long_name})
+    return ds
 
 
 def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s):

@@ -112,12 +112,23 @@ class Simulation:
             "collision_pairs": int(c[C_COLLISIONS]),
         }
 
-    def run(self, t_end_s, sample_dt_s, progress=None, on_frame=None, frame_dt_s=None):
-        """Run to t_end; returns (times, samples) with samples[k] = SAMPLE_FIELDS."""
+    def snapshot(self):
+        return np.column_stack([self.pos[:self.n], self.vel[:self.n]]).copy()
+
+    def run(self, t_end_s, sample_dt_s, progress=None, on_frame=None, frame_dt_s=None,
+            snapshot_times_s=()):
+        """Run to t_end; returns (times, samples, snapshots).
+
+        samples[k] holds SAMPLE_FIELDS at times[k]; snapshots is a list of
+        (time, (n, 4) array of x, y, vx, vy) at the steps nearest snapshot_times_s.
+        """
         dt = self.cfg.dt
         n_total = int(round(t_end_s / dt))
         n_block = max(1, int(round(sample_dt_s / dt)))
         frame_every = None if frame_dt_s is None else max(1, int(round(frame_dt_s / dt)))
+        snap_steps = [int(round(t / dt)) for t in snapshot_times_s]
+        snapshots = [(0.0, self.snapshot()) for s in snap_steps if s == 0]
+        snap_steps = [s for s in snap_steps if s > 0]
         times = [0.0]
         rows = [self.sample()]
         if on_frame is not None:
@@ -129,6 +140,8 @@ class Simulation:
             todo = min(n_block, n_total - done)
             if frame_every is not None:
                 todo = min(todo, next_frame - done)
+            if snap_steps:
+                todo = min(todo, snap_steps[0] - done)
             t0 = time.perf_counter()
             ok = self.advance(todo)
             done = int(self.counters[C_STEPS])
@@ -142,6 +155,9 @@ class Simulation:
             if frame_every is not None and done >= next_frame:
                 on_frame(self, done * dt)
                 next_frame += frame_every
+            while snap_steps and done >= snap_steps[0]:
+                snapshots.append((done * dt, self.snapshot()))
+                snap_steps.pop(0)
             if progress is not None:
                 progress.update(done, f"t={done * dt:.3f}s")
-        return np.array(times), np.array(rows)
+        return np.array(times), np.array(rows), snapshots
