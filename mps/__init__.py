@@ -6,6 +6,6 @@ and water flow on wall surface using roughness parameter in particle method".
 
 __version__ = "0.1.0"
 
-from .api import constants, run_droplet  # noqa: E402,F401
+from .api import constants, run_droplet, run_flow  # noqa: E402,F401
 
-__all__ = ["constants", "run_droplet", "__version__"]
+__all__ = ["constants", "run_droplet", "run_flow", "__version__"]

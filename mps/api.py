@@ -220,3 +220,105 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     ds.attrs.update({f"stat_{k}": v for k, v in stats.items()})
     ds.attrs.update(provenance_attrs())
     return ds
+
+
+FLOW_SAMPLE_FIELDS = [
+    ("n_alive", "1", "particles in the domain"),
+    ("n_created", "1", "particles created so far"),
+    ("n_crossed", "1", "measurement-line crossings so far"),
+    ("mean_vx", "m s-1", "mean x-velocity of all particles in the domain"),
+]
+
+
+def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=500.0,
+             dt_s=5.0e-5, theta_deg=90.0, sample_dt_s=0.01, n_ports=4, clearance_l0=1.0,
+             inlet_velocity_m_s=0.47, progress=False, vtk_dir=None, vtk_dt_s=0.02,
+             **numerics):
+    """Water flow on the slope (paper 4); returns an xarray Dataset.
+
+    Particles are created at the inlet ports (see mps.scenes.flow for the
+    layout and why), the line at line_mm down the slope records every first
+    crossing: time, id, x/y velocity and height.
+    """
+    from .inflow import (F_CREATED, F_CROSSINGS, F_DEFERRED, F_EJECTED, F_MAX_QUEUE, F_QUEUE,
+                         F_REMOVED_END, F_REMOVED_OUT)
+    from .scenes.flow import FlowSimulation, validate_flow
+    p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
+    P.validate(p)
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
+        raise P.ParameterError(f"seed = {seed!r} is outside its valid range: an integer >= 0")
+    validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s)
+    sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
+                         n_ports=n_ports, clearance_l0=clearance_l0,
+                         inlet_velocity_m_s=inlet_velocity_m_s)
+    bar = None
+    if progress:
+        from .progress import Progress
+        bar = Progress(round(t_end_s / dt_s), label=f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}",
+                       enabled=None if progress == "auto" else bool(progress))
+    writer = None
+    if vtk_dir is not None:
+        from .vtk import VTKSeries
+        writer = VTKSeries(vtk_dir)
+    times, rows, _ = sim.run(t_end_s, sample_dt_s, progress=bar,
+                             on_frame=None if writer is None else writer.frame,
+                             frame_dt_s=vtk_dt_s if writer else None)
+    if bar is not None:
+        bar.close()
+    if writer is not None:
+        writer.close()
+    status, div_step = sim.status()
+    ct, cid, cvx, cvy, ch = sim.crossings()
+    fs = sim.fstat
+    data = {name: ("time", rows[:, i], {"units": u, "long_name": ln})
+            for i, (name, u, ln) in enumerate(FLOW_SAMPLE_FIELDS)}
+    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s", "long_name": "time"})})
+    cross_meta = [("crossing_time", ct, "s", "time of the crossing (interpolated in the step)"),
+                  ("crossing_id", cid, "1", "particle id (creation order)"),
+                  ("crossing_vx", cvx, "m s-1", "x-velocity (down the slope) at the line"),
+                  ("crossing_vy", cvy, "m s-1", "y-velocity (normal to the wall) at the line"),
+                  ("crossing_height", ch, "m", "height above the wall at the line")]
+    for name, arr, u, ln in cross_meta:
+        ds[name] = ("crossing", arr, {"units": u, "long_name": ln})
+    t_run = float(times[-1]) if len(times) else 0.0
+    created = int(fs[F_CREATED])
+    scalars = [
+        ("line_vx_mean", float(np.mean(cvx)) if len(cvx) else np.nan, "m s-1",
+         "mean x-velocity of the crossings"),
+        ("line_vx_std", float(np.std(cvx)) if len(cvx) else np.nan, "m s-1",
+         "standard deviation (population) of the crossing x-velocities"),
+        ("line_count", len(cvx), "1", "crossings of the measurement line (N_m of this seed)"),
+        ("created", created, "1", "particles created"),
+        ("scheduled", int(np.sum(sim.sched_step < int(round(t_run / dt_s)))), "1",
+         "creations due by the end of the run"),
+        ("alive", sim.n, "1", "particles in the domain at the end"),
+        ("removed_end", int(fs[F_REMOVED_END]), "1", "particles removed past the end of the slope"),
+        ("removed_out", int(fs[F_REMOVED_OUT]), "1", "particles removed leaving the domain box"),
+        ("ejections", int(fs[F_EJECTED]), "1",
+         "particles ever faster than the ejection speed or above the wall band"),
+        ("deferred", int(fs[F_DEFERRED]), "1", "creation attempts deferred: every port blocked"),
+        ("queue_end", int(fs[F_QUEUE]), "1", "creations still waiting at the end"),
+        ("queue_max", int(fs[F_MAX_QUEUE]), "1", "largest number of waiting creations"),
+        ("delivered_inflow_mm2_s", created * l0_mm ** 2 / t_run if t_run > 0 else np.nan,
+         "mm2 s-1", "delivered inflow: created * l0^2 / t"),
+        ("steps", int(sim.counters[0]), "1", "time steps taken"),
+        ("wall_time_s", sim.wall_time_s, "s", "wall-clock time of the time loop"),
+        ("particle_steps_per_s", float(np.sum(rows[1:, 0])) * round(sample_dt_s / dt_s)
+         / max(sim.wall_time_s, 1e-12), "s-1", "particle-steps per second (approx.)"),
+    ]
+    for name, v, u, ln in scalars:
+        ds[name] = ((), v, {"units": u, "long_name": ln})
+    if created != sim.n + int(fs[F_REMOVED_END]) + int(fs[F_REMOVED_OUT]):
+        raise RuntimeError("flow bookkeeping: created != alive + removed")  # nothing lost
+    ds.attrs.update({f"param_{kk}": v for kk, v in p.as_attrs().items()})
+    ds.attrs.update({f"inlet_{kk}": v for kk, v in sim.layout.items()})
+    ds.attrs.update({
+        "title": "MPS water flow on an inclined wall", "scene": "flow",
+        "inflow_mm2_s": float(inflow_mm2_s), "seed": int(seed), "line_mm": float(line_mm),
+        "t_end_s": float(t_end_s), "status": status,
+        "diverged_step": -1 if div_step is None else div_step,
+        "Conventions": "CF-1.8",
+    })
+    ds.attrs.update({f"stat_{kk}": v for kk, v in sim.stats().items()})
+    ds.attrs.update(provenance_attrs())
+    return ds

@@ -99,6 +99,25 @@ def cmd_droplet(a):
     return 0 if ds.attrs["status"] == "ok" else 3
 
 
+def cmd_flow(a):
+    from .api import run_flow
+    from .provenance import write_netcdf
+    numerics = _numerics(a)
+    out = a.out or f"flow_l0_mm={a.l0:.3f}_k={a.k:g}_inflow_mm2_s={a.inflow:g}_seed={a.seed}.nc"
+    ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
+                  line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
+                  clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
+                  progress=_progress_flag(a), vtk_dir=a.vtk, **numerics)
+    write_netcdf(ds, out)
+    print(f"flow l0={a.l0:g}mm k={a.k:g} Q={a.inflow:g}mm2/s seed={a.seed}: line velocity "
+          f"{float(ds.line_vx_mean):.4f} +- {float(ds.line_vx_std):.4f} m/s over "
+          f"N_m={int(ds.line_count)} crossings; created {int(ds.created)} "
+          f"(delivered {float(ds.delivered_inflow_mm2_s):.1f} mm2/s), alive {int(ds.alive)}, "
+          f"removed {int(ds.removed_end) + int(ds.removed_out)}, ejections {int(ds.ejections)}, "
+          f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s -> {out}")
+    return 0 if ds.attrs["status"] == "ok" else 3
+
+
 def _compile_warmup():
     """Load (or compile) the solver on a tiny case; returns seconds taken."""
     from .api import run_droplet
@@ -186,6 +205,29 @@ def build_parser():
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_numerics(d)
     d.set_defaults(func=cmd_droplet)
+
+    f = sub.add_parser("flow", help="simulate water flow from inflow ports down the wall",
+                       description="Particles created at inflow ports at the top of the slope "
+                                   "(paper 4, Table 3); a measurement line LINE_MM down the "
+                                   "slope records every crossing. Writes a netCDF file.")
+    f.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
+    f.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
+    f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s (> 0)")
+    f.add_argument("--seed", type=int, required=True, help="seed of the random port schedule (>= 0)")
+    f.add_argument("--angle", type=float, default=50.0, help="slope angle in degrees (default 50)")
+    f.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
+    f.add_argument("--line-mm", type=float, default=500.0,
+                   help="distance of the measurement line down the slope, mm (default 500)")
+    f.add_argument("--ports", type=int, default=4, help="inflow ports in the inlet column (default 4)")
+    f.add_argument("--clearance", type=float, default=1.0,
+                   help="no creation closer than this to a particle, in l0 (default 1)")
+    f.add_argument("--inlet-velocity", type=float, default=0.47,
+                   help="initial down-slope velocity of created particles, m/s (default 0.47)")
+    f.add_argument("--out", default=None, help="netCDF output (default flow_l0_mm=..._seed=....nc)")
+    f.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
+    f.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_numerics(f)
+    f.set_defaults(func=cmd_flow)
 
     b = sub.add_parser("bench", help="time the reference droplet (l0 = 0.2 mm, 452 particles)",
                        description="Times the reference droplet and prints particle-steps per "

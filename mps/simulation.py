@@ -61,19 +61,28 @@ def make_config(p: P.Params, table_r0, table_dr) -> Config:
 
 
 class Simulation:
-    def __init__(self, params: P.Params, positions, segments, velocities=None):
+    def __init__(self, params: P.Params, positions, segments, velocities=None, capacity=None):
         P.validate(params)
         self.params = params
         r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re)
         self.cfg = make_config(params, r0, dr)
         self.segments = np.ascontiguousarray(segments, dtype=np.float64)
-        self.n = len(positions)
-        self.pos = np.ascontiguousarray(positions, dtype=np.float64).copy()
-        self.vel = (np.zeros_like(self.pos) if velocities is None
-                    else np.ascontiguousarray(velocities, dtype=np.float64).copy())
-        self.press = np.zeros(self.n)
-        self.work, self.growable = make_work(max(self.n, 1))
+        n = len(positions)
+        cap = max(n, 1) if capacity is None else max(int(capacity), n, 1)
+        self.pos = np.zeros((cap, 2))
+        self.vel = np.zeros((cap, 2))
+        self.press = np.zeros(cap)
+        if n:
+            self.pos[:n] = np.asarray(positions, dtype=np.float64)
+            if velocities is not None:
+                self.vel[:n] = np.asarray(velocities, dtype=np.float64)
+        self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
+        self.work, self.growable = make_work(cap)
         self.time_s = 0.0
+
+    @property
+    def n(self):
+        return int(self.n_arr[0])
 
     @property
     def counters(self):
