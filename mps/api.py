@@ -240,8 +240,15 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
     layout and why), the line at line_mm down the slope records every first
     crossing: time, id, x/y velocity and height.
     """
-    from .inflow import (F_CREATED, F_CROSSINGS, F_DEFERRED, F_EJECTED, F_MAX_QUEUE, F_QUEUE,
-                         F_REMOVED_END, F_REMOVED_OUT)
+    from .inflow import (
+        F_CREATED,
+        F_DEFERRED,
+        F_EJECTED,
+        F_MAX_QUEUE,
+        F_QUEUE,
+        F_REMOVED_END,
+        F_REMOVED_OUT,
+    )
     from .scenes.flow import FlowSimulation, validate_flow
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mps import run_flow
-from mps.inflow import (F_CROSSINGS, N_FPAR, N_FSTAT, P_X_LINE, record_crossings)
+from mps.inflow import F_CROSSINGS, N_FPAR, N_FSTAT, P_X_LINE, record_crossings
 from mps.scenes.flow import creation_schedule
 
 
