@@ -55,11 +55,12 @@ def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall
             # here is mispredicted about a quarter of the time.)
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re   # a select, not a branch
-            w = re / r - 1.0
+            inv_r = 1.0 / r
+            w = re * inv_r - 1.0
             lap_x += w * (vel[j, 0] - uxi)
             lap_y += w * (vel[j, 1] - uyi)
             # Kondo pair force c (r - l0)(r - re) (r_i - r_j)/r  (eq. 9)
-            f = cfg.c_ff * (r - l0) * (r - re) / r
+            f = cfg.c_ff * (r - l0) * (r - re) * inv_r
             fx += f * dx
             fy += f * dy
         ax = visc_coef * lap_x + cfg.gx + fx * inv_m

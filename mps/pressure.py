@@ -137,18 +137,22 @@ def _matvec(n_rows, a_start_end, a_col, a_val, a_diag, x, out):
 
 
 @njit(cache=True)
-def pcg(n_rows, a_start, a_col, a_val, a_diag, b, x, r, z, p, q, tol, max_iter):
+def pcg(n_rows, a_start, a_col, a_val, a_diag, b, x, r, z, p, q, inv_d, tol, max_iter):
     """Jacobi-preconditioned conjugate gradient; x holds the start and the answer.
 
+    inv_d receives 1/diag (multiplications instead of divisions in the loop).
     Stops at ||r|| <= tol ||b||. Returns the iteration count, or -1 when it
     did not converge within max_iter (or -2 on a non-finite residual).
     """
     _matvec(n_rows, a_start, a_col, a_val, a_diag, x, q)
     bnorm2 = 0.0
     rz = 0.0
+    for k in range(n_rows):  # the preconditioner, inverted once
+
+        inv_d[k] = 1.0 / a_diag[k]
     for k in range(n_rows):
         r[k] = b[k] - q[k]
-        z[k] = r[k] / a_diag[k]
+        z[k] = r[k] * inv_d[k]
         p[k] = z[k]
         rz += r[k] * z[k]
         bnorm2 += b[k] * b[k]
@@ -170,7 +174,7 @@ def pcg(n_rows, a_start, a_col, a_val, a_diag, b, x, r, z, p, q, tol, max_iter):
             x[k] += alpha * p[k]
             r[k] -= alpha * q[k]
             rr += r[k] * r[k]
-            z[k] = r[k] / a_diag[k]
+            z[k] = r[k] * inv_d[k]
             rz_new += r[k] * z[k]
         if not np.isfinite(rr):
             return -2
@@ -185,7 +189,7 @@ def pcg(n_rows, a_start, a_col, a_val, a_diag, b, x, r, z, p, q, tol, max_iter):
 
 @njit(cache=True)
 def solve_pressure(cfg, n, start, nbr, nd, wpair, row_of, queue, a_start, a_col, a_val,
-                   a_diag, rhs, particle_of, x, r, z, p, q, press, press_raw, counters):
+                   a_diag, rhs, particle_of, x, r, z, p, q, inv_d, press, press_raw, counters):
     """Classify, assemble, solve; writes press[:n]. Returns False on a non-finite solve.
 
     press_raw keeps the unclamped solution per particle: the warm start of
@@ -204,7 +208,7 @@ def solve_pressure(cfg, n, start, nbr, nd, wpair, row_of, queue, a_start, a_col,
     a_start[n_rows] = nnz
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = pcg(n_rows, a_start, a_col, a_val, a_diag, rhs, x, r, z, p, q,
+    its = pcg(n_rows, a_start, a_col, a_val, a_diag, rhs, x, r, z, p, q, inv_d,
               cfg.cg_tol, cfg.cg_max_iter)
     if its == -2:
         return False
@@ -251,7 +255,8 @@ def correct(cfg, pos, vel, n, start, nbr, wpair, press, wall_d, wall_nx, wall_ny
             r = wpair[a, 1]
             r = r if r < re else re
             j = np.uint64(nbr[a])
-            f = (press[j] - pmin) * (re / r - 1.0) / (r * r)
+            inv_r = 1.0 / r
+            f = (press[j] - pmin) * (re * inv_r - 1.0) * inv_r * inv_r
             gx += f * (pos[j, 0] - pos[i, 0])
             gy += f * (pos[j, 1] - pos[i, 1])
         du = coef * gx

@@ -45,7 +45,7 @@ Work = namedtuple(
     [
         "ref_pos", "sort_buf", "cell_keys", "start", "acc", "gamma", "dvel",
         "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "row_of", "queue",
-        "a_start", "a_diag", "rhs", "particle_of", "x", "r", "z", "p", "q",
+        "a_start", "a_diag", "rhs", "particle_of", "x", "r", "z", "p", "q", "inv_diag",
         "parent", "size", "counters", "press_raw", "timers",
     ],
 )
@@ -73,7 +73,7 @@ def make_work(capacity, nbr_per_particle=48):
         start=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c), dvel=f((c, 2)),
         wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
         row_of=f(c, np.int64), queue=f(c, np.int64), a_start=f(c + 1, np.int64),
-        a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64), x=f(c), r=f(c), z=f(c),
+        a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64), x=f(c), r=f(c), z=f(c), inv_diag=f(c),
         p=f(c), q=f(c), parent=f(c, np.int64), size=f(c, np.int64),
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
     )
@@ -148,7 +148,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
     t = _lap(pf, tm, T_DENSITY, t)
     ok = solve_pressure(cfg, n, start, nbr, ws.nd, wpair, ws.row_of, ws.queue, ws.a_start,
                         a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.r, ws.z,
-                        ws.p, ws.q, press, ws.press_raw, ws.counters)
+                        ws.p, ws.q, ws.inv_diag, press, ws.press_raw, ws.counters)
     t = _lap(pf, tm, T_PRESSURE, t)
     if not ok:
         return STATUS_NONFINITE, nbr, wpair, a_col, a_val

@@ -37,7 +37,7 @@ def test_cg_equals_direct_solve(l0_mm):
     direct = spla.spsolve(a.tocsc(), b)
     x = np.zeros(sim.n)
     its = pcg(n_rows, ws.a_start, sim.growable[2], sim.growable[3], ws.a_diag, b, x,
-              ws.r, ws.z, ws.p, ws.q, 1e-12, 2000)
+              ws.r, ws.z, ws.p, ws.q, ws.inv_diag, 1e-12, 2000)
     assert its > 0
     assert np.allclose(x[:n_rows], direct, rtol=1e-8, atol=1e-8 * np.abs(direct).max())
 
