@@ -132,3 +132,26 @@ def test_terminal_velocity_window_attrs():
     sel = ds.time.values > 0.3 + 1e-12
     assert float(ds.terminal_velocity) == pytest.approx(float(ds.vx.values[sel].mean()))
     assert math.isfinite(float(ds.terminal_drift))
+
+
+def test_large_k_dt_implicit_friction_stable_explicit_diverges():
+    # lone particle, l0 = 2 mm: gamma = 4 d nu k Z(l0) / (lambda0 n0) = 0.2928 k 1/s.
+    # k = 2e5 gives dt * gamma = 2.93 with dt = 5e-5: explicit Euler amplifies the
+    # velocity by |1 - dt gamma| = 1.93 per step and blows up; the implicit treatment
+    # damps by 1/(1 + dt gamma) and lands on eq. 18's u_f.
+    l0_mm, k, angle = 2.0, 2.0e5, 50.0
+    uf = _single_particle_uf(l0_mm, k, angle)
+    start = [[0.0, l0_mm * 1e-3]]
+    imp = run_droplet(l0_mm, k, angle, t_end_s=0.01, sample_dt_s=0.001, positions=start)
+    assert imp.attrs["status"] == "ok"
+    assert float(imp.vx[-1]) == pytest.approx(uf, rel=1e-9)
+    # the explicit one is refused at input ...
+    from mps.params import ParameterError
+    with pytest.raises(ParameterError, match="friction_explicit"):
+        run_droplet(l0_mm, k, angle, t_end_s=0.01, positions=start, implicit_friction=False)
+    # ... and, forced, the solver itself detects the blow-up and says where
+    exp = run_droplet(l0_mm, k, angle, t_end_s=0.01, sample_dt_s=0.001, positions=start,
+                      implicit_friction=False, check_dt=False)
+    assert exp.attrs["status"].startswith("diverged")
+    assert 0 < exp.attrs["diverged_step"] < 200
+    assert math.isnan(float(exp.terminal_velocity))

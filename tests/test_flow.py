@@ -104,3 +104,23 @@ def test_flow_bad_input(tmp_path, args, word):
     assert r.returncode != 0
     assert word in r.stderr and "range" in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_neighbour_search_independent_of_area():
+    # particles spread over 1 km: the sorted-key cell list holds no grid, so nothing
+    # grows with the area; the list must equal a brute-force search
+    from mps.neighbours import build_list
+    rng = np.random.default_rng(0)
+    l0 = 1e-3
+    blobs = [rng.uniform(0, 6 * l0, size=(40, 2)) + off for off in ([0, 0], [1000.0, 3.0], [0.6, 0.0])]
+    pos = np.vstack(blobs)
+    n = len(pos)
+    cut = 3.6 * l0
+    start = np.zeros(n + 1, dtype=np.int64)
+    nbr = build_list(pos, n, cut, np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64),
+                     start, np.zeros(8, np.int64))
+    d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
+    for i in range(n):
+        got = set(nbr[start[i]:start[i + 1]].tolist())
+        want = set(np.flatnonzero((d[i] < cut) & (np.arange(n) != i)).tolist())
+        assert got == want
