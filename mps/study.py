@@ -804,36 +804,42 @@ def finalize_table(ds, title, config=None, sources=None):
     return ds
 
 
-def write_table(ds, nc_path, csv_paths=None):
-    """netCDF (atomic) and CSV copies: one CSV per group of variables sharing dims.
-
-    csv_paths: {dims tuple: path}; the default is `<stem>.csv` for the group
-    with the most variables and `<stem>_<dims>.csv` for the others."""
+def csv_paths(nc_path, ds):
+    """The CSV copies `write_table` writes for `ds`: `<stem>.csv` holds every variable
+    whose dims lie within the main dims (the dims of the most variables, ties to
+    the longest), broadcast; any other group of dims d gets `<stem>_<d>.csv`."""
     nc_path = Path(nc_path)
-    write_netcdf(ds, nc_path)
     groups = {}
     for name, var in ds.data_vars.items():
         groups.setdefault(tuple(var.dims), []).append(name)
-    if not groups:
-        return
-    main = max(groups, key=lambda d: (len(d) > 0, len(groups[d])))
-    written = []
+    main = max(groups, key=lambda d: (len(groups[d]), len(d))) if groups else ()
+    out = {nc_path.with_suffix(".csv"): []}
     for dims, names in groups.items():
-        if csv_paths is not None and dims in csv_paths:
-            path = Path(csv_paths[dims])
-        elif csv_paths is not None:
-            continue
-        elif dims == main:
-            path = nc_path.with_suffix(".csv")
+        if set(dims) <= set(main):
+            out[nc_path.with_suffix(".csv")] += names
         else:
-            path = nc_path.with_name(f"{nc_path.stem}_{'_'.join(dims) or 'scalars'}.csv")
+            extra = "_".join(d for d in dims if d not in main)
+            out.setdefault(nc_path.with_name(f"{nc_path.stem}_{extra}.csv"), []).extend(names)
+    return out
+
+
+def write_table(ds, nc_path):
+    """netCDF (atomic) and its CSV copies (see csv_paths); each CSV starts with a
+    '#' line giving the units of its columns. Returns the CSV paths."""
+    nc_path = Path(nc_path)
+    write_netcdf(ds, nc_path)
+    written = []
+    for path, names in csv_paths(nc_path, ds).items():
         sub = ds[names]
-        df = sub.to_dataframe() if dims else pd.DataFrame([{n: sub[n].values.item() for n in names}])
-        if dims:
-            df = df[names]
-        units = {n: ds[n].attrs.get("units", "") for n in names}
-        header = "# " + json.dumps({"units": units, "source": nc_path.name}) + "\n"
-        write_text(header + df.to_csv(), path)
+        if any(sub[n].ndim for n in names):
+            df = sub.to_dataframe()
+            df = df[[c for c in df.columns if c in names or c in sub.coords]]
+        else:
+            df = pd.DataFrame([{n: sub[n].values.item() for n in names}])
+        cols = list(df.columns) + list(df.index.names or [])
+        units = {c: (ds[c].attrs.get("units", "") if c in ds.variables else "") for c in cols if c}
+        header = "# " + json.dumps({"source": nc_path.name, "units": units}) + "\n"
+        write_text(header + df.to_csv(index=any(sub[n].ndim for n in names)), path)
         written.append(path)
     return written
 

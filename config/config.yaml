@@ -1,0 +1,75 @@
+# The paper's whole study (Kushiya et al.; SPEC 3). Run: snakemake   (the
+# workflow profile workflow/profiles/default gives 2 cores), or on a cluster:
+# snakemake --workflow-profile workflow/profiles/slurm
+# Schema (and every default): workflow/schemas/config.schema.yaml
+
+results_dir: results          # runs/, tables/, figures/, logs/, benchmarks/ go below it
+
+# every droplet run
+t_end_s: 2.0                  # paper: 2 s of sliding
+dt_s: 5.0e-5
+sample_dt_s: 0.005
+terminal_window_s: 0.5        # terminal velocity = mean vx over the last 0.5 s
+numerics: {}                  # extra mps Numerics keywords for every run (e.g. relaxation: 0.2)
+
+# The optimal k of every l0 matches this terminal velocity: the paper's reference
+# droplet (l0 = 0.2 mm, alpha = 50 deg) slides at 0.47 m/s (SPEC 3.2).
+target_velocity_m_s: 0.47
+
+reference:
+  l0_mm: 0.200
+  angle_deg: 50.0
+  k: null                     # null: the optimal k found at l0_mm (the k giving 0.47 m/s)
+
+# Paper 3.2: terminal velocity and contact angles against slope angle and k at l0 = 0.2 mm
+angle_k:
+  l0_mm: 0.200
+  angles_deg: [30, 40, 50, 60, 70]
+  k: [10, 15, 20, 30]
+  snapshot_time_s: 1.0        # shape (contact angles) at t = 1 s
+
+# Paper 3.3, Table 2: the optimal k for each l0
+optimal_k:
+  angle_deg: 50.0
+  l0_mm: [0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254]
+  mode_f_count: 4             # the paper's split: the 4 smallest l0 are Mode F
+  mode_f_k: 14.0              # first guess where eq. 18's k is smaller
+  bracket_points: 5
+  bracket_ratio: 1.4142136
+  max_expansions: 6
+  rel_tol: 0.01
+  max_refine: 4
+  nonmonotonic_tol: 0.02
+  contact_mode_c: 0.5
+  perturb_l0: 0.02
+  perturb_seeds: 5
+
+# Fig. 4: droplet shapes at t = 1.0 s, at the optimal k
+shapes:
+  l0_mm: [0.200, 0.500, 1.000, 2.127]
+  time_s: 1.0
+
+# Paper 4, Table 3: water flow, 10 seeds per case
+flow:
+  seeds: 10
+  hard_seeds: 10
+  t_end_s: 2.0
+  line_mm: 500.0
+  angle_deg: 50.0
+  use_optimal_k: false        # false: Table 3's k; true: our k_opt of the same l0
+  fig7_inflow_mm2_s: 83.3
+  cases:
+    - {case: 1, l0_mm: 0.500, k: 19, inflow_mm2_s: 83.3}
+    - {case: 2, l0_mm: 1.000, k: 15, inflow_mm2_s: 83.3}
+    - {case: 3, l0_mm: 1.000, k: 15, inflow_mm2_s: 167}
+    - {case: 4, l0_mm: 1.000, k: 15, inflow_mm2_s: 250}
+    - {case: 5, l0_mm: 1.000, k: 15, inflow_mm2_s: 333}
+    - {case: 6, l0_mm: 4.254, k: 250, inflow_mm2_s: 83.3}
+    - {case: 7, l0_mm: 4.254, k: 250, inflow_mm2_s: 167}
+    - {case: 8, l0_mm: 4.254, k: 250, inflow_mm2_s: 250}
+    - {case: 9, l0_mm: 4.254, k: 250, inflow_mm2_s: 333}
+  # not in Table 3: the paper left these out (particles ejected at the inlet)
+  hard_cases:
+    - {case: 10, l0_mm: 0.500, k: 19, inflow_mm2_s: 167}
+    - {case: 11, l0_mm: 0.500, k: 19, inflow_mm2_s: 250}
+    - {case: 12, l0_mm: 0.500, k: 19, inflow_mm2_s: 333}

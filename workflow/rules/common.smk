@@ -1,0 +1,145 @@
+# Helpers shared by the rules: config validation, paths, parameter strings,
+# resources. Parameter strings come from mps.study (l0_mm=0.200, k=14.000,
+# angle_deg=50), the same functions the notebook API uses.
+import math
+
+from snakemake.utils import validate
+
+from mps import study
+from mps.scenes.droplet import droplet_particle_count
+
+
+validate(config, "../schemas/config.schema.yaml", set_default=True)
+
+R = config["results_dir"].rstrip("/")
+RUNS = f"{R}/runs"
+TABLES = f"{R}/tables"
+FIGURES = f"{R}/figures"
+LOGS = f"{R}/logs"
+BENCH = f"{R}/benchmarks"
+WARMUP = f"{RUNS}/warmup.txt"
+
+OPT = config["optimal_k"]
+OPT_L0 = [study.l0_str(v) for v in OPT["l0_mm"]]
+ANGLE_K_L0 = study.l0_str(config["angle_k"]["l0_mm"])
+ANGLES = [study.angle_str(v) for v in config["angle_k"]["angles_deg"]]
+ANGLE_KS = [study.k_str(v) for v in config["angle_k"]["k"]]
+SHAPE_L0 = [study.l0_str(v) for v in config["shapes"]["l0_mm"]]
+REF = config["reference"]
+FLOW = config["flow"]
+FLOW_SPECS = study.flow_case_specs(config)
+FLOW_RUNS = [
+    (study.l0_str(l0), study.inflow_str(q), str(seed))
+    for _n, l0, _k, q, hard in FLOW_SPECS
+    for seed in study.flow_seeds(config, hard)
+]
+HAS_FLOW = bool(FLOW_RUNS)
+
+
+def _check_config():
+    problems = []
+    if REF["k"] is None and study.l0_str(REF["l0_mm"]) not in OPT_L0:
+        problems.append(f"reference.k is null but reference.l0_mm = {REF['l0_mm']} is not in optimal_k.l0_mm")
+    for l0 in SHAPE_L0:
+        if l0 not in OPT_L0:
+            problems.append(f"shapes.l0_mm {l0} is not in optimal_k.l0_mm (its k is the optimal k)")
+    if FLOW["use_optimal_k"]:
+        for _n, l0, _k, _q, _h in FLOW_SPECS:
+            if study.l0_str(l0) not in OPT_L0:
+                problems.append(f"flow.use_optimal_k: flow l0 {l0} is not in optimal_k.l0_mm")
+    if OPT["mode_f_count"] > len(OPT_L0):
+        problems.append("optimal_k.mode_f_count exceeds the number of l0")
+    keys = [(study.l0_str(l0), study.inflow_str(q)) for _n, l0, _k, q, _h in FLOW_SPECS]
+    if len(set(keys)) != len(keys):
+        problems.append("two flow cases share l0 and inflow")
+    if problems:
+        raise ValueError("config: " + "; ".join(problems))
+
+
+_check_config()
+
+
+wildcard_constraints:
+    l0=r"\d+\.\d{3}",
+    k=r"\d+\.\d{3}",
+    angle=r"\d+(\.\d{1,3})?",
+    q=r"\d+(\.\d{1,3})?",
+    seed=r"\d+",
+    table=r"[a-z_]+",
+
+
+# ------------------------------------------------------------------ paths
+
+def search_file(l0):
+    return f"{RUNS}/optimal_k/l0_mm={l0}/search.nc"
+
+
+def angle_k_file(angle, k):
+    return f"{RUNS}/angle_k/l0_mm={ANGLE_K_L0}/angle_deg={angle}/k={k}.nc"
+
+
+def flow_file(l0, q, seed):
+    return f"{RUNS}/flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc"
+
+
+def table(name, ext="nc"):
+    return f"{TABLES}/{name}.{ext}"
+
+
+def figure(name, ext="png"):
+    return f"{FIGURES}/{name}.{ext}"
+
+
+def table_targets():
+    names = ["angle_k", "optimal_k", "optimal_k_runs", "mode_fits", "reference"]
+    if SHAPE_L0:
+        names.append("shapes")
+    if HAS_FLOW:
+        names.append("flow_stats")
+    out = [table(n, e) for n in names for e in ("nc", "csv")]
+    out.append(table("mode_fits_split", "csv"))
+    if HAS_FLOW:
+        out.append(table("flow_stats_seed", "csv"))
+    return out
+
+
+FIGURE_NAMES = ["fig3", "fig5", "fig_angle_k", "fig_search"] + (["fig4"] if SHAPE_L0 else []) + (
+    ["fig7", "fig8"] if HAS_FLOW else [])
+
+
+def all_targets():
+    return table_targets() + [figure(n, e) for n in FIGURE_NAMES for e in ("png", "pdf")]
+
+
+def reference_inputs(wildcards):
+    return [search_file(study.l0_str(REF["l0_mm"]))] if REF["k"] is None else []
+
+
+def flow_inputs(wildcards):
+    return [search_file(wildcards.l0)] if FLOW["use_optimal_k"] else []
+
+
+# ------------------------------------------------------------------ resources
+# Measured: a 2 s droplet costs about 0.07 s per particle (31 s at 452
+# particles); runtime is in minutes, doubled on each retry.
+
+def droplet_seconds(l0_mm, t_end_s):
+    return (0.07 * droplet_particle_count(float(l0_mm) * 1e-3) + 1.0) * float(t_end_s) / 2.0
+
+
+def runtime_droplet(wildcards, attempt):
+    l0 = getattr(wildcards, "l0", None) or ANGLE_K_L0
+    return attempt * max(5, math.ceil(4 * droplet_seconds(l0, config["t_end_s"]) / 60))
+
+
+def runtime_search(wildcards, attempt):
+    # a regular search takes 6-10 runs; an irregular one up to ~40 (perturbed repeats)
+    n_runs = 10 + 4 * (OPT["perturb_seeds"] + 1)
+    return attempt * max(10, math.ceil(2 * n_runs * droplet_seconds(wildcards.l0, config["t_end_s"]) / 60))
+
+
+def runtime_flow(wildcards, attempt):
+    # particles created over the run ~ inflow t / l0^2, half of them alive on average
+    l0, q, t = float(wildcards.l0), float(wildcards.q), FLOW["t_end_s"]
+    seconds = 0.07 * 0.5 * q * t / l0 ** 2 * t / 2.0
+    return attempt * max(15, math.ceil(4 * seconds / 60))

@@ -1,0 +1,24 @@
+# Water flow (paper 4, Table 3): one run per case and seed, via mps.api.run_flow.
+
+
+rule flow_run:
+    """One seed of one flow case: every crossing of the measurement line."""
+    input:
+        warmup=ancient(WARMUP),
+        search=flow_inputs,
+    output:
+        flow_file("{l0}", "{q}", "{seed}"),
+    log:
+        f"{LOGS}/flow_run/l0_mm={{l0}}_inflow_mm2_s={{q}}_seed={{seed}}.log",
+    benchmark:
+        f"{BENCH}/flow_run/l0_mm={{l0}}_inflow_mm2_s={{q}}_seed={{seed}}.tsv"
+    threads: 1
+    resources:
+        runtime=runtime_flow,
+        mem_mb=1500,
+    group:
+        "flow_runs"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_run.py"

@@ -1,0 +1,89 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  Configuration of the MPS droplet / flow study (config/config.yaml is the
+  paper's whole study, config/quick.yaml a small smoke test). Defaults fill in
+  what a config leaves out.
+type: object
+$defs:
+  positive: {type: number, exclusiveMinimum: 0}
+  l0: {type: number, exclusiveMinimum: 0, maximum: 6.0}
+  angle: {type: number, exclusiveMinimum: 0, maximum: 90}
+  flow_case:
+    type: object
+    properties:
+      case: {type: integer, minimum: 1}
+      l0_mm: {$ref: "#/$defs/l0"}
+      k: {type: number, exclusiveMinimum: 0}
+      inflow_mm2_s: {type: number, exclusiveMinimum: 0}
+    required: [case, l0_mm, k, inflow_mm2_s]
+    additionalProperties: false
+properties:
+  results_dir: {type: string, minLength: 1, default: results}
+  t_end_s: {$ref: "#/$defs/positive", default: 2.0}
+  dt_s: {$ref: "#/$defs/positive", default: 5.0e-5}
+  sample_dt_s: {$ref: "#/$defs/positive", default: 0.005}
+  terminal_window_s: {$ref: "#/$defs/positive", default: 0.5}
+  numerics: {type: object, default: {}, description: "extra mps Numerics keywords for every run"}
+  target_velocity_m_s: {$ref: "#/$defs/positive", default: 0.47}
+  reference:
+    type: object
+    default: {}
+    properties:
+      l0_mm: {$ref: "#/$defs/l0", default: 0.2}
+      angle_deg: {$ref: "#/$defs/angle", default: 50.0}
+      k: {type: ["number", "null"], exclusiveMinimum: 0, default: null}
+    additionalProperties: false
+  angle_k:
+    type: object
+    properties:
+      l0_mm: {$ref: "#/$defs/l0", default: 0.2}
+      angles_deg: {type: array, items: {$ref: "#/$defs/angle"}, minItems: 1, uniqueItems: true}
+      k: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1, uniqueItems: true}
+      snapshot_time_s: {type: ["number", "null"], minimum: 0, default: 1.0}
+    required: [angles_deg, k]
+    additionalProperties: false
+  optimal_k:
+    type: object
+    properties:
+      angle_deg: {$ref: "#/$defs/angle", default: 50.0}
+      l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, minItems: 1, uniqueItems: true}
+      mode_f_count: {type: integer, minimum: 0, default: 4}
+      mode_f_k: {$ref: "#/$defs/positive", default: 14.0}
+      bracket_points: {type: integer, minimum: 2, default: 5}
+      bracket_ratio: {type: number, exclusiveMinimum: 1, default: 1.4142136}
+      max_expansions: {type: integer, minimum: 0, default: 6}
+      rel_tol: {$ref: "#/$defs/positive", default: 0.01}
+      max_refine: {type: integer, minimum: 1, default: 4}
+      nonmonotonic_tol: {type: number, minimum: 0, default: 0.02}
+      contact_mode_c: {type: number, minimum: 0, maximum: 1, default: 0.5}
+      perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
+      perturb_seeds: {type: integer, minimum: 1, default: 5}
+      k_min: {$ref: "#/$defs/positive", default: 0.01}
+      k_max: {$ref: "#/$defs/positive", default: 100000.0}
+    required: [l0_mm]
+    additionalProperties: false
+  shapes:
+    type: object
+    default: {}
+    properties:
+      l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, uniqueItems: true, default: []}
+      time_s: {$ref: "#/$defs/positive", default: 1.0}
+    additionalProperties: false
+  flow:
+    type: object
+    default: {}
+    properties:
+      seeds: {type: integer, minimum: 1, default: 10}
+      hard_seeds: {type: integer, minimum: 0, default: 10}
+      first_seed: {type: integer, minimum: 0, default: 0}
+      t_end_s: {$ref: "#/$defs/positive", default: 2.0}
+      line_mm: {$ref: "#/$defs/positive", default: 500.0}
+      angle_deg: {$ref: "#/$defs/angle", default: 50.0}
+      use_optimal_k: {type: boolean, default: false}
+      fig7_inflow_mm2_s: {$ref: "#/$defs/positive", default: 83.3}
+      numerics: {type: object, default: {}}
+      cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
+      hard_cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
+    additionalProperties: false
+required: [angle_k, optimal_k]
+additionalProperties: false

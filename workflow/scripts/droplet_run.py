@@ -1,0 +1,32 @@
+"""One droplet run (angle x k sweep, reference or Fig. 4 shape) -> one small netCDF."""
+import xarray as xr
+
+from mps import study
+from mps.provenance import write_netcdf
+
+sm = snakemake  # noqa: F821
+config = sm.config
+kind = sm.params.kind
+
+with study.log_to(sm.log[0]):
+    if kind == "angle_k":
+        case = study.angle_k_case(config, float(sm.wildcards.angle), float(sm.wildcards.k))
+    else:
+        if kind == "reference" and config["reference"]["k"] is not None:
+            k = float(config["reference"]["k"])
+        else:
+            src = sm.input.search
+            with xr.open_dataset(src if isinstance(src, str) else src[0]) as s:
+                k = study.best_k(s.load())
+        if kind == "reference":
+            case = study.reference_case(config, k)
+        else:
+            case = study.shape_case(config, float(sm.wildcards.l0), k)
+    print(f"{kind}: {case}")
+    ds = study.run_droplet_case(case)
+    ds.attrs["target_velocity_m_s"] = float(config["target_velocity_m_s"])
+    write_netcdf(ds, sm.output[0])
+    print(f"terminal velocity {float(ds.terminal_velocity):.4f} m/s, contact "
+          f"{float(ds.contact_fraction_terminal):.2f}, advancing {float(ds.advancing_angle):.1f} deg, "
+          f"receding {float(ds.receding_angle):.1f} deg, status {ds.attrs['status']}, "
+          f"{float(ds.wall_time_s):.1f} s")

@@ -1,0 +1,20 @@
+"""One seed of one flow case (mps.api.run_flow) -> one small netCDF."""
+import xarray as xr
+
+from mps import study
+from mps.provenance import write_netcdf
+
+sm = snakemake  # noqa: F821
+
+with study.log_to(sm.log[0]):
+    k = None
+    if sm.config["flow"]["use_optimal_k"]:
+        with xr.open_dataset(sm.input.search[0]) as s:
+            k = study.best_k(s.load())
+    case = study.flow_case(sm.config, float(sm.wildcards.l0), float(sm.wildcards.q),
+                           int(sm.wildcards.seed), k=k)
+    print(case)
+    ds = study.run_flow_case(case)
+    write_netcdf(ds, sm.output[0])
+    print(f"line: {int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "
+          f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")

@@ -1,0 +1,11 @@
+"""The optimal-k search of one l0 (mps.study.run_search) -> search.nc."""
+from mps import study
+from mps.provenance import write_netcdf
+
+sm = snakemake  # noqa: F821
+
+with study.log_to(sm.log[0]):
+    case = study.search_case(sm.config, float(sm.wildcards.l0))
+    print(case)
+    ds = study.run_search(case, cache_dir=sm.params.cache_dir, log=print)
+    write_netcdf(ds, sm.output[0])
