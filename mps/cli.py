@@ -118,6 +118,24 @@ def cmd_flow(a):
     return 0 if ds.attrs["status"] == "ok" else 3
 
 
+def cmd_stability(a):
+    from pathlib import Path
+
+    from .provenance import write_netcdf, write_text
+    from .stability import run_suite, suite_dataset
+    rows = run_suite(quick=not a.all, n_jobs=a.jobs)
+    ds, df = suite_dataset(rows)
+    out = Path(a.out)
+    write_netcdf(ds, out)
+    write_text(df.to_csv(index=False), out.with_suffix(".csv"))
+    for r in rows:
+        flag = "as expected" if r["as_expected"] else "UNEXPECTED"
+        print(f"{r['name']:<62} {r['status'][:44]:<44} {flag}")
+    bad = sum(not r["as_expected"] for r in rows)
+    print(f"{len(rows)} cases, {bad} unexpected -> {out} (+ .csv)")
+    return 0 if bad == 0 else 4
+
+
 def _compile_warmup():
     """Load (or compile) the solver on a tiny case; returns seconds taken."""
     from .api import run_droplet
@@ -239,6 +257,16 @@ def build_parser():
     b.add_argument("--json", action="store_true")
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=cmd_bench)
+
+    st = sub.add_parser("stability", help="run the suite of hard cases, write a table",
+                        description="Hard cases (N = 1, 2; large k dt; alpha = 0 and 90 deg; "
+                                    "contact angles 60/120; dt at and past the derived limits; "
+                                    "stabilisers off): does each run, does the solver stop with "
+                                    "a reason, is nothing lost. Writes netCDF and CSV.")
+    st.add_argument("--out", default="results/tables/stability.nc")
+    st.add_argument("--all", action="store_true", help="include the slower cases")
+    st.add_argument("--jobs", type=int, default=1, help="parallel jobs (joblib)")
+    st.set_defaults(func=cmd_stability)
 
     pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)")
     pr.add_argument("--l0", type=float, default=0.2)

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 from . import kernels
 
+CAPILLARY_SAFETY = 0.5
+
 
 class ParameterError(ValueError):
     """A parameter outside its valid range; the message names both."""
@@ -128,8 +130,10 @@ def derive(p: Params) -> Derived:
 def stability_limits(p: Params, z_max: float) -> dict:
     """Time-step limits (s) for the explicit parts of the step.
 
-    capillary: Brackbill's sqrt(rho l0^3 / (2 pi sigma)) for surface tension
-    resolved at l0; viscous: explicit diffusion with the MPS Laplacian,
+    capillary: CAPILLARY_SAFETY times Brackbill's sqrt(rho l0^3 / (2 pi sigma))
+    for surface tension resolved at l0 (measured with this solver: droplets at
+    l0 = 0.2, 0.5 and 1.0 mm ran at 0.6 times Brackbill's value and diverged
+    at 0.7, see README "Time-step limits"); viscous: explicit diffusion with the MPS Laplacian,
     dt < lambda0 n0 / (4 d nu sum w) = lambda0 / (4 d nu) (sum w = n0);
     friction (explicit treatment only): dt * gamma_max < 1, gamma the eq. 16
     rate at the wall table's largest Z, so the velocity never changes sign.
@@ -138,7 +142,8 @@ def stability_limits(p: Params, z_max: float) -> dict:
     d = derive(p)
     l0 = p.l0_m
     out = {
-        "capillary": math.sqrt(ph.rho_kg_m3 * l0 ** 3 / (2.0 * math.pi * ph.sigma_n_m)),
+        "capillary": CAPILLARY_SAFETY * math.sqrt(
+            ph.rho_kg_m3 * l0 ** 3 / (2.0 * math.pi * max(ph.sigma_n_m, 1e-300))),
         "viscous": d.lambda0_m2 / (4.0 * kernels.DIM * ph.nu_m2_s),
     }
     gamma = d.friction_per_z_1_s * z_max
@@ -193,7 +198,7 @@ def validate(p: Params, z_max: float | None = None) -> None:
         for name in names:
             if nu.dt_s > lim[name]:
                 raise ParameterError(
-                    f"dt = {nu.dt_s:g} s is outside its valid range (0, {lim[name]:.3g}] s: "
+                    f"dt = {nu.dt_s:.4g} s is outside its valid range (0, {lim[name]:.4g}] s: "
                     f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
                     "(pass check_dt=False / --allow-unstable-dt to run it anyway)"
                 )
