@@ -1,9 +1,12 @@
 # The MPS droplet / flow study (SPEC 3): sweeps -> small per-run files ->
 # netCDF tables (CSV copies) -> fits -> figures.
 #
-#   snakemake                                   # the paper's study, 2 cores (workflow/profiles/default)
-#   snakemake --configfile config/quick.yaml    # a few minutes, every rule
-#   snakemake --workflow-profile workflow/profiles/slurm
+#   snakemake --workflow-profile workflow/profiles/default      # the paper's study, 2 cores
+#   snakemake --workflow-profile workflow/profiles/default --configfile config/quick.yaml
+#   snakemake --workflow-profile workflow/profiles/slurm        # a SLURM cluster
+# (Snakemake looks for a default workflow profile only in profiles/ beside this
+# file, so name workflow/profiles/default explicitly.) Outputs go below
+# results_dir: --config results_dir=/some/where.
 #   snakemake --report report.html
 from snakemake.utils import min_version
 

@@ -43,8 +43,8 @@ shapes:
 flow:
   seeds: 2
   hard_seeds: 1
-  t_end_s: 0.4
-  line_mm: 50.0
+  t_end_s: 0.5
+  line_mm: 100.0         # past the inlet ports at every l0 (53 mm at 4.254 mm)
   angle_deg: 50.0
   use_optimal_k: false
   fig7_inflow_mm2_s: 83.3

@@ -661,9 +661,12 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
         for g in grid:
             for sd in seeds:
                 run(g, sd, 0.0 if sd == 0 else s.perturb_l0, stage="perturbed")
-        ens = [r for r in records if r["stage"] in ("perturbed",) or
-               (r["seed"] == 0 and round_k(r["k"]) in grid)]
-        table = pd.DataFrame(ens).drop_duplicates(subset=["k", "seed"])
+        def ensemble():
+            ens = [r for r in records if r["stage"] in ("perturbed", "verify") or
+                   (r["seed"] == 0 and round_k(r["k"]) in grid)]
+            return pd.DataFrame(ens).drop_duplicates(subset=["k", "seed"])
+
+        table = ensemble()
         mean_curve = table.groupby("k")["terminal_velocity"].mean()
         k_mean, n_mean, _roots = _curve_root(mean_curve.index.values, mean_curve.values, target)
         seed_roots = []
@@ -671,13 +674,27 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
             r, _nr, _all = _curve_root(grp["k"].values, grp["terminal_velocity"].values, target)
             if np.isfinite(r):
                 seed_roots.append(r)
-        if np.isfinite(k_mean):
+        # every start at the mean curve's crossing; the runs there join the curve and
+        # the crossing is taken again, until the ensemble mean is within rel_tol of
+        # the target or within two standard errors of it (max_refine rounds)
+        for _ in range(max(1, int(s.max_refine))):
+            if not np.isfinite(k_mean):
+                break
             vers = [run(k_mean, sd, 0.0 if sd == 0 else s.perturb_l0, stage="verify") for sd in seeds]
             uv = np.array([r["terminal_velocity"] for r in vers])
             cv = np.array([r["contact_fraction"] for r in vers])
             result.update(k_opt=vers[0]["k"], velocity=float(np.nanmean(uv)),
                           velocity_std=float(np.nanstd(uv)), contact_fraction=float(np.nanmean(cv)),
                           n_seeds=len(seeds))
+            sem = result["velocity_std"] / math.sqrt(max(1, int(np.isfinite(uv).sum()) - 1))
+            if abs(result["velocity"] - target) <= max(s.rel_tol * target, 2.0 * sem):
+                break
+            table = ensemble()
+            mean_curve = table.groupby("k")["terminal_velocity"].mean()
+            k_new, n_mean, _roots = _curve_root(mean_curve.index.values, mean_curve.values, target)
+            if not np.isfinite(k_new) or round_k(k_new) == result["k_opt"]:
+                break
+            k_mean = k_new
         result["k_opt_std"] = float(np.std(seed_roots)) if len(seed_roots) > 1 else math.nan
         result["n_seed_roots"] = len(seed_roots)
         reasons.append(f"mean curve: {n_mean} crossing(s); seeds with a crossing: {len(seed_roots)}")
@@ -804,15 +821,19 @@ def finalize_table(ds, title, config=None, sources=None):
     return ds
 
 
-def csv_paths(nc_path, ds):
+def csv_paths(nc_path, ds, main_dims=None):
     """The CSV copies `write_table` writes for `ds`: `<stem>.csv` holds every variable
-    whose dims lie within the main dims (the dims of the most variables, ties to
-    the longest), broadcast; any other group of dims d gets `<stem>_<d>.csv`."""
+    whose dims lie within the main dims (`main_dims`, or the dims of the most
+    variables, ties to the fewest dims), broadcast; any other group of dims gets
+    `<stem>_<its dims not in main>.csv`."""
     nc_path = Path(nc_path)
     groups = {}
     for name, var in ds.data_vars.items():
         groups.setdefault(tuple(var.dims), []).append(name)
-    main = max(groups, key=lambda d: (len(groups[d]), len(d))) if groups else ()
+    if main_dims is not None:
+        main = tuple(main_dims)
+    else:
+        main = max(groups, key=lambda d: (len(groups[d]), -len(d))) if groups else ()
     out = {nc_path.with_suffix(".csv"): []}
     for dims, names in groups.items():
         if set(dims) <= set(main):
@@ -823,13 +844,13 @@ def csv_paths(nc_path, ds):
     return out
 
 
-def write_table(ds, nc_path):
+def write_table(ds, nc_path, main_dims=None):
     """netCDF (atomic) and its CSV copies (see csv_paths); each CSV starts with a
     '#' line giving the units of its columns. Returns the CSV paths."""
     nc_path = Path(nc_path)
     write_netcdf(ds, nc_path)
     written = []
-    for path, names in csv_paths(nc_path, ds).items():
+    for path, names in csv_paths(nc_path, ds, main_dims).items():
         sub = ds[names]
         if any(sub[n].ndim for n in names):
             df = sub.to_dataframe()

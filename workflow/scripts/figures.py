@@ -151,25 +151,42 @@ def fig_angle_k(tables, stem):
 
 
 def fig4(tables, stem):
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
     sh = _open(tables["shapes"])
     n = sh.sizes["l0_mm"]
-    fig, axes = plt.subplots(n, 1, figsize=(6, 1.8 * n + 0.5), sharex=True, squeeze=False)
-    for ax, l0 in zip(axes[:, 0], sh.l0_mm.values, strict=True):
+    l0s = sh.l0_mm.values
+    xs, ys = sh.x.values, sh.y.values
+    pad = np.max(l0s)
+    xlim = (np.nanmin(xs) - pad, np.nanmax(xs) + pad)
+    ytop = np.nanmax(ys + l0s[:, None] / 2) + 0.3
+    vx = sh.vx.values
+    norm = matplotlib.colors.Normalize(np.nanmin(vx), np.nanmax(vx))
+    width = 7.0
+    height = n * (0.75 * width * (ytop + 0.3) / (xlim[1] - xlim[0]) + 0.45) + 0.6
+    fig, axes = plt.subplots(n, 1, figsize=(width, height), sharex=True, squeeze=False)
+    coll = None
+    for ax, l0 in zip(axes[:, 0], l0s, strict=True):
         s = sh.sel(l0_mm=l0)
-        x, y = s.x.values, s.y.values
+        x, y, v = s.x.values, s.y.values, s.vx.values
         ok = np.isfinite(x)
-        # marker area in points^2 so that a particle is about l0 wide on the axes
-        ax.scatter(x[ok], y[ok], s=max(2.0, 60.0 * l0 ** 2 * 4), c=s.vx.values[ok], cmap="coolwarm",
-                   edgecolors="k", linewidths=0.3)
+        # every particle a disc of diameter l0 (its share of the volume, l0^2)
+        coll = PatchCollection([Circle((a, b), l0 / 2) for a, b in zip(x[ok], y[ok], strict=True)],
+                               cmap="viridis", norm=norm, edgecolor="k", linewidth=0.3)
+        coll.set_array(v[ok])
+        ax.add_collection(coll)
         ax.axhline(0.0, color="k", lw=1.5)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(-0.3, ytop)
         ax.set_aspect("equal")
         adv, rec = float(s.advancing_angle), float(s.receding_angle)
         ang = "" if not np.isfinite(adv) else f", advancing {adv:.0f}°, receding {rec:.0f}°"
         ax.set_title(f"l0 = {l0:.3f} mm, N = {int(s.n_particles)}, k = {float(s.k):.3g}, "
-                     f"contact {float(s.contact_fraction):.2f}{ang}", fontsize=7)
+                     f"wall contact {float(s.contact_fraction):.2f}{ang}", fontsize=7)
         ax.set_ylabel("y [mm]")
-        ax.set_ylim(-0.3, max(3.5, np.nanmax(y) + 0.5))
     axes[-1, 0].set_xlabel("x - centroid [mm] (down the slope →)")
+    if coll is not None:
+        fig.colorbar(coll, ax=axes[:, 0].tolist(), shrink=0.6, label="particle x-velocity [m/s]")
     fig.suptitle(f"Droplet shapes at t = {sh.attrs['snapshot_time_s']:g} s", fontsize=9)
     _footer(fig, sh)
     _save(fig, stem)

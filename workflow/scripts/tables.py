@@ -19,9 +19,11 @@ def load(paths):
 
 
 def check(written, declared):
-    missing = {str(Path(p)) for p in declared} - {str(Path(p)) for p in written}
-    if missing:
-        raise RuntimeError(f"table {name}: declared outputs not written: {sorted(missing)}")
+    """The CSV copies written must be exactly the rule's declared outputs."""
+    written = {str(Path(p)) for p in written}
+    declared = {str(Path(p)) for p in declared}
+    if written != declared:
+        raise RuntimeError(f"table {name}: CSV copies {sorted(written)} != declared {sorted(declared)}")
 
 
 with study.log_to(sm.log[0]):
@@ -37,7 +39,7 @@ with study.log_to(sm.log[0]):
         (opt,) = load(sm.input)
         ds = fits.mode_fits_table(opt, config["optimal_k"]["mode_f_count"],
                                   config["target_velocity_m_s"], config["optimal_k"]["angle_deg"], config)
-        check(study.write_table(ds, sm.output.nc), [sm.output.csv, sm.output.split_csv])
+        check(study.write_table(ds, sm.output.nc, ("mode",)), [sm.output.csv, sm.output.split_csv])
         print(ds)
     elif name == "reference":
         (ref,) = load(sm.input)
@@ -45,10 +47,10 @@ with study.log_to(sm.log[0]):
         check(study.write_table(ds, sm.output.nc), [sm.output.csv])
     elif name == "shapes":
         ds = study.shapes_table(load(sm.input), config)
-        check(study.write_table(ds, sm.output.nc), [sm.output.csv])
+        check(study.write_table(ds, sm.output.nc, ("l0_mm", "particle")), [sm.output.csv])
     elif name == "flow_stats":
         ds = study.flow_table(load(sm.input), config)
-        check(study.write_table(ds, sm.output.nc), [sm.output.csv, sm.output.seed_csv])
+        check(study.write_table(ds, sm.output.nc, ("case",)), [sm.output.csv, sm.output.seed_csv])
         print(ds[["vx_mean", "vx_std", "n_m"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")
