@@ -8,8 +8,11 @@
 #   workflow/slurm/cluster.sh env    [STATE_DIR]   # prints: export SLURM_CONF=...
 #
 # Everything (slurm.conf, munge key/socket, pid files, logs, spool, state) lives
-# in STATE_DIR.  Clients find the cluster through SLURM_CONF=STATE_DIR/slurm.conf;
-# nothing is written to /etc.  See README.md beside this file.
+# in STATE_DIR.  Clients find the cluster through SLURM_CONF=STATE_DIR/slurm.conf.
+# Nothing is written to /etc; the only file outside STATE_DIR is the symlink
+# /run/slurm/conf -> STATE_DIR (for srun inside snakemake jobs, see RUN_LINK;
+# MPS_SLURM_RUN_LINK=0 turns it off), removed again by stop.
+# Needs root.  See README.md beside this file.
 #
 # Tunables (environment): MPS_SLURM_CTLD_PORT (6817), MPS_SLURM_SLURMD_PORT
 # (6818), MPS_SLURM_START_TIMEOUT (60 s), MPS_SLURM_CPUS (nproc),
@@ -42,6 +45,15 @@ MUNGE_KEY="$STATE_DIR/munge/munge.key"
 # Order matters for stop: slurmd first, munged last.
 DAEMONS="slurmd slurmctld munged"
 
+# Clients inside jobs: snakemake-executor-plugin-slurm-jobstep strips every
+# SLURM_* variable (SLURM_CONF too) before its nested `srun`, so srun falls back
+# to /etc/slurm/slurm.conf, then /run/slurm/conf/slurm.conf (22.05
+# read_config.c:_establish_config_source).  We point /run/slurm/conf at
+# STATE_DIR: /run is the configless-cache location, is never consulted while a
+# real /etc/slurm/slurm.conf exists, and is cleared on reboot.
+RUN_LINK=/run/slurm/conf
+ETC_CONF=/etc/slurm/slurm.conf
+
 pidfile() { echo "$STATE_DIR/run/$1.pid"; }
 
 # Print the pid recorded for daemon $1 if that process is alive and really is
@@ -63,16 +75,20 @@ live_pid() {
 # recognised by name plus its cwd or an open fd in $STATE_DIR/log (it inherits
 # slurmd's log file).
 stepd_pids() {
-    local d p comm
+    local d p comm fd hit
     for d in /proc/[0-9]*; do
         p="${d#/proc/}"
         comm="$(cat "$d/comm" 2>/dev/null || true)"
         [ "$comm" = slurmstepd ] || continue
-        if [ "$(readlink "$d/cwd" 2>/dev/null)" = "$STATE_DIR/log" ] \
-                || ls -l "$d/fd" 2>/dev/null | grep -qF -- "-> $STATE_DIR/log/slurmd.log"; then
-            echo "$p"
-        fi
+        hit=0
+        [ "$(readlink "$d/cwd" 2>/dev/null)" = "$STATE_DIR/log" ] && hit=1
+        for fd in "$d"/fd/*; do
+            [ "$hit" = 1 ] && break
+            [ "$(readlink "$fd" 2>/dev/null)" = "$STATE_DIR/log/slurmd.log" ] && hit=1
+        done
+        [ "$hit" = 1 ] && echo "$p"
     done
+    return 0
 }
 
 # All descendants of the given pids (job processes under a slurmstepd).
@@ -85,7 +101,7 @@ descendants() {
         [ -n "$pp" ] && parent[$p]=$pp
     done
     local -A seen=()
-    local frontier="$*" next changed=1
+    local frontier="$*" changed=1
     for p in $frontier; do seen[$p]=1; done
     while [ "$changed" = 1 ]; do
         changed=0
@@ -228,13 +244,39 @@ start_munged() {
         --seed-file="$STATE_DIR/munge/munged.seed" \
         </dev/null >>"$STATE_DIR/log/munged.out" 2>&1 \
         || { print_logs; die "munged failed to start"; }
-    local i
-    for i in $(seq 1 50); do
+    local _
+    for _ in $(seq 1 50); do
         [ -S "$MUNGE_SOCK" ] && [ -n "$(live_pid munged)" ] && return 0
         sleep 0.1
     done
     print_logs
     die "munged did not come up"
+}
+
+link_run_conf() {
+    [ "${MPS_SLURM_RUN_LINK:-1}" = 1 ] || return 0
+    if [ -e "$ETC_CONF" ]; then
+        log "WARNING: $ETC_CONF exists; clients without SLURM_CONF (srun inside snakemake jobs) will use it, not $CONF"
+        return 0
+    fi
+    if [ -L "$RUN_LINK" ] || [ -e "$RUN_LINK" ]; then
+        if [ "$(readlink "$RUN_LINK")" = "$STATE_DIR" ]; then return 0; fi
+        if [ -L "$RUN_LINK" ] && [ ! -e "$RUN_LINK/slurm.conf" ]; then
+            rm -f "$RUN_LINK"   # dangling link of an older cluster.sh run
+        else
+            log "WARNING: $RUN_LINK is in use ($(readlink "$RUN_LINK" || echo not a link)); srun inside snakemake jobs may not find $CONF"
+            return 0
+        fi
+    fi
+    mkdir -p "$(dirname "$RUN_LINK")" && ln -s "$STATE_DIR" "$RUN_LINK" \
+        || log "WARNING: could not create $RUN_LINK; srun inside snakemake jobs will not find $CONF"
+}
+
+unlink_run_conf() {
+    if [ -L "$RUN_LINK" ] && [ "$(readlink "$RUN_LINK")" = "$STATE_DIR" ]; then
+        rm -f "$RUN_LINK"
+        rmdir "$(dirname "$RUN_LINK")" 2>/dev/null || true
+    fi
 }
 
 do_start() {
@@ -258,7 +300,7 @@ do_start() {
         do_stop
     fi
 
-    mkdir -p "$STATE_DIR"/{run,log,state,spool,munge}
+    mkdir -p "$STATE_DIR"/{run,log,state,munge} "$STATE_DIR/spool/slurmd-$NODE"
     chmod 0755 "$STATE_DIR"
     # munged wants the socket directory world-searchable; the key itself is 0400.
     chmod 0755 "$STATE_DIR/munge"
@@ -297,6 +339,7 @@ do_start() {
         fi
         sleep 1
     done
+    link_run_conf
     log "up in $(( $(date +%s) - t0 ))s: node $NODE $st, partition $PARTITION, state in $STATE_DIR"
     echo "export SLURM_CONF=$CONF"
 }
@@ -311,11 +354,11 @@ is_alive() {
 
 # Send SIGTERM to $2.. (pids), wait up to $1 seconds, then SIGKILL survivors.
 kill_wait() {
-    local secs="$1" p alive i
+    local secs="$1" p alive
     shift
     [ $# -gt 0 ] || return 0
     kill -TERM "$@" 2>/dev/null || true
-    for i in $(seq 1 $(( secs * 10 ))); do
+    for _ in $(seq 1 $(( secs * 10 ))); do
         alive=""
         for p in "$@"; do is_alive "$p" && alive="$alive $p"; done
         [ -n "$alive" ] || return 0
@@ -328,7 +371,7 @@ kill_wait() {
 }
 
 do_stop() {
-    local d pid pids i
+    local d pid pids
     if [ -n "$(live_pid slurmctld)" ] && [ -n "$(live_pid slurmd)" ] && [ -f "$CONF" ]; then
         # Cancel whatever is still queued so that slurmd ends its job steps.
         pids="$(client_env squeue -h -o '%i' 2>/dev/null || true)"
@@ -336,7 +379,7 @@ do_stop() {
             log "cancelling jobs: $(echo $pids)"
             # shellcheck disable=SC2086
             client_env scancel $pids 2>/dev/null || true
-            for i in $(seq 1 30); do
+            for _ in $(seq 1 30); do
                 [ -z "$(client_env squeue -h -t R,CG -o '%i' 2>/dev/null || true)" ] && break
                 sleep 0.5
             done
@@ -353,7 +396,6 @@ do_stop() {
     # slurmstepd left behind (slurmd died with jobs running) and their jobs.
     pids="$(stepd_pids)"
     if [ -n "$pids" ]; then
-        # shellcheck disable=SC2086
         local kids
         kids="$(descendants $pids)"
         log "stopping leftover job processes of this cluster: slurmstepd $(echo $pids)${kids:+, jobs $(echo $kids)}"
@@ -364,6 +406,7 @@ do_stop() {
         kill_wait 2 $pids
     fi
     rm -f "$MUNGE_SOCK" "$MUNGE_SOCK.lock"
+    unlink_run_conf
     log "stopped ($STATE_DIR)"
 }
 
