@@ -122,13 +122,14 @@ def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=50.
         "units": "mm-2", "long_name": "eq. 18-19 Mode C theory k / l0^2 (l0 in mm), solver constants",
         "paper_value": 13.63, "target_velocity_m_s": float(target_velocity_m_s), "angle_deg": angle_deg})
     c_members = np.array(fits["C"]["members"])
+    ratio = np.array([math.nan])
     if len(c_members):
         kc = optimal_k.k_opt.sel(l0_mm=c_members).values
         ratio = kc / (coef * c_members ** 2)
-        ds["theory_ratio_mean"] = ((), float(np.mean(ratio)), {
-            "units": "1", "long_name": "mean of k_opt / (coef l0^2) over Mode C"})
-        ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(np.log10(ratio) ** 2))), {
-            "units": "1", "long_name": "rms of log10(k_opt / (coef l0^2)) over Mode C"})
+    ds["theory_ratio_mean"] = ((), float(np.mean(ratio)), {
+        "units": "1", "long_name": "mean of k_opt / (coef l0^2) over Mode C"})
+    ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(np.log10(ratio) ** 2))), {
+        "units": "1", "long_name": "rms of log10(k_opt / (coef l0^2)) over Mode C"})
     ds["split_n_small"] = ((), int(split["n_small"]), {
         "units": "1", "long_name": "data-driven split: points in the smaller-l0 group (least total SSE)"})
     ds["split_l0_boundary"] = ((), split["l0_boundary"], {

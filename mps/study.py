@@ -1112,6 +1112,8 @@ def run_cases(cases, n_jobs=2, cache_dir=None, mode_f_count=4, verbose=0, config
     """
     from joblib import Parallel, delayed
     cases = list(cases)
+    if config is not None:
+        mode_f_count = int((config.get("optimal_k") or {}).get("mode_f_count", mode_f_count))
     warmup(flow=any(isinstance(c, FlowCase) for c in cases))
     results = Parallel(n_jobs=n_jobs, verbose=verbose)(
         delayed(run_case)(c, cache_dir) for c in cases)

@@ -1,0 +1,323 @@
+"""The Snakemake study: lint, dry runs (job counts per rule) for both configs, and
+the quick config end to end into a temporary directory."""
+
+import importlib.util
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from mps import api, fits, study
+
+yaml = pytest.importorskip("yaml")
+
+ROOT = Path(__file__).resolve().parents[1]
+FULL = ROOT / "config" / "config.yaml"
+QUICK = ROOT / "config" / "quick.yaml"
+PROFILE = ROOT / "workflow" / "profiles" / "default"
+HAS_FLOW = hasattr(api, "run_flow")
+NO_FLOW = "mps.api has no run_flow yet (the flow scene is another issue)"
+
+
+def _snakemake_exe():
+    exe = Path(sys.executable).parent / "snakemake"
+    return str(exe) if exe.exists() else shutil.which("snakemake")
+
+
+SNAKEMAKE = _snakemake_exe()
+pytestmark = pytest.mark.skipif(SNAKEMAKE is None,
+                                reason="snakemake is not installed (pip install .[workflow])")
+
+
+def snakemake(workdir, *args, timeout=600):
+    cmd = [SNAKEMAKE, "-s", str(ROOT / "Snakefile"), "--directory", str(workdir), *args]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    return out.returncode, out.stdout + out.stderr
+
+
+def job_counts(text):
+    """{rule: count} from the 'Job stats' table of a Snakemake run or dry run."""
+    m = re.search(r"Job stats:\n.*?\n-+\s+-+\n(.*?)\ntotal\s+(\d+)", text, re.S)
+    assert m, text[-3000:]
+    counts = {}
+    for line in m.group(1).splitlines():
+        name, n = line.split()
+        counts[name] = int(n)
+    counts["total"] = int(m.group(2))
+    return counts
+
+
+def rule_inputs(text):
+    """{rule: [input paths]} from a dry run's job listing."""
+    out = {}
+    current = None
+    for line in text.splitlines():
+        m = re.match(r"\s*(?:local)?rule (\w+):\s*$", line)
+        if m:
+            current = m.group(1)
+            out.setdefault(current, [])
+            continue
+        m = re.match(r"\s*input: (.*)$", line)
+        if m and current is not None:
+            out[current].extend(p.strip() for p in m.group(1).split(","))
+    return out
+
+
+def expected_counts(config):
+    """Job counts per rule, derived from a config file independently of common.smk."""
+    flow = config.get("flow", {})
+    n_flow = (len(flow.get("cases", [])) * flow.get("seeds", 10)
+              + len(flow.get("hard_cases", [])) * flow.get("hard_seeds", 10))
+    shapes = len(config.get("shapes", {}).get("l0_mm", []))
+    c = {"warmup": 1,
+         "angle_k_run": len(config["angle_k"]["angles_deg"]) * len(config["angle_k"]["k"]),
+         "optimal_k_search": len(config["optimal_k"]["l0_mm"]),
+         "reference": 1, "shape": shapes, "flow_run": n_flow,
+         "table_angle_k": 1, "table_optimal_k": 1, "table_mode_fits": 1, "table_reference": 1,
+         "table_shapes": 1, "table_flow": 1,
+         "fig3": 1, "fig4": 1, "fig5": 1, "fig7": 1, "fig8": 1, "fig_angle_k": 1, "fig_search": 1,
+         "all": 1}
+    c["total"] = sum(c.values())
+    return c
+
+
+def test_lint_clean(tmp_path):
+    rc, out = snakemake(tmp_path, "--lint", "--configfile", str(QUICK))
+    assert rc == 0, out
+    assert "Lints for" not in out, out
+
+
+@pytest.mark.parametrize("config_file,total", [(FULL, 170), (QUICK, 43)])
+def test_dry_run_job_counts(tmp_path, config_file, total):
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(config_file), "--config", "results_dir=results")
+    assert rc == 0, out[-3000:]
+    counts = job_counts(out)
+    config = yaml.safe_load(config_file.read_text())
+    assert counts == expected_counts(config)
+    assert counts["total"] == total
+    # fits and figures read the tables only
+    inputs = rule_inputs(out)
+    for rule in ("table_mode_fits", "fig3", "fig4", "fig5", "fig7", "fig8", "fig_angle_k", "fig_search"):
+        assert inputs.get(rule), (rule, sorted(inputs))
+        assert all(p.startswith("results/tables/") for p in inputs[rule]), (rule, inputs[rule])
+    # every simulation waits for the one compile
+    for rule in ("angle_k_run", "optimal_k_search", "reference", "shape", "flow_run"):
+        assert any(p.endswith("runs/warmup.txt") for p in inputs[rule]), (rule, inputs[rule][:3])
+
+
+def test_full_config_is_the_paper_study():
+    c = yaml.safe_load(FULL.read_text())
+    assert c["t_end_s"] == 2.0 and c["flow"]["seeds"] == 10
+    assert c["optimal_k"]["l0_mm"] == list(study.TABLE2_L0_MM)
+    cases = {(x["l0_mm"], x["k"], x["inflow_mm2_s"]) for x in c["flow"]["cases"]}
+    assert cases == {(0.5, 19, 83.3), (1.0, 15, 83.3), (1.0, 15, 167), (1.0, 15, 250), (1.0, 15, 333),
+                     (4.254, 250, 83.3), (4.254, 250, 167), (4.254, 250, 250), (4.254, 250, 333)}
+    assert {x["inflow_mm2_s"] for x in c["flow"]["hard_cases"]} == {167, 250, 333}
+
+
+def test_bad_config_is_refused(tmp_path):
+    bad = yaml.safe_load(QUICK.read_text())
+    bad["optimal_k"]["bracket_points"] = 1
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0 and "bracket_points" in out
+
+
+def test_parameter_strings():
+    assert study.param_l0(0.2) == "l0_mm=0.200"
+    assert study.param_l0(0.1 + 0.2 - 0.1) == "l0_mm=0.200"
+    assert study.param_k(14) == "k=14.000"
+    assert study.param_angle(50.0) == "angle_deg=50"
+    assert study.param_angle(52.5) == "angle_deg=52.5"
+    assert study.param_inflow(83.3) == "inflow_mm2_s=83.3"
+    assert study.param_inflow(167.0) == "inflow_mm2_s=167"
+    assert study.round_k(14.3271849) == 14.327
+
+
+def _load_figures_module():
+    path = ROOT / "workflow" / "scripts" / "figures.py"
+    spec = importlib.util.spec_from_file_location("study_figures", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """The quick config end to end (about 1.5 min on 2 cores with a warm Numba cache)."""
+    work = tmp_path_factory.mktemp("quick")
+    config = yaml.safe_load(QUICK.read_text())
+    config["results_dir"] = "results"
+    if not HAS_FLOW:
+        config["flow"]["cases"] = []
+        config["flow"]["hard_cases"] = []
+    path = work / "quick.yaml"
+    path.write_text(yaml.safe_dump(config))
+    t0 = time.perf_counter()
+    rc, out = snakemake(work, "--workflow-profile", str(PROFILE), "--configfile", str(path), timeout=900)
+    wall = time.perf_counter() - t0
+    (work / "snakemake.out").write_text(out)
+    assert rc == 0, out[-5000:]
+    print(f"quick config end to end: {wall:.0f} s")
+    return work / "results", config, out, wall
+
+
+def _units_everywhere(ds):
+    for name, var in ds.variables.items():
+        if var.dtype.kind in "fiu" and name not in ("run", "particle", "case", "seed", "split"):
+            assert "units" in var.attrs, name
+        assert "long_name" in var.attrs or name in ds.dims, name
+    for key in ("Conventions", "mps_version", "git_commit", "created_utc", "config"):
+        assert key in ds.attrs, key
+
+
+def test_quick_end_to_end_tables(quick_run):
+    res, config, out, wall = quick_run
+    tables = res / "tables"
+    opt = xr.open_dataset(tables / "optimal_k.nc")
+    n_l0 = len(config["optimal_k"]["l0_mm"])
+    assert opt.sizes["l0_mm"] == n_l0
+    assert np.allclose(opt.l0_mm, sorted(config["optimal_k"]["l0_mm"]))
+    for name in ("k_opt", "n_particles", "volume_mm2", "velocity_at_k_opt", "residual", "mode",
+                 "contact_fraction", "spread_k", "search_status", "mode_by_contact"):
+        assert name in opt, name
+    assert opt.k_opt.attrs["units"] == "1" and opt.velocity_at_k_opt.attrs["units"] == "m s-1"
+    assert opt.volume_mm2.attrs["units"] == "mm2" and opt.l0_mm.attrs["units"] == "mm"
+    assert json.loads(opt.attrs["config"])["results_dir"] == "results"
+    _units_everywhere(opt)
+    ok = opt.search_status.values == "ok"
+    assert ok.sum() >= 3
+    assert np.all(np.abs(opt.residual_rel.values[ok]) <= config["optimal_k"]["rel_tol"] + 1e-12)
+    # Mode C: the single particle and the other coarse droplets follow eq. 18 (k ~ 13.63 l0^2)
+    coef = fits.theory_coefficient(config["target_velocity_m_s"])
+    k44 = float(opt.k_opt.sel(l0_mm=4.254))
+    assert k44 == pytest.approx(coef * 4.254 ** 2, rel=0.02)
+    assert list(opt["mode"].values).count("F") == config["optimal_k"]["mode_f_count"]
+
+    ak = xr.open_dataset(tables / "angle_k.nc")
+    assert dict(ak.sizes) == {"angle_deg": len(config["angle_k"]["angles_deg"]),
+                              "k": len(config["angle_k"]["k"])}
+    assert ak.advancing_angle.attrs["units"] == "degree"
+    _units_everywhere(ak)
+    u = ak.terminal_velocity.values
+    assert np.all(u[:, 0] > u[:, -1])          # falls with k at every angle
+    assert np.all(u[-1, :] > u[0, :])          # grows with the angle
+
+    sh = xr.open_dataset(tables / "shapes.nc")
+    assert sh.sizes["l0_mm"] == len(config["shapes"]["l0_mm"])
+    assert sh.sizes["particle"] == int(opt.n_particles.sel(l0_mm=min(config["shapes"]["l0_mm"])))
+    assert sh.x.attrs["units"] == "mm"
+
+    ref = xr.open_dataset(tables / "reference.nc")
+    assert float(ref.k) == pytest.approx(float(opt.k_opt.sel(l0_mm=config["reference"]["l0_mm"])))
+
+    runs = xr.open_dataset(tables / "optimal_k_runs.nc")
+    assert runs.sizes["run"] == int(opt.n_runs.sum())
+    for name in ("angle_k", "optimal_k", "optimal_k_runs", "mode_fits", "reference", "shapes"):
+        text = (tables / f"{name}.csv").read_text()
+        assert text.startswith("# {") and "units" in text.splitlines()[0]
+
+
+def test_quick_fits_come_from_the_table(quick_run):
+    res, config, _out, _wall = quick_run
+    opt = xr.open_dataset(res / "tables" / "optimal_k.nc")
+    mf = xr.open_dataset(res / "tables" / "mode_fits.nc")
+    _units_everywhere(mf)
+    again, split = fits.mode_fits(opt.l0_mm.values, opt.k_opt.values, config["optimal_k"]["mode_f_count"])
+    for m in ("F", "C"):
+        assert float(mf.slope.sel(mode=m)) == pytest.approx(again[m]["slope"], nan_ok=True)
+        assert float(mf.r_squared.sel(mode=m)) == pytest.approx(again[m]["r_squared"], nan_ok=True)
+    assert int(mf.split_n_small) == split["n_small"]
+    assert float(mf.theory_coefficient) == pytest.approx(api.constants(1.0)["mode_c_coefficient"])
+    assert float(mf.slope.sel(mode="C")) == pytest.approx(2.0, abs=0.05)
+
+
+def test_quick_figures_from_tables_alone(quick_run, tmp_path):
+    res, _config, _out, _wall = quick_run
+    names = ["fig3", "fig4", "fig5", "fig_angle_k", "fig_search"] + (["fig7", "fig8"] if HAS_FLOW else [])
+    for n in names:
+        for ext in ("png", "pdf"):
+            assert (res / "figures" / f"{n}.{ext}").stat().st_size > 1000, (n, ext)
+    # the same figures again from a copy of the tables and nothing else
+    tables = tmp_path / "tables"
+    shutil.copytree(res / "tables", tables)
+    mod = _load_figures_module()
+    need = {"fig3": ["optimal_k", "mode_fits"], "fig5": ["optimal_k", "mode_fits"], "fig4": ["shapes"],
+            "fig_angle_k": ["angle_k"], "fig_search": ["optimal_k", "optimal_k_runs"],
+            "fig7": ["flow_stats"], "fig8": ["flow_stats"]}
+    for n in names:
+        mod.FIGURES[n]({t: str(tables / f"{t}.nc") for t in need[n]}, tmp_path / "figs" / n)
+        assert (tmp_path / "figs" / f"{n}.png").exists() and (tmp_path / "figs" / f"{n}.pdf").exists()
+
+
+@pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)
+def test_quick_flow_table(quick_run):
+    res, config, _out, _wall = quick_run
+    fl = xr.open_dataset(res / "tables" / "flow_stats.nc")
+    n_cases = len(config["flow"]["cases"]) + len(config["flow"]["hard_cases"])
+    assert fl.sizes["case"] == n_cases
+    assert fl.sizes["seed"] == max(config["flow"]["seeds"], config["flow"]["hard_seeds"])
+    for name in ("vx_mean", "vx_std", "n_m", "seed_mean", "seed_std", "seed_count"):
+        assert name in fl, name
+    assert fl.vx_mean.attrs["units"] == "m s-1" and fl.inflow_mm2_s.attrs["units"] == "mm2 s-1"
+    _units_everywhere(fl)
+    # N_m is the sum of the seeds' crossings (where every seed finished)
+    all_ok = fl.n_seeds_ok.values == fl.seed_ok.notnull().sum("seed").values
+    seed_sum = np.nansum(fl.seed_count.values, axis=1).astype(int)
+    assert np.array_equal(fl.n_m.values[all_ok], seed_sum[all_ok])
+    assert (res / "tables" / "flow_stats_seed.csv").exists()
+
+
+def test_quick_rerun_is_a_no_op(quick_run):
+    res, _config, _out, _wall = quick_run
+    rc, out = snakemake(res.parent, "-n", "--configfile", str(res.parent / "quick.yaml"))
+    assert rc == 0 and "Nothing to be done" in out, out[-2000:]
+
+
+def test_quick_report(quick_run):
+    res, _config, _out, _wall = quick_run
+    report = res.parent / "report.html"
+    rc, out = snakemake(res.parent, "--configfile", str(res.parent / "quick.yaml"), "--report", str(report))
+    if rc != 0 and "No module named" in out:
+        pytest.skip("the report plugin needs a package that is not installed: " + out[-300:])
+    assert rc == 0, out[-3000:]
+    assert report.stat().st_size > 10000
+
+
+def test_notebook_api_gives_the_workflow_tables(quick_run):
+    """run_cases (joblib) on cases built from the same config: same tables, same numbers."""
+    res, config, _out, _wall = quick_run
+    l0s = [2.127, 3.008, 4.254]
+    cases = [study.search_case(config, l0) for l0 in l0s]
+    cases += [study.angle_k_case(config, a, k) for a in config["angle_k"]["angles_deg"][:2]
+              for k in config["angle_k"]["k"]]
+    if HAS_FLOW:
+        cases += [study.flow_case(config, 4.254, 83.3, s) for s in study.flow_seeds(config)]
+    tables = study.run_cases(cases, n_jobs=2, config=config)
+    opt = xr.open_dataset(res / "tables" / "optimal_k.nc")
+    nb = tables["optimal_k"]
+    assert set(nb.data_vars) == set(opt.data_vars)
+    assert np.allclose(nb.k_opt.values, opt.k_opt.sel(l0_mm=l0s).values, rtol=1e-12)
+    mf = xr.open_dataset(res / "tables" / "mode_fits.nc")
+    assert set(tables["mode_fits"].data_vars) == set(mf.data_vars)
+    ak = xr.open_dataset(res / "tables" / "angle_k.nc")
+    nak = tables["angle_k"]
+    assert set(nak.data_vars) == set(ak.data_vars)
+    sel = ak.terminal_velocity.sel(angle_deg=nak.angle_deg, k=nak.k)
+    assert np.allclose(nak.terminal_velocity.values, sel.values, rtol=1e-12)
+    if HAS_FLOW:
+        fl = xr.open_dataset(res / "tables" / "flow_stats.nc")
+        assert set(tables["flow_stats"].data_vars) == set(fl.data_vars)
+        case = int(tables["flow_stats"].case.values[0])
+        assert float(tables["flow_stats"].vx_mean.sel(case=case)) == pytest.approx(
+            float(fl.vx_mean.sel(case=case)), rel=1e-12, nan_ok=True)
