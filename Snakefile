@@ -16,6 +16,9 @@ min_version("8.0")
 configfile: "config/config.yaml"
 
 
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/droplet.smk"
 include: "workflow/rules/flow.smk"

@@ -1,0 +1,42 @@
+"""Wall and CPU time by rule from Snakemake `benchmark:` files, after a run.
+
+    python workflow/scripts/cpu_by_rule.py [RESULTS_DIR] [--out FILE.csv]
+
+Reads RESULTS_DIR/benchmarks/<rule>[/<wildcards>].tsv (default RESULTS_DIR:
+results) and prints jobs, summed wall seconds (column s) and summed CPU seconds
+(cpu_time) per rule, and the total.
+"""
+import argparse
+from pathlib import Path
+
+import pandas as pd
+
+
+def cpu_by_rule(results_dir):
+    bench = Path(results_dir) / "benchmarks"
+    rows = []
+    for f in sorted(bench.rglob("*.tsv")):
+        rel = f.relative_to(bench)
+        rule = rel.parts[0] if len(rel.parts) > 1 else rel.stem
+        df = pd.read_csv(f, sep="\t")
+        rows.append({"rule": rule, "wall_s": float(df["s"].iloc[-1]),
+                     "cpu_s": float(pd.to_numeric(df["cpu_time"], errors="coerce").iloc[-1]),
+                     "max_rss_mb": float(pd.to_numeric(df["max_rss"], errors="coerce").iloc[-1])})
+    if not rows:
+        return pd.DataFrame(columns=["jobs", "wall_s", "cpu_s", "max_rss_mb"])
+    df = pd.DataFrame(rows)
+    out = df.groupby("rule").agg(jobs=("wall_s", "size"), wall_s=("wall_s", "sum"), cpu_s=("cpu_s", "sum"),
+                                 max_rss_mb=("max_rss_mb", "max"))
+    out.loc["total"] = [out["jobs"].sum(), out["wall_s"].sum(), out["cpu_s"].sum(), out["max_rss_mb"].max()]
+    return out
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("results_dir", nargs="?", default="results")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    table = cpu_by_rule(a.results_dir)
+    print(table.round(1).to_string())
+    if a.out:
+        table.to_csv(a.out)
