@@ -647,6 +647,7 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
                 hi = (rec["k"], us)
             if hi[0] / lo[0] < 1.0 + 1e-4:
                 break
+    all_roots = [loglog_root(kf[i], uf[i], kf[i + 1], uf[i + 1], target) for i, _ in cr]
     if reasons and cr:
         status = "irregular"
         # the region spanning every crossing (and every rise), with log-midpoints
@@ -669,9 +670,11 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
         table = ensemble()
         mean_curve = table.groupby("k")["terminal_velocity"].mean()
         k_mean, n_mean, _roots = _curve_root(mean_curve.index.values, mean_curve.values, target)
+        all_roots.extend(_roots)
         seed_roots = []
         for _sd, grp in table.groupby("seed"):
-            r, _nr, _all = _curve_root(grp["k"].values, grp["terminal_velocity"].values, target)
+            r, _nr, every = _curve_root(grp["k"].values, grp["terminal_velocity"].values, target)
+            all_roots.extend(every)
             if np.isfinite(r):
                 seed_roots.append(r)
         # every start at the mean curve's crossing; the runs there join the curve and
@@ -701,7 +704,7 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
     all_k = np.array([r["k"] for r in records])
     all_u = np.array([r["terminal_velocity"] for r in records])
     all_c = np.array([r["contact_fraction"] for r in records])
-    roots = [loglog_root(kf[i], uf[i], kf[i + 1], uf[i + 1], target) for i, _ in cr]
+    roots = all_roots
     near = np.zeros(len(records), bool)
     if np.isfinite(result["k_opt"]):
         near = np.abs(np.log(all_k / result["k_opt"])) <= math.log(s.bracket_ratio) * 1.0001
@@ -718,10 +721,13 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
         "residual_rel": (residual / target, "1", "residual / target"),
         "contact_fraction": (cfrac, "1", "wall-contact fraction at k_opt (terminal window)"),
         "n_crossings": (len(cr), "1", "crossings of the target by the exact-start velocity curve"),
-        "k_cross_min": (min(roots) if roots else math.nan, "1", "smallest k of a crossing"),
-        "k_cross_max": (max(roots) if roots else math.nan, "1", "largest k of a crossing"),
+        "k_cross_min": (min(roots) if roots else math.nan, "1",
+                        "smallest k where a velocity curve (exact start, each seed, their mean) "
+                        "crosses the target"),
+        "k_cross_max": (max(roots) if roots else math.nan, "1",
+                        "largest k where a velocity curve crosses the target"),
         "spread_k": ((max(roots) - min(roots)) if roots else math.nan, "1",
-                     "k_cross_max - k_cross_min (0 for a single crossing)"),
+                     "k_cross_max - k_cross_min (0 for a single crossing of a single curve)"),
         "velocity_spread": (float(np.nanmax(all_u[near]) - np.nanmin(all_u[near])) if near.sum() > 1
                             else math.nan, "m s-1",
                             "range of the velocities of all runs within one sweep step of k_opt"),

@@ -321,3 +321,62 @@ def test_notebook_api_gives_the_workflow_tables(quick_run):
         case = int(tables["flow_stats"].case.values[0])
         assert float(tables["flow_stats"].vx_mean.sel(case=case)) == pytest.approx(
             float(fl.vx_mean.sel(case=case)), rel=1e-12, nan_ok=True)
+
+
+def _fake_runner(u_of_k, contact_of_k=lambda k, seed: 0.2):
+    def run(case, cache_dir=None, log=None):
+        u = u_of_k(case.k, case.seed)
+        return xr.Dataset({"terminal_velocity": u, "terminal_drift": 0.0,
+                           "contact_fraction_terminal": contact_of_k(case.k, case.seed),
+                           "n_detached_max": 0, "wall_time_s": 0.0, "n_particles": 28, "volume_mm2": 17.92},
+                          attrs={"status": "ok"})
+    return run
+
+
+def test_search_regular_point_refines_to_tolerance(monkeypatch):
+    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 6.58 / k ** 0.9))
+    ds = study.run_search(study.SearchCase(0.8), log=None)
+    k_true = (6.58 / 0.47) ** (1 / 0.9)
+    assert ds.attrs["search_status"] == "ok" and int(ds.n_crossings) == 1
+    assert float(ds.k_opt) == pytest.approx(k_true, rel=1e-3)      # a power law: log-log is exact
+    assert abs(float(ds.residual_rel)) <= 0.01
+    stages = list(ds.run_stage.values)
+    assert stages.count("bracket") == 5 and stages.count("refine") >= 1
+
+
+def test_search_expands_until_bracketed(monkeypatch):
+    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 60.0 / k))
+    ds = study.run_search(study.SearchCase(0.8), log=None)   # k_opt = 127.7, far above the guess 14
+    assert ds.attrs["search_status"] == "ok"
+    assert "expand" in list(ds.run_stage.values)
+    assert float(ds.k_opt) == pytest.approx(60.0 / 0.47, rel=1e-3)
+
+
+def test_search_flags_a_bistable_point_and_repeats_it(monkeypatch):
+    """Velocity jumps back up between k = 14 and 20 (a collapsed droplet slides faster):
+    several crossings, so the search must not interpolate quietly."""
+    def u(k, seed):
+        base = 8.0 / k
+        jump = 0.25 if 15.5 + 0.5 * seed < k < 21.0 else 0.0
+        return base + jump
+
+    def contact(k, seed):
+        return 0.9 if 15.5 + 0.5 * seed < k < 21.0 else 0.3
+
+    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(u, contact))
+    ds = study.run_search(study.SearchCase(0.8), log=None)
+    assert ds.attrs["search_status"] == "irregular"
+    assert int(ds.n_crossings) > 1 or "rises" in ds.attrs["notes"]
+    assert float(ds.spread_k) > 0
+    assert "perturbed" in list(ds.run_stage.values) and "verify" in list(ds.run_stage.values)
+    assert set(ds.run_seed.values) >= {0, 1, 2, 3, 4, 5}
+    assert float(ds.contact_fraction_max) > float(ds.contact_fraction_min)
+    assert np.isfinite(float(ds.k_opt)) and np.isfinite(float(ds.k_opt_std))
+    assert int(ds.n_seeds) == 6
+
+
+def test_search_reports_not_bracketed(monkeypatch):
+    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 0.1))
+    ds = study.run_search(study.SearchCase(0.8), log=None)
+    assert ds.attrs["search_status"] == "not_bracketed" and np.isnan(float(ds.k_opt))
+    assert study.best_k(ds) > 0

@@ -34,7 +34,7 @@ def _save(fig, stem):
 
 
 def _footer(fig, ds):
-    fig.text(0.01, 0.005, f"mps {ds.attrs.get('mps_version', '?')}  commit "
+    fig.text(0.01, -0.03, f"mps {ds.attrs.get('mps_version', '?')}  commit "
              f"{str(ds.attrs.get('git_commit', '?'))[:12]}  {ds.attrs.get('created_utc', '')}",
              fontsize=6, color="0.5")
 
