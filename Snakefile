@@ -7,6 +7,7 @@
 # (Snakemake looks for a default workflow profile only in profiles/ beside this
 # file, so name workflow/profiles/default explicitly.) Outputs go below
 # results_dir: --config results_dir=/some/where.
+#   snakemake --workflow-profile workflow/profiles/default speed_error   # speed vs error
 #   snakemake --report report.html
 from snakemake.utils import min_version
 
@@ -24,6 +25,7 @@ include: "workflow/rules/droplet.smk"
 include: "workflow/rules/flow.smk"
 include: "workflow/rules/tables.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/speed_error.smk"
 
 
 localrules:

@@ -73,3 +73,13 @@ flow:
     - {case: 10, l0_mm: 0.500, k: 19, inflow_mm2_s: 167}
     - {case: 11, l0_mm: 0.500, k: 19, inflow_mm2_s: 250}
     - {case: 12, l0_mm: 0.500, k: 19, inflow_mm2_s: 333}
+
+# Speed against error (snakemake ... speed_error): every optimal_k l0 with its k,
+# the eq. 18 k at the Mode C l0, a spacing finer than the paper's with the
+# reference k (dt within its capillary limit, 4.3e-5 s at 0.15 mm), and dt.
+speed_error:
+  finest_l0_mm: 0.150
+  finest_dt_s: 4.0e-5
+  theory_l0_mm: [0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254]
+  dt_l0_mm: [0.500, 1.000]
+  dt_s: [2.5e-5, 5.0e-5, 1.0e-4, 2.0e-4]

@@ -56,3 +56,10 @@ flow:
     - {case: 7, l0_mm: 4.254, k: 250, inflow_mm2_s: 167}
   hard_cases:
     - {case: 10, l0_mm: 0.500, k: 19, inflow_mm2_s: 167}
+
+speed_error:
+  finest_l0_mm: 0.700
+  finest_dt_s: 5.0e-5
+  theory_l0_mm: [2.127, 4.254]
+  dt_l0_mm: [1.000]
+  dt_s: [2.5e-5, 5.0e-5, 2.0e-4]

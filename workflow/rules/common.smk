@@ -142,3 +142,30 @@ def runtime_flow(wildcards, attempt):
     l0, q, t = float(wildcards.l0), float(wildcards.q), FLOW["t_end_s"]
     seconds = 0.07 * 0.5 * q * t / l0 ** 2 * t / 2.0
     return attempt * max(15, math.ceil(4 * seconds / 60))
+
+
+# ------------------------------------------------------------------ speed against error
+
+SE = config["speed_error"]
+SE_FINEST = study.l0_str(SE["finest_l0_mm"])
+SE_DROPLETS = [(l0, "opt") for l0 in OPT_L0] + [
+    (study.l0_str(v), "theory") for v in SE["theory_l0_mm"]] + [(SE_FINEST, "refk")]
+SE_DT = [(study.l0_str(l0), f"{dt:.2e}") for l0 in SE["dt_l0_mm"] for dt in SE["dt_s"]]
+REF_L0 = study.l0_str(REF["l0_mm"])
+
+
+def se_file(l0, kind, dt):
+    return f"{RUNS}/speed_error/l0_mm={l0}/k_kind={kind}/dt_s={dt}.nc"
+
+
+def se_search_input(wildcards):
+    if wildcards.kind == "opt":
+        return [search_file(wildcards.l0)]
+    if wildcards.kind == "refk":
+        return [search_file(REF_L0)]
+    return []
+
+
+def se_dt(l0):
+    """Time step of a speed-error droplet: the study's dt, or the finest's own."""
+    return f"{SE['finest_dt_s']:.2e}" if l0 == SE_FINEST else f"{config['dt_s']:.2e}"

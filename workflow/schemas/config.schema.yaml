@@ -85,5 +85,16 @@ properties:
       cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
       hard_cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
     additionalProperties: false
+  speed_error:
+    type: object
+    default: {}
+    description: the speed-vs-error target (snakemake speed_error)
+    properties:
+      finest_l0_mm: {$ref: "#/$defs/l0", default: 0.15, description: "finer than the paper's 0.2 mm"}
+      finest_dt_s: {$ref: "#/$defs/positive", default: 4.0e-5, description: "within its capillary limit"}
+      theory_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: []}
+      dt_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: []}
+      dt_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+    additionalProperties: false
 required: [angle_k, optimal_k]
 additionalProperties: false

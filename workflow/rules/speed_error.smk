@@ -1,0 +1,73 @@
+# Speed against error (issue: speed/accuracy): droplets at every l0 with its
+# optimal k (and, for Mode C, the eq. 18 k), a spacing finer than the paper's
+# with the reference k, the time-step study, and the flow cases' wall times.
+#   snakemake --profile workflow/profiles/default speed_error
+rule speed_error_run:
+    """One droplet of the speed-vs-error study (k from the search tables)."""
+    input:
+        warmup=ancient(WARMUP),
+        search=se_search_input,
+    output:
+        se_file("{l0}", "{kind}", "{dt}"),
+    log:
+        f"{LOGS}/speed_error/l0_mm={{l0}}_k_kind={{kind}}_dt_s={{dt}}.log",
+    benchmark:
+        f"{BENCH}/speed_error/l0_mm={{l0}}_k_kind={{kind}}_dt_s={{dt}}.tsv"
+    wildcard_constraints:
+        kind="opt|theory|refk",
+        dt=r"\d\.\d{2}e-\d{2}",
+    threads: 1
+    resources:
+        runtime=runtime_droplet,
+        mem_mb=1000,
+    group:
+        "droplet_runs"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/speed_error_run.py"
+
+
+rule table_speed_error:
+    input:
+        droplets=[se_file(l0, kind, se_dt(l0)) for l0, kind in SE_DROPLETS],
+        dt=[se_file(l0, "opt", dt) for l0, dt in SE_DT],
+        flow_stats=table("flow_stats") if HAS_FLOW else [],
+        flow_runs=[flow_file(l0, q, s) for l0, q, s in FLOW_RUNS],
+    output:
+        nc=table("speed_error"),
+        csv=table("speed_error", "csv"),
+    log:
+        f"{LOGS}/tables/speed_error.log",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/speed_error_table.py"
+
+
+rule fig_speed_error:
+    input:
+        table("speed_error"),
+    output:
+        png=report(figure("fig_speed_error"), caption="../report/fig_speed_error.rst",
+                   category="Speed against error"),
+        pdf=figure("fig_speed_error", "pdf"),
+    log:
+        f"{LOGS}/figures/fig_speed_error.log",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/speed_error_figure.py"
+
+
+rule speed_error:
+    """Target: the speed-vs-error table and figure."""
+    input:
+        table("speed_error"),
+        table("speed_error", "csv"),
+        figure("fig_speed_error"),
+        figure("fig_speed_error", "pdf"),

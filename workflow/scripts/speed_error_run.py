@@ -1,0 +1,32 @@
+"""One droplet of the speed-vs-error study -> one small netCDF."""
+import xarray as xr
+
+from mps import study
+from mps.provenance import write_netcdf
+from mps.speed_error import droplet_k
+
+sm = snakemake  # noqa: F821
+config = sm.config
+l0 = float(sm.wildcards.l0)
+kind = sm.wildcards.kind
+dt = float(sm.wildcards.dt)
+
+with study.log_to(sm.log[0]):
+    k_search = None
+    if sm.input.search:
+        with xr.open_dataset(sm.input.search[0]) as s:
+            k_search = study.best_k(s.load())
+    coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"])
+    k = droplet_k(kind, l0, k_search, k_search, coef)
+    kw = study._run_kw(config)
+    kw["dt_s"] = dt
+    # the time-step study deliberately goes past the limits: the run reports divergence
+    kw["numerics"] = dict(kw["numerics"], check_dt=False)
+    case = study.DropletCase(l0, study.round_k(k), float(config["optimal_k"]["angle_deg"]),
+                             label="speed_error", **kw)
+    print(f"speed_error {kind}: {case}")
+    ds = study.drop_snapshots(study.run_droplet_case(case))
+    ds.attrs["k_kind"] = kind
+    write_netcdf(ds, sm.output[0])
+    print(f"u = {float(ds.terminal_velocity):.4f} m/s, status {ds.attrs['status']}, "
+          f"{float(ds.wall_time_s):.1f} s")
