@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 import xarray as xr
+from test_workflow import FULL, QUICK, ROOT, SNAKEMAKE, job_counts, snakemake
 
 from mps.speed_error import droplet_k, speed_error_table
-from test_workflow import FULL, QUICK, ROOT, SNAKEMAKE, job_counts, snakemake
 
 pytestmark = pytest.mark.skipif(SNAKEMAKE is None, reason="snakemake is not installed")
 
