@@ -175,8 +175,16 @@ def cmd_profile(a):
     from .simulation import Simulation
     from .wall import flat_wall
     _compile_warmup()
+    if a.flow_overhead:
+        from .profiling import flow_machinery_overhead
+        d_us, f_us = flow_machinery_overhead(a.l0, a.k, a.steps)
+        print(f"droplet l0={a.l0:g}mm: {d_us:.1f} us/step in the droplet loop, {f_us:.1f} us/step "
+              f"in the flow loop (empty schedule): the flow machinery costs {f_us - d_us:+.1f} "
+              f"us/step ({100 * (f_us - d_us) / d_us:+.1f} %), which a droplet run does not pay")
+        return 0
     p = make_params(a.l0, a.k, a.angle)
-    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    positions = [[0.0, p.l0_m]] if a.lone else droplet_positions(p.l0_m)
+    sim = Simulation(p, positions, flat_wall(-0.1, 25.0))
     rows, total, loop = profile_run(sim, a.steps, warmup_steps=a.warmup)
     print(f"profile: droplet l0={a.l0:g}mm N={sim.n} k={a.k:g}, {a.steps} steps after "
           f"{a.warmup} warm-up steps; loop {loop:.3f} s ({1e3 * loop / a.steps:.3f} ms/step)")
@@ -274,6 +282,9 @@ def build_parser():
     pr.add_argument("--angle", type=float, default=50.0)
     pr.add_argument("--steps", type=int, default=2000)
     pr.add_argument("--warmup", type=int, default=2000)
+    pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
+    pr.add_argument("--flow-overhead", action="store_true",
+                    help="time the same droplet in the droplet loop and in the flow loop")
     pr.set_defaults(func=cmd_profile)
     return ap
 

@@ -29,3 +29,56 @@ def profile_run(sim, n_steps, warmup_steps=200):
     rows = [(name, float(tm[k]), 1e6 * tm[k] / n_steps, 100 * tm[k] / total if total else 0.0)
             for k, name in enumerate(PHASES)]
     return rows, total, loop_s
+
+
+def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
+    """Per-step time of the same droplet advanced by the droplet loop and by the
+    flow loop (inflow ports with an empty schedule, a line, removal checks).
+
+    The difference is what the flow scene's machinery costs per step, the work
+    a droplet run does not do. Returns (droplet_us, flow_us) per step, best of
+    `repeats`.
+    """
+    import numpy as np
+
+    from . import inflow as F
+    from .api import make_params
+    from .scenes.droplet import droplet_positions
+    from .simulation import Simulation
+    from .wall import flat_wall
+
+    p = make_params(l0_mm, k)
+    pos0 = droplet_positions(p.l0_m)
+    best_d = best_f = float("inf")
+    for _ in range(repeats):
+        a = Simulation(p, pos0, flat_wall(-0.1, 25.0))
+        a.advance(10)
+        t0 = time.perf_counter()
+        a.advance(n_steps)
+        best_d = min(best_d, (time.perf_counter() - t0) / n_steps)
+        b = Simulation(p, pos0, flat_wall(-0.1, 25.0))
+        n = b.n
+        ids = np.arange(n, dtype=np.int64)
+        fpar = np.zeros(F.N_FPAR)
+        fpar[F.P_X_LINE] = 10.0
+        fpar[F.P_X_END] = 20.0
+        fpar[F.P_X_MIN] = -1.0
+        fpar[F.P_Y_MAX] = 1.0
+        fpar[F.P_CLEAR] = p.l0_m
+        fpar[F.P_EJECT_SPEED] = 1.41
+        fpar[F.P_EJECT_HEIGHT] = 1.0
+        fstat = np.zeros(F.N_FSTAT, dtype=np.int64)
+        empty = np.zeros(0, dtype=np.int64)
+        ports = np.zeros((1, 2))
+        bufs = [np.zeros(n) for _ in range(5)]
+        flags = [np.zeros(n, dtype=np.bool_) for _ in range(2)]
+        cid = np.zeros(n, dtype=np.int64)
+
+        extra = (ids, empty, empty, ports, fpar, fstat, bufs[0], flags[0], flags[1], bufs[1],
+                 cid, bufs[2], bufs[3], bufs[4])
+        head = (b.cfg, b.segments, b.z_tab, b.fwet_tab, b.pos, b.vel, b.press, b.n_arr, b.work)
+        b.growable = F.advance_flow(*head, *b.growable, 10, *extra)
+        t0 = time.perf_counter()
+        b.growable = F.advance_flow(*head, *b.growable, n_steps, *extra)
+        best_f = min(best_f, (time.perf_counter() - t0) / n_steps)
+    return 1e6 * best_d, 1e6 * best_f
