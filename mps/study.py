@@ -1153,3 +1153,40 @@ def study_cases(config):
     if (config.get("flow") or {}).get("cases"):
         out["flow"] = flow_cases(config)
     return out
+
+
+def drift_table(runs, config=None):
+    """vx(t) of one droplet per l0 (at its optimal k): the terminal-velocity drift figure.
+
+    dims (l0_mm, time); per l0 the k, the terminal velocity, its window and the
+    drift (least-squares slope of vx over the window) and the relative change
+    of vx across the window, drift * window / u.
+    """
+    runs = sorted(runs, key=lambda d: float(d.attrs["param_l0_mm"]))
+    times = runs[0].time.values
+    for d in runs:
+        if d.time.size != times.size or not np.allclose(d.time.values, times):
+            raise ValueError("drift table: runs with different sampling times")
+    l0 = [float(d.attrs["param_l0_mm"]) for d in runs]
+    ds = xr.Dataset(coords={"l0_mm": ("l0_mm", l0, {"units": "mm", "long_name": "initial particle spacing"}),
+                            "time": ("time", times, {"units": "s", "long_name": "time"})})
+    ds["vx"] = (("l0_mm", "time"), np.array([d.vx.values for d in runs]),
+                {"units": "m s-1", "long_name": "mean x-velocity of the main cluster"})
+    ds["contact_fraction"] = (("l0_mm", "time"), np.array([d.contact_fraction.values for d in runs]),
+                              {"units": "1", "long_name": "wall-contact fraction of the main cluster"})
+    ds["n_detached"] = (("l0_mm", "time"), np.array([d.n_detached.values for d in runs]),
+                        {"units": "1", "long_name": "particles outside the main cluster"})
+    u = np.array([float(d.terminal_velocity) for d in runs])
+    drift = np.array([float(d.terminal_drift) for d in runs])
+    w0 = np.array([float(d.terminal_velocity.attrs["window_start_s"]) for d in runs])
+    w1 = np.array([float(d.terminal_velocity.attrs["window_end_s"]) for d in runs])
+    for name, vals, units, ln in [
+            ("k", [float(d.attrs["param_k"]) for d in runs], "1", "roughness parameter (optimal k)"),
+            ("terminal_velocity", u, "m s-1", "mean vx over the terminal window"),
+            ("terminal_drift", drift, "m s-2", "least-squares slope of vx over the window"),
+            ("relative_change", drift * (w1 - w0) / u, "1",
+             "drift times window length over the terminal velocity"),
+            ("window_start_s", w0, "s", "start of the terminal window"),
+            ("window_end_s", w1, "s", "end of the terminal window")]:
+        ds[name] = ("l0_mm", np.asarray(vals), {"units": units, "long_name": ln})
+    return finalize_table(ds, "terminal-velocity drift: vx(t) per l0 at its optimal k", config)

@@ -85,6 +85,8 @@ def expected_counts(config):
          "table_angle_k": 1, "table_optimal_k": 1, "table_mode_fits": 1, "table_reference": 1,
          "table_shapes": 1, "table_flow": 1,
          "fig3": 1, "fig4": 1, "fig5": 1, "fig7": 1, "fig8": 1, "fig_angle_k": 1, "fig_search": 1,
+         # the drift figure: one droplet per l0 at its optimal k (shared with speed_error)
+         "speed_error_run": len(config["optimal_k"]["l0_mm"]), "table_drift": 1, "fig_drift": 1,
          "all": 1}
     c["total"] = sum(c.values())
     return c
@@ -96,7 +98,7 @@ def test_lint_clean(tmp_path):
     assert "Lints for" not in out, out
 
 
-@pytest.mark.parametrize("config_file,total", [(FULL, 170), (QUICK, 43)])
+@pytest.mark.parametrize("config_file,total", [(FULL, 182), (QUICK, 52)])
 def test_dry_run_job_counts(tmp_path, config_file, total):
     rc, out = snakemake(tmp_path, "-n", "--configfile", str(config_file), "--config", "results_dir=results")
     assert rc == 0, out[-3000:]

@@ -95,6 +95,7 @@ def table_targets():
         names.append("shapes")
     if HAS_FLOW:
         names.append("flow_stats")
+    names.append("drift")
     out = [table(n, e) for n in names for e in ("nc", "csv")]
     out.append(table("mode_fits_split", "csv"))
     if HAS_FLOW:
@@ -102,7 +103,7 @@ def table_targets():
     return out
 
 
-FIGURE_NAMES = ["fig3", "fig5", "fig_angle_k", "fig_search"] + (["fig4"] if SHAPE_L0 else []) + (
+FIGURE_NAMES = ["fig3", "fig5", "fig_angle_k", "fig_search", "fig_drift"] + (["fig4"] if SHAPE_L0 else []) + (
     ["fig7", "fig8"] if HAS_FLOW else [])
 
 

@@ -71,3 +71,38 @@ rule speed_error:
         table("speed_error", "csv"),
         figure("fig_speed_error"),
         figure("fig_speed_error", "pdf"),
+
+
+rule table_drift:
+    """vx(t) per l0 at its optimal k (the speed_error 'opt' runs): is it terminal?"""
+    input:
+        [se_file(l0, "opt", se_dt(l0)) for l0 in OPT_L0],
+    output:
+        nc=table("drift"),
+        csv=table("drift", "csv"),
+    log:
+        f"{LOGS}/tables/drift.log",
+    params:
+        table="drift",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/tables.py"
+
+
+rule fig_drift:
+    input:
+        table("drift"),
+    output:
+        png=report(figure("fig_drift"), caption="../report/fig_drift.rst", category="Droplets"),
+        pdf=figure("fig_drift", "pdf"),
+    log:
+        f"{LOGS}/figures/fig_drift.log",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/drift_figure.py"

@@ -52,5 +52,9 @@ with study.log_to(sm.log[0]):
         ds = study.flow_table(load(sm.input), config)
         check(study.write_table(ds, sm.output.nc, ("case",)), [sm.output.csv, sm.output.seed_csv])
         print(ds[["vx_mean", "vx_std", "n_m"]].to_dataframe())
+    elif name == "drift":
+        ds = study.drift_table([study.drop_snapshots(d) for d in load(sm.input)], config)
+        check(study.write_table(ds, sm.output.nc, ("l0_mm", "time")), [sm.output.csv])
+        print(ds[["k", "terminal_velocity", "terminal_drift", "relative_change"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")

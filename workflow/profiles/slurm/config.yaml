@@ -1,29 +1,95 @@
-# snakemake --workflow-profile workflow/profiles/slurm
-# SLURM through snakemake-executor-plugin-slurm. Set the partition and account
-# (or override: --default-resources slurm_partition=... slurm_account=...).
+# SLURM through snakemake-executor-plugin-slurm (>= 2.x; tested with 2.8.0 on SLURM 22.05):
+#
+#   snakemake -s /path/to/Snakefile --directory /scratch/mystudy \
+#       --workflow-profile /path/to/workflow/profiles/slurm \
+#       --default-resources slurm_partition=MY_PARTITION slurm_account=MY_ACCOUNT \
+#       --config results_dir=/scratch/mystudy/results
+#
+# Partition and account are placeholders: override them on the command line as
+# above (a command-line --default-resources replaces this whole block, which is
+# why every rule's mem_mb/runtime lives in set-resources below, not here).
+# Submit from anywhere: jobs run in the workflow directory (--directory, or the
+# submitting directory without it; the plugin passes it to sbatch as -D), so the
+# workflow directory must be on a file system the compute nodes share, and so
+# must this project tree and its venv (jobs run the submitting python).
 executor: slurm
-jobs: 20                      # submissions in flight at once
-latency-wait: 60
+jobs: 20                      # SLURM jobs in flight at once
+# Width of one group job (below): its members run `cores` at a time inside one
+# allocation of `cores` CPUs and `cores` x mem_mb. Raise it (--cores 8) for fewer,
+# wider, shorter group jobs; 2 fits the local test node (workflow/slurm).
+cores: 2
+latency-wait: 60              # shared file systems can be slow to show outputs
 retries: 1                    # runtime doubles on the retry (rules use `attempt`)
 keep-going: true
 rerun-incomplete: true
+printshellcmds: true
 show-failed-logs: true
+
+# Status through squeue. Without it the plugin uses sacct whenever the binary is
+# on PATH; without slurmdbd (as on the local test cluster) sacct fails and the
+# run waits forever. squeue needs the cluster's MinJobAge >= 3 x the initial
+# interval (the plugin checks; 300 s is SLURM's default). On a cluster with
+# working accounting, `--slurm-status-command sacct` also works.
+slurm-status-command: squeue
+# First status check 2 s after a submission (default 40 s: +30 s per DAG level
+# on short jobs); the plugin then backs off by 10 s per idle poll up to 180 s.
+slurm-init-seconds-before-status-checks: 2
+
 default-resources:
-  slurm_partition: "CHANGE_ME_PARTITION"
-  slurm_account: "CHANGE_ME_ACCOUNT"
+  slurm_partition: "CHANGE_ME_PARTITION"   # --default-resources slurm_partition=...
+  slurm_account: "CHANGE_ME_ACCOUNT"       #                     slurm_account=...  (none: no -A check)
   mem_mb: 1000
-  runtime: 15                 # minutes; simulation rules compute theirs from l0 and t_end
-  cpus_per_task: 1
+  runtime: 15
+
+# Every job is single-threaded (rules: threads: 1; Numba without parallel), so
+# --cpus-per-task comes from threads (1) or, for a group job, its width.
+# Measured peak RSS: ~210 MB per droplet run, ~220 MB per flow run (quick and
+# full configs); the rules' 1000/1500 MB keep a margin for the finest l0.
+# Runtime (minutes) of the simulation rules comes from the rules themselves
+# (computed from l0, t_end and the attempt); the others are set here.
 set-resources:
+  warmup:                     # the Numba compile (or cache load); ~1 s warm, ~1-2 min cold
+    mem_mb: 1000
+    runtime: 15
+  angle_k_run:
+    mem_mb: 1000
+  reference:
+    mem_mb: 1000
+  shape:
+    mem_mb: 1000
   optimal_k_search:
     mem_mb: 1500
   flow_run:
     mem_mb: 1500
-# Short jobs travel together so one DAG level is a few submissions, not hundreds:
-# angle x k runs / shapes / reference (group droplet_runs) 10 per job, flow seeds
-# 10 per job (group flow_runs), the tables and figures each as one job per
-# connected component (group summary).
+  table_angle_k: {mem_mb: 1000, runtime: 5}
+  table_optimal_k: {mem_mb: 1000, runtime: 5}
+  table_mode_fits: {mem_mb: 1000, runtime: 5}
+  table_reference: {mem_mb: 1000, runtime: 5}
+  table_shapes: {mem_mb: 1000, runtime: 5}
+  table_flow: {mem_mb: 1000, runtime: 5}
+  fig3: {mem_mb: 1000, runtime: 5}
+  fig4: {mem_mb: 1000, runtime: 5}
+  fig5: {mem_mb: 1000, runtime: 5}
+  fig7: {mem_mb: 1000, runtime: 5}
+  fig8: {mem_mb: 1000, runtime: 5}
+  fig_angle_k: {mem_mb: 1000, runtime: 5}
+  fig_search: {mem_mb: 1000, runtime: 5}
+
+# Grouping: short jobs travel together so one DAG level is a few submissions.
+# The rules put angle_k_run, reference and shape in one group (droplet_runs),
+# but reference and shape wait for the optimal-k searches while angle_k_run only
+# waits for warmup; group-components chunks components regardless of DAG level,
+# so a mixed chunk would hold the angle x k runs back until the searches end.
+# Hence angle_k_run gets a group of its own here. The searches stay one job per
+# l0 (long, sequential). Numba: every simulation takes warmup's output as
+# input, so the one warmup job compiles into mps/__pycache__ (in the shared
+# project tree) before any other job starts, and all later jobs load that cache.
+groups:
+  - angle_k_run=angle_k_runs
+  - reference=summary
+  - shape=summary
 group-components:
-  - droplet_runs=10
-  - flow_runs=10
-  - summary=20
+  - angle_k_runs=10           # angle x k sweep: 10 runs per job (quick: 6 -> 1 job; full: 20 -> 2)
+  - droplet_runs=10           # reference + shapes (quick: 4 -> 1 job; full: 5 -> 1)
+  - flow_runs=10              # flow seeds (quick: 11 -> 2 jobs; full: 120 -> 12)
+  - summary=20                # all tables and figures: one job at the end
