@@ -15,8 +15,9 @@
 executor: slurm
 jobs: 20                      # SLURM jobs in flight at once
 # Width of one group job (below): its members run `cores` at a time inside one
-# allocation of `cores` CPUs and `cores` x mem_mb. Raise it (--cores 8) for fewer,
-# wider, shorter group jobs; 2 fits the local test node (workflow/slurm).
+# allocation of `cores` CPUs and `cores` x mem_mb, for the sum of the runtimes of
+# its rounds. Raise it (--cores 8) for wider, shorter group jobs; 2 fits the
+# local test node (workflow/slurm). It also caps a rule's threads (all are 1).
 cores: 2
 latency-wait: 60              # shared file systems can be slow to show outputs
 retries: 1                    # runtime doubles on the retry (rules use `attempt`)
@@ -37,7 +38,7 @@ slurm-init-seconds-before-status-checks: 2
 
 default-resources:
   slurm_partition: "CHANGE_ME_PARTITION"   # --default-resources slurm_partition=...
-  slurm_account: "CHANGE_ME_ACCOUNT"       #                     slurm_account=...  (none: no -A check)
+  slurm_account: "CHANGE_ME_ACCOUNT"       #                     slurm_account=...  (local test cluster: none)
   mem_mb: 1000
   runtime: 15
 
@@ -57,6 +58,8 @@ set-resources:
     mem_mb: 1000
   shape:
     mem_mb: 1000
+  speed_error_run:
+    mem_mb: 1000
   optimal_k_search:
     mem_mb: 1500
   flow_run:
@@ -74,22 +77,29 @@ set-resources:
   fig8: {mem_mb: 1000, runtime: 5}
   fig_angle_k: {mem_mb: 1000, runtime: 5}
   fig_search: {mem_mb: 1000, runtime: 5}
+  table_drift: {mem_mb: 1000, runtime: 5}
+  fig_drift: {mem_mb: 1000, runtime: 5}
+  table_speed_error: {mem_mb: 1000, runtime: 5}
+  fig_speed_error: {mem_mb: 1000, runtime: 5}
 
 # Grouping: short jobs travel together so one DAG level is a few submissions.
-# The rules put angle_k_run, reference and shape in one group (droplet_runs),
-# but reference and shape wait for the optimal-k searches while angle_k_run only
-# waits for warmup; group-components chunks components regardless of DAG level,
-# so a mixed chunk would hold the angle x k runs back until the searches end.
-# Hence angle_k_run gets a group of its own here. The searches stay one job per
-# l0 (long, sequential). Numba: every simulation takes warmup's output as
-# input, so the one warmup job compiles into mps/__pycache__ (in the shared
-# project tree) before any other job starts, and all later jobs load that cache.
+# Counts are connected components per group job (a component of summary is a
+# table with its figures). The rules put angle_k_run in droplet_runs with
+# reference, shape and speed_error_run, but those wait for the optimal-k
+# searches while angle_k_run waits only for warmup; group-components chunks
+# components regardless of DAG level, so a mixed chunk would hold the angle x k
+# runs back until the last search ends. Hence angle_k_run gets a group of its
+# own here. The searches stay one job per l0 (long, sequential).
+#
+# Numba cache: every simulation rule takes warmup's output as an input, so the
+# single warmup job compiles into mps/__pycache__ (inside the project tree,
+# shared by all jobs) before any other job starts; later jobs only load it. If
+# the tree is read-only on the nodes, export NUMBA_CACHE_DIR=<shared dir>
+# before submitting (sbatch passes the environment on: --export=ALL).
 groups:
   - angle_k_run=angle_k_runs
-  - reference=summary
-  - shape=summary
 group-components:
-  - angle_k_runs=10           # angle x k sweep: 10 runs per job (quick: 6 -> 1 job; full: 20 -> 2)
-  - droplet_runs=10           # reference + shapes (quick: 4 -> 1 job; full: 5 -> 1)
+  - angle_k_runs=10           # angle x k sweep (quick: 6 runs -> 1 job; full: 20 -> 2)
+  - droplet_runs=10           # reference, shapes, speed_error runs (quick: 11 -> 2; full default target: 15 -> 2)
   - flow_runs=10              # flow seeds (quick: 11 -> 2 jobs; full: 120 -> 12)
-  - summary=20                # all tables and figures: one job at the end
+  - summary=50                # all tables and figures: one job at the end
