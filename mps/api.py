@@ -88,6 +88,28 @@ def terminal_velocity(times, vx, window_s):
     return float(v.mean()), float(slope), float(start)
 
 
+def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_dt_s, snaps=()):
+    """sim.run with the progress bar ("auto": on a terminal) and the ParaView series."""
+    bar = None
+    if progress:
+        from .progress import Progress
+        bar = Progress(round(t_end_s / sim.cfg.dt), label=label,
+                       enabled=None if progress == "auto" else bool(progress))
+    writer = None
+    if vtk_dir is not None:
+        from .vtk import VTKSeries
+        writer = VTKSeries(vtk_dir)
+    try:
+        return sim.run(t_end_s, sample_dt_s, progress=bar,
+                       on_frame=None if writer is None else writer.frame,
+                       frame_dt_s=vtk_dt_s if writer else None, snapshot_times_s=snaps)
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            writer.close()
+
+
 def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90.0,
                 sample_dt_s=0.005, terminal_window_s=0.5, progress=False, vtk_dir=None,
                 vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
@@ -123,23 +145,9 @@ def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90
     reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
     segments = flat_wall(-0.1, reach)
     sim = Simulation(p, pos0, segments)
-    bar = None
-    if progress:
-        from .progress import Progress
-        bar = Progress(round(t_end_s / dt_s), label=f"droplet l0={l0_mm:g}mm k={k:g}",
-                       enabled=None if progress == "auto" else bool(progress))
-    writer = None
-    if vtk_dir is not None:
-        from .vtk import VTKSeries
-        writer = VTKSeries(vtk_dir)
-    times, rows, snapshots = sim.run(t_end_s, sample_dt_s, progress=bar,
-                                     on_frame=None if writer is None else writer.frame,
-                                     frame_dt_s=vtk_dt_s if writer else None,
-                                     snapshot_times_s=snaps)
-    if bar is not None:
-        bar.close()
-    if writer is not None:
-        writer.close()
+    times, rows, snapshots = _run_with_outputs(
+        sim, f"droplet l0={l0_mm:g}mm k={k:g}", t_end_s, sample_dt_s, progress, vtk_dir,
+        vtk_dt_s, snaps)
     ds = droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
     ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed)})
     if snaps:
@@ -258,22 +266,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
                          n_ports=n_ports, clearance_l0=clearance_l0,
                          inlet_velocity_m_s=inlet_velocity_m_s)
-    bar = None
-    if progress:
-        from .progress import Progress
-        bar = Progress(round(t_end_s / dt_s), label=f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}",
-                       enabled=None if progress == "auto" else bool(progress))
-    writer = None
-    if vtk_dir is not None:
-        from .vtk import VTKSeries
-        writer = VTKSeries(vtk_dir)
-    times, rows, _ = sim.run(t_end_s, sample_dt_s, progress=bar,
-                             on_frame=None if writer is None else writer.frame,
-                             frame_dt_s=vtk_dt_s if writer else None)
-    if bar is not None:
-        bar.close()
-    if writer is not None:
-        writer.close()
+    times, rows, _ = _run_with_outputs(sim, f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}", t_end_s,
+                                       sample_dt_s, progress, vtk_dir, vtk_dt_s)
     status, div_step = sim.status()
     ct, cid, cvx, cvy, ch = sim.crossings()
     fs = sim.fstat

@@ -10,7 +10,7 @@ fstat[] slots (int64): see F_* below. fpar[] (float64): see P_* below.
 import numpy as np
 from numba import njit
 
-from .timestep import C_DIVERGED_STEP, C_STATUS, C_STEPS, STATUS_OK, step
+from .timestep import C_STEPS, counted_step
 
 F_PTR, F_QUEUE, F_CREATED, F_REMOVED_END, F_REMOVED_OUT, F_CROSSINGS, F_DEFERRED, \
     F_MAX_QUEUE, F_EJECTED = range(9)
@@ -167,12 +167,9 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
         n = n_arr[0]
         for i in range(n):
             x_old[i] = pos[i, 0]
-        status, nbr, wpair, a_col, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                press, n, ws, nbr, wpair, a_col, a_val)
-        ws.counters[C_STEPS] += 1
-        if status != STATUS_OK:
-            ws.counters[C_STATUS] = status
-            ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
+        ok, nbr, wpair, a_col, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
+                                                    press, n, ws, nbr, wpair, a_col, a_val)
+        if not ok:
             break
         record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cross_t,
                          cross_id, cross_vx, cross_vy, cross_h, fstat)

@@ -807,6 +807,15 @@ def run_flow_case(case: FlowCase, progress=False):
 
 # --------------------------------------------------------------------------- tables
 
+def load_all(paths):
+    """Open and load a list of netCDF files (closing each)."""
+    out = []
+    for p in paths:
+        with xr.open_dataset(p) as ds:
+            out.append(ds.load())
+    return out
+
+
 def _var(values, units, long_name, dims):
     attrs = {"long_name": long_name}
     if units is not None:

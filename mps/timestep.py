@@ -177,16 +177,28 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
 
 
 @njit(cache=True)
+def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col,
+                 a_val):
+    """step, counted in ws.counters, the status and step of a divergence kept there.
+
+    Returns (ok, nbr, wpair, a_col, a_val)."""
+    status, nbr, wpair, a_col, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n,
+                                            ws, nbr, wpair, a_col, a_val)
+    ws.counters[C_STEPS] += 1
+    if status != STATUS_OK:
+        ws.counters[C_STATUS] = status
+        ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
+    return status == STATUS_OK, nbr, wpair, a_col, a_val
+
+
+@njit(cache=True)
 def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col, a_val,
             n_steps):
     """Run n_steps steps; stops early on divergence (status in ws.counters)."""
     for _ in range(n_steps):
-        status, nbr, wpair, a_col, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                press, n, ws, nbr, wpair, a_col, a_val)
-        ws.counters[C_STEPS] += 1
-        if status != STATUS_OK:
-            ws.counters[C_STATUS] = status
-            ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
+        ok, nbr, wpair, a_col, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
+                                                    press, n, ws, nbr, wpair, a_col, a_val)
+        if not ok:
             break
     return nbr, wpair, a_col, a_val
 

@@ -7,12 +7,7 @@ from mps.speed_error import speed_error_table
 sm = snakemake  # noqa: F821
 
 
-def load(paths):
-    out = []
-    for p in paths:
-        with xr.open_dataset(p) as ds:
-            out.append(ds.load())
-    return out
+load = study.load_all
 
 
 with study.log_to(sm.log[0]):

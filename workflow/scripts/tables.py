@@ -1,8 +1,6 @@
 """Aggregate per-run files into one table (netCDF + CSV copies)."""
 from pathlib import Path
 
-import xarray as xr
-
 from mps import fits, study
 
 sm = snakemake  # noqa: F821
@@ -10,12 +8,7 @@ config = sm.config
 name = sm.params.table
 
 
-def load(paths):
-    out = []
-    for p in paths:
-        with xr.open_dataset(p) as ds:
-            out.append(ds.load())
-    return out
+load = study.load_all
 
 
 def check(written, declared):
