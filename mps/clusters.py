@@ -7,7 +7,6 @@ neighbour list; the main cluster is the largest, ties going to the one with
 the smallest particle index (deterministic).
 """
 
-import numpy as np
 from numba import njit
 
 
@@ -53,9 +52,3 @@ def label_clusters(pos, n, start, nbr, link, parent, size):
             best_size = size[i]
             best = i
     return best
-
-
-def cluster_sizes(parent, n):
-    """Sizes of all clusters, largest first (Python helper for reports/tests)."""
-    roots, counts = np.unique(parent[:n], return_counts=True)
-    return np.sort(counts)[::-1]
