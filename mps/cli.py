@@ -74,16 +74,10 @@ def _default_out(a):
 
 
 def cmd_droplet(a):
-    from .api import make_params, run_droplet
-    from .params import validate
+    from .api import run_droplet
     from .provenance import write_netcdf
-    from .scenes.droplet import droplet_positions
     numerics = _numerics(a)
-    # validate everything before any work, so a bad input leaves no file behind
-    validate(make_params(a.l0, a.k, a.angle, a.dt, a.theta, **numerics))
-    droplet_positions(a.l0 * 1e-3)  # raises for an l0 too large for the droplet
-    if not a.t_end > 0:
-        raise ParameterError(f"t_end = {a.t_end!r} s is outside its valid range (0, inf) s")
+    # run_droplet validates every input before any work; the file is written only at the end
     out = a.out or _default_out(a)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=a.sample_dt, terminal_window_s=a.window,
