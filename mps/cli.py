@@ -179,11 +179,15 @@ def cmd_profile(a):
     p = make_params(a.l0, a.k, a.angle)
     positions = [[0.0, p.l0_m]] if a.lone else droplet_positions(p.l0_m)
     sim = Simulation(p, positions, flat_wall(-0.1, 25.0))
+    from .clock import constant_rate
+    if constant_rate() is False:
+        print("warning: this CPU's cycle counter may not run at a constant rate; "
+              "the phase times below may be off", file=sys.stderr)
     rows, total, loop = profile_run(sim, a.steps, warmup_steps=a.warmup)
     print(f"profile: droplet l0={a.l0:g}mm N={sim.n} k={a.k:g}, {a.steps} steps after "
           f"{a.warmup} warm-up steps; loop {loop:.3f} s ({1e3 * loop / a.steps:.3f} ms/step)")
     for name, sec, us, pct in rows:
-        print(f"  {name:<16} {sec:8.3f} s {us:9.1f} us/step {pct:5.1f} %")
+        print(f"  {name:<19} {sec:8.3f} s {us:9.1f} us/step {pct:5.1f} %")
     st = sim.stats()
     print(f"  CG solves {st['cg_solves']} ({st['cg_iterations_mean']:.1f} it/solve), "
           f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps")

@@ -3,7 +3,7 @@
 Two particles are connected when they are closer than re (3.1 l0), the reach
 of every force between them: a particle farther than that from all others
 feels nothing of the droplet, so it has detached. Union-find over the
-neighbour list; the main cluster is the largest, ties going to the one with
+half neighbour list (each pair once); the main cluster is the largest, ties going to the one with
 the smallest particle index (deterministic).
 """
 
@@ -19,16 +19,15 @@ def _find(parent, i):
 
 
 @njit(cache=True)
-def label_clusters(pos, n, start, nbr, link, parent, size):
+def label_clusters(pos, n, order, start, nbr, link, parent, size):
     """parent[i] becomes the root of i's cluster. Returns the main root (-1 if n == 0)."""
     link2 = link * link
     for i in range(n):
         parent[i] = i
-    for i in range(n):
-        for a in range(start[i], start[i + 1]):
+    for s in range(n):
+        i = order[s]
+        for a in range(start[s], start[s + 1]):
             j = nbr[a]
-            if j <= i:
-                continue
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             if dx * dx + dy * dy < link2:

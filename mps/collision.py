@@ -11,8 +11,11 @@ from numba import njit
 
 
 @njit(cache=True)
-def collide(cfg, pos, vel, n, start, nbr, dvel):
-    """Apply the collision impulses in place; returns the number of pairs hit."""
+def collide(cfg, pos, vel, n, order, start, nbr, dvel):
+    """Apply the collision impulses in place; returns the number of pairs hit.
+
+    start/nbr is the half list (each pair once).
+    """
     dist = cfg.collision_distance * cfg.l0
     d2lim = dist * dist
     coef = 0.5 * (1.0 + cfg.restitution)
@@ -20,8 +23,9 @@ def collide(cfg, pos, vel, n, start, nbr, dvel):
     for i in range(n):
         dvel[i, 0] = 0.0
         dvel[i, 1] = 0.0
-    for i in range(n):
-        for a in range(start[i], start[i + 1]):
+    for s in range(n):
+        i = order[s]
+        for a in range(start[s], start[s + 1]):
             j = nbr[a]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
@@ -33,10 +37,14 @@ def collide(cfg, pos, vel, n, start, nbr, dvel):
             ey = dy / r
             approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
             if approach > 0.0:
-                dvel[i, 0] -= coef * approach * ex
-                dvel[i, 1] -= coef * approach * ey
-                if j > i:
-                    hits += 1
+                # equal and opposite: the half list holds each pair once
+                jx = coef * approach * ex
+                jy = coef * approach * ey
+                dvel[i, 0] -= jx
+                dvel[i, 1] -= jy
+                dvel[j, 0] += jx
+                dvel[j, 1] += jy
+                hits += 1
     dt = cfg.dt
     for i in range(n):
         vel[i, 0] += dvel[i, 0]

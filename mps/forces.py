@@ -24,19 +24,28 @@ def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
 
 
 @njit(cache=True)
-def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
-                    z_tab, fwet_tab, acc, gamma):
+def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
+                    z_tab, fwet_tab, acc, gamma, lap):
     """Acceleration of every particle from all explicit terms but wall friction.
 
     gamma[i] receives the wall friction rate (1/s) so the caller can apply it
-    explicitly or implicitly.
+    explicitly or implicitly. Both pair terms are antisymmetric, so each pair
+    of the half list is evaluated once and added to i and subtracted from j;
+    lap is a work array (n, 2) for the viscous sums.
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
     inv_m = 1.0 / cfg.mass
+    c_ff = cfg.c_ff
     for i in range(n):
+        lap[i, 0] = 0.0
+        lap[i, 1] = 0.0
+        acc[i, 0] = 0.0
+        acc[i, 1] = 0.0
+    for s in range(n):
+        i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
         uxi = vel[i, 0]
@@ -45,7 +54,7 @@ def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall
         lap_y = 0.0
         fx = 0.0
         fy = 0.0
-        for a in range(start[i], start[i + 1]):
+        for a in range(start[s], start[s + 1]):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
@@ -57,20 +66,31 @@ def explicit_forces(cfg, pos, vel, n, start, nbr, wall_d, wall_nx, wall_ny, wall
             r = r2 ** 0.5 if inside else re   # a select, not a branch
             inv_r = 1.0 / r
             w = re * inv_r - 1.0
-            lap_x += w * (vel[j, 0] - uxi)
-            lap_y += w * (vel[j, 1] - uyi)
+            vx = w * (vel[j, 0] - uxi)
+            vy = w * (vel[j, 1] - uyi)
+            lap_x += vx
+            lap_y += vy
+            lap[j, 0] -= vx
+            lap[j, 1] -= vy
             # Kondo pair force c (r - l0)(r - re) (r_i - r_j)/r  (eq. 9)
-            f = cfg.c_ff * (r - l0) * (r - re) * inv_r
+            f = c_ff * (r - l0) * (r - re) * inv_r
             fx += f * dx
             fy += f * dy
-        ax = visc_coef * lap_x + cfg.gx + fx * inv_m
-        ay = visc_coef * lap_y + cfg.gy + fy * inv_m
+            acc[j, 0] -= f * dx
+            acc[j, 1] -= f * dy
+        lap[i, 0] += lap_x
+        lap[i, 1] += lap_y
+        acc[i, 0] += fx
+        acc[i, 1] += fy
+    for i in range(n):
+        ax = visc_coef * lap[i, 0] + cfg.gx + acc[i, 0] * inv_m
+        ay = visc_coef * lap[i, 1] + cfg.gy + acc[i, 1] * inv_m
         g_i = 0.0
         if wall_on[i]:
-            s = wall_d[i] / l0
-            if s < cfg.re:
-                z = table_lookup(z_tab, cfg.table_r0, cfg.table_dr, s)
-                fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, s)
+            d = wall_d[i] / l0
+            if d < cfg.re:
+                z = table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
+                fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
                 ax += fw * wall_nx[i] * inv_m
                 ay += fw * wall_ny[i] * inv_m
                 g_i = cfg.friction_per_z * z

@@ -4,6 +4,20 @@ One list serves every operator of a step: it holds all pairs closer than
 re + skin, built from a cell grid of that size, and is rebuilt only when some
 particle has moved more than skin/2 since the last build. Rows are filled in
 a fixed order, so the same positions give the same list.
+
+It is a half list in cell order. At a build the particles are sorted by cell
+(`order[s]` is the particle of rank s); row s holds the neighbours of
+order[s] that come later in that order. Every pair term of MPS is symmetric
+(number density, the Poisson matrix) or antisymmetric (viscosity, surface
+tension, collision, the gradient sums), so one evaluation per pair serves
+both particles; with the Poisson rows numbered in the same order, the list's
+pairs are exactly the matrix's upper triangle. Later ranks lie in the rest
+of the own cell and in the four cells after it in key order (the one above,
+and the column to the right), half the 3 x 3 stencil, so a build tests half
+the candidates a full list would.
+
+Loops over the list read: for s in range(n): i = order[s];
+for a in range(start[s], start[s + 1]): j = nbr[a].
 """
 
 import numpy as np
@@ -39,11 +53,12 @@ def needs_rebuild(pos, n, ref_pos, skin):
 
 
 @njit(cache=True)
-def build_list(pos, n, cutoff, ref_pos, sort_buf, cell_keys, start, nbr):
+def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
     """Rebuild the neighbour list; returns the list array (grown if it had to be).
 
-    sort_buf and cell_keys are work arrays of length >= n. start[i]:start[i+1]
-    indexes the neighbours of i in nbr (i itself excluded).
+    order and cell_keys are work arrays of length >= n: order receives the
+    particles in cell order, and start[s]:start[s+1] indexes in nbr the
+    neighbours of order[s] of later rank (the half list).
     """
     if n == 0:
         start[0] = 0
@@ -66,39 +81,50 @@ def build_list(pos, n, cutoff, ref_pos, sort_buf, cell_keys, start, nbr):
     for i in range(n):
         cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
         cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
-        sort_buf[i] = (cx * ny + cy) * cap + i
-    buf = sort_buf[:n]
-    buf.sort()
-    for a in range(n):
-        cell_keys[a] = buf[a] // cap
-        buf[a] = buf[a] % cap  # from here on buf holds particle indices in cell order
+        order[i] = (cx * ny + cy) * cap + i
+    buf = order[:n]
+    buf.sort()  # by cell, then by particle index: deterministic
+    for s in range(n):
+        cell_keys[s] = buf[s] // cap
+        buf[s] = buf[s] % cap  # from here on order holds particle indices in cell order
     keys = cell_keys[:n]
     cut2 = cutoff * cutoff
-    cursor = 0
     for i in range(n):
         ref_pos[i, 0] = pos[i, 0]
         ref_pos[i, 1] = pos[i, 1]
-    for i in range(n):
-        start[i] = cursor
-        cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
-        cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
+    cursor = 0
+    key = np.int64(-1)
+    own_end = 0
+    right_lo = 0
+    right_hi = 0
+    for s in range(n):
+        start[s] = cursor
+        i = buf[s]
+        if keys[s] != key:
+            # ranges shared by every particle of this cell
+            key = keys[s]
+            own_end = np.searchsorted(keys, key + 2)      # own cell, then the one above
+            right_lo = np.searchsorted(keys, key + ny - 1)  # right column, three cells
+            right_hi = np.searchsorted(keys, key + ny + 2)
+        need = (own_end - s - 1) + (right_hi - right_lo)
+        if cursor + need > nbr.shape[0]:
+            grown = np.empty(2 * nbr.shape[0] + need, dtype=nbr.dtype)
+            grown[:cursor] = nbr[:cursor]
+            nbr = grown
         xi = pos[i, 0]
         yi = pos[i, 1]
-        for ox in range(-1, 2):
-            # the three cells of one column are contiguous in key order
-            k_lo = (cx + ox) * ny + cy - 1
-            a0 = np.searchsorted(keys, k_lo)
-            a1 = np.searchsorted(keys, k_lo + 3)
-            if cursor + (a1 - a0) > nbr.shape[0]:
-                grown = np.empty(2 * nbr.shape[0] + (a1 - a0), dtype=nbr.dtype)
-                grown[:cursor] = nbr[:cursor]
-                nbr = grown
-            for a in range(a0, a1):
-                # branch-free append: write always, advance only for a pair
-                j = buf[a]
-                dx = pos[np.uint64(j), 0] - xi
-                dy = pos[np.uint64(j), 1] - yi
-                nbr[cursor] = j
-                cursor += (dx * dx + dy * dy < cut2) & (j != i)
+        for a in range(s + 1, own_end):
+            # branch-free append: write always, advance only for a pair
+            j = buf[a]
+            dx = pos[np.uint64(j), 0] - xi
+            dy = pos[np.uint64(j), 1] - yi
+            nbr[cursor] = j
+            cursor += dx * dx + dy * dy < cut2
+        for a in range(right_lo, right_hi):
+            j = buf[a]
+            dx = pos[np.uint64(j), 0] - xi
+            dy = pos[np.uint64(j), 1] - yi
+            nbr[cursor] = j
+            cursor += dx * dx + dy * dy < cut2
     start[n] = cursor
     return nbr

@@ -45,8 +45,9 @@ class Numerics:
     relaxation: float = 0.2          # factor on the PPE source term (textbook value)
     implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
     # Linear solver and neighbour list
-    cg_tol: float = 1.0e-8
+    cg_tol: float = 1.0e-8           # on the SSOR-preconditioned residual (mps/pressure.py)
     cg_max_iter: int = 500
+    ssor_omega: float = 1.2          # SSOR preconditioner's relaxation, 0 < omega < 2
     skin: float = 0.5                # Verlet skin, in units of l0
     # Runtime divergence guard: a particle moving more than this many l0 in a step
     max_step_l0: float = 1.0
@@ -186,6 +187,7 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("relaxation", nu.relaxation, lo=0.0, hi=1.0, lo_open=True)
     _check_range("cg_tol", nu.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     _check_range("cg_max_iter", nu.cg_max_iter, lo=1)
+    _check_range("ssor_omega", nu.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
     _check_range("skin", nu.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", nu.max_step_l0, lo=0.0, lo_open=True)
     if nu.check_dt:

@@ -1,10 +1,14 @@
 """Pressure: number density, free surface, Poisson equation, gradient (eq. 5, 6, 13).
 
 The Poisson equation (eq. 6) is assembled once per step as a sparse matrix
-over the non-surface particles (surface particles are Dirichlet P = 0) and
-solved by a Jacobi-preconditioned conjugate gradient started from the
-previous step's pressure. Two optional textbook regularisations: a small
-compressibility on the diagonal and a relaxation factor on the source.
+over the non-surface particles (surface particles are Dirichlet P = 0): its
+diagonal, and its strict upper triangle in CSR, which is exactly the half
+neighbour list's pairs between two non-surface particles. It is solved by
+a conjugate gradient with the symmetric SOR preconditioner in Eisenstat's
+form (one sweep down and one up per iteration, no separate matrix product),
+started from the previous step's pressure. Two optional textbook
+regularisations: a small compressibility on the diagonal and a relaxation
+factor on the source.
 
 A group of non-surface particles with no surface particle among its
 neighbours, directly or through other non-surface particles, has no
@@ -16,200 +20,365 @@ space). Such particles are detected each step and treated as surface
 import numpy as np
 from numba import njit
 
+from .clusters import _find
 from .wall import table_lookup
 
 
 @njit(cache=True)
-def number_density(cfg, pos, n, start, nbr, wall_d, wall_on, z_tab, nd, wpair):
-    """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12).
+def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair):
+    """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12); nd_fluid[i] = the fluid part alone.
 
-    wpair[a] keeps (w, r) of list entry a at r*, for the Poisson matrix and
-    the gradient of the same step (r = re, w = 0 for pairs past re).
+    wpair[a] keeps (w, r) of half-list entry a at r*, for the Poisson matrix
+    and the gradient of the same step (r = re, w = 0 for pairs past re).
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     for i in range(n):
-        s = 0.0
-        for a in range(start[i], start[i + 1]):
+        nd_fluid[i] = 0.0
+    for s in range(n):
+        i = order[s]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        w_sum = 0.0
+        for a in range(start[s], start[s + 1]):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
             r2 = dx * dx + dy * dy
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re  # outside: r = re, w = 0 exactly (see forces.py)
             w = re / r - 1.0
             wpair[a, 0] = w
             wpair[a, 1] = r
-            s += w
+            w_sum += w
+            nd_fluid[j] += w  # symmetric weight: the pair counts for both
+        nd_fluid[i] += w_sum
+    for i in range(n):
+        v = nd_fluid[i]
         if wall_on[i]:
             d = wall_d[i] / l0
             if d < cfg.re:
-                s += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
-        nd[i] = s
+                v += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
+        nd[i] = v
 
 
 @njit(cache=True)
-def classify(cfg, n, start, nbr, nd, wpair, row_of, queue):
+def classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent, anchored):
     """Free surface (eq. 5) and anchor check. Returns (n_rows, n_unanchored).
 
-    row_of[i] = PPE row of particle i, or -1 for Dirichlet (surface) particles.
+    row_of[i] = PPE row of particle i (numbered in list order), or -1 for
+    Dirichlet (surface) particles. Non-surface particles are joined by
+    union-find over interacting pairs (w > 0); a group is anchored when one
+    of its members interacts with a surface particle. parent and anchored
+    are work arrays of length >= n.
     """
     thresh = cfg.beta * cfg.n0
     for i in range(n):
-        row_of[i] = -1 if nd[i] < thresh else -2  # -2: interior, not yet anchored
-    # Breadth-first search from interior particles touching the surface.
-    head = 0
-    tail = 0
+        parent[i] = i
+        anchored[i] = 0
+    for s in range(n):
+        i = order[s]
+        surf_i = nd[i] < thresh
+        ri = _find(parent, i)  # i's root, kept current through the row's unions
+        for a in range(start[s], start[s + 1]):
+            if wpair[a, 0] <= 0.0:
+                continue
+            j = nbr[a]
+            surf_j = nd[j] < thresh
+            if surf_i:
+                if not surf_j:
+                    anchored[j] = 1
+            elif surf_j:
+                anchored[i] = 1
+            else:
+                rj = _find(parent, j)
+                if rj != ri:  # link the larger root under the smaller
+                    if ri < rj:
+                        parent[rj] = ri
+                    else:
+                        parent[ri] = rj
+                        ri = rj
     for i in range(n):
-        if row_of[i] == -2:
-            for a in range(start[i], start[i + 1]):
-                if wpair[a, 0] > 0.0 and row_of[nbr[a]] == -1:
-                    row_of[i] = -3  # anchored, queued
-                    queue[tail] = i
-                    tail += 1
-                    break
-    while head < tail:
-        i = queue[head]
-        head += 1
-        for a in range(start[i], start[i + 1]):
-            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
-            if wpair[a, 0] > 0.0 and row_of[j] == -2:
-                row_of[j] = -3
-                queue[tail] = j
-                tail += 1
+        if anchored[i] and nd[i] >= thresh:
+            anchored[_find(parent, i)] = 1
     n_rows = 0
     unanchored = 0
-    for i in range(n):
-        if row_of[i] == -3:
+    for s in range(n):  # rows in list order: the list's pairs are then the upper triangle
+        i = order[s]
+        if nd[i] < thresh:
+            row_of[i] = -1
+        elif anchored[_find(parent, i)]:
             row_of[i] = n_rows
             n_rows += 1
-        elif row_of[i] == -2:
+        else:
             row_of[i] = -1
             unanchored += 1
     return n_rows, unanchored
 
 
 @njit(cache=True)
-def assemble(cfg, n, start, nbr, nd, wpair, row_of, a_start, a_col, a_val, a_diag, rhs, particle_of):
-    """CSR matrix of sum_j w_ij (P_i - P_j) + c P_i = b_i for the PPE rows.
+def assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, u_start, u_col, u_val, a_diag,
+             rhs, particle_of):
+    """Diagonal and strict upper triangle (CSR) of sum_j w_ij (P_i - P_j) + c P_i = b_i.
 
     Multiplying eq. 6 by -lambda0 n0 rho / (2d) gives a symmetric positive
-    (semi-)definite matrix: diagonal sum_j w_ij over all neighbours plus the
-    compressibility term, off-diagonal -w_ij for non-surface neighbours; and
-    b_i = relaxation * lambda0 rho / (2 d dt^2) (n*_i - n0).
+    definite matrix: diagonal sum_j w_ij over all fluid neighbours
+    (nd_fluid) plus the compressibility term, off-diagonal -w_ij for
+    non-surface neighbours; and b_i = relaxation * lambda0 rho / (2 d dt^2)
+    (n*_i - n0). Rows follow the list's order and the half list holds later
+    particles only, so every entry of row_of[i]'s row lies right of the
+    diagonal.
+    Returns the number of upper entries.
     """
     dt2 = cfg.dt * cfg.dt
     diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
     src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * 2.0 * dt2)
     nnz = 0
-    for i in range(n):
+    for s in range(n):
+        i = order[s]
         k = row_of[i]
         if k < 0:
             continue
         particle_of[k] = i
-        a_start[k] = nnz
-        d = diag_c
-        for a in range(start[i], start[i + 1]):
-            w = wpair[a, 0]
-            if w <= 0.0:
-                continue
-            d += w
+        u_start[k] = nnz
+        for a in range(start[s], start[s + 1]):
             kj = row_of[nbr[a]]
-            if kj >= 0:
-                a_col[nnz] = kj
-                a_val[nnz] = -w
-                nnz += 1
-        a_diag[k] = d
+            w = wpair[a, 0]
+            # branch-free append of the pairs with w > 0 between two rows
+            u_col[nnz] = kj
+            u_val[nnz] = -w
+            nnz += (kj >= 0) & (w > 0.0)
+        a_diag[k] = diag_c + nd_fluid[i]
         rhs[k] = src * (nd[i] - cfg.n0)
     return nnz
 
 
 @njit(cache=True)
-def _matvec(n_rows, a_start_end, a_col, a_val, a_diag, x, out):
-    """out = A x. Column indices are read as unsigned, which spares numba's
-    negative-index wraparound test on every gather (about 25 % of the time)."""
-    for k in range(n_rows):
-        s = a_diag[k] * x[k]
-        for a in range(a_start_end[k], a_start_end[k + 1]):
-            s += a_val[a] * x[np.uint64(a_col[a])]
-        out[k] = s
+def _upper_solve(n_rows, u_start, u_col, u_val, inv_dt, v, t):
+    """t = (Dt + U)^-1 v, a backward sweep (rows in descending order)."""
+    for k in range(n_rows - 1, -1, -1):
+        s = v[k]
+        for a in range(u_start[k], u_start[k + 1]):
+            s -= u_val[a] * t[np.uint64(u_col[a])]
+        t[k] = s * inv_dt[k]
 
 
 @njit(cache=True)
-def pcg(n_rows, a_start, a_col, a_val, a_diag, b, x, r, z, p, q, inv_d, tol, max_iter):
-    """Jacobi-preconditioned conjugate gradient; x holds the start and the answer.
+def _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, v, y):
+    """y = (Dt + U^T)^-1 v, a forward sweep in column form over the upper
+    storage; v is overwritten."""
+    for k in range(n_rows):
+        yk = v[k] * inv_dt[k]
+        y[k] = yk
+        for a in range(u_start[k], u_start[k + 1]):
+            v[np.uint64(u_col[a])] -= u_val[a] * yk
 
-    inv_d receives 1/diag (multiplications instead of divisions in the loop).
-    Stops at ||r|| <= tol ||b||. Returns the iteration count, or -1 when it
-    did not converge within max_iter (or -2 on a non-finite residual).
+
+@njit(cache=True)
+def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
+    """Conjugate gradient on A = D + U + U^T with the SSOR preconditioner
+    M = (Dt + L) Dt^-1 (Dt + U), Dt = D/omega, L = U^T, in Eisenstat's form.
+
+    CG runs on the split system Ahat xhat = bhat, Ahat = (Dt+L)^-1 A (Dt+U)^-1,
+    xhat = (Dt+U) x, bhat = (Dt+L)^-1 b, with Dt as its (diagonal)
+    preconditioner; Ahat v = t + (Dt+L)^-1 (v + (D - 2 Dt) t), t = (Dt+U)^-1 v,
+    costs one sweep down and one up, about one product with A. This is the
+    same CG iterate sequence as PCG with M on A, at about half the cost.
+
+    x holds the start and receives the answer. Stops when the preconditioned
+    residual ||rhat||_Dt <= tol ||bhat||_Dt (the true relative residual
+    lands within a factor of about 2 of tol, measured). cg is a work array
+    (8, >= n_rows). Returns the iteration count, -1 when not converged in
+    max_iter, -2 on a non-finite residual.
     """
-    _matvec(n_rows, a_start, a_col, a_val, a_diag, x, q)
+    dtl = cg[0]
+    inv_dt = cg[1]
+    kk = cg[2]
+    r = cg[3]
+    xh = cg[4]
+    p = cg[5]
+    q = cg[6]
+    t = cg[7]
+    for k in range(n_rows):
+        dtl[k] = a_diag[k] / omega
+        inv_dt[k] = omega / a_diag[k]
+        kk[k] = a_diag[k] - 2.0 * dtl[k]
+        r[k] = b[k] - a_diag[k] * x[k]
+    # r = b - A x (symmetric product from the upper storage), xhat = (Dt + U) x
+    for k in range(n_rows):
+        s = 0.0
+        xk = x[k]
+        for a in range(u_start[k], u_start[k + 1]):
+            j = np.uint64(u_col[a])
+            s += u_val[a] * x[j]
+            r[j] -= u_val[a] * xk
+        r[k] -= s
+        xh[k] = dtl[k] * xk + s
+    # bhat, for the scale of the stopping test (t as scratch)
+    for k in range(n_rows):
+        t[k] = b[k]
+    _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, t, q)
     bnorm2 = 0.0
+    for k in range(n_rows):
+        bnorm2 += q[k] * dtl[k] * q[k]
+    _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, r, q)  # rhat into q
     rz = 0.0
-    for k in range(n_rows):  # the preconditioner, inverted once
-
-        inv_d[k] = 1.0 / a_diag[k]
     for k in range(n_rows):
-        r[k] = b[k] - q[k]
-        z[k] = r[k] * inv_d[k]
-        p[k] = z[k]
-        rz += r[k] * z[k]
-        bnorm2 += b[k] * b[k]
+        r[k] = q[k]
+        p[k] = dtl[k] * r[k]
+        rz += r[k] * p[k]
     lim2 = tol * tol * bnorm2
-    rr = 0.0
-    for k in range(n_rows):
-        rr += r[k] * r[k]
-    if rr <= lim2 or bnorm2 == 0.0:
-        return 0
-    for it in range(1, max_iter + 1):
-        _matvec(n_rows, a_start, a_col, a_val, a_diag, p, q)
-        pq = 0.0
-        for k in range(n_rows):
-            pq += p[k] * q[k]
-        alpha = rz / pq
-        rr = 0.0
-        rz_new = 0.0
-        for k in range(n_rows):
-            x[k] += alpha * p[k]
-            r[k] -= alpha * q[k]
-            rr += r[k] * r[k]
-            z[k] = r[k] * inv_d[k]
-            rz_new += r[k] * z[k]
-        if not np.isfinite(rr):
-            return -2
-        if rr <= lim2:
-            return it
-        beta = rz_new / rz
-        rz = rz_new
-        for k in range(n_rows):
-            p[k] = z[k] + beta * p[k]
-    return -1
+    its = 0
+    if rz > lim2 and bnorm2 > 0.0:
+        its = -1
+        beta = 0.0
+        for it in range(1, max_iter + 1):
+            # One backward sweep: p = Dt rhat + beta p (row k is final before
+            # the sweep needs it), t = (Dt+U)^-1 p, q = p + (D - 2 Dt) t.
+            for k in range(n_rows - 1, -1, -1):
+                pk = p[k] if it == 1 else dtl[k] * r[k] + beta * p[k]
+                p[k] = pk
+                s = pk
+                for a in range(u_start[k], u_start[k + 1]):
+                    s -= u_val[a] * t[np.uint64(u_col[a])]
+                tk = s * inv_dt[k]
+                t[k] = tk
+                q[k] = pk + kk[k] * tk
+            # One forward sweep (column form): q <- (Dt+L)^-1 q + t = Ahat p, and p.q
+            pq = 0.0
+            for k in range(n_rows):
+                yk = q[k] * inv_dt[k]
+                for a in range(u_start[k], u_start[k + 1]):
+                    q[np.uint64(u_col[a])] -= u_val[a] * yk
+                qk = yk + t[k]
+                q[k] = qk
+                pq += p[k] * qk
+            alpha = rz / pq
+            rz_new = 0.0
+            for k in range(n_rows):
+                xh[k] += alpha * p[k]
+                rk = r[k] - alpha * q[k]
+                r[k] = rk
+                rz_new += rk * dtl[k] * rk
+            if not np.isfinite(rz_new):
+                return -2
+            if rz_new <= lim2:
+                its = it
+                break
+            beta = rz_new / rz
+            rz = rz_new
+    _upper_solve(n_rows, u_start, u_col, u_val, inv_dt, xh, x)  # x = (Dt + U)^-1 xhat
+    return its
 
 
 @njit(cache=True)
-def solve_pressure(cfg, n, start, nbr, nd, wpair, row_of, queue, a_start, a_col, a_val,
-                   a_diag, rhs, particle_of, x, r, z, p, q, inv_d, press, press_raw, counters):
-    """Classify, assemble, solve; writes press[:n]. Returns False on a non-finite solve.
+def classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+                      u_start, u_col, u_val, a_diag, rhs, particle_of):
+    """classify + assemble in one sweep of the list, for the common case.
 
-    press_raw keeps the unclamped solution per particle: the warm start of
-    the next step (the clamped field would be a worse start).
+    Rows are numbered first as if every non-surface particle were anchored;
+    the anchor check runs alongside the assembly. Returns (n_rows, nnz,
+    n_unanchored); when n_unanchored > 0 the system is not valid and the
+    caller redoes it with classify and assemble (which give the same
+    matrix when everything is anchored).
     """
-    n_rows, unanchored = classify(cfg, n, start, nbr, nd, wpair, row_of, queue)
+    thresh = cfg.beta * cfg.n0
+    dt2 = cfg.dt * cfg.dt
+    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
+    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * 2.0 * dt2)
+    n_rows = 0
+    for s in range(n):
+        i = order[s]
+        parent[i] = i
+        anchored[i] = 0
+        if nd[i] < thresh:
+            row_of[i] = -1
+        else:
+            row_of[i] = n_rows
+            n_rows += 1
+    nnz = 0
+    for s in range(n):
+        i = order[s]
+        k = row_of[i]
+        if k < 0:
+            # a surface particle anchors its interacting non-surface neighbours
+            for a in range(start[s], start[s + 1]):
+                j = nbr[a]
+                if wpair[a, 0] > 0.0 and row_of[j] >= 0:
+                    anchored[j] = 1
+            continue
+        particle_of[k] = i
+        u_start[k] = nnz
+        ri = _find(parent, i)  # i's root, kept current through the row's unions
+        for a in range(start[s], start[s + 1]):
+            j = nbr[a]
+            kj = row_of[j]
+            w = wpair[a, 0]
+            # branch-free append of the pairs with w > 0 between two rows
+            u_col[nnz] = kj
+            u_val[nnz] = -w
+            nnz += (kj >= 0) & (w > 0.0)
+            if w > 0.0:
+                if kj < 0:
+                    anchored[i] = 1
+                else:
+                    rj = _find(parent, j)
+                    if rj != ri:  # link the larger root under the smaller
+                        if ri < rj:
+                            parent[rj] = ri
+                        else:
+                            parent[ri] = rj
+                            ri = rj
+        a_diag[k] = diag_c + nd_fluid[i]
+        rhs[k] = src * (nd[i] - cfg.n0)
+    for i in range(n):
+        if anchored[i] and row_of[i] >= 0:
+            anchored[_find(parent, i)] = 1
+    unanchored = 0
+    for i in range(n):
+        if row_of[i] >= 0 and not anchored[_find(parent, i)]:
+            unanchored += 1
+    return n_rows, nnz, unanchored
+
+
+@njit(cache=True)
+def poisson_system(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+                   u_start, u_col, u_val, a_diag, rhs, particle_of, counters):
+    """Classify and assemble; returns the number of rows (0: nothing to solve)."""
+    n_rows, nnz, unanchored = classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair,
+                                                row_of, parent, anchored, u_start, u_col, u_val,
+                                                a_diag, rhs, particle_of)
+    if unanchored > 0:  # rare: redo with the unanchored particles made surface
+        n_rows, unanchored = classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent,
+                                      anchored)
+        nnz = 0
+        if n_rows > 0:
+            nnz = assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, u_start, u_col,
+                           u_val, a_diag, rhs, particle_of)
     counters[4] += unanchored
+    u_start[n_rows] = nnz
+    return n_rows
+
+
+@njit(cache=True)
+def solve_pressure(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, particle_of, x, cg,
+                   press, press_raw, counters):
+    """Solve the assembled system; writes press[:n]. Returns False on a non-finite solve.
+
+    n_rows == 0 (all surface: a lone particle, or a tiny cluster) does no
+    solve. press_raw keeps the unclamped solution per particle: the warm
+    start of the next step (the clamped field would be a worse start).
+    """
     if n_rows == 0:
-        # all surface: nothing to solve (a lone particle, or a tiny cluster)
         for i in range(n):
             press[i] = 0.0
             press_raw[i] = 0.0
         return True
-    nnz = assemble(cfg, n, start, nbr, nd, wpair, row_of, a_start, a_col, a_val, a_diag,
-                   rhs, particle_of)
-    a_start[n_rows] = nnz
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = pcg(n_rows, a_start, a_col, a_val, a_diag, rhs, x, r, z, p, q, inv_d,
-              cfg.cg_tol, cfg.cg_max_iter)
+    its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
+              cfg.cg_max_iter, cg)
     if its == -2:
         return False
     if its < 0:
@@ -230,12 +399,17 @@ def solve_pressure(cfg, n, start, nbr, nd, wpair, row_of, queue, a_start, a_col,
 
 
 @njit(cache=True)
-def correct(cfg, pos, vel, n, start, nbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on, dvel):
+def correct(cfg, pos, vel, n, order, start, nbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on,
+            dvel, grad, pmin):
     """Velocity and position correction from the pressure gradient.
 
     Fluid part: minimum-pressure gradient with re = 2.1 l0,
-    (d/n0) sum_j (P_j - Pmin_i)(r_j - r_i)/r^2 w(r). Wall part (eq. 13): a
-    particle closer than h to the wall is moved back to h within the step.
+    (d/n0) sum_j (P_j - Pmin_i)(r_j - r_i)/r^2 w(r). With c_ij = (r_j - r_i)
+    w/r^2, antisymmetric, it is S_i - Pmin_i C_i with S_i = sum_j P_j c_ij
+    and C_i = sum_j c_ij, so one sweep of the half list gathers S, C and
+    Pmin for both particles of a pair. Wall part (eq. 13): a particle closer
+    than h to the wall is moved back to h within the step. grad (n, 4) and
+    pmin (n) are work arrays.
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
@@ -243,24 +417,51 @@ def correct(cfg, pos, vel, n, start, nbr, wpair, press, wall_d, wall_nx, wall_ny
     h = cfg.h_wall * l0
     dt = cfg.dt
     for i in range(n):
-        # branch-free: pairs at r >= re_grad count with weight 0 (and not in the minimum)
-        pmin = press[i]
-        for a in range(start[i], start[i + 1]):
-            pj = press[np.uint64(nbr[a])]
-            if wpair[a, 1] < re and pj < pmin:
-                pmin = pj
-        gx = 0.0
-        gy = 0.0
-        for a in range(start[i], start[i + 1]):
+        grad[i, 0] = 0.0
+        grad[i, 1] = 0.0
+        grad[i, 2] = 0.0
+        grad[i, 3] = 0.0
+        pmin[i] = press[i]
+    for s in range(n):
+        i = order[s]
+        pi = press[i]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        pmin_i = pmin[i]
+        sx = 0.0
+        sy = 0.0
+        cx = 0.0
+        cy = 0.0
+        for a in range(start[s], start[s + 1]):
+            # branch-free: a pair at r >= re_grad counts with weight 0, and its
+            # pressure as +inf in the minima (a select, not a branch)
             r = wpair[a, 1]
-            r = r if r < re else re
+            inside = r < re
+            r = r if inside else re
             j = np.uint64(nbr[a])
+            pj = press[j]
             inv_r = 1.0 / r
-            f = (press[j] - pmin) * (re * inv_r - 1.0) * inv_r * inv_r
-            gx += f * (pos[j, 0] - pos[i, 0])
-            gy += f * (pos[j, 1] - pos[i, 1])
-        du = coef * gx
-        dv = coef * gy
+            f = (re * inv_r - 1.0) * inv_r * inv_r
+            ex = f * (pos[j, 0] - xi)
+            ey = f * (pos[j, 1] - yi)
+            sx += pj * ex
+            sy += pj * ey
+            cx += ex
+            cy += ey
+            grad[j, 0] -= pi * ex
+            grad[j, 1] -= pi * ey
+            grad[j, 2] -= ex
+            grad[j, 3] -= ey
+            pmin_i = min(pmin_i, pj if inside else np.inf)
+            pmin[j] = min(pmin[j], pi if inside else np.inf)
+        grad[i, 0] += sx
+        grad[i, 1] += sy
+        grad[i, 2] += cx
+        grad[i, 3] += cy
+        pmin[i] = pmin_i
+    for i in range(n):
+        du = coef * (grad[i, 0] - pmin[i] * grad[i, 2])
+        dv = coef * (grad[i, 1] - pmin[i] * grad[i, 3])
         if wall_on[i] and wall_d[i] < h:
             push = (h - wall_d[i]) / dt
             du += push * wall_nx[i]

@@ -1,13 +1,15 @@
 """Where the time goes in a step: phase timers inside the compiled loop.
 
-With Config.profile set, `timestep.step` reads a clock (perf_counter via
-numba's objmode, about a microsecond a read) between its phases and adds the
-laps to Work.timers. The production runs leave it off, which costs one
-branch per phase.
+With Config.profile set, `timestep.step` reads the CPU cycle counter
+(mps/clock.py, about 10 ns a read) between its phases and adds the laps to
+Work.timers; they are turned into seconds with a calibration against
+perf_counter. The production runs leave it off, which costs one branch per
+phase.
 """
 
 import time
 
+from .clock import cycles_per_second
 from .timestep import PHASES
 
 
@@ -24,7 +26,7 @@ def profile_run(sim, n_steps, warmup_steps=200):
     sim.advance(n_steps)
     loop_s = time.perf_counter() - t0
     sim.cfg = sim.cfg._replace(profile=False)
-    tm = sim.work.timers
+    tm = sim.work.timers / cycles_per_second()
     total = float(tm.sum())
     rows = [(name, float(tm[k]), 1e6 * tm[k] / n_steps, 100 * tm[k] / total if total else 0.0)
             for k, name in enumerate(PHASES)]

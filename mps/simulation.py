@@ -55,7 +55,8 @@ def make_config(p: P.Params, table_r0, table_dr) -> Config:
         restitution=nu.restitution, clamp_negative_pressure=bool(nu.clamp_negative_pressure),
         compressibility=nu.compressibility_1_pa, relaxation=nu.relaxation,
         implicit_friction=bool(nu.implicit_friction), cg_tol=nu.cg_tol,
-        cg_max_iter=int(nu.cg_max_iter), max_step_l0=nu.max_step_l0,
+        cg_max_iter=int(nu.cg_max_iter), ssor_omega=nu.ssor_omega,
+        max_step_l0=nu.max_step_l0,
         contact_distance=CONTACT_DISTANCE_L0, profile=False,
     )
 

@@ -532,7 +532,9 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
     3. Regular: log-log interpolation between the bracketing pair gives k*, a run
        at k* measures its residual; while |residual| > rel_tol * target the bracket
        is narrowed to k* and its neighbour (at most `max_refine` rounds). If u(k*)
-       falls outside its bracket's velocities the point is irregular after all.
+       falls outside its bracket's velocities, or the rounds end farther than
+       rel_tol from the target (a jump inside the bracket), the point is
+       irregular after all: "ok" always means within rel_tol.
     4. Irregular (several crossings, a rise, a state switch, or an inconsistent
        refinement): every k of the region spanning the crossings (and the
        log-midpoints between them) is repeated from `perturb_seeds` perturbed
@@ -647,6 +649,12 @@ def run_search(case: SearchCase, cache_dir=None, log=print):
                 hi = (rec["k"], us)
             if hi[0] / lo[0] < 1.0 + 1e-4:
                 break
+        us = result["velocity"]
+        if not reasons and not abs(us - target) <= s.rel_tol * target:
+            # a jump inside the bracket (or too few rounds): not a regular point
+            reasons.append(f"refinement ended at u={us:.4f} m/s, {abs(us / target - 1):.1%} from "
+                           f"the target (rel_tol {s.rel_tol:.1%}) within bracket "
+                           f"[{lo[0]:.4g}, {hi[0]:.4g}]")
     all_roots = [loglog_root(kf[i], uf[i], kf[i + 1], uf[i + 1], target) for i, _ in cr]
     if reasons and cr:
         status = "irregular"

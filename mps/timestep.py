@@ -10,17 +10,17 @@ The Python side calls `advance` for a block of steps (one output interval),
 so the loop over steps runs in compiled code.
 """
 
-import time
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, objmode
+from numba import njit
 
+from .clock import cycles
 from .clusters import label_clusters
 from .collision import collide
 from .forces import explicit_forces, provisional_update, wall_geometry
 from .neighbours import build_list, needs_rebuild
-from .pressure import correct, number_density, solve_pressure
+from .pressure import correct, number_density, poisson_system, solve_pressure
 
 # Scalars the compiled code needs, SI units (lengths relative to l0 are marked).
 Config = namedtuple(
@@ -33,7 +33,7 @@ Config = namedtuple(
         "table_r0", "table_dr",                       # wall tables, units of l0
         "collision", "collision_distance", "restitution",
         "clamp_negative_pressure", "compressibility", "relaxation",
-        "implicit_friction", "cg_tol", "cg_max_iter", "max_step_l0",
+        "implicit_friction", "cg_tol", "cg_max_iter", "ssor_omega", "max_step_l0",
         "contact_distance",                           # units of l0
         "profile",                                    # time the phases (mps profile)
     ],
@@ -43,9 +43,9 @@ Config = namedtuple(
 Work = namedtuple(
     "Work",
     [
-        "ref_pos", "sort_buf", "cell_keys", "start", "acc", "gamma", "dvel",
-        "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "row_of", "queue",
-        "a_start", "a_diag", "rhs", "particle_of", "x", "r", "z", "p", "q", "inv_diag",
+        "ref_pos", "order", "cell_keys", "start", "acc", "gamma", "dvel", "lap",
+        "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "nd_fluid", "row_of", "anchored",
+        "a_start", "a_diag", "rhs", "particle_of", "x", "cg", "grad", "pmin",
         "parent", "size", "counters", "press_raw", "timers",
     ],
 )
@@ -56,8 +56,9 @@ C_STEPS, C_CG_ITERS, C_CG_SOLVES, C_REBUILDS, C_UNANCHORED, C_COLLISIONS, \
 N_COUNTERS = 9
 STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST = 0, 1, 2
 PHASES = ["neighbour_list", "explicit_forces", "collision", "wall_geometry",
-          "number_density", "pressure_solve", "correction", "guard"]
-T_LIST, T_EXPLICIT, T_COLLISION, T_WALL, T_DENSITY, T_PRESSURE, T_CORRECT, T_GUARD = range(8)
+          "number_density", "poisson_assembly", "conjugate_gradient", "correction", "guard"]
+T_LIST, T_EXPLICIT, T_COLLISION, T_WALL, T_DENSITY, T_ASSEMBLY, T_CG, T_CORRECT, T_GUARD = \
+    range(9)
 STATUS_TEXT = {
     STATUS_OK: "ok",
     STATUS_NONFINITE: "diverged: non-finite position, velocity or pressure",
@@ -65,20 +66,21 @@ STATUS_TEXT = {
 }
 
 
-def make_work(capacity, nbr_per_particle=48):
+def make_work(capacity, nbr_per_particle=24):
     c = int(capacity)
     f = np.zeros
     work = Work(
-        ref_pos=f((c, 2)) + np.inf, sort_buf=f(c, np.int64), cell_keys=f(c, np.int64),
-        start=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c), dvel=f((c, 2)),
+        ref_pos=f((c, 2)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
+        start=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c), dvel=f((c, 2)), lap=f((c, 2)),
         wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
-        row_of=f(c, np.int64), queue=f(c, np.int64), a_start=f(c + 1, np.int64),
-        a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64), x=f(c), r=f(c), z=f(c), inv_diag=f(c),
-        p=f(c), q=f(c), parent=f(c, np.int64), size=f(c, np.int64),
+        nd_fluid=f(c), row_of=f(c, np.int64), anchored=f(c, np.int64),
+        a_start=f(c + 1, np.int64), a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64),
+        x=f(c), cg=f((8, c)), grad=f((c, 4)), pmin=f(c), parent=f(c, np.int64),
+        size=f(c, np.int64),
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
     )
     m = max(c * nbr_per_particle, 64)
-    # nbr, pair (w, r) per list entry, a_col, a_val
+    # nbr (half list), pair (w, r) per list entry, a_col, a_val (upper triangle)
     growable = (f(m, np.int64), f((m, 2)), f(m, np.int64), f(m))
     return work, growable
 
@@ -87,18 +89,15 @@ def make_work(capacity, nbr_per_particle=48):
 def _now(profile):
     if not profile:
         return 0.0
-    with objmode(t="float64"):
-        t = time.perf_counter()
-    return t
+    return cycles()
 
 
 @njit(cache=True)
 def _lap(profile, timers, k, t_prev):
-    """Add the time since t_prev to timers[k] when profiling; returns now."""
+    """Add the cycles since t_prev to timers[k] when profiling; returns now."""
     if not profile:
         return 0.0
-    with objmode(t="float64"):
-        t = time.perf_counter()
+    t = cycles()
     timers[k] += t - t_prev
     return t
 
@@ -109,7 +108,7 @@ def _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val):
     skin = cfg.skin * cfg.l0
     if needs_rebuild(pos, n, ws.ref_pos, skin):
         nbr = build_list(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos,
-                         ws.sort_buf, ws.cell_keys, ws.start, nbr)
+                         ws.order, ws.cell_keys, ws.start, nbr)
         ws.counters[C_REBUILDS] += 1
         if wpair.shape[0] < nbr.shape[0]:
             wpair = np.empty((nbr.shape[0], 2))
@@ -130,8 +129,8 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
     # 1. explicit terms at r^n
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
-    explicit_forces(cfg, pos, vel, n, start, nbr, ws.wall_d, ws.wall_nx, ws.wall_ny,
-                    ws.wall_on, z_tab, fwet_tab, ws.acc, ws.gamma)
+    explicit_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.wall_d, ws.wall_nx, ws.wall_ny,
+                    ws.wall_on, z_tab, fwet_tab, ws.acc, ws.gamma, ws.lap)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
     t = _lap(pf, tm, T_EXPLICIT, t)
     nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
@@ -139,25 +138,29 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
     t = _lap(pf, tm, T_LIST, t)
     # 2. collisions at r*
     if cfg.collision:
-        ws.counters[C_COLLISIONS] += collide(cfg, pos, vel, n, start, nbr, ws.dvel)
+        ws.counters[C_COLLISIONS] += collide(cfg, pos, vel, n, ws.order, start, nbr, ws.dvel)
     t = _lap(pf, tm, T_COLLISION, t)
     # 3.-4. number density, surface, pressure at r*
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
-    number_density(cfg, pos, n, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd, wpair)
+    number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd, ws.nd_fluid,
+                   wpair)
     t = _lap(pf, tm, T_DENSITY, t)
-    ok = solve_pressure(cfg, n, start, nbr, ws.nd, wpair, ws.row_of, ws.queue, ws.a_start,
-                        a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.r, ws.z,
-                        ws.p, ws.q, ws.inv_diag, press, ws.press_raw, ws.counters)
-    t = _lap(pf, tm, T_PRESSURE, t)
+    n_rows = poisson_system(cfg, n, ws.order, start, nbr, ws.nd, ws.nd_fluid, wpair, ws.row_of, ws.parent,
+                            ws.anchored, ws.a_start, a_col, a_val, ws.a_diag, ws.rhs,
+                            ws.particle_of, ws.counters)
+    t = _lap(pf, tm, T_ASSEMBLY, t)
+    ok = solve_pressure(cfg, n, n_rows, ws.a_start, a_col, a_val, ws.a_diag, ws.rhs,
+                        ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters)
+    t = _lap(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, nbr, wpair, a_col, a_val
     # 5. correction
-    correct(cfg, pos, vel, n, start, nbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
-            ws.wall_on, ws.dvel)
+    correct(cfg, pos, vel, n, ws.order, start, nbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
+            ws.wall_on, ws.dvel, ws.grad, ws.pmin)
     t = _lap(pf, tm, T_CORRECT, t)
     # Divergence guard: NaN anywhere, or an *interacting* particle (one with a
-    # neighbour in the list, or within re of the wall) moving more than
+    # fluid neighbour within re at r*, or within re of the wall) moving more than
     # max_step_l0 * l0 in a step. A detached particle in free flight moves
     # ballistically, which the step integrates exactly, so speed alone is no
     # sign of trouble there.
@@ -170,7 +173,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
             return STATUS_NONFINITE, nbr, wpair, a_col, a_val
         if v2 > vmax2:
             near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
-            if near_wall or start[i + 1] > start[i]:
+            if near_wall or ws.nd_fluid[i] > 0.0:
                 return STATUS_TOO_FAST, nbr, wpair, a_col, a_val
     t = _lap(pf, tm, T_GUARD, t)
     return STATUS_OK, nbr, wpair, a_col, a_val
@@ -211,7 +214,7 @@ def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, a_col, a_val, out):
     5 particles in the main cluster, 6 detached particles, 7 max speed (all).
     """
     nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
-    main = label_clusters(pos, n, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
+    main = label_clusters(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     su = 0.0
     sv = 0.0

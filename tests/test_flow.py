@@ -117,10 +117,17 @@ def test_neighbour_search_independent_of_area():
     n = len(pos)
     cut = 3.6 * l0
     start = np.zeros(n + 1, dtype=np.int64)
-    nbr = build_list(pos, n, cut, np.zeros((n, 2)), np.zeros(n, np.int64), np.zeros(n, np.int64),
-                     start, np.zeros(8, np.int64))
+    order = np.zeros(n, np.int64)
+    nbr = build_list(pos, n, cut, np.zeros((n, 2)), order, np.zeros(n, np.int64), start,
+                     np.zeros(8, np.int64))
+    assert sorted(order.tolist()) == list(range(n))
+    # a half list: every pair once, in the row of its earlier rank
+    got = [(int(order[s]), int(j)) for s in range(n) for j in nbr[start[s]:start[s + 1]]]
+    rank = np.empty(n, np.int64)
+    rank[order] = np.arange(n)
+    assert all(rank[j] > rank[i] for i, j in got)
+    got_pairs = {frozenset(p) for p in got}
+    assert len(got_pairs) == len(got)
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
-    for i in range(n):
-        got = set(nbr[start[i]:start[i + 1]].tolist())
-        want = set(np.flatnonzero((d[i] < cut) & (np.arange(n) != i)).tolist())
-        assert got == want
+    want = {frozenset((i, j)) for i in range(n) for j in range(i + 1, n) if d[i, j] < cut}
+    assert got_pairs == want

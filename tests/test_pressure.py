@@ -17,14 +17,17 @@ def _assembled_system(l0_mm, steps):
     sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
     sim.advance(steps)
     ws, (nbr, wpair, a_col, a_val), cfg = sim.work, sim.growable, sim.cfg
-    number_density(cfg, sim.pos, sim.n, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab, ws.nd, wpair)
-    n_rows, _ = classify(cfg, sim.n, ws.start, nbr, ws.nd, wpair, ws.row_of, ws.queue)
-    nnz = assemble(cfg, sim.n, ws.start, nbr, ws.nd, wpair, ws.row_of, ws.a_start, a_col, a_val,
-                   ws.a_diag, ws.rhs, ws.particle_of)
+    number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
+                   ws.nd, ws.nd_fluid, wpair)
+    n_rows, _ = classify(cfg, sim.n, ws.order, ws.start, nbr, ws.nd, wpair, ws.row_of, ws.parent,
+                         ws.anchored)
+    nnz = assemble(cfg, sim.n, ws.order, ws.start, nbr, ws.nd, ws.nd_fluid, wpair, ws.row_of,
+                   ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of)
     ws.a_start[n_rows] = nnz
     rows = np.repeat(np.arange(n_rows), np.diff(ws.a_start[:n_rows + 1]))
-    a = sp.csr_matrix((a_val[:nnz], (rows, a_col[:nnz])), shape=(n_rows, n_rows))
-    a = a + sp.diags(ws.a_diag[:n_rows])
+    assert (a_col[:nnz] > rows).all(), "the list must give the strict upper triangle"
+    upper = sp.csr_matrix((a_val[:nnz], (rows, a_col[:nnz])), shape=(n_rows, n_rows))
+    a = upper + upper.T + sp.diags(ws.a_diag[:n_rows])
     return sim, n_rows, a, ws
 
 
@@ -35,11 +38,12 @@ def test_cg_equals_direct_solve(l0_mm):
     assert abs(a - a.T).max() < 1e-12 * abs(a).max()      # symmetric
     b = ws.rhs[:n_rows].copy()
     direct = spla.spsolve(a.tocsc(), b)
-    x = np.zeros(sim.n)
-    its = pcg(n_rows, ws.a_start, sim.growable[2], sim.growable[3], ws.a_diag, b, x,
-              ws.r, ws.z, ws.p, ws.q, ws.inv_diag, 1e-12, 2000)
-    assert its > 0
-    assert np.allclose(x[:n_rows], direct, rtol=1e-8, atol=1e-8 * np.abs(direct).max())
+    for omega in (1.0, sim.cfg.ssor_omega, 1.8):
+        x = np.zeros(sim.n)
+        its = pcg(n_rows, ws.a_start, sim.growable[2], sim.growable[3], ws.a_diag, b, x,
+                  omega, 1e-12, 2000, ws.cg)
+        assert its > 0
+        assert np.allclose(x[:n_rows], direct, rtol=1e-8, atol=1e-8 * np.abs(direct).max())
 
 
 def test_unanchored_cluster_becomes_dirichlet():
@@ -49,5 +53,6 @@ def test_unanchored_cluster_becomes_dirichlet():
     cfg = sim.cfg
     nbr, wpair = sim.growable[0], sim.growable[1]
     ws.nd[:sim.n] = 2 * cfg.n0
-    n_rows2, unanchored = classify(cfg, sim.n, ws.start, nbr, ws.nd, wpair, ws.row_of, ws.queue)
+    n_rows2, unanchored = classify(cfg, sim.n, ws.order, ws.start, nbr, ws.nd, wpair, ws.row_of,
+                                   ws.parent, ws.anchored)
     assert n_rows2 == 0 and unanchored == sim.n
