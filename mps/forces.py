@@ -31,7 +31,8 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
     gamma[i] receives the wall friction rate (1/s) so the caller can apply it
     explicitly or implicitly. Both pair terms are antisymmetric, so each pair
     of the half list is evaluated once and added to i and subtracted from j;
-    lap is a work array (n, 2) for the viscous sums.
+    lap is a work array (n, 4) for the viscous and the potential sums (one
+    cache line per particle for the scatter).
     """
     l0 = cfg.l0
     re = cfg.re * l0
@@ -42,8 +43,8 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
     for i in range(n):
         lap[i, 0] = 0.0
         lap[i, 1] = 0.0
-        acc[i, 0] = 0.0
-        acc[i, 1] = 0.0
+        lap[i, 2] = 0.0
+        lap[i, 3] = 0.0
     for s in range(n):
         i = order[s]
         xi = pos[i, 0]
@@ -76,15 +77,15 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
             f = c_ff * (r - l0) * (r - re) * inv_r
             fx += f * dx
             fy += f * dy
-            acc[j, 0] -= f * dx
-            acc[j, 1] -= f * dy
+            lap[j, 2] -= f * dx
+            lap[j, 3] -= f * dy
         lap[i, 0] += lap_x
         lap[i, 1] += lap_y
-        acc[i, 0] += fx
-        acc[i, 1] += fy
+        lap[i, 2] += fx
+        lap[i, 3] += fy
     for i in range(n):
-        ax = visc_coef * lap[i, 0] + cfg.gx + acc[i, 0] * inv_m
-        ay = visc_coef * lap[i, 1] + cfg.gy + acc[i, 1] * inv_m
+        ax = visc_coef * lap[i, 0] + cfg.gx + lap[i, 2] * inv_m
+        ay = visc_coef * lap[i, 1] + cfg.gy + lap[i, 3] * inv_m
         g_i = 0.0
         if wall_on[i]:
             d = wall_d[i] / l0

@@ -156,7 +156,7 @@ def remove_outside(pos, vel, press, press_raw, ids, n_arr, fpar, fstat, ref_pos)
 
 @njit(cache=True)
 def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr, wpair,
-                 a_col, a_val, n_steps, ids, sched_step, sched_port, ports, fpar, fstat,
+                 pair_idx, a_val, n_steps, ids, sched_step, sched_port, ports, fpar, fstat,
                  x_old, crossed, ejected, cross_t, cross_id, cross_vx, cross_vy, cross_h):
     """n_steps flow steps: create, step, record crossings and ejections, remove."""
     dt = cfg.dt
@@ -167,12 +167,12 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
         n = n_arr[0]
         for i in range(n):
             x_old[i] = pos[i, 0]
-        ok, nbr, wpair, a_col, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                    press, n, ws, nbr, wpair, a_col, a_val)
+        ok, nbr, wpair, pair_idx, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
+                                                    press, n, ws, nbr, wpair, pair_idx, a_val)
         if not ok:
             break
         record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cross_t,
                          cross_id, cross_vx, cross_vy, cross_h, fstat)
         mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
-    return nbr, wpair, a_col, a_val
+    return nbr, wpair, pair_idx, a_val

@@ -25,22 +25,29 @@ from .wall import table_lookup
 
 
 @njit(cache=True)
-def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair):
+def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
+                   cstart, cnbr):
     """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12); nd_fluid[i] = the fluid part alone.
 
-    wpair[a] keeps (w, r) of half-list entry a at r*, for the Poisson matrix
-    and the gradient of the same step (r = re, w = 0 for pairs past re).
+    Also writes the step's compact pair list: the pairs of the half list
+    that interact at r* (0 < r < re), in the same order, row s at
+    cstart[s]:cstart[s+1], partner in cnbr, (w, 1/r) in wpair. The Poisson
+    matrix, its anchor check and the gradient of the same step read it, so
+    none of them tests the cut-off again (about a quarter of the list lies
+    in the skin).
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     for i in range(n):
         nd_fluid[i] = 0.0
+    m = 0
     for s in range(n):
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
         w_sum = 0.0
+        cstart[s] = m
         for a in range(start[s], start[s + 1]):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = pos[j, 0] - xi
@@ -48,12 +55,17 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
             r2 = dx * dx + dy * dy
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re  # outside: r = re, w = 0 exactly (see forces.py)
-            w = re / r - 1.0
-            wpair[a, 0] = w
-            wpair[a, 1] = r
+            inv_r = 1.0 / r
+            w = re * inv_r - 1.0
             w_sum += w
             nd_fluid[j] += w  # symmetric weight: the pair counts for both
+            # branch-free append to the compact list
+            cnbr[m] = j
+            wpair[m, 0] = w
+            wpair[m, 1] = inv_r
+            m += inside
         nd_fluid[i] += w_sum
+    cstart[n] = m
     for i in range(n):
         v = nd_fluid[i]
         if wall_on[i]:
@@ -64,7 +76,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
 
 
 @njit(cache=True)
-def classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent, anchored):
+def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
     """Free surface (eq. 5) and anchor check. Returns (n_rows, n_unanchored).
 
     row_of[i] = PPE row of particle i (numbered in list order), or -1 for
@@ -81,10 +93,10 @@ def classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent, anchored):
         i = order[s]
         surf_i = nd[i] < thresh
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(start[s], start[s + 1]):
+        for a in range(cstart[s], cstart[s + 1]):
             if wpair[a, 0] <= 0.0:
                 continue
-            j = nbr[a]
+            j = cnbr[a]
             surf_j = nd[j] < thresh
             if surf_i:
                 if not surf_j:
@@ -118,7 +130,7 @@ def classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent, anchored):
 
 
 @njit(cache=True)
-def assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, u_start, u_col, u_val, a_diag,
+def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, u_start, u_col, u_val, a_diag,
              rhs, particle_of):
     """Diagonal and strict upper triangle (CSR) of sum_j w_ij (P_i - P_j) + c P_i = b_i.
 
@@ -142,8 +154,8 @@ def assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, u_start, u_
             continue
         particle_of[k] = i
         u_start[k] = nnz
-        for a in range(start[s], start[s + 1]):
-            kj = row_of[nbr[a]]
+        for a in range(cstart[s], cstart[s + 1]):
+            kj = row_of[cnbr[a]]
             w = wpair[a, 0]
             # branch-free append of the pairs with w > 0 between two rows
             u_col[nnz] = kj
@@ -215,19 +227,24 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
             r[j] -= u_val[a] * xk
         r[k] -= s
         xh[k] = dtl[k] * xk + s
-    # bhat, for the scale of the stopping test (t as scratch)
+    # rhat = (Dt+L)^-1 r in place, and bhat (in t) for the scale of the stopping
+    # test: both in one forward sweep (column form)
     for k in range(n_rows):
         t[k] = b[k]
-    _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, t, q)
     bnorm2 = 0.0
-    for k in range(n_rows):
-        bnorm2 += q[k] * dtl[k] * q[k]
-    _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, r, q)  # rhat into q
     rz = 0.0
     for k in range(n_rows):
-        r[k] = q[k]
-        p[k] = dtl[k] * r[k]
-        rz += r[k] * p[k]
+        rk = r[k] * inv_dt[k]
+        bk = t[k] * inv_dt[k]
+        for a in range(u_start[k], u_start[k + 1]):
+            j = np.uint64(u_col[a])
+            r[j] -= u_val[a] * rk
+            t[j] -= u_val[a] * bk
+        r[k] = rk
+        pk = dtl[k] * rk
+        p[k] = pk
+        rz += rk * pk
+        bnorm2 += bk * dtl[k] * bk
     lim2 = tol * tol * bnorm2
     its = 0
     if rz > lim2 and bnorm2 > 0.0:
@@ -239,10 +256,18 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
             for k in range(n_rows - 1, -1, -1):
                 pk = p[k] if it == 1 else dtl[k] * r[k] + beta * p[k]
                 p[k] = pk
-                s = pk
-                for a in range(u_start[k], u_start[k + 1]):
-                    s -= u_val[a] * t[np.uint64(u_col[a])]
-                tk = s * inv_dt[k]
+                # two partial sums: half the dependent-add chain per row
+                s0 = pk
+                s1 = 0.0
+                a = u_start[k]
+                e = u_start[k + 1]
+                while a + 1 < e:
+                    s0 -= u_val[a] * t[np.uint64(u_col[a])]
+                    s1 -= u_val[a + 1] * t[np.uint64(u_col[a + 1])]
+                    a += 2
+                if a < e:
+                    s0 -= u_val[a] * t[np.uint64(u_col[a])]
+                tk = (s0 + s1) * inv_dt[k]
                 t[k] = tk
                 q[k] = pk + kk[k] * tk
             # One forward sweep (column form): q <- (Dt+L)^-1 q + t = Ahat p, and p.q
@@ -255,12 +280,24 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
                 q[k] = qk
                 pq += p[k] * qk
             alpha = rz / pq
-            rz_new = 0.0
-            for k in range(n_rows):
+            rz0 = 0.0  # two partial sums: the add chain is this loop's bottleneck
+            rz1 = 0.0
+            for k in range(0, n_rows - 1, 2):
                 xh[k] += alpha * p[k]
-                rk = r[k] - alpha * q[k]
-                r[k] = rk
-                rz_new += rk * dtl[k] * rk
+                xh[k + 1] += alpha * p[k + 1]
+                r0 = r[k] - alpha * q[k]
+                r1 = r[k + 1] - alpha * q[k + 1]
+                r[k] = r0
+                r[k + 1] = r1
+                rz0 += r0 * dtl[k] * r0
+                rz1 += r1 * dtl[k + 1] * r1
+            if n_rows % 2:
+                k = n_rows - 1
+                xh[k] += alpha * p[k]
+                r0 = r[k] - alpha * q[k]
+                r[k] = r0
+                rz0 += r0 * dtl[k] * r0
+            rz_new = rz0 + rz1
             if not np.isfinite(rz_new):
                 return -2
             if rz_new <= lim2:
@@ -273,7 +310,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
 
 
 @njit(cache=True)
-def classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                       u_start, u_col, u_val, a_diag, rhs, particle_of):
     """classify + assemble in one sweep of the list, for the common case.
 
@@ -303,33 +340,31 @@ def classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, pa
         k = row_of[i]
         if k < 0:
             # a surface particle anchors its interacting non-surface neighbours
-            for a in range(start[s], start[s + 1]):
-                j = nbr[a]
-                if wpair[a, 0] > 0.0 and row_of[j] >= 0:
+            for a in range(cstart[s], cstart[s + 1]):
+                j = cnbr[a]
+                if row_of[j] >= 0:
                     anchored[j] = 1
             continue
         particle_of[k] = i
         u_start[k] = nnz
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(start[s], start[s + 1]):
-            j = nbr[a]
+        for a in range(cstart[s], cstart[s + 1]):
+            j = cnbr[a]
             kj = row_of[j]
-            w = wpair[a, 0]
-            # branch-free append of the pairs with w > 0 between two rows
+            # branch-free append of the pairs between two rows (every compact pair has w > 0)
             u_col[nnz] = kj
-            u_val[nnz] = -w
-            nnz += (kj >= 0) & (w > 0.0)
-            if w > 0.0:
-                if kj < 0:
-                    anchored[i] = 1
-                else:
-                    rj = _find(parent, j)
-                    if rj != ri:  # link the larger root under the smaller
-                        if ri < rj:
-                            parent[rj] = ri
-                        else:
-                            parent[ri] = rj
-                            ri = rj
+            u_val[nnz] = -wpair[a, 0]
+            nnz += kj >= 0
+            if kj < 0:
+                anchored[i] = 1
+            else:
+                rj = _find(parent, j)
+                if rj != ri:  # link the larger root under the smaller
+                    if ri < rj:
+                        parent[rj] = ri
+                    else:
+                        parent[ri] = rj
+                        ri = rj
         a_diag[k] = diag_c + nd_fluid[i]
         rhs[k] = src * (nd[i] - cfg.n0)
     for i in range(n):
@@ -343,18 +378,18 @@ def classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, pa
 
 
 @njit(cache=True)
-def poisson_system(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                    u_start, u_col, u_val, a_diag, rhs, particle_of, counters):
     """Classify and assemble; returns the number of rows (0: nothing to solve)."""
-    n_rows, nnz, unanchored = classify_assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair,
+    n_rows, nnz, unanchored = classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair,
                                                 row_of, parent, anchored, u_start, u_col, u_val,
                                                 a_diag, rhs, particle_of)
     if unanchored > 0:  # rare: redo with the unanchored particles made surface
-        n_rows, unanchored = classify(cfg, n, order, start, nbr, nd, wpair, row_of, parent,
+        n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
                                       anchored)
         nnz = 0
         if n_rows > 0:
-            nnz = assemble(cfg, n, order, start, nbr, nd, nd_fluid, wpair, row_of, u_start, u_col,
+            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, u_start, u_col,
                            u_val, a_diag, rhs, particle_of)
     counters[4] += unanchored
     u_start[n_rows] = nnz
@@ -399,7 +434,7 @@ def solve_pressure(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, particle_
 
 
 @njit(cache=True)
-def correct(cfg, pos, vel, n, order, start, nbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on,
+def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on,
             dvel, grad, pmin):
     """Velocity and position correction from the pressure gradient.
 
@@ -413,6 +448,7 @@ def correct(cfg, pos, vel, n, order, start, nbr, wpair, press, wall_d, wall_nx, 
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
+    inv_re = 1.0 / re
     coef = -cfg.dt / cfg.rho * 2.0 / cfg.n0_grad
     h = cfg.h_wall * l0
     dt = cfg.dt
@@ -432,15 +468,14 @@ def correct(cfg, pos, vel, n, order, start, nbr, wpair, press, wall_d, wall_nx, 
         sy = 0.0
         cx = 0.0
         cy = 0.0
-        for a in range(start[s], start[s + 1]):
+        for a in range(cstart[s], cstart[s + 1]):
             # branch-free: a pair at r >= re_grad counts with weight 0, and its
             # pressure as +inf in the minima (a select, not a branch)
-            r = wpair[a, 1]
-            inside = r < re
-            r = r if inside else re
-            j = np.uint64(nbr[a])
+            inv_r = wpair[a, 1]
+            inside = inv_r > inv_re
+            inv_r = inv_r if inside else inv_re
+            j = np.uint64(cnbr[a])
             pj = press[j]
-            inv_r = 1.0 / r
             f = (re * inv_r - 1.0) * inv_r * inv_r
             ex = f * (pos[j, 0] - xi)
             ey = f * (pos[j, 1] - yi)

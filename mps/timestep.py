@@ -43,7 +43,7 @@ Config = namedtuple(
 Work = namedtuple(
     "Work",
     [
-        "ref_pos", "order", "cell_keys", "start", "acc", "gamma", "dvel", "lap",
+        "ref_pos", "order", "cell_keys", "start", "cstart", "acc", "gamma", "dvel", "lap",
         "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "nd_fluid", "row_of", "anchored",
         "a_start", "a_diag", "rhs", "particle_of", "x", "cg", "grad", "pmin",
         "parent", "size", "counters", "press_raw", "timers",
@@ -71,7 +71,8 @@ def make_work(capacity, nbr_per_particle=24):
     f = np.zeros
     work = Work(
         ref_pos=f((c, 2)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
-        start=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c), dvel=f((c, 2)), lap=f((c, 2)),
+        start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c),
+        dvel=f((c, 2)), lap=f((c, 4)),
         wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
         nd_fluid=f(c), row_of=f(c, np.int64), anchored=f(c, np.int64),
         a_start=f(c + 1, np.int64), a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64),
@@ -80,8 +81,10 @@ def make_work(capacity, nbr_per_particle=24):
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
     )
     m = max(c * nbr_per_particle, 64)
-    # nbr (half list), pair (w, r) per list entry, a_col, a_val (upper triangle)
-    growable = (f(m, np.int64), f((m, 2)), f(m, np.int64), f(m))
+    # nbr (the half Verlet list); wpair, (w, 1/r) of the step's compact pairs (those within
+    # re); pair_idx[0] the Poisson matrix's columns, pair_idx[1] the compact pairs'
+    # partners; a_val the matrix's upper-triangle values
+    growable = (f(m, np.int64), f((m, 2)), f((2, m), np.int64), f(m))
     return work, growable
 
 
@@ -103,7 +106,7 @@ def _lap(profile, timers, k, t_prev):
 
 
 @njit(cache=True)
-def _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val):
+def _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val):
     """Rebuild the Verlet list if needed; keep pair arrays as long as it."""
     skin = cfg.skin * cfg.l0
     if needs_rebuild(pos, n, ws.ref_pos, skin):
@@ -112,18 +115,18 @@ def _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val):
         ws.counters[C_REBUILDS] += 1
         if wpair.shape[0] < nbr.shape[0]:
             wpair = np.empty((nbr.shape[0], 2))
-            a_col = np.empty(nbr.shape[0], dtype=np.int64)
+            pair_idx = np.empty((2, nbr.shape[0]), dtype=np.int64)
             a_val = np.empty(nbr.shape[0])
-    return nbr, wpair, a_col, a_val
+    return nbr, wpair, pair_idx, a_val
 
 
 @njit(cache=True)
-def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col, a_val):
-    """One MPS step in place. Returns (status, nbr, wpair, a_col, a_val)."""
+def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx, a_val):
+    """One MPS step in place. Returns (status, nbr, wpair, pair_idx, a_val)."""
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
-    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     start = ws.start
     t = _lap(pf, tm, T_LIST, t)
     # 1. explicit terms at r^n
@@ -133,7 +136,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
                     ws.wall_on, z_tab, fwet_tab, ws.acc, ws.gamma, ws.lap)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
     t = _lap(pf, tm, T_EXPLICIT, t)
-    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     start = ws.start
     t = _lap(pf, tm, T_LIST, t)
     # 2. collisions at r*
@@ -143,20 +146,21 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
     # 3.-4. number density, surface, pressure at r*
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
-    number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd, ws.nd_fluid,
-                   wpair)
+    cnbr = pair_idx[1]
+    number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
+                   ws.nd_fluid, wpair, ws.cstart, cnbr)
     t = _lap(pf, tm, T_DENSITY, t)
-    n_rows = poisson_system(cfg, n, ws.order, start, nbr, ws.nd, ws.nd_fluid, wpair, ws.row_of, ws.parent,
-                            ws.anchored, ws.a_start, a_col, a_val, ws.a_diag, ws.rhs,
-                            ws.particle_of, ws.counters)
+    n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
+                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
+                            ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
     t = _lap(pf, tm, T_ASSEMBLY, t)
-    ok = solve_pressure(cfg, n, n_rows, ws.a_start, a_col, a_val, ws.a_diag, ws.rhs,
+    ok = solve_pressure(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
                         ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters)
     t = _lap(pf, tm, T_CG, t)
     if not ok:
-        return STATUS_NONFINITE, nbr, wpair, a_col, a_val
+        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val
     # 5. correction
-    correct(cfg, pos, vel, n, ws.order, start, nbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
+    correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
             ws.wall_on, ws.dvel, ws.grad, ws.pmin)
     t = _lap(pf, tm, T_CORRECT, t)
     # Divergence guard: NaN anywhere, or an *interacting* particle (one with a
@@ -170,50 +174,50 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_c
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
         if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
                 and np.isfinite(press[i])):
-            return STATUS_NONFINITE, nbr, wpair, a_col, a_val
+            return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val
         if v2 > vmax2:
             near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
             if near_wall or ws.nd_fluid[i] > 0.0:
-                return STATUS_TOO_FAST, nbr, wpair, a_col, a_val
+                return STATUS_TOO_FAST, nbr, wpair, pair_idx, a_val
     t = _lap(pf, tm, T_GUARD, t)
-    return STATUS_OK, nbr, wpair, a_col, a_val
+    return STATUS_OK, nbr, wpair, pair_idx, a_val
 
 
 @njit(cache=True)
-def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col,
+def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx,
                  a_val):
     """step, counted in ws.counters, the status and step of a divergence kept there.
 
-    Returns (ok, nbr, wpair, a_col, a_val)."""
-    status, nbr, wpair, a_col, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n,
-                                            ws, nbr, wpair, a_col, a_val)
+    Returns (ok, nbr, wpair, pair_idx, a_val)."""
+    status, nbr, wpair, pair_idx, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n,
+                                            ws, nbr, wpair, pair_idx, a_val)
     ws.counters[C_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
         ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
-    return status == STATUS_OK, nbr, wpair, a_col, a_val
+    return status == STATUS_OK, nbr, wpair, pair_idx, a_val
 
 
 @njit(cache=True)
-def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, a_col, a_val,
+def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx, a_val,
             n_steps):
     """Run n_steps steps; stops early on divergence (status in ws.counters)."""
     for _ in range(n_steps):
-        ok, nbr, wpair, a_col, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                    press, n, ws, nbr, wpair, a_col, a_val)
+        ok, nbr, wpair, pair_idx, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
+                                                    press, n, ws, nbr, wpair, pair_idx, a_val)
         if not ok:
             break
-    return nbr, wpair, a_col, a_val
+    return nbr, wpair, pair_idx, a_val
 
 
 @njit(cache=True)
-def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, a_col, a_val, out):
+def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, pair_idx, a_val, out):
     """Droplet observables of the main cluster into out[:]:
 
     0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
     5 particles in the main cluster, 6 detached particles, 7 max speed (all).
     """
-    nbr, wpair, a_col, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, a_col, a_val)
+    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     main = label_clusters(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     su = 0.0
@@ -246,4 +250,4 @@ def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, a_col, a_val, out):
     out[5] = m
     out[6] = n - m
     out[7] = vmax
-    return nbr, wpair, a_col, a_val
+    return nbr, wpair, pair_idx, a_val
