@@ -24,7 +24,8 @@ def _add_numerics(p):
                    help="factor on the PPE source term, in (0, 1] (default 0.2, the textbook value)")
     g.add_argument("--explicit-friction", action="store_true",
                    help="treat wall friction explicitly (default: implicit, stable for any k dt)")
-    g.add_argument("--cg-tol", type=float, default=None, help="relative CG tolerance (default 1e-8)")
+    g.add_argument("--cg-tol", type=float, default=None,
+                   help="CG tolerance on the SSOR-preconditioned residual, relative (default 1e-6)")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
 
@@ -81,7 +82,8 @@ def cmd_droplet(a):
     out = a.out or _default_out(a)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=a.sample_dt, terminal_window_s=a.window,
-                     progress=_progress_flag(a), vtk_dir=a.vtk, **numerics)
+                     progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
+                     seed=a.seed, **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
     print(f"droplet l0={a.l0:g}mm N={int(ds.n_particles)} k={a.k:g} angle={a.angle:g}deg: "
@@ -141,7 +143,8 @@ def _compile_warmup():
 def cmd_bench(a):
     from .api import run_droplet
     compile_s = _compile_warmup()
-    ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a))
+    numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
+    ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a), **numerics)
     n, steps, wall = int(ds.n_particles), int(ds.steps), float(ds.wall_time_s)
     res = {
         "l0_mm": a.l0, "k": a.k, "angle_deg": a.angle, "t_end_s": a.t_end,
@@ -227,6 +230,10 @@ def build_parser():
                    help="netCDF output (default droplet_l0_mm=..._k=..._angle_deg=....nc)")
     d.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.add_argument("--perturb", type=float, default=0.0, metavar="L0S",
+                   help="displace every start position by up to this many l0 in x and y, "
+                        "uniformly at random, 0-0.3 (default 0: the exact layout)")
+    d.add_argument("--seed", type=int, default=0, help="seed of the start perturbation (default 0)")
     _add_numerics(d)
     d.set_defaults(func=cmd_droplet)
 
@@ -260,6 +267,8 @@ def build_parser():
     b.add_argument("--k", type=float, default=REFERENCE_K)
     b.add_argument("--angle", type=float, default=50.0)
     b.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
+    b.add_argument("--cg-tol", type=float, default=None,
+                   help="CG tolerance (default: the solver's, 1e-6)")
     b.add_argument("--json", action="store_true")
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=cmd_bench)

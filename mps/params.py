@@ -45,7 +45,7 @@ class Numerics:
     relaxation: float = 0.2          # factor on the PPE source term (textbook value)
     implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
     # Linear solver and neighbour list
-    cg_tol: float = 1.0e-8           # on the SSOR-preconditioned residual (mps/pressure.py)
+    cg_tol: float = 1.0e-6           # on the SSOR-preconditioned residual; README "CG tolerance"
     cg_max_iter: int = 500
     ssor_omega: float = 1.2          # SSOR preconditioner's relaxation, 0 < omega < 2
     skin: float = 0.5                # Verlet skin, in units of l0

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -58,6 +59,8 @@ def test_droplet_writes_netcdf_with_provenance(tmp_path, capsys):
     (["--l0", "0.2", "--k", "1", "--dt", "2e-4"], "dt", "capillary"),
     (["--l0", "1", "--k", "1", "--t-end", "-1"], "t_end", "(0, inf)"),
     (["--l0", "1", "--k", "1", "--theta", "200"], "theta", "[0, 180]"),
+    (["--l0", "1", "--k", "1", "--perturb", "0.5"], "perturb", "[0, 0.3]"),
+    (["--l0", "1", "--k", "1", "--cg-tol", "2"], "cg_tol", "(0, 1)"),
 ])
 def test_bad_input_names_parameter_and_range(tmp_path, args, word, rng):
     out = tmp_path / "bad.nc"
@@ -66,6 +69,19 @@ def test_bad_input_names_parameter_and_range(tmp_path, args, word, rng):
     assert word in r.stderr and rng in r.stderr, r.stderr
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_perturbed_start_is_seeded(tmp_path, capsys):
+    # --perturb/--seed: the same seed repeats the run exactly, another seed differs
+    outs = []
+    for seed in (1, 1, 2):
+        out = tmp_path / f"p{len(outs)}.nc"
+        assert main(["droplet", "--l0", "1.345", "--k", "25", "--t-end", "0.02", "--no-progress",
+                     "--perturb", "0.05", "--seed", str(seed), "--out", str(out)]) == 0
+        with xr.open_dataset(out) as ds:
+            outs.append(ds.cx.values.copy())
+    assert np.array_equal(outs[0], outs[1])
+    assert not np.array_equal(outs[0], outs[2])
 
 
 def test_unknown_option_fails(tmp_path):
