@@ -8,7 +8,7 @@ import time
 from . import __version__
 from .params import ParameterError
 
-REFERENCE_K = 13.918  # the reference k found by the study (results/tables/optimal_k.nc, l0 = 0.2 mm)
+REFERENCE_K = 14.208  # the reference k found by the study (results/tables/optimal_k.nc, l0 = 0.2 mm)
 
 
 def _add_numerics(p):

@@ -24,12 +24,10 @@ def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
 
 
 @njit(cache=True)
-def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
-                    z_tab, fwet_tab, acc, gamma, lap):
-    """Acceleration of every particle from all explicit terms but wall friction.
+def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
+    """Fluid pair terms: the viscous Laplacian sums and Kondo's potential force.
 
-    gamma[i] receives the wall friction rate (1/s) so the caller can apply it
-    explicitly or implicitly. Both pair terms are antisymmetric, so each pair
+    Both pair terms are antisymmetric, so each pair
     of the half list is evaluated once and added to i and subtracted from j;
     lap is a work array (n, 4) for the viscous and the potential sums (one
     cache line per particle for the scatter).
@@ -37,8 +35,6 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
-    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
-    inv_m = 1.0 / cfg.mass
     c_ff = cfg.c_ff
     for i in range(n):
         lap[i, 0] = 0.0
@@ -83,6 +79,17 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
         lap[i, 1] += lap_y
         lap[i, 2] += fx
         lap[i, 3] += fy
+@njit(cache=True)
+def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, acc, gamma):
+    """Acceleration of every particle from the pair sums, gravity and the wall tables.
+
+    Wall terms (eq. 12) come from the tables: wettability along the normal and
+    gamma[i], the wall friction rate (1/s), which the caller applies
+    explicitly or implicitly.
+    """
+    l0 = cfg.l0
+    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
+    inv_m = 1.0 / cfg.mass
     for i in range(n):
         ax = visc_coef * lap[i, 0] + cfg.gx + lap[i, 2] * inv_m
         ay = visc_coef * lap[i, 1] + cfg.gy + lap[i, 3] * inv_m
@@ -98,6 +105,15 @@ def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_n
         acc[i, 0] = ax
         acc[i, 1] = ay
         gamma[i] = g_i
+
+
+@njit(cache=True)
+def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
+                    z_tab, fwet_tab, acc, gamma, lap):
+    """Acceleration of every particle from all explicit terms but wall friction
+    (pair_forces then wall_forces); gamma[i] receives the wall friction rate."""
+    pair_forces(cfg, pos, vel, n, order, start, nbr, lap)
+    wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, acc, gamma)
 
 
 @njit(cache=True)

@@ -18,7 +18,7 @@ from numba import njit
 from .clock import cycles
 from .clusters import label_clusters
 from .collision import collide
-from .forces import explicit_forces, provisional_update, wall_geometry
+from .forces import pair_forces, provisional_update, wall_forces, wall_geometry
 from .neighbours import build_list, needs_rebuild
 from .pressure import correct, number_density, poisson_system, solve_pressure
 
@@ -55,10 +55,11 @@ C_STEPS, C_CG_ITERS, C_CG_SOLVES, C_REBUILDS, C_UNANCHORED, C_COLLISIONS, \
     C_CG_FAILED, C_STATUS, C_DIVERGED_STEP = range(9)
 N_COUNTERS = 9
 STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST = 0, 1, 2
-PHASES = ["neighbour_list", "explicit_forces", "collision", "wall_geometry",
-          "number_density", "poisson_assembly", "conjugate_gradient", "correction", "guard"]
-T_LIST, T_EXPLICIT, T_COLLISION, T_WALL, T_DENSITY, T_ASSEMBLY, T_CG, T_CORRECT, T_GUARD = \
-    range(9)
+PHASES = ["neighbour_list", "viscosity_surface_tension", "wall_tables", "collision",
+          "wall_geometry", "number_density", "poisson_assembly", "conjugate_gradient",
+          "correction", "guard"]
+(T_LIST, T_PAIRS, T_WALL_TABLES, T_COLLISION, T_WALL, T_DENSITY, T_ASSEMBLY, T_CG, T_CORRECT,
+ T_GUARD) = range(10)
 STATUS_TEXT = {
     STATUS_OK: "ok",
     STATUS_NONFINITE: "diverged: non-finite position, velocity or pressure",
@@ -132,10 +133,12 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
     # 1. explicit terms at r^n
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
-    explicit_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.wall_d, ws.wall_nx, ws.wall_ny,
-                    ws.wall_on, z_tab, fwet_tab, ws.acc, ws.gamma, ws.lap)
+    pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.lap)
+    t = _lap(pf, tm, T_PAIRS, t)
+    wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab, fwet_tab, ws.lap,
+                ws.acc, ws.gamma)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
-    t = _lap(pf, tm, T_EXPLICIT, t)
+    t = _lap(pf, tm, T_WALL_TABLES, t)
     nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     start = ws.start
     t = _lap(pf, tm, T_LIST, t)

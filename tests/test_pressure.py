@@ -57,3 +57,67 @@ def test_unanchored_cluster_becomes_dirichlet():
     n_rows2, unanchored = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
                                    ws.parent, ws.anchored)
     assert n_rows2 == 0 and unanchored == sim.n
+
+
+def _assemble_both_ways(sim):
+    """The one-sweep classify_assemble and the reference classify + assemble."""
+    from mps.pressure import classify_assemble
+    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    n = sim.n
+    cnbr = pair_idx[1]
+    out = []
+    for fast in (True, False):
+        u_start = np.zeros(n + 1, np.int64)
+        u_col = np.zeros(len(a_val), np.int64)
+        u_val = np.zeros(len(a_val))
+        diag, rhs, po, row_of = np.zeros(n), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64)
+        if fast:
+            n_rows, nnz, unanchored = classify_assemble(
+                cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of, ws.parent,
+                ws.anchored, u_start, u_col, u_val, diag, rhs, po)
+        else:
+            n_rows, unanchored = classify(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, wpair, row_of,
+                                          ws.parent, ws.anchored)
+            nnz = assemble(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of,
+                           u_start, u_col, u_val, diag, rhs, po)
+        out.append((n_rows, nnz, unanchored, row_of, u_start[:n_rows], u_col[:nnz], u_val[:nnz],
+                    diag[:n_rows], rhs[:n_rows], po[:n_rows]))
+    return out
+
+
+def test_one_sweep_assembly_equals_reference():
+    sim, n_rows, a, ws = _assembled_system(0.5, 300)
+    fast, ref = _assemble_both_ways(sim)
+    assert fast[2] == 0 and ref[2] == 0
+    assert fast[0] == ref[0] == n_rows and fast[1] == ref[1]
+    for x, y in zip(fast[3:], ref[3:], strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_unanchored_part_is_found_beside_an_anchored_droplet():
+    # two droplets far apart; the second one's number density is fabricated "interior"
+    # everywhere, so it has no Dirichlet anchor while the first one is normal. The
+    # one-sweep assembly must report it, and the step's fallback (classify) must make
+    # exactly those particles surface and keep every row of the first droplet.
+    from mps.pressure import poisson_system
+    p = make_params(0.8, 15.0)
+    one = droplet_positions(p.l0_m)
+    two = one + np.array([0.05, 0.0])
+    sim = Simulation(p, np.vstack([one, two]), flat_wall(-0.1, 5.0))
+    sim.advance(50)
+    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
+                   ws.nd, ws.nd_fluid, wpair, ws.cstart, pair_idx[1])
+    m = len(one)
+    rows_alone = int((ws.nd[:m] >= cfg.beta * cfg.n0).sum())
+    ws.nd[m:sim.n] = 2 * cfg.n0
+    fast, ref = _assemble_both_ways(sim)
+    assert fast[2] == m and ref[2] == m          # every particle of the second droplet
+    counters = np.zeros_like(ws.counters)
+    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, pair_idx[1], ws.nd, ws.nd_fluid, wpair,
+                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
+                            ws.a_diag, ws.rhs, ws.particle_of, counters)
+    assert n_rows == ref[0] == rows_alone
+    assert counters[4] == m
+    assert (ws.row_of[m:sim.n] == -1).all()
+    assert np.array_equal(ws.particle_of[:n_rows], ref[9])

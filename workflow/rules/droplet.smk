@@ -62,6 +62,10 @@ rule optimal_k_search:
         f"{BENCH}/optimal_k_search/l0_mm={{l0}}.tsv"
     params:
         cache_dir=lambda wildcards: f"{RUNS}/optimal_k/l0_mm={wildcards.l0}/runs",
+    # first in the queue: the searches are sequential chains (the l0 = 0.2 mm one,
+    # an ensemble of 2 s runs, is the study's longest job) and the speed-error runs,
+    # the reference and the drift figure wait for them
+    priority: 10
     threads: 1
     resources:
         runtime=runtime_search,
