@@ -62,7 +62,7 @@ def test_unanchored_cluster_becomes_dirichlet():
 def _assemble_both_ways(sim):
     """The one-sweep classify_assemble and the reference classify + assemble."""
     from mps.pressure import classify_assemble
-    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    ws, (_nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
     n = sim.n
     cnbr = pair_idx[1]
     out = []
