@@ -19,6 +19,20 @@ def _find(parent, i):
 
 
 @njit(cache=True)
+def _link(parent, ri, rj):
+    """Join two trees by their roots, the larger root under the smaller (deterministic).
+
+    Returns the root of the joined tree."""
+    if ri < rj:
+        parent[rj] = ri
+        return ri
+    if rj < ri:
+        parent[ri] = rj
+        return rj
+    return ri
+
+
+@njit(cache=True)
 def label_clusters(pos, n, order, start, nbr, link, parent, size):
     """parent[i] becomes the root of i's cluster. Returns the main root (-1 if n == 0)."""
     link2 = link * link
@@ -31,13 +45,7 @@ def label_clusters(pos, n, order, start, nbr, link, parent, size):
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             if dx * dx + dy * dy < link2:
-                ri = _find(parent, i)
-                rj = _find(parent, j)
-                if ri != rj:
-                    if ri < rj:
-                        parent[rj] = ri
-                    else:
-                        parent[ri] = rj
+                _link(parent, _find(parent, i), _find(parent, j))
     for i in range(n):
         size[i] = 0
     for i in range(n):

@@ -108,15 +108,6 @@ def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap,
 
 
 @njit(cache=True)
-def explicit_forces(cfg, pos, vel, n, order, start, nbr, wall_d, wall_nx, wall_ny, wall_on,
-                    z_tab, fwet_tab, acc, gamma, lap):
-    """Acceleration of every particle from all explicit terms but wall friction
-    (pair_forces then wall_forces); gamma[i] receives the wall friction rate."""
-    pair_forces(cfg, pos, vel, n, order, start, nbr, lap)
-    wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, acc, gamma)
-
-
-@njit(cache=True)
 def provisional_update(cfg, pos, vel, n, acc, gamma):
     """u* and r* (semi-implicit Euler); friction explicit or implicit.
 

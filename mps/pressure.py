@@ -20,7 +20,7 @@ space). Such particles are detected each step and treated as surface
 import numpy as np
 from numba import njit
 
-from .clusters import _find
+from .clusters import _find, _link
 from .wall import table_lookup
 
 
@@ -104,13 +104,7 @@ def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
             elif surf_j:
                 anchored[i] = 1
             else:
-                rj = _find(parent, j)
-                if rj != ri:  # link the larger root under the smaller
-                    if ri < rj:
-                        parent[rj] = ri
-                    else:
-                        parent[ri] = rj
-                        ri = rj
+                ri = _link(parent, ri, _find(parent, j))
     for i in range(n):
         if anchored[i] and nd[i] >= thresh:
             anchored[_find(parent, i)] = 1
@@ -358,13 +352,7 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
             if kj < 0:
                 anchored[i] = 1
             else:
-                rj = _find(parent, j)
-                if rj != ri:  # link the larger root under the smaller
-                    if ri < rj:
-                        parent[rj] = ri
-                    else:
-                        parent[ri] = rj
-                        ri = rj
+                ri = _link(parent, ri, _find(parent, j))
         a_diag[k] = diag_c + nd_fluid[i]
         rhs[k] = src * (nd[i] - cfg.n0)
     for i in range(n):
