@@ -240,13 +240,17 @@ FLOW_SAMPLE_FIELDS = [
 
 def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=500.0,
              dt_s=5.0e-5, theta_deg=90.0, sample_dt_s=0.01, n_ports=4, clearance_l0=1.0,
-             inlet_velocity_m_s=0.47, progress=False, vtk_dir=None, vtk_dt_s=0.02,
+             inlet_velocity_m_s=None, progress=False, vtk_dir=None, vtk_dt_s=0.02,
+             inlet=P.DEFAULT_INLET, inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM,
              **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
 
-    Particles are created at the inlet ports (see mps.scenes.flow for the
-    layout and why), the line at line_mm down the slope records every first
-    crossing: time, id, x/y velocity and height.
+    Particles are created at the inlet (see mps.scenes.flow for the families
+    column / rest / film / droplet and why), the line at line_mm down the slope
+    records every first crossing: time, id, x/y velocity, height, and the size
+    and top height of the cluster the particle belongs to.
+    inlet_velocity_m_s: None = the inlet family's own (column 0.47 m/s, rest and
+    droplet 0, film Q / (layers l0)).
     """
     from .inflow import (
         F_CREATED,
@@ -262,14 +266,17 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
     P.validate(p)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
         raise P.ParameterError(f"seed = {seed!r} is outside its valid range: an integer >= 0")
-    validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s)
+    validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
+                  inlet_droplet_diameter_mm, inlet_velocity_m_s)
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
                          n_ports=n_ports, clearance_l0=clearance_l0,
-                         inlet_velocity_m_s=inlet_velocity_m_s)
+                         inlet_velocity_m_s=inlet_velocity_m_s, inlet=inlet,
+                         inlet_droplet_diameter_mm=inlet_droplet_diameter_mm)
     times, rows, _ = _run_with_outputs(sim, f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}", t_end_s,
                                        sample_dt_s, progress, vtk_dir, vtk_dt_s)
     status, div_step = sim.status()
-    ct, cid, cvx, cvy, ch = sim.crossings()
+    cr = sim.crossings()
+    ct, cid, cvx, cvy, ch = cr.t, cr.pid, cr.vx, cr.vy, cr.h
     fs = sim.fstat
     data = {name: ("time", rows[:, i], {"units": u, "long_name": ln})
             for i, (name, u, ln) in enumerate(FLOW_SAMPLE_FIELDS)}
@@ -278,7 +285,11 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
                   ("crossing_id", cid, "1", "particle id (creation order)"),
                   ("crossing_vx", cvx, "m s-1", "x-velocity (down the slope) at the line"),
                   ("crossing_vy", cvy, "m s-1", "y-velocity (normal to the wall) at the line"),
-                  ("crossing_height", ch, "m", "height above the wall at the line")]
+                  ("crossing_height", ch, "m", "height above the wall at the line"),
+                  ("crossing_cluster_size", cr.cluster_size, "1",
+                   "particles in the cluster (connected within re) the crossing particle belongs to"),
+                  ("crossing_cluster_top", cr.cluster_top, "m",
+                   "top height above the wall of the crossing particle's cluster")]
     for name, arr, u, ln in cross_meta:
         ds[name] = ("crossing", arr, {"units": u, "long_name": ln})
     t_run = float(times[-1]) if len(times) else 0.0
@@ -290,8 +301,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
          "standard deviation (population) of the crossing x-velocities"),
         ("line_count", len(cvx), "1", "crossings of the measurement line (N_m of this seed)"),
         ("created", created, "1", "particles created"),
-        ("scheduled", int(np.sum(sim.sched_step < int(round(t_run / dt_s)))), "1",
-         "creations due by the end of the run"),
+        ("scheduled", int(np.sum(sim.sched_step < int(round(t_run / dt_s))))
+         * sim.layout["particles_per_creation"], "1", "particles due by the end of the run"),
         ("alive", sim.n, "1", "particles in the domain at the end"),
         ("removed_end", int(fs[F_REMOVED_END]), "1", "particles removed past the end of the slope"),
         ("removed_out", int(fs[F_REMOVED_OUT]), "1", "particles removed leaving the domain box"),

@@ -6,7 +6,7 @@ import sys
 import time
 
 from . import __version__
-from .params import ParameterError
+from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 
 REFERENCE_K = 14.208  # the reference k found by the study (results/tables/optimal_k.nc, l0 = 0.2 mm)
 
@@ -103,6 +103,7 @@ def cmd_flow(a):
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
+                  inlet=a.inlet, inlet_droplet_diameter_mm=a.inlet_diameter_mm,
                   progress=_progress_flag(a), vtk_dir=a.vtk, **numerics)
     write_netcdf(ds, out)
     print(f"flow l0={a.l0:g}mm k={a.k:g} Q={a.inflow:g}mm2/s seed={a.seed}: line velocity "
@@ -252,8 +253,17 @@ def build_parser():
     f.add_argument("--ports", type=int, default=4, help="inflow ports in the inlet column (default 4)")
     f.add_argument("--clearance", type=float, default=1.0,
                    help="no creation closer than this to a particle, in l0 (default 1)")
-    f.add_argument("--inlet-velocity", type=float, default=0.47,
-                   help="initial down-slope velocity of created particles, m/s (default 0.47)")
+    f.add_argument("--inlet", choices=INLETS, default=DEFAULT_INLET,
+                   help="inlet family (default %(default)s): column = single particles at "
+                        "random ports of a column, moving at 0.47 m/s; rest = the same created at "
+                        "rest; film = a column of round(Nusselt thickness / l0) particles moving "
+                        "at Q / (layers l0); droplet = whole droplets of --inlet-diameter-mm at "
+                        "rest on the wall, at random intervals of mean N l0^2 / Q")
+    f.add_argument("--inlet-diameter-mm", type=float, default=INLET_DROPLET_DIAMETER_MM,
+                   help="diameter of the droplet inlet's droplets, mm (default %(default)s)")
+    f.add_argument("--inlet-velocity", type=float, default=None,
+                   help="initial down-slope velocity of created particles, m/s (default: the "
+                        "inlet's own: column 0.47, rest and droplet 0, film Q / (layers l0))")
     f.add_argument("--out", default=None, help="netCDF output (default flow_l0_mm=..._seed=....nc)")
     f.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")

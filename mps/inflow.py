@@ -7,38 +7,78 @@ not: a removed particle's slot is refilled by the last particle.
 fstat[] slots (int64): see F_* below. fpar[] (float64): see P_* below.
 """
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
-from .timestep import C_STEPS, counted_step
+from .clusters import label_clusters
+from .timestep import C_STEPS, _ensure_list, counted_step
+
+# What crosses the line, one entry per first crossing (capacity = particles a
+# run can create): time, particle id, velocity, height, and the size and top
+# height of the cluster (particles within re, paper eq. 4's reach) it belongs to.
+Crossings = namedtuple("Crossings", ["t", "pid", "vx", "vy", "h", "cluster_size", "cluster_top"])
+
+
+def make_crossings(capacity):
+    c = int(capacity)
+    f = np.zeros
+    return Crossings(t=f(c), pid=f(c, np.int64), vx=f(c), vy=f(c), h=f(c),
+                     cluster_size=f(c, np.int64), cluster_top=f(c))
 
 F_PTR, F_QUEUE, F_CREATED, F_REMOVED_END, F_REMOVED_OUT, F_CROSSINGS, F_DEFERRED, \
-    F_MAX_QUEUE, F_EJECTED = range(9)
-N_FSTAT = 9
+    F_MAX_QUEUE, F_EJECTED, F_GROUPS = range(10)
+N_FSTAT = 10
 P_X_LINE, P_X_END, P_X_MIN, P_Y_MAX, P_CLEAR, P_EJECT_SPEED, P_EJECT_HEIGHT, \
     P_U_IN_X, P_U_IN_Y = range(9)
 N_FPAR = 9
 
 
 @njit(cache=True)
-def _port_is_clear(pos, n, px, py, clear2):
+def _port_is_clear(pos, n, sites, s0, s1, clear2):
+    """No particle closer than the clearance to any of the port's sites s0..s1-1.
+
+    A box around the sites (grown by the clearance) screens the particles, so a
+    whole-droplet port costs O(n) plus the few particles near it."""
+    c = clear2 ** 0.5
+    xlo = sites[s0, 0]
+    xhi = xlo
+    ylo = sites[s0, 1]
+    yhi = ylo
+    for s in range(s0 + 1, s1):
+        xlo = min(xlo, sites[s, 0])
+        xhi = max(xhi, sites[s, 0])
+        ylo = min(ylo, sites[s, 1])
+        yhi = max(yhi, sites[s, 1])
+    xlo -= c
+    xhi += c
+    ylo -= c
+    yhi += c
     for i in range(n):
-        dx = pos[i, 0] - px
-        dy = pos[i, 1] - py
-        if dx * dx + dy * dy < clear2:
-            return False
+        px = pos[i, 0]
+        py = pos[i, 1]
+        if px < xlo or px > xhi or py < ylo or py > yhi:
+            continue
+        for s in range(s0, s1):
+            dx = px - sites[s, 0]
+            dy = py - sites[s, 1]
+            if dx * dx + dy * dy < clear2:
+                return False
     return True
 
 
 @njit(cache=True)
 def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step, sched_port,
-                     ports, fpar, fstat, ref_pos):
+                     port_start, sites, fpar, fstat, ref_pos):
     """Queue the creations due by step_no and create as many as ports allow.
 
-    A creation goes to its scheduled port, or, when a particle is closer than
-    the clearance to that port, to the next clear port in cyclic order; if all
-    are blocked it waits (deferred) and is retried next step. Returns the
-    number created.
+    A port is a group of sites (port_start[p] .. port_start[p+1]-1 in sites):
+    one site for the column inlet, a whole film column or droplet for the others;
+    a creation fills every site of its port at once. It goes to its scheduled
+    port, or, when a particle is closer than the clearance to one of that port's
+    sites, to the next clear port in cyclic order; if all are blocked it waits
+    (deferred) and is retried next step. Returns the number of particles created.
     """
     while fstat[F_PTR] < sched_step.shape[0] and sched_step[fstat[F_PTR]] <= step_no:
         fstat[F_PTR] += 1
@@ -46,7 +86,7 @@ def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step
     if fstat[F_QUEUE] > fstat[F_MAX_QUEUE]:
         fstat[F_MAX_QUEUE] = fstat[F_QUEUE]
     clear2 = fpar[P_CLEAR] * fpar[P_CLEAR]
-    n_ports = ports.shape[0]
+    n_ports = port_start.shape[0] - 1
     made = 0
     # the creation at the head of the queue is the oldest due one
     while fstat[F_QUEUE] > 0:
@@ -56,25 +96,30 @@ def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step
         chosen = -1
         for t in range(n_ports):
             p = (first + t) % n_ports
-            if _port_is_clear(pos, n, ports[p, 0], ports[p, 1], clear2):
+            if _port_is_clear(pos, n, sites, port_start[p], port_start[p + 1], clear2):
                 chosen = p
                 break
         if chosen < 0:
             fstat[F_DEFERRED] += 1
             break
-        if n >= pos.shape[0]:
+        s0 = port_start[chosen]
+        s1 = port_start[chosen + 1]
+        if n + (s1 - s0) > pos.shape[0]:
             break  # capacity (sized for the whole schedule) cannot be exceeded
-        pos[n, 0] = ports[chosen, 0]
-        pos[n, 1] = ports[chosen, 1]
-        vel[n, 0] = fpar[P_U_IN_X]
-        vel[n, 1] = fpar[P_U_IN_Y]
-        press[n] = 0.0
-        press_raw[n] = 0.0
-        ids[n] = fstat[F_CREATED]
-        fstat[F_CREATED] += 1
+        for s in range(s0, s1):
+            pos[n, 0] = sites[s, 0]
+            pos[n, 1] = sites[s, 1]
+            vel[n, 0] = fpar[P_U_IN_X]
+            vel[n, 1] = fpar[P_U_IN_Y]
+            press[n] = 0.0
+            press_raw[n] = 0.0
+            ids[n] = fstat[F_CREATED]
+            fstat[F_CREATED] += 1
+            n += 1
+            made += 1
+        fstat[F_GROUPS] += 1
         fstat[F_QUEUE] -= 1
-        n_arr[0] = n + 1
-        made += 1
+        n_arr[0] = n
     if made > 0:
         for i in range(n_arr[0]):
             ref_pos[i, 0] = np.inf  # new particles: the neighbour list must be rebuilt
@@ -155,15 +200,43 @@ def remove_outside(pos, vel, press, press_raw, ids, n_arr, fpar, fstat, ref_pos)
 
 
 @njit(cache=True)
+def label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0, c1, top):
+    """Cluster size and top height of each crossing c0..c1-1 of this step.
+
+    Clusters as the droplet's (mps.clusters): particles closer than re are
+    connected. Uses the step's neighbour list, rebuilt here only if it is stale,
+    which the next step would do at the same positions (so results do not change).
+    `top` is scratch of capacity length."""
+    main = label_clusters(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
+    if main < 0:
+        return
+    for i in range(n):
+        top[i] = -np.inf
+    for i in range(n):
+        r = ws.parent[i]
+        if pos[i, 1] > top[r]:
+            top[r] = pos[i, 1]
+    xl = fpar[P_X_LINE]
+    for i in range(n):
+        if x_old[i] < xl <= pos[i, 0]:
+            for c in range(c0, c1):
+                if cr.pid[c] == ids[i]:
+                    r = ws.parent[i]
+                    cr.cluster_size[c] = ws.size[r]
+                    cr.cluster_top[c] = top[r]
+                    break
+
+
+@njit(cache=True)
 def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr, wpair,
-                 pair_idx, a_val, n_steps, ids, sched_step, sched_port, ports, fpar, fstat,
-                 x_old, crossed, ejected, cross_t, cross_id, cross_vx, cross_vy, cross_h):
-    """n_steps flow steps: create, step, record crossings and ejections, remove."""
+                 pair_idx, a_val, n_steps, ids, sched_step, sched_port, port_start, sites, fpar,
+                 fstat, x_old, crossed, ejected, cr, top):
+    """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove."""
     dt = cfg.dt
     for _ in range(n_steps):
         step_no = ws.counters[C_STEPS]
         create_particles(pos, vel, press, ws.press_raw, ids, n_arr, step_no, sched_step,
-                         sched_port, ports, fpar, fstat, ws.ref_pos)
+                         sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
         n = n_arr[0]
         for i in range(n):
             x_old[i] = pos[i, 0]
@@ -171,8 +244,14 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
                                                     press, n, ws, nbr, wpair, pair_idx, a_val)
         if not ok:
             break
-        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cross_t,
-                         cross_id, cross_vx, cross_vy, cross_h, fstat)
+        c0 = fstat[F_CROSSINGS]
+        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
+                         cr.pid, cr.vx, cr.vy, cr.h, fstat)
+        if fstat[F_CROSSINGS] > c0:
+            nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx,
+                                                       a_val)
+            label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
+                                    fstat[F_CROSSINGS], top)
         mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
     return nbr, wpair, pair_idx, a_val

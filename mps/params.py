@@ -13,6 +13,11 @@ from . import kernels
 
 CAPILLARY_SAFETY = 0.5
 
+# Water-flow inlet families (mps.scenes.flow says what each creates and why).
+INLETS = ("column", "rest", "film", "droplet")
+DEFAULT_INLET = "column"
+INLET_DROPLET_DIAMETER_MM = 4.8   # the droplet study's size (paper 3, Table 2)
+
 
 class ParameterError(ValueError):
     """A parameter outside its valid range; the message names both."""

@@ -41,11 +41,11 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
     a droplet run does not do. Returns (droplet_us, flow_us) per step, best of
     `repeats`.
     """
-    import numpy as np
 
     from . import inflow as F
     from .api import make_params
     from .scenes.droplet import droplet_positions
+    from .scenes.flow import FlowSimulation
     from .simulation import Simulation
     from .wall import flat_wall
 
@@ -58,26 +58,10 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
         t0 = time.perf_counter()
         a.advance(n_steps)
         best_d = min(best_d, (time.perf_counter() - t0) / n_steps)
-        b = Simulation(p, pos0, flat_wall(-0.1, 25.0))
-        n = b.n
-        ids = np.arange(n, dtype=np.int64)
-        fpar = np.zeros(F.N_FPAR)
-        fpar[F.P_X_LINE] = 10.0
-        fpar[F.P_X_END] = 20.0
-        fpar[F.P_X_MIN] = -1.0
-        fpar[F.P_Y_MAX] = 1.0
-        fpar[F.P_CLEAR] = p.l0_m
-        fpar[F.P_EJECT_SPEED] = 1.41
-        fpar[F.P_EJECT_HEIGHT] = 1.0
-        fstat = np.zeros(F.N_FSTAT, dtype=np.int64)
-        empty = np.zeros(0, dtype=np.int64)
-        ports = np.zeros((1, 2))
-        bufs = [np.zeros(n) for _ in range(5)]
-        flags = [np.zeros(n, dtype=np.bool_) for _ in range(2)]
-        cid = np.zeros(n, dtype=np.int64)
-
-        extra = (ids, empty, empty, ports, fpar, fstat, bufs[0], flags[0], flags[1], bufs[1],
-                 cid, bufs[2], bufs[3], bufs[4])
+        # the flow scene itself with an empty schedule, holding the droplet
+        b = FlowSimulation(p, p.l0_m, 1e-12, 0, 1e-3, 10.0, initial_positions=pos0)
+        extra = (b.ids, b.sched_step, b.sched_port, b.port_start, b.sites, b.fpar, b.fstat,
+                 b.x_old, b.crossed, b.ejected, b.cross, b.cluster_top_scratch)
         head = (b.cfg, b.segments, b.z_tab, b.fwet_tab, b.pos, b.vel, b.press, b.n_arr, b.work)
         b.growable = F.advance_flow(*head, *b.growable, 10, *extra)
         t0 = time.perf_counter()

@@ -33,9 +33,10 @@ import math
 import numpy as np
 
 from .. import inflow as F
-from ..params import ParameterError
+from ..params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 from ..simulation import Simulation
 from ..timestep import C_STATUS, C_STEPS, STATUS_OK
+from .droplet import droplet_particle_count, droplet_positions
 
 U_REFERENCE_M_S = 0.47
 
@@ -44,13 +45,61 @@ def port_positions(l0_m, n_ports):
     return np.column_stack([np.zeros(n_ports), l0_m * (1.0 + np.arange(n_ports))])
 
 
-def creation_schedule(l0_m, inflow_m2_s, t_end_s, dt_s, n_ports, seed):
-    """(due_step, port) of every creation in [0, t_end], drawn up front from the seed."""
-    dt_in = l0_m * l0_m / inflow_m2_s
+def nusselt_film(inflow_m2_s, nu_m2_s, g_m_s2, angle_deg):
+    """Thickness (m) and mean velocity (m/s) of a laminar film carrying Q on the slope
+    (Nusselt): h = (3 nu Q / (g sin a))^(1/3), u = Q / h."""
+    h = (3.0 * nu_m2_s * inflow_m2_s / (g_m_s2 * math.sin(math.radians(angle_deg)))) ** (1.0 / 3.0)
+    return h, inflow_m2_s / h
+
+
+def inlet_ports(inlet, l0_m, n_ports, inflow_m2_s, params, droplet_diameter_m):
+    """(port_start, sites, group size, default velocity m/s, description) of an inlet family.
+
+    column: n_ports single sites stacked at x = 0 (heights l0 .. n_ports l0), created
+      moving at the reference droplet speed; rest: the same column, created at rest;
+    film: one column of n_layers = round(h_Nusselt / l0) (>= 1) sites, created together
+      at u = Q / (n_layers l0), so that consecutive columns land l0 apart and the film
+      carries Q; droplet: one whole droplet of the given diameter (the droplet study's
+      lattice circle, its left edge at x = 0), created at rest on the wall.
+    Every site is at least the resting height h = l0 above the wall (eq. 13)."""
+    if inlet in ("column", "rest"):
+        sites = port_positions(l0_m, n_ports)
+        port_start = np.arange(n_ports + 1, dtype=np.int64)
+        u = U_REFERENCE_M_S if inlet == "column" else 0.0
+        return port_start, sites, 1, u, f"column of {n_ports} single-particle ports"
+    if inlet == "film":
+        ph = params.physics
+        h, _ = nusselt_film(inflow_m2_s, ph.nu_m2_s, ph.g_m_s2, ph.angle_deg)
+        layers = max(1, int(round(h / l0_m)))
+        sites = port_positions(l0_m, layers)
+        u = inflow_m2_s / (layers * l0_m)
+        return (np.array([0, layers], dtype=np.int64), sites, layers, u,
+                f"film of {layers} layer(s) (Nusselt thickness {h * 1e3:.3g} mm)")
+    if inlet == "droplet":
+        sites = droplet_positions(l0_m, droplet_diameter_m)
+        sites[:, 0] -= sites[:, 0].min()
+        m = len(sites)
+        return (np.array([0, m], dtype=np.int64), sites, m, 0.0,
+                f"droplets of {droplet_diameter_m * 1e3:g} mm ({m} particles)")
+    raise ParameterError(f"inlet = {inlet!r} is not one of {', '.join(INLETS)}")
+
+
+def creation_schedule(l0_m, inflow_m2_s, t_end_s, dt_s, n_ports, seed, group_size=1,
+                      random_intervals=False):
+    """(due_step, port) of every creation in [0, t_end], drawn up front from the seed.
+
+    A creation brings group_size particles, one every dt_in = group_size l0^2 / Q
+    seconds (the mean rate Q / l0^2 particles per second). Regular intervals
+    (creation k due at (k+1) dt_in) at a random port, or, with random_intervals,
+    intervals drawn uniformly from [0.5, 1.5] dt_in (same mean: the rate stays Q)."""
+    dt_in = group_size * l0_m * l0_m / inflow_m2_s
     count = int(math.floor(t_end_s / dt_in + 1e-9))
-    due_t = dt_in * (1.0 + np.arange(count))
-    due_step = np.floor(due_t / dt_s + 1e-9).astype(np.int64)
     rng = np.random.default_rng(seed)
+    if random_intervals:
+        due_t = np.cumsum(dt_in * rng.uniform(0.5, 1.5, size=count))
+    else:
+        due_t = dt_in * (1.0 + np.arange(count))
+    due_step = np.floor(due_t / dt_s + 1e-9).astype(np.int64)
     ports = rng.integers(0, n_ports, size=count).astype(np.int64)
     keep = due_step < int(round(t_end_s / dt_s))
     return due_step[keep], ports[keep], dt_in
@@ -58,19 +107,31 @@ def creation_schedule(l0_m, inflow_m2_s, t_end_s, dt_s, n_ports, seed):
 
 class FlowSimulation(Simulation):
     def __init__(self, params, l0_m, inflow_m2_s, seed, t_end_s, line_m, n_ports=4,
-                 clearance_l0=1.0, inlet_velocity_m_s=U_REFERENCE_M_S, margin_m=None,
-                 eject_speed_m_s=3.0 * U_REFERENCE_M_S, eject_band_m=0.010):
+                 clearance_l0=1.0, inlet_velocity_m_s=None, margin_m=None,
+                 eject_speed_m_s=3.0 * U_REFERENCE_M_S, eject_band_m=0.010, inlet=DEFAULT_INLET,
+                 inlet_droplet_diameter_mm=INLET_DROPLET_DIAMETER_MM, initial_positions=None,
+                 initial_velocities=None):
+        """initial_positions / initial_velocities (N, 2), m and m/s: particles present at
+        t = 0 besides the inlet's (ids 0..N-1, counted as created), for constructed
+        cases and profiling."""
         from ..wall import flat_wall
         re_m = params.numerics.re * l0_m
         margin = max(0.010, 5.0 * re_m) if margin_m is None else margin_m
         x_end = line_m + margin
         x_min = -20.0 * l0_m
         segments = flat_wall(x_min - re_m, x_end + re_m)
+        self.port_start, self.sites, group, u_default, description = inlet_ports(
+            inlet, l0_m, n_ports, inflow_m2_s, params, inlet_droplet_diameter_mm * 1e-3)
+        n_groups = len(self.port_start) - 1
+        u_in = u_default if inlet_velocity_m_s is None else float(inlet_velocity_m_s)
         self.sched_step, self.sched_port, self.dt_in_s = creation_schedule(
-            l0_m, inflow_m2_s, t_end_s, params.numerics.dt_s, n_ports, seed)
-        m = len(self.sched_step)
-        super().__init__(params, np.zeros((0, 2)), segments, capacity=m + 1)
-        self.ports = port_positions(l0_m, n_ports)
+            l0_m, inflow_m2_s, t_end_s, params.numerics.dt_s, n_groups, seed, group_size=group,
+            random_intervals=inlet in ("film", "droplet"))
+        start = np.zeros((0, 2)) if initial_positions is None else np.asarray(initial_positions,
+                                                                               dtype=np.float64)
+        m = len(self.sched_step) * group + len(start)
+        super().__init__(params, start, segments, velocities=initial_velocities, capacity=m + 1)
+        self.ports = self.sites
         self.fpar = np.zeros(F.N_FPAR)
         self.fpar[F.P_X_LINE] = line_m
         self.fpar[F.P_X_END] = x_end
@@ -78,30 +139,35 @@ class FlowSimulation(Simulation):
         self.fpar[F.P_Y_MAX] = 0.2
         self.fpar[F.P_CLEAR] = clearance_l0 * l0_m
         self.fpar[F.P_EJECT_SPEED] = eject_speed_m_s
-        self.fpar[F.P_EJECT_HEIGHT] = self.ports[-1, 1] + eject_band_m
-        self.fpar[F.P_U_IN_X] = inlet_velocity_m_s
+        self.fpar[F.P_EJECT_HEIGHT] = float(self.sites[:, 1].max()) + eject_band_m
+        self.fpar[F.P_U_IN_X] = u_in
         self.fpar[F.P_U_IN_Y] = 0.0
         self.fstat = np.zeros(F.N_FSTAT, dtype=np.int64)
+        self.fstat[F.F_CREATED] = len(start)
         cap = m + 1
         self.ids = np.zeros(cap, dtype=np.int64)
+        self.ids[:len(start)] = np.arange(len(start))
         self.x_old = np.zeros(cap)
         self.crossed = np.zeros(cap, dtype=np.bool_)
         self.ejected = np.zeros(cap, dtype=np.bool_)
-        self.cross = {k: np.zeros(cap) for k in ("t", "vx", "vy", "h")}
-        self.cross_id = np.zeros(cap, dtype=np.int64)
-        self.layout = {"n_ports": n_ports, "clearance_l0": clearance_l0,
-                       "inlet_velocity_m_s": inlet_velocity_m_s, "x_end_m": x_end,
+        self.cross = F.make_crossings(cap)
+        self.cluster_top_scratch = np.zeros(cap)
+        self.layout = {"inlet": inlet, "inlet_description": description, "n_ports": n_groups,
+                       "particles_per_creation": group, "clearance_l0": clearance_l0,
+                       "inlet_velocity_m_s": u_in, "x_end_m": x_end,
                        "x_min_m": x_min, "margin_m": margin, "eject_speed_m_s": eject_speed_m_s,
                        "eject_height_m": float(self.fpar[F.P_EJECT_HEIGHT]),
-                       "dt_in_s": self.dt_in_s, "scheduled": m}
+                       "dt_in_s": self.dt_in_s, "scheduled": m,
+                       "random_intervals": int(inlet in ("film", "droplet"))}
+        if inlet == "droplet":
+            self.layout["droplet_diameter_mm"] = float(inlet_droplet_diameter_mm)
 
     def advance(self, n_steps):
         self.growable = F.advance_flow(
             self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
             self.n_arr, self.work, *self.growable, int(n_steps), self.ids, self.sched_step,
-            self.sched_port, self.ports, self.fpar, self.fstat, self.x_old, self.crossed,
-            self.ejected, self.cross["t"], self.cross_id, self.cross["vx"], self.cross["vy"],
-            self.cross["h"])
+            self.sched_port, self.port_start, self.sites, self.fpar, self.fstat, self.x_old,
+            self.crossed, self.ejected, self.cross, self.cluster_top_scratch)
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 
@@ -115,12 +181,14 @@ class FlowSimulation(Simulation):
         return out
 
     def crossings(self):
+        """The first crossings so far, as a Crossings of arrays (copies)."""
         c = int(self.fstat[F.F_CROSSINGS])
-        return (self.cross["t"][:c].copy(), self.cross_id[:c].copy(), self.cross["vx"][:c].copy(),
-                self.cross["vy"][:c].copy(), self.cross["h"][:c].copy())
+        return F.Crossings(*(a[:c].copy() for a in self.cross))
 
 
-def validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s):
+def validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s,
+                  inlet=DEFAULT_INLET, inlet_droplet_diameter_mm=INLET_DROPLET_DIAMETER_MM,
+                  inlet_velocity_m_s=None):
     for name, v, lo, hi, unit in (("inflow", inflow_mm2_s, 0.0, 1.0e4, " mm2/s"),
                                   ("line", line_mm, 0.0, 1.0e4, " mm"),
                                   ("t_end", t_end_s, 0.0, 100.0, " s")):
@@ -130,6 +198,21 @@ def validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s):
         raise ParameterError(f"n_ports = {n_ports!r} is outside its valid range [1, 64]")
     if not (0.5 <= clearance_l0 <= 3.0):
         raise ParameterError(f"clearance = {clearance_l0!r} l0 is outside its valid range [0.5, 3] l0")
-    if line_mm <= 3.1 * l0_mm * n_ports:
+    if inlet not in INLETS:
+        raise ParameterError(f"inlet = {inlet!r} is not one of {', '.join(INLETS)}")
+    if inlet_velocity_m_s is not None and not (math.isfinite(inlet_velocity_m_s)
+                                               and 0.0 <= inlet_velocity_m_s <= 5.0):
+        raise ParameterError(f"inlet velocity = {inlet_velocity_m_s!r} m/s is outside its valid "
+                             "range [0, 5] m/s")
+    if inlet == "droplet":
+        d = inlet_droplet_diameter_mm
+        if not (math.isfinite(d) and d > 0 and droplet_particle_count(l0_mm * 1e-3, d * 1e-3) >= 1):
+            raise ParameterError(f"inlet droplet diameter = {d!r} mm is outside its valid range: "
+                                 f"at l0 = {l0_mm:g} mm it must be at least "
+                                 f"{l0_mm * math.sqrt(2.0 / math.pi):.3g} mm (one particle)")
+        reach_mm = d + 3.1 * l0_mm
+    else:
+        reach_mm = 3.1 * l0_mm * n_ports
+    if line_mm <= reach_mm:
         raise ParameterError(f"line = {line_mm!r} mm is outside its valid range: it must lie past the "
-                             f"inlet ports ({3.1 * l0_mm * n_ports:.3g} mm)")
+                             f"inlet ports ({reach_mm:.3g} mm)")
