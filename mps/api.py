@@ -249,13 +249,14 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
     column / rest / film / droplet and why), the line at line_mm down the slope
     records every first crossing: time, id, x/y velocity, height, and the size
     and top height of the cluster the particle belongs to.
-    inlet_velocity_m_s: None = the inlet family's own (column 0.47 m/s, rest and
-    droplet 0, film Q / (layers l0)).
+    inlet_velocity_m_s: None = the inlet family's own (column and droplet 0.47 m/s,
+    rest 0, film Q / (layers l0)).
     """
     from .inflow import (
         F_CREATED,
         F_DEFERRED,
         F_EJECTED,
+        F_FAST,
         F_MAX_QUEUE,
         F_QUEUE,
         F_REMOVED_END,
@@ -307,7 +308,10 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
         ("removed_end", int(fs[F_REMOVED_END]), "1", "particles removed past the end of the slope"),
         ("removed_out", int(fs[F_REMOVED_OUT]), "1", "particles removed leaving the domain box"),
         ("ejections", int(fs[F_EJECTED]), "1",
-         "particles ever faster than the ejection speed or above the wall band"),
+         "particles thrown out of the water: faster than the ejection speed while detached "
+         "(no neighbour within re, off the wall), or above the band over the inlet"),
+        ("fast_particles", int(fs[F_FAST]), "1",
+         "particles ever faster than the ejection speed, anywhere (splashes included)"),
         ("deferred", int(fs[F_DEFERRED]), "1", "creation attempts deferred: every port blocked"),
         ("queue_end", int(fs[F_QUEUE]), "1", "creations still waiting at the end"),
         ("queue_max", int(fs[F_MAX_QUEUE]), "1", "largest number of waiting creations"),

@@ -257,13 +257,13 @@ def build_parser():
                    help="inlet family (default %(default)s): column = single particles at "
                         "random ports of a column, moving at 0.47 m/s; rest = the same created at "
                         "rest; film = a column of round(Nusselt thickness / l0) particles moving "
-                        "at Q / (layers l0); droplet = whole droplets of --inlet-diameter-mm at "
-                        "rest on the wall, at random intervals of mean N l0^2 / Q")
+                        "at Q / (layers l0); droplet = whole droplets of --inlet-diameter-mm on "
+                        "the wall moving at 0.47 m/s, at random intervals of mean N l0^2 / Q")
     f.add_argument("--inlet-diameter-mm", type=float, default=INLET_DROPLET_DIAMETER_MM,
                    help="diameter of the droplet inlet's droplets, mm (default %(default)s)")
     f.add_argument("--inlet-velocity", type=float, default=None,
                    help="initial down-slope velocity of created particles, m/s (default: the "
-                        "inlet's own: column 0.47, rest and droplet 0, film Q / (layers l0))")
+                        "inlet's own: column and droplet 0.47, rest 0, film Q / (layers l0))")
     f.add_argument("--out", default=None, help="netCDF output (default flow_l0_mm=..._seed=....nc)")
     f.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")

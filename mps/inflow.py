@@ -28,8 +28,8 @@ def make_crossings(capacity):
                      cluster_size=f(c, np.int64), cluster_top=f(c))
 
 F_PTR, F_QUEUE, F_CREATED, F_REMOVED_END, F_REMOVED_OUT, F_CROSSINGS, F_DEFERRED, \
-    F_MAX_QUEUE, F_EJECTED, F_GROUPS = range(10)
-N_FSTAT = 10
+    F_MAX_QUEUE, F_EJECTED, F_GROUPS, F_FAST = range(11)
+N_FSTAT = 11
 P_X_LINE, P_X_END, P_X_MIN, P_Y_MAX, P_CLEAR, P_EJECT_SPEED, P_EJECT_HEIGHT, \
     P_U_IN_X, P_U_IN_Y = range(9)
 N_FPAR = 9
@@ -154,12 +154,27 @@ def record_crossings(pos, vel, n, ids, x_old, t_old, dt, fpar, crossed, cross_t,
 
 
 @njit(cache=True)
-def mark_ejections(pos, vel, n, ids, fpar, ejected, fstat):
-    """Flag (once per id) particles faster than the ejection speed or above the band."""
+def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat):
+    """Flag (once per id) fast particles and ejected ones.
+
+    fast: ever faster than the ejection speed (3 x 0.47 m/s), wherever it is; a
+    particle splashing into a slow droplet is fast for a few steps inside the water.
+    ejected: thrown out of the water, the paper's "ejected at high speed"
+    (Kushiya et al., section 4): faster than the ejection speed while detached
+    (no fluid neighbour within re and farther than re from the wall, from the
+    step's number density at r*), or ever above the band over the inlet."""
     v2lim = fpar[P_EJECT_SPEED] * fpar[P_EJECT_SPEED]
+    reach = cfg.re * cfg.l0
     for i in range(n):
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-        if (v2 > v2lim or pos[i, 1] > fpar[P_EJECT_HEIGHT]) and not ejected[ids[i]]:
+        is_fast = v2 > v2lim
+        if is_fast and not fast[ids[i]]:
+            fast[ids[i]] = True
+            fstat[F_FAST] += 1
+        if ejected[ids[i]]:
+            continue
+        detached = ws.nd_fluid[i] <= 0.0 and not (ws.wall_on[i] and ws.wall_d[i] < reach)
+        if (is_fast and detached) or pos[i, 1] > fpar[P_EJECT_HEIGHT]:
             ejected[ids[i]] = True
             fstat[F_EJECTED] += 1
 
@@ -230,7 +245,7 @@ def label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0, c1, 
 @njit(cache=True)
 def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr, wpair,
                  pair_idx, a_val, n_steps, ids, sched_step, sched_port, port_start, sites, fpar,
-                 fstat, x_old, crossed, ejected, cr, top):
+                 fstat, x_old, crossed, ejected, fast, cr, top):
     """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove."""
     dt = cfg.dt
     for _ in range(n_steps):
@@ -252,6 +267,6 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
                                                        a_val)
             label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
                                     fstat[F_CROSSINGS], top)
-        mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
+        mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
     return nbr, wpair, pair_idx, a_val

@@ -61,7 +61,7 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
         # the flow scene itself with an empty schedule, holding the droplet
         b = FlowSimulation(p, p.l0_m, 1e-12, 0, 1e-3, 10.0, initial_positions=pos0)
         extra = (b.ids, b.sched_step, b.sched_port, b.port_start, b.sites, b.fpar, b.fstat,
-                 b.x_old, b.crossed, b.ejected, b.cross, b.cluster_top_scratch)
+                 b.x_old, b.crossed, b.ejected, b.fast, b.cross, b.cluster_top_scratch)
         head = (b.cfg, b.segments, b.z_tab, b.fwet_tab, b.pos, b.vel, b.press, b.n_arr, b.work)
         b.growable = F.advance_flow(*head, *b.growable, 10, *extra)
         t0 = time.perf_counter()

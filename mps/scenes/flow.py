@@ -60,7 +60,9 @@ def inlet_ports(inlet, l0_m, n_ports, inflow_m2_s, params, droplet_diameter_m):
     film: one column of n_layers = round(h_Nusselt / l0) (>= 1) sites, created together
       at u = Q / (n_layers l0), so that consecutive columns land l0 apart and the film
       carries Q; droplet: one whole droplet of the given diameter (the droplet study's
-      lattice circle, its left edge at x = 0), created at rest on the wall.
+      lattice circle, its left edge at x = 0) on the wall, created sliding at the
+      reference droplet speed (created at rest, droplets clog the inlet from a few
+      hundred mm^2/s on: each needs ~30 ms to clear its own diameter).
     Every site is at least the resting height h = l0 above the wall (eq. 13)."""
     if inlet in ("column", "rest"):
         sites = port_positions(l0_m, n_ports)
@@ -79,7 +81,7 @@ def inlet_ports(inlet, l0_m, n_ports, inflow_m2_s, params, droplet_diameter_m):
         sites = droplet_positions(l0_m, droplet_diameter_m)
         sites[:, 0] -= sites[:, 0].min()
         m = len(sites)
-        return (np.array([0, m], dtype=np.int64), sites, m, 0.0,
+        return (np.array([0, m], dtype=np.int64), sites, m, U_REFERENCE_M_S,
                 f"droplets of {droplet_diameter_m * 1e3:g} mm ({m} particles)")
     raise ParameterError(f"inlet = {inlet!r} is not one of {', '.join(INLETS)}")
 
@@ -150,6 +152,7 @@ class FlowSimulation(Simulation):
         self.x_old = np.zeros(cap)
         self.crossed = np.zeros(cap, dtype=np.bool_)
         self.ejected = np.zeros(cap, dtype=np.bool_)
+        self.fast = np.zeros(cap, dtype=np.bool_)
         self.cross = F.make_crossings(cap)
         self.cluster_top_scratch = np.zeros(cap)
         self.layout = {"inlet": inlet, "inlet_description": description, "n_ports": n_groups,
@@ -167,7 +170,7 @@ class FlowSimulation(Simulation):
             self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
             self.n_arr, self.work, *self.growable, int(n_steps), self.ids, self.sched_step,
             self.sched_port, self.port_start, self.sites, self.fpar, self.fstat, self.x_old,
-            self.crossed, self.ejected, self.cross, self.cluster_top_scratch)
+            self.crossed, self.ejected, self.fast, self.cross, self.cluster_top_scratch)
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 
