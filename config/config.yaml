@@ -83,3 +83,32 @@ speed_error:
   theory_l0_mm: [0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254]
   dt_l0_mm: [0.500, 1.000]
   dt_s: [2.5e-5, 5.0e-5, 1.0e-4, 2.0e-4]
+
+# Beyond the paper: the water flow against a fine-resolution reference
+# (snakemake reference_flow, flow_regime, flow_inlets, or flow_reference_all;
+# not in the default target: about 1 h on 2 cores for this budget, README
+# "The water flow against a reference"). The coarse cases are the `flow`
+# cases above at the reference's inflows.
+flow_reference:
+  l0_mm: 0.200                # the droplet study's reference resolution
+  k: null                     # null: the optimal k at l0_mm from <results_dir>/tables/optimal_k.nc
+  inflow_mm2_s: [83.3, 167, 250, 333]
+  seeds: 1                    # per inflow; a 2 s run at 333 mm^2/s takes about 25 min on one core
+  inlet: column
+  t_end_s: 2.0
+  line_mm: 500.0
+  angle_deg: 50.0
+  regime:                     # mean and spread against inflow per resolution
+    inflow_mm2_s: [83.3, 167, 250, 333, 500, 700, 1000]
+    seeds: 2                  # where a flow case above has the same l0, k, Q its runs are used
+    cases:
+      - {l0_mm: 0.500, k: 19}
+      - {l0_mm: 1.000, k: 15}
+      - {l0_mm: 4.254, k: 250}
+  inlets:                     # the inlet families (mps flow --inlet) at two resolutions
+    families: [column, rest, film, droplet]
+    inflow_mm2_s: [83.3]
+    seeds: 1
+    cases:
+      - {l0_mm: 0.200, k: null}   # null: the reference k
+      - {l0_mm: 1.000, k: 15}

@@ -179,3 +179,81 @@ def run_case(inlet, l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, *
     from .api import run_flow
     return run_flow(float(l0_mm), float(k), float(inflow_mm2_s), int(seed), angle_deg=float(angle_deg),
                     t_end_s=float(t_end_s), line_mm=float(line_mm), inlet=inlet, **numerics)
+
+
+def single_particle_speed_m_s(l0_mm, k, u_target_m_s=0.47, angle_deg=50.0):
+    """Eq. 17-18: a lone wall-contact particle's terminal speed, u = u_f k_C / k with
+    k_C = c l0^2 the Mode C k that gives u_f (c from the solver's own constants)."""
+    from .api import constants
+    c = constants(1.0, u_f_m_s=u_target_m_s, angle_deg=angle_deg)["mode_c_coefficient"]
+    return u_target_m_s * c * float(l0_mm) ** 2 / float(k)
+
+
+def regime_exponents(table, growth_rel=0.02):
+    """Per l0 of a line table: where the mean grows with inflow, and how fast.
+
+    onset: the smallest inflow from which every mean is more than growth_rel above
+    the mean at the lowest inflow; b: least squares of log u on log Q from the
+    onset on (NaN with fewer than two points); b_all over every inflow. The
+    one-layer capacity u_single l0 (mm^2/s) is the most a single layer of wall
+    particles at the single-particle speed carries per unit width."""
+    from .line_statistics import power_law_exponent
+    l0s = sorted(set(np.round(table.l0_mm.values, 3).tolist()))
+    rows = {n: [] for n in ("k", "onset_inflow_mm2_s", "b_growth", "b_all",
+                            "single_speed_m_s", "one_layer_capacity_mm2_s", "n_inflows")}
+    for l0 in l0s:
+        sel = np.round(table.l0_mm.values, 3) == l0
+        q = table.inflow_mm2_s.values[sel]
+        u = table.vx_mean.values[sel]
+        order = np.argsort(q)
+        q, u = q[order], u[order]
+        k = float(table.k.values[sel][0])
+        onset = np.nan
+        for i in range(1, len(q)):
+            if np.all(u[i:] > u[0] * (1.0 + growth_rel)):
+                onset = float(q[i])
+                break
+        grow = q >= onset if np.isfinite(onset) else np.zeros(len(q), dtype=bool)
+        # the growth fit starts one inflow before the onset (the last flat point)
+        if np.isfinite(onset):
+            first = int(np.argmax(grow))
+            grow[max(first - 1, 0)] = True
+        u1 = single_particle_speed_m_s(l0, k)
+        for name, v in (("k", k), ("onset_inflow_mm2_s", onset),
+                        ("b_growth", power_law_exponent(q[grow], u[grow])),
+                        ("b_all", power_law_exponent(q, u)), ("single_speed_m_s", u1),
+                        ("one_layer_capacity_mm2_s", u1 * l0 * 1e3), ("n_inflows", len(q))):
+            rows[name].append(v)
+    attrs = {"k": ("1", "roughness parameter k"),
+             "onset_inflow_mm2_s": ("mm2 s-1", "smallest inflow from which the mean stays more than "
+                                    f"{100 * growth_rel:g} % above the lowest inflow's"),
+             "b_growth": ("1", "exponent b of u ~ Q^b from the last flat inflow on (film: 2/3)"),
+             "b_all": ("1", "exponent b of u ~ Q^b over every inflow"),
+             "single_speed_m_s": ("m s-1", "terminal speed of a lone wall particle (eq. 17-18)"),
+             "one_layer_capacity_mm2_s": ("mm2 s-1", "most one layer of wall particles carries: "
+                                          "u_single l0"),
+             "n_inflows": ("1", "inflows measured")}
+    ds = xr.Dataset(coords={"l0": ("l0", np.array(l0s), {"units": "mm",
+                                                           "long_name": "particle spacing l0"})})
+    for name, (units, long_name) in attrs.items():
+        ds[name] = ("l0", np.asarray(rows[name], dtype=float), {"units": units, "long_name": long_name})
+    ds.attrs["title"] = "Water flow: regime change with inflow per resolution"
+    return ds
+
+
+def write_csv(ds, path, dims=("case",)):
+    """Plain CSV (header on line 1) of the variables of `ds` along `dims`, atomically;
+    units and long names stay in the netCDF beside it."""
+    import os
+
+    from .provenance import atomic_path
+    keep = [v for v in ds.data_vars if tuple(ds[v].dims) == tuple(dims)]
+    df = ds[keep].to_dataframe()
+    tmp = atomic_path(path)
+    try:
+        df.to_csv(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

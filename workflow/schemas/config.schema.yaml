@@ -85,6 +85,55 @@ properties:
       cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
       hard_cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
     additionalProperties: false
+  flow_reference:
+    type: object
+    default: {}
+    description: the water flow against a fine-resolution reference (snakemake reference_flow)
+    properties:
+      l0_mm: {$ref: "#/$defs/l0", default: 0.2}
+      k: {type: ["number", "null"], exclusiveMinimum: 0, default: null}
+      inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+      seeds: {type: integer, minimum: 1, default: 1}
+      inlet: {enum: [column, rest, film, droplet], default: column}
+      t_end_s: {$ref: "#/$defs/positive", default: 2.0}
+      line_mm: {$ref: "#/$defs/positive", default: 500.0}
+      angle_deg: {$ref: "#/$defs/angle", default: 50.0}
+      regime:
+        type: object
+        default: {}
+        properties:
+          inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+          seeds: {type: integer, minimum: 1, default: 2}
+          cases:
+            type: array
+            default: []
+            items:
+              type: object
+              properties:
+                l0_mm: {$ref: "#/$defs/l0"}
+                k: {type: number, exclusiveMinimum: 0}
+              required: [l0_mm, k]
+              additionalProperties: false
+        additionalProperties: false
+      inlets:
+        type: object
+        default: {}
+        properties:
+          families: {type: array, items: {enum: [column, rest, film, droplet]}, default: []}
+          inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+          seeds: {type: integer, minimum: 1, default: 1}
+          cases:
+            type: array
+            default: []
+            items:
+              type: object
+              properties:
+                l0_mm: {$ref: "#/$defs/l0"}
+                k: {type: ["number", "null"], exclusiveMinimum: 0}
+              required: [l0_mm, k]
+              additionalProperties: false
+        additionalProperties: false
+    additionalProperties: false
   speed_error:
     type: object
     default: {}

@@ -1,0 +1,84 @@
+# Helpers of workflow/rules/flow_reference.smk: the reference k, run-file lists
+# of the reference, regime and inlet studies, their runtimes.
+from pathlib import Path
+
+import xarray as xr
+
+from mps import flow_reference as FR
+from mps.params import INLETS
+
+FREF = config["flow_reference"]
+
+
+def _reference_k():
+    """The reference k: the config's, or the archive's optimal k at the reference l0."""
+    if FREF["k"] is not None:
+        return float(FREF["k"])
+    path = Path(table("optimal_k"))
+    if not path.exists():
+        raise ValueError(f"config: flow_reference.k is null but {path} does not exist: run the "
+                         "study's optimal-k search first (snakemake optimal_k) or set flow_reference.k")
+    with xr.open_dataset(path) as opt:
+        return float(opt.k_opt.sel(l0_mm=FREF["l0_mm"], method="nearest").item())
+
+
+REF_FLOW_K = _reference_k() if FREF["inflow_mm2_s"] else None
+
+
+def flow_study_file(inlet, l0, k, q, seed):
+    return f"{RUNS}/{FR.run_file_name(inlet, float(l0), float(k), float(q), int(seed))}"
+
+
+def _table3_runs(l0, k, q):
+    """Run files of a Table 3 / hard flow case with this l0, k and Q (column inlet), if any."""
+    for _n, fl0, fk, fq, hard in FLOW_SPECS:
+        if (study.l0_str(fl0), study.k_str(fk), study.inflow_str(fq)) == (
+                study.l0_str(l0), study.k_str(k), study.inflow_str(q)) and not FLOW["use_optimal_k"]:
+            return [flow_file(study.l0_str(fl0), study.inflow_str(fq), str(s))
+                    for s in study.flow_seeds(config, hard)]
+    return []
+
+
+def reference_runs(inlet=None, inflows=None):
+    inlet = inlet or FREF["inlet"]
+    inflows = FREF["inflow_mm2_s"] if inflows is None else inflows
+    return [flow_study_file(inlet, FREF["l0_mm"], REF_FLOW_K, q, s)
+            for q in inflows for s in range(FREF["seeds"])]
+
+
+def coarse_runs():
+    """Table 3's cases (not the hard ones) at the reference's inflows, as the flow study ran them."""
+    qs = {study.inflow_str(q) for q in FREF["inflow_mm2_s"]}
+    return [flow_file(study.l0_str(l0), study.inflow_str(q), str(s))
+            for _n, l0, _k, q, hard in FLOW_SPECS if not hard and study.inflow_str(q) in qs
+            for s in study.flow_seeds(config, hard)]
+
+
+def regime_runs():
+    reg = FREF["regime"]
+    out = []
+    for case in reg["cases"]:
+        for q in reg["inflow_mm2_s"]:
+            reuse = _table3_runs(case["l0_mm"], case["k"], q)
+            out += reuse or [flow_study_file(FREF["inlet"], case["l0_mm"], case["k"], q, s)
+                             for s in range(reg["seeds"])]
+    return out
+
+
+def inlet_runs():
+    ins = FREF["inlets"]
+    out = []
+    for case in ins["cases"]:
+        k = REF_FLOW_K if case["k"] is None else case["k"]
+        out += [flow_study_file(inlet, case["l0_mm"], k, q, s) for inlet in ins["families"]
+                for q in ins["inflow_mm2_s"] for s in range(ins["seeds"])]
+    return out
+
+
+def runtime_flow_study(wildcards, attempt):
+    # measured: 0.2 mm, 83.3 mm^2/s, 2 s: 355 s (about 2000 particles alive); cost ~ Q / l0^2
+    l0, q = float(wildcards.l0), float(wildcards.q)
+    seconds = 355.0 * (q / 83.3) * (0.2 / l0) ** 2 * (FREF["t_end_s"] / 2.0) ** 2
+    return attempt * max(15, math.ceil(3 * seconds / 60))
+
+

@@ -1,0 +1,137 @@
+# Beyond the paper: the water flow against a fine-resolution reference (l0 =
+# 0.2 mm with the droplet study's reference k), the regime map against inflow,
+# and the inlet families. Targets: reference_flow, flow_regime, flow_inlets
+# (also run by `snakemake flow_reference_all`); not in the default target
+# because of their cost (README: "The water flow against a reference").
+# Helpers in common_flow_reference.smk.
+
+
+rule flow_study_run:
+    """One seed of one flow case of the reference / regime / inlet studies."""
+    input:
+        warmup=ancient(WARMUP),
+    output:
+        f"{RUNS}/flow_study/inlet={{inlet}}/l0_mm={{l0}}/k={{k}}/inflow_mm2_s={{q}}/seed={{seed}}.nc",
+    log:
+        f"{LOGS}/flow_study/inlet={{inlet}}_l0_mm={{l0}}_k={{k}}_inflow_mm2_s={{q}}_seed={{seed}}.log",
+    benchmark:
+        f"{BENCH}/flow_study/inlet={{inlet}}_l0_mm={{l0}}_k={{k}}_inflow_mm2_s={{q}}_seed={{seed}}.tsv"
+    wildcard_constraints:
+        inlet="|".join(INLETS),
+    params:
+        t_end_s=FREF["t_end_s"],
+        line_mm=FREF["line_mm"],
+        angle_deg=FREF["angle_deg"],
+    threads: 1
+    resources:
+        runtime=runtime_flow_study,
+        mem_mb=2000,
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_study_run.py"
+
+
+rule table_reference_flow:
+    input:
+        reference=reference_runs(),
+        coarse=coarse_runs(),
+    output:
+        reference=table("reference_flow"),
+        reference_csv=table("reference_flow", "csv"),
+        versus=table("flow_vs_reference"),
+        versus_csv=table("flow_vs_reference", "csv"),
+    log:
+        f"{LOGS}/tables/reference_flow.log",
+    params:
+        table="reference_flow",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_reference_tables.py"
+
+
+rule table_flow_regime:
+    input:
+        regime=regime_runs(),
+        reference=reference_runs(),
+    output:
+        nc=table("flow_regime"),
+        csv=table("flow_regime", "csv"),
+        exponents_csv=table("flow_regime_exponents", "csv"),
+    log:
+        f"{LOGS}/tables/flow_regime.log",
+    params:
+        table="flow_regime",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_reference_tables.py"
+
+
+rule table_flow_inlets:
+    input:
+        inlets=inlet_runs(),
+    output:
+        nc=table("flow_inlets"),
+        csv=table("flow_inlets", "csv"),
+        versus_csv=table("flow_inlets_vs_reference", "csv"),
+    log:
+        f"{LOGS}/tables/flow_inlets.log",
+    params:
+        table="flow_inlets",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_reference_tables.py"
+
+
+rule fig_flow_reference:
+    input:
+        reference=table("reference_flow"),
+        versus=table("flow_vs_reference"),
+        regime=table("flow_regime"),
+    output:
+        distributions=figure("fig_flow_distributions"),
+        distributions_pdf=figure("fig_flow_distributions", "pdf"),
+        regime=figure("fig_flow_regime"),
+        regime_pdf=figure("fig_flow_regime", "pdf"),
+    log:
+        f"{LOGS}/figures/fig_flow_reference.log",
+    group:
+        "summary"
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_reference_figures.py"
+
+
+rule reference_flow:
+    input:
+        table("reference_flow"),
+        table("flow_vs_reference"),
+        figure("fig_flow_distributions"),
+
+
+rule flow_regime:
+    input:
+        table("flow_regime"),
+        figure("fig_flow_regime"),
+
+
+rule flow_inlets:
+    input:
+        table("flow_inlets"),
+
+
+rule flow_reference_all:
+    input:
+        rules.reference_flow.input,
+        rules.flow_regime.input,
+        rules.flow_inlets.input,
