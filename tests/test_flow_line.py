@@ -146,3 +146,38 @@ def test_reference_resolution_flow_end_to_end():
     assert int(ds.line_count) > 0 and int(ds.ejections) == 0
     assert int(ds.crossing_cluster_size.min()) >= 1
     assert float(ds.delivered_inflow_mm2_s) == pytest.approx(83.3, rel=0.05)
+
+
+def test_reference_tables_from_short_runs(tmp_path):
+    import pandas as pd
+
+    from mps import flow_reference as FR
+    runs = [run_flow(1.0, 15.0, q, s, t_end_s=0.3, line_mm=60.0) for q in (167.0, 333.0)
+            for s in (0, 1)]
+    ref = [run_flow(0.5, 19.0, q, 0, t_end_s=0.3, line_mm=60.0) for q in (167.0, 333.0)]
+    table, pool = FR.line_table(runs, "coarse")
+    rtable, rpool = FR.line_table(ref, "reference")
+    assert table.sizes["case"] == 2 and list(table.inflow_mm2_s.values) == [167.0, 333.0]
+    # pooled over seeds: N_m is the sum of the runs' counts, the histogram holds them all
+    n = [int(r.line_count) for r in runs]
+    assert table.n_m.values.tolist() == [n[0] + n[1], n[2] + n[3]]
+    assert table.velocity_histogram.sum("velocity_bin").values.tolist() == table.n_m.values.tolist()
+    assert table.size_class_count.sum("size_class").values.tolist() == table.n_m.values.tolist()
+    vs = FR.versus_reference(pool, rpool)
+    assert vs.sizes["case"] == 2
+    both = np.concatenate([runs[0].crossing_vx.values, runs[1].crossing_vx.values])
+    assert float(vs.wasserstein1_m_s[0]) == pytest.approx(L.wasserstein1(both, ref[0].crossing_vx.values))
+    assert float(vs.mean_error[0]) == pytest.approx(both.mean() / ref[0].crossing_vx.values.mean() - 1)
+    ex = FR.regime_exponents(xr_concat(table, rtable))
+    assert ex.sizes["l0"] == 2
+    # eq. 18: a lone wall particle at l0 = 1 mm, k = 15 slides at 0.4272 m/s
+    assert float(ex.single_speed_m_s.sel(l0=1.0)) == pytest.approx(0.4272, rel=2e-3)
+    path = FR.write_csv(table, tmp_path / "t.csv")
+    df = pd.read_csv(path)
+    assert {"vx_mean", "n_m", "inflow_mm2_s"} <= set(df.columns) and len(df) == 2
+
+
+def xr_concat(a, b):
+    import xarray as xr
+    b = b.assign_coords(case=b.case + a.sizes["case"])
+    return xr.concat([a, b], dim="case")
