@@ -36,7 +36,8 @@ def pooled(datasets):
         key = case_key(d)
         c = out.setdefault(key, {"vx": [], "size": [], "h": [], "top": [], "ejections": 0,
                                  "delivered": [], "wall_time_s": [], "pps": [], "runs": 0,
-                                 "runs_ok": 0, "alive_max": 0, "queue_end": 0, "deferred": 0})
+                                 "runs_ok": 0, "alive_max": 0, "queue_end": 0, "deferred": 0,
+                                 "fast": 0})
         c["runs"] += 1
         if d.attrs.get("status", "") != "ok":
             continue
@@ -46,6 +47,7 @@ def pooled(datasets):
         c["h"].append(np.asarray(d.crossing_height.values, float))
         c["top"].append(np.asarray(d.crossing_cluster_top.values, float))
         c["ejections"] += int(d.ejections)
+        c["fast"] += int(d.fast_particles) if "fast_particles" in d else 0
         c["delivered"].append(float(d.delivered_inflow_mm2_s))
         c["wall_time_s"].append(float(d.wall_time_s))
         c["pps"].append(float(d.particle_steps_per_s))
@@ -69,6 +71,7 @@ SCALARS = {
     "cluster_size_median": ("1", "median size of the crossing particles' clusters"),
     "layers_median": ("1", "median layers (round(top / l0)) of the crossing particles' clusters"),
     "ejections_total": ("1", "particles ever faster than 3 x 0.47 m/s or above the inlet band"),
+    "fast_total": ("1", "particles ever faster than 3 x 0.47 m/s, splashes included"),
     "delivered_inflow_mean": ("mm2 s-1", "delivered inflow (created l0^2 / t), mean over seeds"),
     "queue_end_total": ("1", "creations still waiting at the end (inlet clogged), all seeds"),
     "wall_time_mean_s": ("s", "wall-clock time of one run's time loop, mean over seeds"),
@@ -91,7 +94,7 @@ def line_table(datasets, title):
         l0_m = key[1] * 1e-3
         s = L.summary(c["vx"], c["size"], c["h"], c["top"], l0_m)
         s.update({
-            "ejections_total": c["ejections"],
+            "ejections_total": c["ejections"], "fast_total": c["fast"],
             "delivered_inflow_mean": float(np.mean(c["delivered"])) if c["delivered"] else np.nan,
             "queue_end_total": c["queue_end"],
             "wall_time_mean_s": float(np.mean(c["wall_time_s"])) if c["wall_time_s"] else np.nan,
