@@ -1,4 +1,6 @@
-# The MPS droplet / flow study (SPEC 3): sweeps -> small per-run files ->
+# The MPS droplet / flow study of Kushiya, Koshizuka, Koyama & Nakajima, "Simulation of
+# droplet sliding and water flow on wall surface using roughness parameter in particle
+# method" (docs/design.md §3): sweeps -> small per-run files ->
 # netCDF tables (CSV copies) -> fits -> figures.
 #
 #   snakemake --workflow-profile workflow/profiles/default      # the paper's study, 2 cores
@@ -9,12 +11,16 @@
 # results_dir: --config results_dir=/some/where.
 #   snakemake --workflow-profile workflow/profiles/default speed_error   # speed vs error
 #   snakemake --report report.html
+from pathlib import Path
+
 from snakemake.utils import min_version
 
 min_version("8.0")
 
 
-configfile: "config/config.yaml"
+# the paper's study; a --configfile (e.g. config/quick.yaml) is merged over it,
+# from whichever directory Snakemake runs in (--directory)
+configfile: str(Path(workflow.basedir) / "config" / "config.yaml")
 
 
 report: "workflow/report/workflow.rst"

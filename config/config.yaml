@@ -1,4 +1,5 @@
-# The paper's whole study (Kushiya et al.; SPEC 3). Run: snakemake   (the
+# The paper's whole study (Kushiya, Koshizuka, Koyama & Nakajima; docs/design.md §3).
+# Run: snakemake   (the
 # workflow profile workflow/profiles/default gives 2 cores), or on a cluster:
 # snakemake --workflow-profile workflow/profiles/slurm
 # Schema (and every default): workflow/schemas/config.schema.yaml
@@ -13,7 +14,7 @@ terminal_window_s: 0.5        # terminal velocity = mean vx over the last 0.5 s
 numerics: {}                  # extra mps Numerics keywords for every run (e.g. relaxation: 0.2)
 
 # The optimal k of every l0 matches this terminal velocity: the paper's reference
-# droplet (l0 = 0.2 mm, alpha = 50 deg) slides at 0.47 m/s (SPEC 3.2).
+# droplet (l0 = 0.2 mm, alpha = 50 deg) slides at 0.47 m/s (paper 3.2).
 target_velocity_m_s: 0.47
 
 reference:

@@ -4,8 +4,7 @@ Re-runs Kushiya, Koshizuka, Koyama & Nakajima, "Simulation of droplet sliding
 and water flow on wall surface using roughness parameter in particle method".
 """
 
-__version__ = "0.1.0"
-
-from .api import constants, run_droplet, run_flow  # noqa: E402,F401
+from ._version import __version__
+from .api import constants, run_droplet, run_flow  # noqa: F401
 
 __all__ = ["constants", "run_droplet", "run_flow", "__version__"]

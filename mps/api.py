@@ -11,16 +11,17 @@ import xarray as xr
 
 from . import kernels
 from . import params as P
-from .provenance import provenance_attrs
 from .scenes.droplet import DIAMETER_M, droplet_positions
 from .simulation import SAMPLE_FIELDS, Simulation
+from .variables import describe, finish_dataset
 from .wall import flat_wall, wall_fwet_direct, wall_z_direct
 
-U_F_REFERENCE_M_S = 0.47      # paper: terminal velocity at l0 = 0.2 mm, alpha = 50 deg
-ALPHA_REFERENCE_DEG = 50.0
+U_F_REFERENCE_M_S = P.U_F_REFERENCE_M_S      # paper: terminal velocity at l0 = 0.2 mm, alpha = 50 deg
+ALPHA_REFERENCE_DEG = P.ALPHA_REFERENCE_DEG
+_PH, _NU = P.Physics, P.Numerics               # the defaults of every argument below
 
 
-def make_params(l0_mm, k=1.0, angle_deg=50.0, dt_s=5.0e-5, theta_deg=90.0, **numerics):
+def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, **numerics):
     """Params from the paper's units; unknown keywords raise ParameterError."""
     for name, value in (("l0", l0_mm), ("k", k), ("angle", angle_deg), ("dt", dt_s),
                         ("theta", theta_deg)):
@@ -31,9 +32,9 @@ def make_params(l0_mm, k=1.0, angle_deg=50.0, dt_s=5.0e-5, theta_deg=90.0, **num
                      theta_deg=float(theta_deg), **numerics)
 
 
-def constants(l0_mm=1.0, re=3.1, re_grad=2.1, h_wall=1.0, sigma_n_m=0.07275,
-              theta_deg=90.0, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
-              g_m_s2=9.8, nu_m2_s=1.0e-6):
+def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigma_n_m=_PH.sigma_n_m,
+              theta_deg=_PH.theta_deg, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
+              g_m_s2=_PH.g_m_s2, nu_m2_s=_PH.nu_m2_s):
     """The solver's own constants, and the Mode C coefficient of eq. 18-19.
 
     Keys: n0, n0_grad, lambda0_l0sq (lambda0 / l0^2), lattice_sum_S_l0cube (S / l0^3),
@@ -110,8 +111,9 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
             writer.close()
 
 
-def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90.0,
-                sample_dt_s=0.005, terminal_window_s=0.5, progress=False, vtk_dir=None,
+def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s=_NU.dt_s,
+                theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
+                progress=False, vtk_dir=None,
                 vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
                 **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
@@ -153,14 +155,10 @@ def run_droplet(l0_mm, k, angle_deg=50.0, t_end_s=2.0, dt_s=5.0e-5, theta_deg=90
     if snaps:
         arr = np.array([s[1] for s in snapshots])  # (snapshot, particle, 4)
         dims = ("snapshot", "particle")
-        ds = ds.assign_coords(snapshot_time=("snapshot", [s[0] for s in snapshots],
-                                             {"units": "s", "long_name": "snapshot time"}))
-        for idx, (name, units, long_name) in enumerate([
-                ("snapshot_x", "m", "particle x (along the slope)"),
-                ("snapshot_y", "m", "particle y (height above the wall)"),
-                ("snapshot_vx", "m s-1", "particle x-velocity"),
-                ("snapshot_vy", "m s-1", "particle y-velocity")]):
-            ds[name] = (dims, arr[:, :, idx], {"units": units, "long_name": long_name})
+        ds = ds.assign_coords(snapshot_time=("snapshot", [s[0] for s in snapshots]))
+        for idx, name in enumerate(("snapshot_x", "snapshot_y", "snapshot_vx", "snapshot_vy")):
+            ds[name] = (dims, arr[:, :, idx])
+        describe(ds)
     return ds
 
 
@@ -176,45 +174,20 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     contact = rows[:, SAMPLE_FIELDS.index("contact_fraction")]
     sel = times > w_start + 1e-12
     stats = sim.stats()
-    meta = {
-        "vx": ("m s-1", "mean x-velocity (down the slope) of the main cluster"),
-        "vy": ("m s-1", "mean y-velocity (normal to the wall) of the main cluster"),
-        "cx": ("m", "centroid x of the main cluster"),
-        "cy": ("m", "centroid y (height above the wall) of the main cluster"),
-        "contact_fraction": ("1", "fraction of main-cluster particles within 1.5 l0 of the wall"),
-        "n_main": ("1", "particles in the main cluster"),
-        "n_detached": ("1", "particles outside the main cluster"),
-        "max_speed": ("m s-1", "largest particle speed"),
-    }
-    data = {}
-    for idx, name in enumerate(SAMPLE_FIELDS):
-        units, long_name = meta[name]
-        data[name] = ("time", rows[:, idx], {"units": units, "long_name": long_name})
-    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s", "long_name": "time"})})
+    data = {name: ("time", rows[:, idx]) for idx, name in enumerate(SAMPLE_FIELDS)}
+    ds = xr.Dataset(data, coords={"time": ("time", times)})
     ds["terminal_velocity"] = ((), u_term, {
-        "units": "m s-1",
-        "long_name": "terminal velocity: mean of vx over the final window",
         "window_start_s": w_start, "window_end_s": float(times[-1]) if len(times) else 0.0})
-    ds["terminal_drift"] = ((), drift, {
-        "units": "m s-2", "long_name": "least-squares slope of vx over the terminal window"})
-    ds["contact_fraction_terminal"] = (
-        (), float(np.mean(contact[sel])) if sel.any() else np.nan,
-        {"units": "1", "long_name": "wall-contact fraction, mean over the terminal window"})
-    ds["n_particles"] = ((), sim.n, {"units": "1", "long_name": "particles in the droplet"})
-    ds["n_detached_max"] = ((), int(n_det.max()) if len(n_det) else 0,
-                            {"units": "1", "long_name": "largest number of detached particles seen"})
-    ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2,
-                        {"units": "mm2", "long_name": "droplet volume N l0^2 (2D: area)"})
-    ds["steps"] = ((), stats["steps"], {"units": "1", "long_name": "time steps taken"})
-    ds["wall_time_s"] = ((), sim.wall_time_s, {
-        "units": "s", "long_name": "wall-clock time of the time loop (compile excluded if cached)"})
-    ds["particle_steps_per_s"] = ((), sim.n * stats["steps"] / max(sim.wall_time_s, 1e-12),
-                                  {"units": "s-1", "long_name": "particle-steps per second"})
-    ds["cg_iterations_mean"] = ((), stats["cg_iterations_mean"],
-                                {"units": "1", "long_name": "mean conjugate-gradient iterations per solve"})
-    ds.attrs.update({f"param_{k}": v for k, v in p.as_attrs().items()})
+    ds["terminal_drift"] = ((), drift)
+    ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan)
+    ds["n_particles"] = ((), sim.n)
+    ds["n_detached_max"] = ((), int(n_det.max()) if len(n_det) else 0)
+    ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2)
+    ds["steps"] = ((), stats["steps"])
+    ds["wall_time_s"] = ((), sim.wall_time_s)
+    ds["particle_steps_per_s"] = ((), sim.n * stats["steps"] / max(sim.wall_time_s, 1e-12))
+    ds["cg_iterations_mean"] = ((), stats["cg_iterations_mean"])
     ds.attrs.update({
-        "title": "MPS droplet sliding on an inclined wall",
         "scene": "droplet",
         "diameter_mm": DIAMETER_M * 1e3,
         "t_end_s": float(t_end_s),
@@ -223,24 +196,18 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
         "status": status,
         "diverged_step": -1 if div_step is None else div_step,
         "diverged_time_s": -1.0 if div_step is None else div_step * p.numerics.dt_s,
-        "Conventions": "CF-1.8",
     })
     ds.attrs.update({f"stat_{k}": v for k, v in stats.items()})
-    ds.attrs.update(provenance_attrs())
-    return ds
+    return finish_dataset(ds, "MPS droplet sliding on an inclined wall", params=p, writer="mps.api")
 
 
-FLOW_SAMPLE_FIELDS = [
-    ("n_alive", "1", "particles in the domain"),
-    ("n_created", "1", "particles created so far"),
-    ("n_crossed", "1", "measurement-line crossings so far"),
-    ("mean_vx", "m s-1", "mean x-velocity of all particles in the domain"),
-]
+FLOW_SAMPLE_FIELDS = ("n_alive", "n_created", "n_crossed", "mean_vx")
 
 
-def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=500.0,
-             dt_s=5.0e-5, theta_deg=90.0, sample_dt_s=0.01, n_ports=4, clearance_l0=1.0,
-             inlet_velocity_m_s=0.47, progress=False, vtk_dir=None, vtk_dt_s=0.02,
+def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S,
+             line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,
+             n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=U_F_REFERENCE_M_S,
+             progress=False, vtk_dir=None, vtk_dt_s=0.02,
              **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
 
@@ -271,55 +238,42 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=50.0, t_end_s=2.0, line_mm=
     status, div_step = sim.status()
     ct, cid, cvx, cvy, ch = sim.crossings()
     fs = sim.fstat
-    data = {name: ("time", rows[:, i], {"units": u, "long_name": ln})
-            for i, (name, u, ln) in enumerate(FLOW_SAMPLE_FIELDS)}
-    ds = xr.Dataset(data, coords={"time": ("time", times, {"units": "s", "long_name": "time"})})
-    cross_meta = [("crossing_time", ct, "s", "time of the crossing (interpolated in the step)"),
-                  ("crossing_id", cid, "1", "particle id (creation order)"),
-                  ("crossing_vx", cvx, "m s-1", "x-velocity (down the slope) at the line"),
-                  ("crossing_vy", cvy, "m s-1", "y-velocity (normal to the wall) at the line"),
-                  ("crossing_height", ch, "m", "height above the wall at the line")]
-    for name, arr, u, ln in cross_meta:
-        ds[name] = ("crossing", arr, {"units": u, "long_name": ln})
+    data = {name: ("time", rows[:, i]) for i, name in enumerate(FLOW_SAMPLE_FIELDS)}
+    ds = xr.Dataset(data, coords={"time": ("time", times)})
+    for name, arr in (("crossing_time", ct), ("crossing_id", cid), ("crossing_vx", cvx),
+                      ("crossing_vy", cvy), ("crossing_height", ch)):
+        ds[name] = ("crossing", arr)
     t_run = float(times[-1]) if len(times) else 0.0
     created = int(fs[F_CREATED])
-    scalars = [
-        ("line_vx_mean", float(np.mean(cvx)) if len(cvx) else np.nan, "m s-1",
-         "mean x-velocity of the crossings"),
-        ("line_vx_std", float(np.std(cvx)) if len(cvx) else np.nan, "m s-1",
-         "standard deviation (population) of the crossing x-velocities"),
-        ("line_count", len(cvx), "1", "crossings of the measurement line (N_m of this seed)"),
-        ("created", created, "1", "particles created"),
-        ("scheduled", int(np.sum(sim.sched_step < int(round(t_run / dt_s)))), "1",
-         "creations due by the end of the run"),
-        ("alive", sim.n, "1", "particles in the domain at the end"),
-        ("removed_end", int(fs[F_REMOVED_END]), "1", "particles removed past the end of the slope"),
-        ("removed_out", int(fs[F_REMOVED_OUT]), "1", "particles removed leaving the domain box"),
-        ("ejections", int(fs[F_EJECTED]), "1",
-         "particles ever faster than the ejection speed or above the wall band"),
-        ("deferred", int(fs[F_DEFERRED]), "1", "creation attempts deferred: every port blocked"),
-        ("queue_end", int(fs[F_QUEUE]), "1", "creations still waiting at the end"),
-        ("queue_max", int(fs[F_MAX_QUEUE]), "1", "largest number of waiting creations"),
-        ("delivered_inflow_mm2_s", created * l0_mm ** 2 / t_run if t_run > 0 else np.nan,
-         "mm2 s-1", "delivered inflow: created * l0^2 / t"),
-        ("steps", int(sim.counters[0]), "1", "time steps taken"),
-        ("wall_time_s", sim.wall_time_s, "s", "wall-clock time of the time loop"),
-        ("particle_steps_per_s", float(np.sum(rows[1:, 0])) * round(sample_dt_s / dt_s)
-         / max(sim.wall_time_s, 1e-12), "s-1", "particle-steps per second (approx.)"),
-    ]
-    for name, v, u, ln in scalars:
-        ds[name] = ((), v, {"units": u, "long_name": ln})
+    scalars = {
+        "line_vx_mean": float(np.mean(cvx)) if len(cvx) else np.nan,
+        "line_vx_std": float(np.std(cvx)) if len(cvx) else np.nan,
+        "line_count": len(cvx),
+        "created": created,
+        "scheduled": int(np.sum(sim.sched_step < int(round(t_run / dt_s)))),
+        "alive": sim.n,
+        "removed_end": int(fs[F_REMOVED_END]),
+        "removed_out": int(fs[F_REMOVED_OUT]),
+        "ejections": int(fs[F_EJECTED]),
+        "deferred": int(fs[F_DEFERRED]),
+        "queue_end": int(fs[F_QUEUE]),
+        "queue_max": int(fs[F_MAX_QUEUE]),
+        "delivered_inflow_mm2_s": created * l0_mm ** 2 / t_run if t_run > 0 else np.nan,
+        "steps": int(sim.counters[0]),
+        "wall_time_s": sim.wall_time_s,
+        "particle_steps_per_s": float(np.sum(rows[1:, 0])) * round(sample_dt_s / dt_s)
+        / max(sim.wall_time_s, 1e-12),
+    }
+    for name, v in scalars.items():
+        ds[name] = ((), v)
     if created != sim.n + int(fs[F_REMOVED_END]) + int(fs[F_REMOVED_OUT]):
         raise RuntimeError("flow bookkeeping: created != alive + removed")  # nothing lost
-    ds.attrs.update({f"param_{kk}": v for kk, v in p.as_attrs().items()})
     ds.attrs.update({f"inlet_{kk}": v for kk, v in sim.layout.items()})
     ds.attrs.update({
-        "title": "MPS water flow on an inclined wall", "scene": "flow",
+        "scene": "flow",
         "inflow_mm2_s": float(inflow_mm2_s), "seed": int(seed), "line_mm": float(line_mm),
         "t_end_s": float(t_end_s), "status": status,
         "diverged_step": -1 if div_step is None else div_step,
-        "Conventions": "CF-1.8",
     })
     ds.attrs.update({f"stat_{kk}": v for kk, v in sim.stats().items()})
-    ds.attrs.update(provenance_attrs())
-    return ds
+    return finish_dataset(ds, "MPS water flow on an inclined wall", params=p, writer="mps.api")

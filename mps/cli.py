@@ -4,28 +4,56 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
-from . import __version__
+from . import params as P
+from ._version import __version__
 from .params import ParameterError
 
-REFERENCE_K = 14.208  # the reference k found by the study (results/tables/optimal_k.nc, l0 = 0.2 mm)
+# The study's archive: the reference k is the optimal k it found at the reference l0.
+OPTIMAL_K_TABLE = Path(__file__).resolve().parents[1] / "results" / "tables" / "optimal_k.nc"
+REFERENCE_L0_MM = 0.2
+_PH, _NU = P.Physics, P.Numerics
+
+
+def reference_k(table=None, l0_mm=REFERENCE_L0_MM):
+    """The optimal k at l0_mm from the study's optimal_k.nc (default: results/tables/ of
+    this checkout, or $MPS_OPTIMAL_K_TABLE). Raises ParameterError, saying what to do,
+    when the table or its l0 is missing."""
+    import os
+
+    import numpy as np
+    import xarray as xr
+    path = Path(table or os.environ.get("MPS_OPTIMAL_K_TABLE") or OPTIMAL_K_TABLE)
+    if not path.exists():
+        raise ParameterError(f"no reference k: {path} is missing (run the study, "
+                             "set MPS_OPTIMAL_K_TABLE, or pass --k)")
+    with xr.open_dataset(path) as ds:
+        l0 = ds.l0_mm.values
+        i = int(np.argmin(np.abs(l0 - l0_mm)))
+        if not np.isclose(l0[i], l0_mm) or not np.isfinite(float(ds.k_opt[i])):
+            raise ParameterError(f"no reference k: {path} has no k_opt at l0 = {l0_mm} mm (pass --k)")
+        return float(ds.k_opt[i])
 
 
 def _add_numerics(p):
     g = p.add_argument_group("numerics and stabilisers (defaults: paper Table 1 + README)")
-    g.add_argument("--dt", type=float, default=5.0e-5, help="time step in s (default 5e-5)")
-    g.add_argument("--theta", type=float, default=90.0, help="contact angle in degrees (default 90)")
+    g.add_argument("--dt", type=float, default=_NU.dt_s, help="time step in s (default %(default)g)")
+    g.add_argument("--theta", type=float, default=_PH.theta_deg,
+                   help="contact angle in degrees (default %(default)g)")
     g.add_argument("--no-collision", action="store_true", help="switch off the collision model")
     g.add_argument("--keep-negative-pressure", action="store_true",
                    help="do not set negative pressures to zero")
     g.add_argument("--compressibility", type=float, default=None,
-                   help="PPE compressibility in 1/Pa (default 0.45e-9)")
+                   help=f"PPE compressibility in 1/Pa (default {_NU.compressibility_1_pa:g})")
     g.add_argument("--relaxation", type=float, default=None,
-                   help="factor on the PPE source term, in (0, 1] (default 0.2, the textbook value)")
+                   help=f"factor on the PPE source term, in (0, 1] "
+                        f"(default {_NU.relaxation}, the textbook value)")
     g.add_argument("--explicit-friction", action="store_true",
                    help="treat wall friction explicitly (default: implicit, stable for any k dt)")
     g.add_argument("--cg-tol", type=float, default=None,
-                   help="CG tolerance on the SSOR-preconditioned residual, relative (default 1e-6)")
+                   help=f"CG tolerance on the SSOR-preconditioned residual, relative "
+                        f"(default {_NU.cg_tol:g})")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
 
@@ -115,20 +143,17 @@ def cmd_flow(a):
 
 
 def cmd_stability(a):
-    from pathlib import Path
-
-    from .provenance import write_netcdf, write_text
     from .stability import run_suite, suite_dataset
+    from .study.archive import write_table
     rows = run_suite(quick=not a.all, n_jobs=a.jobs)
-    ds, df = suite_dataset(rows)
+    ds, _df = suite_dataset(rows)
     out = Path(a.out)
-    write_netcdf(ds, out)
-    write_text(df.to_csv(index=False), out.with_suffix(".csv"))
+    write_table(ds, out)
     for r in rows:
         flag = "as expected" if r["as_expected"] else "UNEXPECTED"
         print(f"{r['name']:<62} {r['status'][:44]:<44} {flag}")
     bad = sum(not r["as_expected"] for r in rows)
-    print(f"{len(rows)} cases, {bad} unexpected -> {out} (+ .csv)")
+    print(f"{len(rows)} cases, {bad} unexpected -> {out} (+ .csv, .csv.json)")
     return 0 if bad == 0 else 4
 
 
@@ -140,8 +165,13 @@ def _compile_warmup():
     return time.perf_counter() - t0
 
 
+def _k_or_reference(a):
+    return reference_k(l0_mm=a.l0) if a.k is None else a.k
+
+
 def cmd_bench(a):
     from .api import run_droplet
+    a.k = _k_or_reference(a)
     compile_s = _compile_warmup()
     numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a), **numerics)
@@ -171,6 +201,7 @@ def cmd_profile(a):
     from .scenes.droplet import droplet_positions
     from .simulation import Simulation
     from .wall import flat_wall
+    a.k = _k_or_reference(a)
     _compile_warmup()
     if a.flow_overhead:
         from .profiling import flow_machinery_overhead
@@ -221,11 +252,13 @@ def build_parser():
                                    "series and terminal velocity.")
     d.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
     d.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
-    d.add_argument("--angle", type=float, default=50.0, help="slope angle in degrees, 0-90 (default 50)")
-    d.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
-    d.add_argument("--sample-dt", type=float, default=0.005, help="sampling interval in s (default 0.005)")
-    d.add_argument("--window", type=float, default=0.5,
-                   help="terminal-velocity window at the end of the run, s (default 0.5)")
+    d.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                   help="slope angle in degrees, 0-90 (default %(default)g)")
+    d.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
+    d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
+                   help="sampling interval in s (default %(default)g)")
+    d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
+                   help="terminal-velocity window at the end of the run, s (default %(default)g)")
     d.add_argument("--out", default=None,
                    help="netCDF output (default droplet_l0_mm=..._k=..._angle_deg=....nc)")
     d.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
@@ -245,15 +278,17 @@ def build_parser():
     f.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
     f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s (> 0)")
     f.add_argument("--seed", type=int, required=True, help="seed of the random port schedule (>= 0)")
-    f.add_argument("--angle", type=float, default=50.0, help="slope angle in degrees (default 50)")
-    f.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
-    f.add_argument("--line-mm", type=float, default=500.0,
-                   help="distance of the measurement line down the slope, mm (default 500)")
-    f.add_argument("--ports", type=int, default=4, help="inflow ports in the inlet column (default 4)")
-    f.add_argument("--clearance", type=float, default=1.0,
-                   help="no creation closer than this to a particle, in l0 (default 1)")
-    f.add_argument("--inlet-velocity", type=float, default=0.47,
-                   help="initial down-slope velocity of created particles, m/s (default 0.47)")
+    f.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                   help="slope angle in degrees (default %(default)g)")
+    f.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
+    f.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
+                   help="distance of the measurement line down the slope, mm (default %(default)g)")
+    f.add_argument("--ports", type=int, default=P.FLOW_PORTS,
+                   help="inflow ports in the inlet column (default %(default)d)")
+    f.add_argument("--clearance", type=float, default=P.FLOW_CLEARANCE_L0,
+                   help="no creation closer than this to a particle, in l0 (default %(default)g)")
+    f.add_argument("--inlet-velocity", type=float, default=P.U_F_REFERENCE_M_S,
+                   help="initial down-slope velocity of created particles, m/s (default %(default)g)")
     f.add_argument("--out", default=None, help="netCDF output (default flow_l0_mm=..._seed=....nc)")
     f.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
     f.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -263,10 +298,11 @@ def build_parser():
     b = sub.add_parser("bench", help="time the reference droplet (l0 = 0.2 mm, 452 particles)",
                        description="Times the reference droplet and prints particle-steps per "
                                    "second; compile (or cache load) time is measured apart.")
-    b.add_argument("--l0", type=float, default=0.2)
-    b.add_argument("--k", type=float, default=REFERENCE_K)
-    b.add_argument("--angle", type=float, default=50.0)
-    b.add_argument("--t-end", type=float, default=2.0, help="simulated time in s (default 2)")
+    b.add_argument("--l0", type=float, default=REFERENCE_L0_MM)
+    b.add_argument("--k", type=float, default=None,
+                   help="default: the optimal k at --l0 in results/tables/optimal_k.nc")
+    b.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG)
+    b.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
     b.add_argument("--cg-tol", type=float, default=None,
                    help="CG tolerance (default: the solver's, 1e-6)")
     b.add_argument("--json", action="store_true")
@@ -284,9 +320,10 @@ def build_parser():
     st.set_defaults(func=cmd_stability)
 
     pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)")
-    pr.add_argument("--l0", type=float, default=0.2)
-    pr.add_argument("--k", type=float, default=REFERENCE_K)
-    pr.add_argument("--angle", type=float, default=50.0)
+    pr.add_argument("--l0", type=float, default=REFERENCE_L0_MM)
+    pr.add_argument("--k", type=float, default=None,
+                    help="default: the optimal k at --l0 in results/tables/optimal_k.nc")
+    pr.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG)
     pr.add_argument("--steps", type=int, default=2000)
     pr.add_argument("--warmup", type=int, default=2000)
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")

@@ -1,7 +1,7 @@
 """Physical and numerical parameters, their validation and stability limits.
 
 SI units inside (m, s, kg). Defaults are the paper's Table 1; the stabilisers
-the paper leaves unsaid (SPEC 1) follow the MPS textbook (Koshizuka et al.
+the paper leaves unsaid (docs/design.md §1) follow the MPS textbook (Koshizuka et al.
 2014, ref. [5]) and can each be switched off.
 """
 
@@ -204,3 +204,21 @@ def validate(p: Params, z_max: float | None = None) -> None:
                     f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
                     "(pass check_dt=False / --allow-unstable-dt to run it anyway)"
                 )
+
+
+# Run-level defaults of the API and the study (the schema's top-level run keys
+# agree with these; tests/test_study.py checks it). The paper slides every droplet
+# for 2 s; its reference droplet (l0 = 0.2 mm, alpha = 50 deg) reaches 0.47 m/s.
+T_END_S = 2.0
+SAMPLE_DT_S = 0.005
+TERMINAL_WINDOW_S = 0.5
+U_F_REFERENCE_M_S = 0.47
+ALPHA_REFERENCE_DEG = 50.0
+# the water flow (paper 4): the measurement line 500 mm down the slope; the inlet
+# (mps/scenes/flow.py): 4 ports, no creation closer than 1 l0 to a particle
+FLOW_LINE_MM = 500.0
+FLOW_SAMPLE_DT_S = 0.01
+FLOW_PORTS = 4
+FLOW_CLEARANCE_L0 = 1.0
+DT_S = Numerics.dt_s
+RE_L0 = Numerics.re

@@ -14,7 +14,7 @@ import xarray as xr
 
 from .api import make_params, run_droplet
 from .params import stability_limits
-from .provenance import provenance_attrs
+from .variables import finish_dataset
 from .wall import wall_z_direct
 
 
@@ -113,17 +113,9 @@ def run_suite(quick=True, n_jobs=1):
 def suite_dataset(rows):
     df = pd.DataFrame(rows)
     ds = xr.Dataset.from_dataframe(df.set_index(pd.Index(range(len(df)), name="case")))
-    units = {"l0_mm": "mm", "angle_deg": "degree", "t_end_s": "s", "theta_deg": "degree",
-             "dt_s": "s", "diverged_time_s": "s", "max_speed_m_s": "m s-1",
-             "terminal_velocity_m_s": "m s-1", "dt_capillary_limit_s": "s",
-             "dt_viscous_limit_s": "s", "dt_friction_explicit_limit_s": "s", "wall_time_s": "s"}
     for name in ds.data_vars:
-        ds[name].attrs["units"] = units.get(name, "1")
-        ds[name].attrs["long_name"] = name.replace("_", " ")
         if ds[name].dtype == bool:
             ds[name] = ds[name].astype("int8")
-            ds[name].attrs.update({"units": "1", "long_name": name.replace("_", " "),
-                                   "flag_values": "0 1", "flag_meanings": "false true"})
-    ds.attrs.update({"title": "stability suite of hard cases", "Conventions": "CF-1.8"})
-    ds.attrs.update(provenance_attrs())
+            ds[name].attrs.update({"flag_values": "0 1", "flag_meanings": "false true"})
+    ds = finish_dataset(ds, "stability suite of hard cases", context="stability", writer="mps.stability")
     return ds, df

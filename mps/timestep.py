@@ -1,6 +1,6 @@
 """The compiled time loop: one semi-implicit MPS step, and runs of many steps.
 
-Order of one step (SPEC 1):
+Order of one step (docs/design.md §1):
   1. explicit viscosity + gravity + surface tension + wall terms -> u*, r*
   2. collision model on approaching pairs (optional)
   3. number density n* (fluid + wall table), free surface n* < beta n0

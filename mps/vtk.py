@@ -1,43 +1,24 @@
-"""ParaView output: a .pvd time series with one .vtu (unstructured points) per frame."""
+"""ParaView output: a .pvd time series of binary .vtu files (one per frame), via meshio."""
 
 from pathlib import Path
 
+import meshio
 import numpy as np
 
-from .provenance import write_text
+from .provenance import atomic_path, write_text
 
 
-def _array(name, values, components):
-    flat = " ".join(f"{v:.9g}" for v in np.asarray(values).ravel())
-    return (f'<DataArray type="Float64" Name="{name}" NumberOfComponents="{components}" '
-            f'format="ascii">{flat}</DataArray>')
-
-
-def vtu_text(pos, vel, press):
+def frame_mesh(pos, vel, press):
+    """Particles as VTK vertices with velocity (m/s) and pressure (Pa) point data."""
     n = len(pos)
-    pts3 = np.column_stack([pos, np.zeros(n)])
-    vel3 = np.column_stack([vel, np.zeros(n)])
-    conn = " ".join(str(i) for i in range(n))
-    offs = " ".join(str(i + 1) for i in range(n))
-    types = " ".join("1" for _ in range(n))  # VTK_VERTEX
-    return (
-        '<?xml version="1.0"?>\n'
-        '<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">\n'
-        f'<UnstructuredGrid><Piece NumberOfPoints="{n}" NumberOfCells="{n}">\n'
-        f'<Points>{_array("position_m", pts3, 3)}</Points>\n'
-        '<PointData Vectors="velocity_m_s" Scalars="pressure_pa">\n'
-        f'{_array("velocity_m_s", vel3, 3)}\n{_array("pressure_pa", press, 1)}\n'
-        '</PointData>\n'
-        '<Cells>\n'
-        f'<DataArray type="Int64" Name="connectivity" format="ascii">{conn}</DataArray>\n'
-        f'<DataArray type="Int64" Name="offsets" format="ascii">{offs}</DataArray>\n'
-        f'<DataArray type="UInt8" Name="types" format="ascii">{types}</DataArray>\n'
-        '</Cells>\n</Piece></UnstructuredGrid>\n</VTKFile>\n'
-    )
+    points = np.column_stack([pos, np.zeros(n)])
+    return meshio.Mesh(points, [("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
+                       point_data={"velocity_m_s": np.column_stack([vel, np.zeros(n)]),
+                                   "pressure_pa": np.asarray(press, float)})
 
 
 class VTKSeries:
-    """Collects frames into DIR/frame_NNNNN.vtu and DIR/series.pvd."""
+    """Collects frames into DIR/frame_NNNNN.vtu (binary, zlib) and DIR/series.pvd."""
 
     def __init__(self, directory):
         self.dir = Path(directory)
@@ -46,10 +27,19 @@ class VTKSeries:
 
     def frame(self, sim, time_s):
         name = f"frame_{len(self.entries):05d}.vtu"
-        write_text(vtu_text(sim.pos[:sim.n], sim.vel[:sim.n], sim.press[:sim.n]), self.dir / name)
+        path = self.dir / name
+        tmp = atomic_path(path)
+        try:
+            meshio.vtu.write(tmp, frame_mesh(sim.pos[:sim.n], sim.vel[:sim.n], sim.press[:sim.n]),
+                             binary=True, compression="zlib")
+            tmp.replace(path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
         self.entries.append((time_s, name))
 
     def close(self):
+        # meshio writes single meshes; the .pvd collection that names them is a few lines of XML
         items = "\n".join(f'<DataSet timestep="{t:.6g}" group="" part="0" file="{f}"/>'
                           for t, f in self.entries)
         write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from mps import fits
+from mps.study import fits
 from mps.api import constants
 
 TABLE2_L0 = np.array([0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254])

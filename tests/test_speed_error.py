@@ -5,7 +5,7 @@ import pytest
 import xarray as xr
 from test_workflow import FULL, QUICK, ROOT, SNAKEMAKE, job_counts, snakemake
 
-from mps.speed_error import droplet_k, speed_error_table
+from mps.study.speed_error import droplet_k, speed_error_table
 
 pytestmark = pytest.mark.skipif(SNAKEMAKE is None, reason="snakemake is not installed")
 
@@ -13,8 +13,8 @@ pytestmark = pytest.mark.skipif(SNAKEMAKE is None, reason="snakemake is not inst
 @pytest.mark.parametrize("config,expected", [
     # droplets: every optimal_k l0 + the eq. 18 l0 + the finest; dt: l0 x dt, less the
     # runs both share (each dt l0 at the study's own dt is also an optimal-k droplet)
-    (FULL, {"speed_error_run": 10 + 7 + 1 + 2 * 4 - 2, "table_speed_error": 1, "fig_speed_error": 1}),
-    (QUICK, {"speed_error_run": 7 + 2 + 1 + 1 * 3 - 1, "table_speed_error": 1, "fig_speed_error": 1}),
+    (FULL, {"speed_error_run": 10 + 7 + 1 + 2 * 4 - 2, "table_speed_error": 1, "figure": 1}),
+    (QUICK, {"speed_error_run": 7 + 2 + 1 + 1 * 3 - 1, "table_speed_error": 1, "figure": 1}),
 ])
 def test_speed_error_dry_run(tmp_path, config, expected):
     rc, out = snakemake(ROOT, "speed_error", "-n", "--configfile", str(config),

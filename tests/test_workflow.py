@@ -1,7 +1,6 @@
 """The Snakemake study: lint, dry runs (job counts per rule) for both configs, and
 the quick config end to end into a temporary directory."""
 
-import importlib.util
 import json
 import os
 import re
@@ -15,7 +14,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from mps import api, fits, study
+from mps import api, figures, study
+from mps.study import fits
 
 yaml = pytest.importorskip("yaml")
 
@@ -25,6 +25,14 @@ QUICK = ROOT / "config" / "quick.yaml"
 PROFILE = ROOT / "workflow" / "profiles" / "default"
 HAS_FLOW = hasattr(api, "run_flow")
 NO_FLOW = "mps.api has no run_flow yet (the flow scene is another issue)"
+
+
+def load_config(path):
+    """A config as the Snakefile sees it: config/config.yaml with `path` merged over it."""
+    from snakemake.utils import update_config
+    config = yaml.safe_load(FULL.read_text())
+    update_config(config, yaml.safe_load(Path(path).read_text()))
+    return config
 
 
 def _snakemake_exe():
@@ -84,9 +92,10 @@ def expected_counts(config):
          "reference": 1, "shape": shapes, "flow_run": n_flow,
          "table_angle_k": 1, "table_optimal_k": 1, "table_mode_fits": 1, "table_reference": 1,
          "table_shapes": 1, "table_flow": 1,
-         "fig3": 1, "fig4": 1, "fig5": 1, "fig7": 1, "fig8": 1, "fig_angle_k": 1, "fig_search": 1,
+         # one figure rule: fig3, fig4, fig5, fig7, fig8, fig_angle_k, fig_search and fig_drift
+         "figure": 8,
          # the drift figure: one droplet per l0 at its optimal k (shared with speed_error)
-         "speed_error_run": len(config["optimal_k"]["l0_mm"]), "table_drift": 1, "fig_drift": 1,
+         "speed_error_run": len(config["optimal_k"]["l0_mm"]), "table_drift": 1,
          "all": 1}
     c["total"] = sum(c.values())
     return c
@@ -103,12 +112,12 @@ def test_dry_run_job_counts(tmp_path, config_file, total):
     rc, out = snakemake(tmp_path, "-n", "--configfile", str(config_file), "--config", "results_dir=results")
     assert rc == 0, out[-3000:]
     counts = job_counts(out)
-    config = yaml.safe_load(config_file.read_text())
+    config = load_config(config_file)
     assert counts == expected_counts(config)
     assert counts["total"] == total
     # fits and figures read the tables only
     inputs = rule_inputs(out)
-    for rule in ("table_mode_fits", "fig3", "fig4", "fig5", "fig7", "fig8", "fig_angle_k", "fig_search"):
+    for rule in ("table_mode_fits", "figure"):
         assert inputs.get(rule), (rule, sorted(inputs))
         assert all(p.startswith("results/tables/") for p in inputs[rule]), (rule, inputs[rule])
     # every simulation waits for the one compile
@@ -127,7 +136,7 @@ def test_full_config_is_the_paper_study():
 
 
 def test_bad_config_is_refused(tmp_path):
-    bad = yaml.safe_load(QUICK.read_text())
+    bad = load_config(QUICK)
     bad["optimal_k"]["bracket_points"] = 1
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(bad))
@@ -146,19 +155,11 @@ def test_parameter_strings():
     assert study.round_k(14.3271849) == 14.327
 
 
-def _load_figures_module():
-    path = ROOT / "workflow" / "scripts" / "figures.py"
-    spec = importlib.util.spec_from_file_location("study_figures", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     """The quick config end to end (about 1.5 min on 2 cores with a warm Numba cache)."""
     work = tmp_path_factory.mktemp("quick")
-    config = yaml.safe_load(QUICK.read_text())
+    config = load_config(QUICK)
     config["results_dir"] = "results"
     if not HAS_FLOW:
         config["flow"]["cases"] = []
@@ -226,8 +227,9 @@ def test_quick_end_to_end_tables(quick_run):
     runs = xr.open_dataset(tables / "optimal_k_runs.nc")
     assert runs.sizes["run"] == int(opt.n_runs.sum())
     for name in ("angle_k", "optimal_k", "optimal_k_runs", "mode_fits", "reference", "shapes"):
-        text = (tables / f"{name}.csv").read_text()
-        assert text.startswith("# {") and "units" in text.splitlines()[0]
+        meta = json.loads((tables / f"{name}.csv.json").read_text())
+        assert meta["source"] == f"{name}.nc" and meta["git_commit"]
+        assert all("long_name" in c for c in meta["columns"].values()), name
 
 
 def test_quick_fits_come_from_the_table(quick_run):
@@ -253,13 +255,26 @@ def test_quick_figures_from_tables_alone(quick_run, tmp_path):
     # the same figures again from a copy of the tables and nothing else
     tables = tmp_path / "tables"
     shutil.copytree(res / "tables", tables)
-    mod = _load_figures_module()
-    need = {"fig3": ["optimal_k", "mode_fits"], "fig5": ["optimal_k", "mode_fits"], "fig4": ["shapes"],
-            "fig_angle_k": ["angle_k"], "fig_search": ["optimal_k", "optimal_k_runs"],
-            "fig7": ["flow_stats"], "fig8": ["flow_stats"]}
     for n in names:
-        mod.FIGURES[n]({t: str(tables / f"{t}.nc") for t in need[n]}, tmp_path / "figs" / n)
+        need = {t: str(tables / f"{t}.nc") for t in figures.FIGURES[n].tables}
+        figures.make(n, need, tmp_path / "figs" / n)
         assert (tmp_path / "figs" / f"{n}.png").exists() and (tmp_path / "figs" / f"{n}.pdf").exists()
+
+
+@pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)
+def test_quick_tables_are_bit_identical_to_the_stored_ones(quick_run):
+    """Every variable of every quick table (data, dtype, dims; wall times aside) has the
+    sha256 stored in tests/data/quick_tables.json, made from the quick study before the
+    issue-10 refactor (python -m mps.tools.compare_tables --digest DIR/tables). A change
+    of the numbers must be deliberate: regenerate the file and say why in the commit."""
+    from mps.tools.compare_tables import digests
+    res, _config, _out, _wall = quick_run
+    stored = json.loads((ROOT / "tests" / "data" / "quick_tables.json").read_text())
+    got = digests(res / "tables")
+    assert set(got) <= set(stored) and len(got) >= 8, sorted(got)
+    for table, vars_ in got.items():
+        changed = sorted(n for n in set(vars_) | set(stored[table]) if vars_.get(n) != stored[table].get(n))
+        assert changed == [], (table, changed)
 
 
 @pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)
@@ -336,7 +351,7 @@ def _fake_runner(u_of_k, contact_of_k=lambda k, seed: 0.2):
 
 
 def test_search_regular_point_refines_to_tolerance(monkeypatch):
-    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 6.58 / k ** 0.9))
+    monkeypatch.setattr(study.search, "run_droplet_cached", _fake_runner(lambda k, s: 6.58 / k ** 0.9))
     ds = study.run_search(study.SearchCase(0.8), log=None)
     k_true = (6.58 / 0.47) ** (1 / 0.9)
     assert ds.attrs["search_status"] == "ok" and int(ds.n_crossings) == 1
@@ -347,7 +362,7 @@ def test_search_regular_point_refines_to_tolerance(monkeypatch):
 
 
 def test_search_expands_until_bracketed(monkeypatch):
-    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 60.0 / k))
+    monkeypatch.setattr(study.search, "run_droplet_cached", _fake_runner(lambda k, s: 60.0 / k))
     ds = study.run_search(study.SearchCase(0.8), log=None)   # k_opt = 127.7, far above the guess 14
     assert ds.attrs["search_status"] == "ok"
     assert "expand" in list(ds.run_stage.values)
@@ -365,7 +380,7 @@ def test_search_flags_a_bistable_point_and_repeats_it(monkeypatch):
     def contact(k, seed):
         return 0.9 if 15.5 + 0.5 * seed < k < 21.0 else 0.3
 
-    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(u, contact))
+    monkeypatch.setattr(study.search, "run_droplet_cached", _fake_runner(u, contact))
     ds = study.run_search(study.SearchCase(0.8), log=None)
     assert ds.attrs["search_status"] == "irregular"
     assert int(ds.n_crossings) > 1 or "rises" in ds.attrs["notes"]
@@ -378,7 +393,7 @@ def test_search_flags_a_bistable_point_and_repeats_it(monkeypatch):
 
 
 def test_search_reports_not_bracketed(monkeypatch):
-    monkeypatch.setattr(study, "run_droplet_cached", _fake_runner(lambda k, s: 0.1))
+    monkeypatch.setattr(study.search, "run_droplet_cached", _fake_runner(lambda k, s: 0.1))
     ds = study.run_search(study.SearchCase(0.8), log=None)
     assert ds.attrs["search_status"] == "not_bracketed" and np.isnan(float(ds.k_opt))
     assert study.best_k(ds) > 0

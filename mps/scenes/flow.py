@@ -1,7 +1,7 @@
 """Water-flow scene (paper 4, Table 3): particles created at inflow ports at the
 top of the slope, a measurement line down the slope.
 
-Inlet design (SPEC 2; each choice answers one failure seen at inlets):
+Inlet design (docs/design.md §2; each choice answers one failure seen at inlets):
 - Ports: a column of `n_ports` sites at x = 0, heights y = l0, 2 l0, ...
   The lowest sits at the resting distance h = l0, none below it (a particle
   created closer to the wall than h is kicked off by eq. 13). A column, not a

@@ -2,10 +2,12 @@
 # resources. Parameter strings come from mps.study (l0_mm=0.200, k=14.000,
 # angle_deg=50), the same functions the notebook API uses.
 import math
+from pathlib import Path
 
 from snakemake.utils import validate
 
 from mps import study
+from mps.figures import FIGURES as FIGURE_REGISTRY
 from mps.scenes.droplet import droplet_particle_count
 
 
@@ -60,25 +62,37 @@ _check_config()
 
 
 wildcard_constraints:
-    l0=r"\d+\.\d{3}",
-    k=r"\d+\.\d{3}",
-    angle=r"\d+(\.\d{1,3})?",
-    q=r"\d+(\.\d{1,3})?",
-    seed=r"\d+",
+    **study.WILDCARD_PATTERNS,
 
 
 # ------------------------------------------------------------------ paths
+# Every run file's name comes from mps.study.cases (run_file / run_stem): the
+# one place its keys (l0_mm=, k=, ...) are spelled.
+
+
+def run_file(which, /, **parts):
+    return study.run_file(RUNS, which, **parts)
+
+
+def log_file(rule, which, /, **parts):
+    return f"{LOGS}/{rule}/{study.run_stem(which, **parts)}.log"
+
+
+def bench_file(rule, which, /, **parts):
+    """benchmarks/<the job's rule>/<run file>.tsv (mps/tools/cpu_by_rule.py sums by the first folder)."""
+    return f"{BENCH}/{rule}/{study.run_stem(which, **parts)}.tsv"
+
 
 def search_file(l0):
-    return f"{RUNS}/optimal_k/l0_mm={l0}/search.nc"
+    return run_file("search", l0=l0)
 
 
 def angle_k_file(angle, k):
-    return f"{RUNS}/angle_k/l0_mm={ANGLE_K_L0}/angle_deg={angle}/k={k}.nc"
+    return run_file("angle_k", l0=ANGLE_K_L0, angle=angle, k=k)
 
 
 def flow_file(l0, q, seed):
-    return f"{RUNS}/flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc"
+    return run_file("flow", l0=l0, q=q, seed=seed)
 
 
 def table(name, ext="nc"):
@@ -89,6 +103,22 @@ def figure(name, ext="png"):
     return f"{FIGURES}/{name}.{ext}"
 
 
+TABLE_CSVS = {
+    "mode_fits": ["split"],
+    "flow_stats": ["seed"],
+    "speed_error": ["dt_case"] + (["flow_case"] if HAS_FLOW else []),
+}
+
+
+def table_outputs(name):
+    """What a table job writes: nc, csv (+ json sidecar) and the extra CSVs of other dims."""
+    out = {"nc": table(name), "csv": table(name, "csv"), "csv_json": table(name, "csv.json")}
+    for extra in TABLE_CSVS.get(name, []):
+        out[f"csv_{extra}"] = table(f"{name}_{extra}", "csv")
+        out[f"csv_{extra}_json"] = table(f"{name}_{extra}", "csv.json")
+    return out
+
+
 def table_targets():
     names = ["angle_k", "optimal_k", "optimal_k_runs", "mode_fits", "reference"]
     if SHAPE_L0:
@@ -96,15 +126,19 @@ def table_targets():
     if HAS_FLOW:
         names.append("flow_stats")
     names.append("drift")
-    out = [table(n, e) for n in names for e in ("nc", "csv")]
-    out.append(table("mode_fits_split", "csv"))
-    if HAS_FLOW:
-        out.append(table("flow_stats_seed", "csv"))
-    return out
+    return [f for n in names for f in table_outputs(n).values()]
 
 
-FIGURE_NAMES = ["fig3", "fig5", "fig_angle_k", "fig_search", "fig_drift"] + (["fig4"] if SHAPE_L0 else []) + (
-    ["fig7", "fig8"] if HAS_FLOW else [])
+HAVE = {None: True, "shapes": bool(SHAPE_L0), "flow": HAS_FLOW}
+FIGURE_NAMES = [n for n, f in FIGURE_REGISTRY.items() if f.target == "all" and HAVE[f.needs]]
+
+
+def figure_inputs(wildcards):
+    return {t: table(t) for t in FIGURE_REGISTRY[wildcards.name].tables}
+
+
+def figure_caption(wildcards):
+    return Path(workflow.basedir, "workflow", "report", f"{wildcards.name}.rst").read_text()
 
 
 def all_targets():
@@ -151,12 +185,12 @@ SE = config["speed_error"]
 SE_FINEST = study.l0_str(SE["finest_l0_mm"])
 SE_DROPLETS = [(l0, "opt") for l0 in OPT_L0] + [
     (study.l0_str(v), "theory") for v in SE["theory_l0_mm"]] + [(SE_FINEST, "refk")]
-SE_DT = [(study.l0_str(l0), f"{dt:.2e}") for l0 in SE["dt_l0_mm"] for dt in SE["dt_s"]]
+SE_DT = [(study.l0_str(l0), study.dt_str(dt)) for l0 in SE["dt_l0_mm"] for dt in SE["dt_s"]]
 REF_L0 = study.l0_str(REF["l0_mm"])
 
 
 def se_file(l0, kind, dt):
-    return f"{RUNS}/speed_error/l0_mm={l0}/k_kind={kind}/dt_s={dt}.nc"
+    return run_file("speed_error", l0=l0, kind=kind, dt=dt)
 
 
 def se_search_input(wildcards):
@@ -169,4 +203,4 @@ def se_search_input(wildcards):
 
 def se_dt(l0):
     """Time step of a speed-error droplet: the study's dt, or the finest's own."""
-    return f"{SE['finest_dt_s']:.2e}" if l0 == SE_FINEST else f"{config['dt_s']:.2e}"
+    return study.dt_str(SE["finest_dt_s"] if l0 == SE_FINEST else config["dt_s"])

@@ -27,11 +27,11 @@ rule angle_k_run:
     input:
         ancient(WARMUP),
     output:
-        f"{RUNS}/angle_k/l0_mm={ANGLE_K_L0}/angle_deg={{angle}}/k={{k}}.nc",
+        angle_k_file("{angle}", "{k}"),
     log:
-        f"{LOGS}/angle_k_run/angle_deg={{angle}}_k={{k}}.log",
+        log_file("angle_k_run", "angle_k", l0=ANGLE_K_L0, angle="{angle}", k="{k}"),
     benchmark:
-        f"{BENCH}/angle_k_run/angle_deg={{angle}}_k={{k}}.tsv"
+        bench_file("angle_k_run", "angle_k", l0=ANGLE_K_L0, angle="{angle}", k="{k}")
     params:
         kind="angle_k",
     threads: 1
@@ -51,17 +51,17 @@ rule optimal_k_search:
     target velocity, log-log refinement, and perturbed repeats where the
     velocity is not monotonic in k. One job per l0 (the search is sequential:
     each round depends on the last); each of its runs is also kept in
-    runs/optimal_k/l0_mm=.../runs/ and reused when the search is repeated."""
+    its search_cache folder and reused when the search is repeated."""
     input:
         ancient(WARMUP),
     output:
         search_file("{l0}"),
     log:
-        f"{LOGS}/optimal_k_search/l0_mm={{l0}}.log",
+        log_file("optimal_k_search", "search", l0="{l0}"),
     benchmark:
-        f"{BENCH}/optimal_k_search/l0_mm={{l0}}.tsv"
+        bench_file("optimal_k_search", "search", l0="{l0}")
     params:
-        cache_dir=lambda wildcards: f"{RUNS}/optimal_k/l0_mm={wildcards.l0}/runs",
+        cache_dir=lambda wildcards: run_file("search_cache", l0=wildcards.l0),
     # first in the queue: the searches are sequential chains (the l0 = 0.2 mm one,
     # an ensemble of 2 s runs, is the study's longest job) and the speed-error runs,
     # the reference and the drift figure wait for them
@@ -83,11 +83,11 @@ rule reference:
         warmup=ancient(WARMUP),
         search=reference_inputs,
     output:
-        f"{RUNS}/reference/reference.nc",
+        run_file("reference"),
     log:
-        f"{LOGS}/reference.log",
+        log_file("reference", "reference"),
     benchmark:
-        f"{BENCH}/reference.tsv"
+        bench_file("reference", "reference")
     params:
         kind="reference",
     threads: 1
@@ -109,11 +109,11 @@ rule shape:
         warmup=ancient(WARMUP),
         search=search_file("{l0}"),
     output:
-        f"{RUNS}/shapes/l0_mm={{l0}}.nc",
+        run_file("shape", l0="{l0}"),
     log:
-        f"{LOGS}/shape/l0_mm={{l0}}.log",
+        log_file("shape", "shape", l0="{l0}"),
     benchmark:
-        f"{BENCH}/shape/l0_mm={{l0}}.tsv"
+        bench_file("shape", "shape", l0="{l0}")
     params:
         kind="shape",
     threads: 1

@@ -9,9 +9,9 @@ rule flow_run:
     output:
         flow_file("{l0}", "{q}", "{seed}"),
     log:
-        f"{LOGS}/flow_run/l0_mm={{l0}}_inflow_mm2_s={{q}}_seed={{seed}}.log",
+        log_file("flow_run", "flow", l0="{l0}", q="{q}", seed="{seed}"),
     benchmark:
-        f"{BENCH}/flow_run/l0_mm={{l0}}_inflow_mm2_s={{q}}_seed={{seed}}.tsv"
+        bench_file("flow_run", "flow", l0="{l0}", q="{q}", seed="{seed}")
     threads: 1
     resources:
         runtime=runtime_flow,

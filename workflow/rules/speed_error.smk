@@ -10,12 +10,9 @@ rule speed_error_run:
     output:
         se_file("{l0}", "{kind}", "{dt}"),
     log:
-        f"{LOGS}/speed_error/l0_mm={{l0}}_k_kind={{kind}}_dt_s={{dt}}.log",
+        log_file("speed_error_run", "speed_error", l0="{l0}", kind="{kind}", dt="{dt}"),
     benchmark:
-        f"{BENCH}/speed_error/l0_mm={{l0}}_k_kind={{kind}}_dt_s={{dt}}.tsv"
-    wildcard_constraints:
-        kind="opt|theory|refk",
-        dt=r"\d\.\d{2}e-\d{2}",
+        bench_file("speed_error_run", "speed_error", l0="{l0}", kind="{kind}", dt="{dt}")
     threads: 1
     resources:
         runtime=runtime_droplet,
@@ -35,8 +32,7 @@ rule table_speed_error:
         flow_stats=table("flow_stats") if HAS_FLOW else [],
         flow_runs=[flow_file(l0, q, s) for l0, q, s in FLOW_RUNS],
     output:
-        nc=table("speed_error"),
-        csv=table("speed_error", "csv"),
+        **table_outputs("speed_error"),
     log:
         f"{LOGS}/tables/speed_error.log",
     group:
@@ -47,28 +43,10 @@ rule table_speed_error:
         "../scripts/speed_error_table.py"
 
 
-rule fig_speed_error:
-    input:
-        table("speed_error"),
-    output:
-        png=report(figure("fig_speed_error"), caption="../report/fig_speed_error.rst",
-                   category="Speed against error"),
-        pdf=figure("fig_speed_error", "pdf"),
-    log:
-        f"{LOGS}/figures/fig_speed_error.log",
-    group:
-        "summary"
-    conda:
-        "../envs/mps.yaml"
-    script:
-        "../scripts/speed_error_figure.py"
-
-
 rule speed_error:
     """Target: the speed-vs-error table and figure."""
     input:
-        table("speed_error"),
-        table("speed_error", "csv"),
+        table_outputs("speed_error").values(),
         figure("fig_speed_error"),
         figure("fig_speed_error", "pdf"),
 
@@ -78,8 +56,7 @@ rule table_drift:
     input:
         [se_file(l0, "opt", se_dt(l0)) for l0 in OPT_L0],
     output:
-        nc=table("drift"),
-        csv=table("drift", "csv"),
+        **table_outputs("drift"),
     log:
         f"{LOGS}/tables/drift.log",
     params:
@@ -90,19 +67,3 @@ rule table_drift:
         "../envs/mps.yaml"
     script:
         "../scripts/tables.py"
-
-
-rule fig_drift:
-    input:
-        table("drift"),
-    output:
-        png=report(figure("fig_drift"), caption="../report/fig_drift.rst", category="Droplets"),
-        pdf=figure("fig_drift", "pdf"),
-    log:
-        f"{LOGS}/figures/fig_drift.log",
-    group:
-        "summary"
-    conda:
-        "../envs/mps.yaml"
-    script:
-        "../scripts/drift_figure.py"

@@ -1,14 +1,14 @@
 # Aggregation: the per-run files into netCDF tables (CF-style units and
-# long_name, provenance and the config in the attributes) with CSV copies.
-# Fits and figures read these tables only.
+# long_name from mps.variables, provenance and the config in the attributes)
+# with plain CSV copies (line 1 the header; units and provenance in
+# <name>.csv.json). Fits and figures read these tables only.
 
 
 rule table_angle_k:
     input:
         expand(angle_k_file("{angle}", "{k}"), angle=ANGLES, k=ANGLE_KS),
     output:
-        nc=table("angle_k"),
-        csv=table("angle_k", "csv"),
+        **table_outputs("angle_k"),
     log:
         f"{LOGS}/tables/angle_k.log",
     params:
@@ -25,10 +25,8 @@ rule table_optimal_k:
     input:
         expand(search_file("{l0}"), l0=OPT_L0),
     output:
-        nc=table("optimal_k"),
-        csv=table("optimal_k", "csv"),
-        runs_nc=table("optimal_k_runs"),
-        runs_csv=table("optimal_k_runs", "csv"),
+        **table_outputs("optimal_k"),
+        **{f"runs_{k}": v for k, v in table_outputs("optimal_k_runs").items()},
     log:
         f"{LOGS}/tables/optimal_k.log",
     params:
@@ -47,9 +45,7 @@ rule table_mode_fits:
     input:
         table("optimal_k"),
     output:
-        nc=table("mode_fits"),
-        csv=table("mode_fits", "csv"),
-        split_csv=table("mode_fits_split", "csv"),
+        **table_outputs("mode_fits"),
     log:
         f"{LOGS}/tables/mode_fits.log",
     params:
@@ -64,10 +60,9 @@ rule table_mode_fits:
 
 rule table_reference:
     input:
-        f"{RUNS}/reference/reference.nc",
+        run_file("reference"),
     output:
-        nc=table("reference"),
-        csv=table("reference", "csv"),
+        **table_outputs("reference"),
     log:
         f"{LOGS}/tables/reference.log",
     params:
@@ -82,10 +77,9 @@ rule table_reference:
 
 rule table_shapes:
     input:
-        expand(f"{RUNS}/shapes/l0_mm={{l0}}.nc", l0=SHAPE_L0),
+        [run_file("shape", l0=l0) for l0 in SHAPE_L0],
     output:
-        nc=table("shapes"),
-        csv=table("shapes", "csv"),
+        **table_outputs("shapes"),
     log:
         f"{LOGS}/tables/shapes.log",
     params:
@@ -102,9 +96,7 @@ rule table_flow:
     input:
         [flow_file(l0, q, seed) for l0, q, seed in FLOW_RUNS],
     output:
-        nc=table("flow_stats"),
-        csv=table("flow_stats", "csv"),
-        seed_csv=table("flow_stats_seed", "csv"),
+        **table_outputs("flow_stats"),
     log:
         f"{LOGS}/tables/flow_stats.log",
     params:

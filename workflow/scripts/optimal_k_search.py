@@ -7,5 +7,5 @@ sm = snakemake  # noqa: F821
 with study.log_to(sm.log[0]):
     case = study.search_case(sm.config, float(sm.wildcards.l0))
     print(case)
-    ds = study.run_search(case, cache_dir=sm.params.cache_dir, log=print)
+    ds = study.run_search(case, cache_dir=sm.params.cache_dir, log="logging")
     write_netcdf(ds, sm.output[0])

@@ -3,7 +3,7 @@ import xarray as xr
 
 from mps import study
 from mps.provenance import write_netcdf
-from mps.speed_error import droplet_k
+from mps.study.speed_error import droplet_k
 
 sm = snakemake  # noqa: F821
 config = sm.config
@@ -18,7 +18,7 @@ with study.log_to(sm.log[0]):
             k_search = study.best_k(s.load())
     coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"])
     k = droplet_k(kind, l0, k_search, k_search, coef)
-    kw = study._run_kw(config)
+    kw = study.run_kwargs(config)
     kw["dt_s"] = dt
     # the time-step study deliberately goes past the limits: the run reports divergence
     kw["numerics"] = dict(kw["numerics"], check_dt=False)

@@ -1,53 +1,50 @@
-"""Aggregate per-run files into one table (netCDF + CSV copies)."""
+"""Aggregate per-run files into one table (netCDF + plain CSV copies with sidecars)."""
 from pathlib import Path
 
-from mps import fits, study
+from mps import study
 
 sm = snakemake  # noqa: F821
 config = sm.config
 name = sm.params.table
-
-
 load = study.load_all
 
 
-def check(written, declared):
-    """The CSV copies written must be exactly the rule's declared outputs."""
-    written = {str(Path(p)) for p in written}
-    declared = {str(Path(p)) for p in declared}
+def write(ds, table_name, prefix=""):
+    """Write the table; the CSVs written must be exactly the rule's declared outputs."""
+    written = study.write_table(ds, sm.output[f"{prefix}nc"])
+    written = {str(Path(p)) for p in written} | {str(Path(p)) + ".json" for p in written}
+    declared = {str(Path(v)) for k, v in sm.output.items()
+                if k.startswith("runs_") == bool(prefix) and k != f"{prefix}nc"}
     if written != declared:
-        raise RuntimeError(f"table {name}: CSV copies {sorted(written)} != declared {sorted(declared)}")
+        raise RuntimeError(f"table {table_name}: CSV copies {sorted(written)} != declared {sorted(declared)}")
 
 
 with study.log_to(sm.log[0]):
     if name == "angle_k":
-        ds = study.angle_k_table(load(sm.input), config)
-        check(study.write_table(ds, sm.output.nc), [sm.output.csv])
+        write(study.angle_k_table(load(sm.input), config), name)
     elif name == "optimal_k":
         table, runs = study.optimal_k_table(load(sm.input), config["optimal_k"]["mode_f_count"], config)
-        check(study.write_table(table, sm.output.nc), [sm.output.csv])
-        check(study.write_table(runs, sm.output.runs_nc), [sm.output.runs_csv])
+        write(table, name)
+        write(runs, "optimal_k_runs", "runs_")
         print(table[["k_opt", "velocity_at_k_opt", "residual", "contact_fraction"]].to_dataframe())
     elif name == "mode_fits":
         (opt,) = load(sm.input)
-        ds = fits.mode_fits_table(opt, config["optimal_k"]["mode_f_count"],
-                                  config["target_velocity_m_s"], config["optimal_k"]["angle_deg"], config)
-        check(study.write_table(ds, sm.output.nc, ("mode",)), [sm.output.csv, sm.output.split_csv])
+        ds = study.mode_fits_table(opt, config["optimal_k"]["mode_f_count"], config["target_velocity_m_s"],
+                                   config["optimal_k"]["angle_deg"], config)
+        write(ds, name)
         print(ds)
     elif name == "reference":
         (ref,) = load(sm.input)
-        ds = study.reference_table(ref, config["target_velocity_m_s"], config)
-        check(study.write_table(ds, sm.output.nc), [sm.output.csv])
+        write(study.reference_table(ref, config["target_velocity_m_s"], config), name)
     elif name == "shapes":
-        ds = study.shapes_table(load(sm.input), config)
-        check(study.write_table(ds, sm.output.nc, ("l0_mm", "particle")), [sm.output.csv])
+        write(study.shapes_table(load(sm.input), config), name)
     elif name == "flow_stats":
         ds = study.flow_table(load(sm.input), config)
-        check(study.write_table(ds, sm.output.nc, ("case",)), [sm.output.csv, sm.output.seed_csv])
+        write(ds, name)
         print(ds[["vx_mean", "vx_std", "n_m"]].to_dataframe())
     elif name == "drift":
         ds = study.drift_table([study.drop_snapshots(d) for d in load(sm.input)], config)
-        check(study.write_table(ds, sm.output.nc, ("l0_mm", "time")), [sm.output.csv])
+        write(ds, name)
         print(ds[["k", "terminal_velocity", "terminal_drift", "relative_change"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")

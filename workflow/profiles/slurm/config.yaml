@@ -70,17 +70,9 @@ set-resources:
   table_reference: {mem_mb: 1000, runtime: 5}
   table_shapes: {mem_mb: 1000, runtime: 5}
   table_flow: {mem_mb: 1000, runtime: 5}
-  fig3: {mem_mb: 1000, runtime: 5}
-  fig4: {mem_mb: 1000, runtime: 5}
-  fig5: {mem_mb: 1000, runtime: 5}
-  fig7: {mem_mb: 1000, runtime: 5}
-  fig8: {mem_mb: 1000, runtime: 5}
-  fig_angle_k: {mem_mb: 1000, runtime: 5}
-  fig_search: {mem_mb: 1000, runtime: 5}
   table_drift: {mem_mb: 1000, runtime: 5}
-  fig_drift: {mem_mb: 1000, runtime: 5}
+  figure: {mem_mb: 1000, runtime: 5}
   table_speed_error: {mem_mb: 1000, runtime: 5}
-  fig_speed_error: {mem_mb: 1000, runtime: 5}
 
 # Grouping: short jobs travel together so one DAG level is a few submissions.
 # Counts are connected components per group job (a component of summary is a

@@ -1,8 +1,8 @@
 """Wall and CPU time by rule from Snakemake `benchmark:` files, after a run.
 
-    python workflow/scripts/cpu_by_rule.py [RESULTS_DIR] [--out FILE.csv]
+    python -m mps.tools.cpu_by_rule [RESULTS_DIR] [--out FILE.csv]
 
-Reads RESULTS_DIR/benchmarks/<rule>[/<wildcards>].tsv (default RESULTS_DIR:
+Reads RESULTS_DIR/benchmarks/<rule>[/<run file>].tsv (default RESULTS_DIR:
 results) and prints jobs, summed wall seconds (column s) and summed CPU seconds
 (cpu_time) per rule, and the total.
 """

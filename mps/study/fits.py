@@ -13,6 +13,9 @@ import math
 import numpy as np
 import xarray as xr
 
+from .. import params as P
+from ..variables import finish_dataset
+
 
 def fit_loglog(l0, k):
     """Least squares log10 k = intercept + slope log10 l0.
@@ -58,9 +61,9 @@ def best_breakpoint(l0, k, min_size=2):
     return m, sse, tried
 
 
-def theory_coefficient(target_velocity_m_s=0.47, angle_deg=50.0):
+def theory_coefficient(target_velocity_m_s=P.U_F_REFERENCE_M_S, angle_deg=P.ALPHA_REFERENCE_DEG):
     """eq. 18: k / l0^2 (l0 in mm) from mps.api.constants."""
-    from .api import constants
+    from ..api import constants
     return float(constants(1.0, u_f_m_s=target_velocity_m_s, angle_deg=angle_deg)["mode_c_coefficient"])
 
 
@@ -91,66 +94,47 @@ def mode_fits(l0, k, n_f=4, min_size=2):
     return fits, split
 
 
-def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=50.0, config=None):
+def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=P.ALPHA_REFERENCE_DEG,
+                    config=None):
     """The mode_fits table from an optimal_k table (dims mode = F, C)."""
-    from .study import finalize_table
     if n_f is None:
         n_f = int(optimal_k.attrs.get("mode_f_count", 4))
     if target_velocity_m_s is None:
-        target_velocity_m_s = float(optimal_k.attrs.get("target_velocity_m_s", 0.47))
+        target_velocity_m_s = float(optimal_k.attrs.get("target_velocity_m_s", P.U_F_REFERENCE_M_S))
     l0 = optimal_k.l0_mm.values
     k = optimal_k.k_opt.values
     fits, split = mode_fits(l0, k, n_f)
     modes = ["F", "C"]
-    ds = xr.Dataset(coords={"mode": ("mode", np.array(modes), {
-        "long_name": "F: the n_f smallest l0 (finer), C: the others (coarser)"})})
-    meta = {"slope": ("1", "slope of log10 k against log10 l0"),
-            "intercept": ("1", "intercept of log10 k (l0 in mm)"),
-            "prefactor": ("1", "10^intercept: k = prefactor * l0_mm^slope"),
-            "r_squared": ("1", "coefficient of determination R^2 of the log-log fit"),
-            "residual_std": ("1", "std of the log10 k residuals (scatter about the fit)"),
-            "n": ("1", "points in the fit")}
-    for name, (u, ln) in meta.items():
-        ds[name] = ("mode", np.array([fits[m][name] for m in modes]), {"units": u, "long_name": ln})
+    ds = xr.Dataset(coords={"mode": ("mode", np.array(modes))})
+    for name in ("slope", "intercept", "prefactor", "r_squared", "residual_std", "n"):
+        ds[name] = ("mode", np.array([fits[m][name] for m in modes]))
     ds["n"] = ds["n"].astype(int)
-    ds["members"] = ("mode", np.array([",".join(f"{v:.3f}" for v in fits[m]["members"]) for m in modes]),
-                     {"long_name": "l0 (mm) of the points in the fit"})
-    ds["excluded"] = ("mode", np.array([",".join(f"{v:.3f}" for v in fits[m]["excluded"]) for m in modes]),
-                      {"long_name": "l0 (mm) left out: no k_opt found"})
+    for name in ("members", "excluded"):
+        ds[name] = ("mode", np.array([",".join(f"{v:.3f}" for v in fits[m][name]) for m in modes]))
     coef = theory_coefficient(target_velocity_m_s, angle_deg)
-    ds["theory_coefficient"] = ((), coef, {
-        "units": "mm-2", "long_name": "eq. 18-19 Mode C theory k / l0^2 (l0 in mm), solver constants",
-        "paper_value": 13.63, "target_velocity_m_s": float(target_velocity_m_s), "angle_deg": angle_deg})
+    ds["theory_coefficient"] = ((), coef, {"paper_value": 13.63,
+                                           "target_velocity_m_s": float(target_velocity_m_s),
+                                           "angle_deg": angle_deg})
     c_members = np.array(fits["C"]["members"])
     ratio = np.array([math.nan])
     if len(c_members):
         kc = optimal_k.k_opt.sel(l0_mm=c_members).values
         ratio = kc / (coef * c_members ** 2)
-    ds["theory_ratio_mean"] = ((), float(np.mean(ratio)), {
-        "units": "1", "long_name": "mean of k_opt / (coef l0^2) over Mode C"})
-    ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(np.log10(ratio) ** 2))), {
-        "units": "1", "long_name": "rms of log10(k_opt / (coef l0^2)) over Mode C"})
-    ds["split_n_small"] = ((), int(split["n_small"]), {
-        "units": "1", "long_name": "data-driven split: points in the smaller-l0 group (least total SSE)"})
-    ds["split_l0_boundary"] = ((), split["l0_boundary"], {
-        "units": "mm", "long_name": "geometric mean of the two l0 either side of the data-driven split"})
-    ds["split_sse"] = ((), split["sse"], {"units": "1", "long_name": "total SSE at the data-driven split"})
-    ds["paper_split_sse"] = ((), split["paper_sse"], {"units": "1",
-                                                      "long_name": "total SSE at the paper's split"})
-    ds["split_agrees_with_paper"] = ((), int(split["agrees_with_paper"]), {
-        "units": "1", "long_name": "1 if the data-driven split is the paper's (n_f smallest: Mode F)"})
-    ds["split_candidates_n_small"] = ("split", np.array([t[0] for t in split["tried"]], int),
-                                      {"units": "1", "long_name": "candidate split"})
-    ds["split_candidates_sse"] = ("split", np.array([t[1] for t in split["tried"]]),
-                                  {"units": "1", "long_name": "total SSE of the candidate split"})
+    ds["theory_ratio_mean"] = ((), float(np.mean(ratio)))
+    ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(np.log10(ratio) ** 2))))
+    ds["split_n_small"] = ((), int(split["n_small"]))
+    ds["split_l0_boundary"] = ((), split["l0_boundary"])
+    ds["split_sse"] = ((), split["sse"])
+    ds["paper_split_sse"] = ((), split["paper_sse"])
+    ds["split_agrees_with_paper"] = ((), int(split["agrees_with_paper"]))
+    ds["split_candidates_n_small"] = ("split", np.array([t[0] for t in split["tried"]], int))
+    ds["split_candidates_sse"] = ("split", np.array([t[1] for t in split["tried"]]))
     if "mode_by_contact" in optimal_k:
         by_contact = optimal_k.mode_by_contact.values.astype(str)
-        n_small_contact = int(np.sum(by_contact == "F"))
-        ds["contact_split_n_small"] = ((), n_small_contact, {
-            "units": "1", "long_name": "points in Mode F by the wall-contact fraction at k_opt"})
+        ds["contact_split_n_small"] = ((), int(np.sum(by_contact == "F")))
         ds["contact_split_agrees_with_paper"] = ((), int(
-            list(by_contact) == ["F"] * n_f + ["C"] * (len(by_contact) - n_f)), {
-            "units": "1", "long_name": "1 if the contact-fraction modes are the paper's split"})
+            list(by_contact) == ["F"] * n_f + ["C"] * (len(by_contact) - n_f)))
     ds.attrs["mode_f_count"] = int(n_f)
     ds.attrs["fits"] = json.dumps({m: {k: v for k, v in fits[m].items()} for m in modes})
-    return finalize_table(ds, "log-log fits of k_opt against l0: Mode F and Mode C", config)
+    return finish_dataset(ds, "log-log fits of k_opt against l0: Mode F and Mode C", config,
+                          context="mode_fits")

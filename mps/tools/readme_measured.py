@@ -1,6 +1,6 @@
 """The runs behind README "Measured": prints its tables as Markdown.
 
-    python workflow/scripts/readme_measured.py [--jobs 2] [--only k,stabilisers,rest,cg_tol]
+    python -m mps.tools.readme_measured [--jobs 2] [--only k,stabilisers,rest,cg_tol]
 
 Sections (2 s droplet runs at alpha = 50 deg and default numerics unless stated):
   k            terminal velocity against k at l0 = 0.2, 0.5, 1.0 mm
@@ -18,9 +18,9 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from mps.api import run_droplet
-from mps.cli import REFERENCE_K
+from mps.cli import reference_k
+from mps.params import U_F_REFERENCE_M_S
 
-REF_K = REFERENCE_K  # the reference k of the study (results/tables/optimal_k.nc)
 STABILISERS = [
     ("defaults", {}),
     ("`--no-collision`", {"collision": False}),
@@ -59,10 +59,11 @@ def section_k(jobs):
         print(f"| {kw['l0_mm']} | {kw['k']} | {r['u']:.4f} | {r['drift']:+.3f} | {r['detached']} |")
     ref = [(kw["k"], r["u"]) for kw, r in zip(cases, res, strict=True) if kw["l0_mm"] == 0.2]
     for (k1, u1), (k2, u2) in zip(ref, ref[1:], strict=False):
-        if (u1 - 0.47) * (u2 - 0.47) <= 0:
-            kx = math.exp(math.log(k1) + (math.log(0.47) - math.log(u1)) * (math.log(k2) - math.log(k1))
+        if (u1 - U_F_REFERENCE_M_S) * (u2 - U_F_REFERENCE_M_S) <= 0:
+            u = U_F_REFERENCE_M_S
+            kx = math.exp(math.log(k1) + (math.log(u) - math.log(u1)) * (math.log(k2) - math.log(k1))
                           / (math.log(u2) - math.log(u1)))
-            print(f"\n0.47 m/s at l0 = 0.2 mm: k = {kx:.2f} (log-log between k = {k1} and {k2})")
+            print(f"\n{u:g} m/s at l0 = 0.2 mm: k = {kx:.2f} (log-log between k = {k1} and {k2})")
 
 
 def section_stabilisers(jobs):
@@ -90,7 +91,8 @@ def section_rest(jobs):
 
 
 def section_cg_tol(jobs):
-    cases = [dict(l0_mm=0.2, k=REF_K, cg_tol=tol, perturb_l0=0.02 if sd else 0.0, seed=sd)
+    ref_k = reference_k()  # the reference k of the study (results/tables/optimal_k.nc)
+    cases = [dict(l0_mm=0.2, k=ref_k, cg_tol=tol, perturb_l0=0.02 if sd else 0.0, seed=sd)
              for tol in CG_TOLS for sd in CG_SEEDS]
     res = run_all(cases, jobs)
     print("| CG tolerance | u per start (m/s) | mean ± std (m/s) | CG it./solve | wall time (s) |\n"

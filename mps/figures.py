@@ -1,0 +1,462 @@
+"""The study's figures, made only from the tables under results/tables/.
+
+FIGURES is the registry: name -> the function, the tables it reads and its place
+in the Snakemake report. One rule (workflow/rules/figures.smk) makes every
+figure from it; `make(name, tables, stem)` writes <stem>.png and <stem>.pdf in
+the one size and font scheme (STYLE, WIDTH_IN). Log axes spanning less than
+about two decades get decimal ticks (0.2, 0.5, 1, 2) instead of 2x10^-1; point
+labels are placed where they overlap no other label.
+"""
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter  # noqa: E402
+
+from .params import U_F_REFERENCE_M_S  # noqa: E402
+from .provenance import atomic_path  # noqa: E402
+
+PAPER_COEF = 13.63            # the paper's eq. 19 coefficient, k / l0^2 (l0 in mm)
+MODE_STYLE = {"F": dict(marker="o", color="tab:blue"), "C": dict(marker="s", color="tab:red")}
+WIDTH_IN = {"single": 4.8, "double": 9.6}   # one column, the whole page
+STYLE = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
+         "xtick.labelsize": 7, "ytick.labelsize": 7, "figure.dpi": 100, "savefig.dpi": 200,
+         "axes.grid": True, "grid.alpha": 0.3, "lines.markersize": 5}
+
+
+def _open(path):
+    with xr.open_dataset(path) as ds:
+        return ds.load()
+
+
+def _figure(width="single", aspect=0.72, ncols=1, **kw):
+    w = WIDTH_IN[width]
+    return plt.subplots(1, ncols, figsize=(w, w * aspect / (1 if ncols == 1 else ncols * 0.8)), **kw)
+
+
+def _save(fig, stem):
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    for ext in ("png", "pdf"):
+        out = stem.with_suffix(f".{ext}")
+        tmp = atomic_path(out)
+        try:
+            fig.savefig(tmp, format=ext, bbox_inches="tight")
+            os.replace(tmp, out)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+    plt.close(fig)
+
+
+def _footer(fig, ds):
+    fig.text(0.01, -0.03, f"mps {ds.attrs.get('mps_version', '?')}  commit "
+             f"{str(ds.attrs.get('git_commit', '?'))[:12]}  {ds.attrs.get('created_utc', '')}",
+             fontsize=6, color="0.5")
+
+
+def _fmt_tick(v, _pos=None):
+    return f"{v:.10g}"
+
+
+def decimal_log_ticks(ax, axis="x", max_decades=2.0):
+    """Decimal labels on a log axis that spans few decades: ticks at 1, 2, 5 x 10^n
+    (1, 2, 3, 5 on less than one decade; 1-9, then evenly spaced values, on shorter
+    ranges, so that at least two show), no minor labels. Longer axes keep 10^n labels."""
+    lo, hi = ax.get_xlim() if axis == "x" else ax.get_ylim()
+    if not (lo > 0 and hi > lo) or np.log10(hi / lo) > max_decades:
+        return
+    exps = range(int(np.floor(np.log10(lo))), int(np.ceil(np.log10(hi))) + 1)
+    ticks = []
+    for mant in ((1, 2, 5), (1, 2, 3, 5), tuple(range(1, 10))):
+        if mant == (1, 2, 5) and np.log10(hi / lo) < 1:
+            continue
+        ticks = [m * 10.0 ** e for e in exps for m in mant if lo <= m * 10.0 ** e <= hi]
+        if len(ticks) >= 2:
+            break
+    if len(ticks) < 2:
+        ticks = [t for t in MaxNLocator(nbins=4).tick_values(lo, hi) if lo <= t <= hi]
+    target = ax.xaxis if axis == "x" else ax.yaxis
+    target.set_major_locator(FixedLocator(ticks))
+    target.set_major_formatter(FuncFormatter(_fmt_tick))
+    target.set_minor_formatter(NullFormatter())
+
+
+def place_labels(ax, xs, ys, texts, colors=None, **kw):
+    """Annotate points, each label at the first of a few offsets where it overlaps no
+    label already placed (nor its own point's neighbours' labels); a label that fits
+    nowhere is left out and counted in the returned number."""
+    fig = ax.figure
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    offsets = [(4, 3), (4, -9), (-4, 3), (-4, -9), (4, 12), (-4, 12), (4, -18), (-4, -18)]
+    from matplotlib.transforms import Bbox
+    pts = [ax.transData.transform((x, y)) for x, y in zip(xs, ys, strict=True)
+           if np.isfinite(x) and np.isfinite(y)]
+    placed = [Bbox.from_extents(px - 3, py - 3, px + 3, py + 3) for px, py in pts]   # the markers
+    skipped = 0
+    colors = colors if colors is not None else [None] * len(texts)
+    for x, y, t, c in zip(xs, ys, texts, colors, strict=True):
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        for dx, dy in offsets:
+            ann = ax.annotate(t, (x, y), xytext=(dx, dy), textcoords="offset points",
+                              ha="left" if dx > 0 else "right", **({} if c is None else {"color": c}), **kw)
+            box = ann.get_window_extent(renderer).expanded(1.05, 1.1)
+            if not any(box.overlaps(b) for b in placed):
+                placed.append(box)
+                break
+            ann.remove()
+        else:
+            skipped += 1
+    return skipped
+
+
+def _optimal_k_axes(ax, opt, fits, with_theory=False):
+    l0 = opt.l0_mm.values
+    k = opt.k_opt.values
+    kerr = np.nan_to_num(opt.k_opt_std.values, nan=0.0)
+    modes = opt["mode"].values.astype(str)
+    status = opt.search_status.values.astype(str)
+    for m in ("F", "C"):
+        sel = modes == m
+        ax.errorbar(l0[sel], k[sel], yerr=kerr[sel], ls="none", capsize=3,
+                    label=f"Mode {m}", **MODE_STYLE[m])
+    irr = status == "irregular"
+    if irr.any():
+        ax.plot(l0[irr], k[irr], ls="none", marker="o", ms=13, mfc="none", mec="k",
+                label="irregular (perturbed starts: mean, bar = std)")
+    for m in ("F", "C"):
+        f = fits.sel(mode=m)
+        members = [float(v) for v in str(f.members.values).split(",") if v]
+        if len(members) < 2 or not np.isfinite(float(f.slope)):
+            continue
+        x = np.geomspace(min(members) / 1.15, max(members) * 1.15, 50)
+        ax.plot(x, float(f.prefactor) * x ** float(f.slope), color=MODE_STYLE[m]["color"], lw=1.2,
+                label=f"fit {m}: k = {float(f.prefactor):.3g} l0^{float(f.slope):.2f}, "
+                      f"R² = {float(f.r_squared):.3f}")
+    if with_theory:
+        coef = float(fits.theory_coefficient)
+        x = np.geomspace(l0.min() / 1.2, l0.max() * 1.2, 50)
+        ax.plot(x, coef * x ** 2, "k--", lw=1.2,
+                label=f"theory (eq. 18): k = {coef:.2f} l0² (paper {PAPER_COEF})")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("initial particle distance l0 [mm]")
+    ax.set_ylabel("optimal roughness parameter k")
+    ax.grid(True, which="both", alpha=0.3)
+    decimal_log_ticks(ax, "x")
+    decimal_log_ticks(ax, "y")
+    ax.legend(loc="upper left")
+
+
+def fig3(tables, stem):
+    opt, fits = _open(tables["optimal_k"]), _open(tables["mode_fits"])
+    fig, ax = _figure()
+    _optimal_k_axes(ax, opt, fits)
+    agree = "agrees" if int(fits.split_agrees_with_paper) else "does not agree"
+    ax.set_title(f"Optimal k against l0 (target {opt.attrs['target_velocity_m_s']:.3g} m/s); "
+                 f"best split: {int(fits.split_n_small)} smallest l0 ({agree} with the paper)", fontsize=8)
+    _footer(fig, opt)
+    _save(fig, stem)
+
+
+def fig5(tables, stem):
+    opt, fits = _open(tables["optimal_k"]), _open(tables["mode_fits"])
+    fig, ax = _figure()
+    _optimal_k_axes(ax, opt, fits, with_theory=True)
+    ax.set_title("Optimal k and the Mode C theory line (eq. 18-19, solver constants)", fontsize=8)
+    _footer(fig, opt)
+    _save(fig, stem)
+
+
+def fig_search(tables, stem):
+    opt, runs = _open(tables["optimal_k"]), _open(tables["optimal_k_runs"])
+    target = float(opt.attrs["target_velocity_m_s"])
+    fig, ax = _figure()
+    cmap = plt.get_cmap("viridis")
+    l0s = opt.l0_mm.values
+    for i, l0 in enumerate(l0s):
+        sel = runs.l0_mm.values == l0
+        k = runs.k.values[sel]
+        u = runs.terminal_velocity.values[sel]
+        seed = runs.seed.values[sel]
+        col = cmap(i / max(1, len(l0s) - 1))
+        base = seed == 0
+        order = np.argsort(k[base])
+        ax.plot(k[base][order], u[base][order], "-o", ms=3, color=col, label=f"l0 = {l0:.3f} mm")
+        if (~base).any():
+            ax.plot(k[~base], u[~base], "x", ms=4, color=col)
+        ko = float(opt.k_opt.sel(l0_mm=l0))
+        if np.isfinite(ko):
+            ax.plot([ko], [float(opt.velocity_at_k_opt.sel(l0_mm=l0))], "*", ms=10, color=col, mec="k")
+    ax.axhline(target, color="k", ls="--", lw=1, label=f"target {target:.3g} m/s")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("roughness parameter k")
+    ax.set_ylabel("terminal velocity [m/s]")
+    ax.grid(True, which="both", alpha=0.3)
+    decimal_log_ticks(ax, "y")
+    ax.legend(fontsize=6, ncol=2)
+    ax.set_title("Optimal-k searches: every run (x: perturbed starts, *: k_opt)", fontsize=8)
+    _footer(fig, opt)
+    _save(fig, stem)
+
+
+def fig_angle_k(tables, stem):
+    ak = _open(tables["angle_k"])
+    fig, (a1, a2) = _figure("double", 0.8, ncols=2)
+    for k in ak.k.values:
+        sub = ak.sel(k=k)
+        a1.plot(ak.angle_deg, sub.terminal_velocity, "-o", label=f"k = {k:g}")
+        line, = a2.plot(ak.angle_deg, sub.advancing_angle, "-^", label=f"advancing, k = {k:g}")
+        a2.plot(ak.angle_deg, sub.receding_angle, "--v", color=line.get_color(), label=f"receding, k = {k:g}")
+    a1.set_xlabel("slope angle α [deg]")
+    a1.set_ylabel("terminal velocity [m/s]")
+    a1.grid(alpha=0.3)
+    a1.legend()
+    a2.set_xlabel("slope angle α [deg]")
+    a2.set_ylabel("contact angle [deg]")
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=6, ncol=2)
+    l0 = float(ak.l0_mm)
+    fig.suptitle(f"Droplet at l0 = {l0:.3f} mm: terminal velocity and contact angles against α and k",
+                 fontsize=9)
+    _footer(fig, ak)
+    _save(fig, stem)
+
+
+def fig4(tables, stem):
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+    sh = _open(tables["shapes"])
+    n = sh.sizes["l0_mm"]
+    l0s = sh.l0_mm.values
+    xs, ys = sh.x.values, sh.y.values
+    pad = np.max(l0s)
+    xlim = (np.nanmin(xs) - pad, np.nanmax(xs) + pad)
+    ytop = np.nanmax(ys + l0s[:, None] / 2) + 0.3
+    vx = sh.vx.values
+    norm = matplotlib.colors.Normalize(np.nanmin(vx), np.nanmax(vx))
+    width = WIDTH_IN["single"]
+    height = n * (0.75 * width * (ytop + 0.3) / (xlim[1] - xlim[0]) + 0.45) + 0.6
+    fig, axes = plt.subplots(n, 1, figsize=(width, height), sharex=True, squeeze=False)
+    coll = None
+    for ax, l0 in zip(axes[:, 0], l0s, strict=True):
+        s = sh.sel(l0_mm=l0)
+        x, y, v = s.x.values, s.y.values, s.vx.values
+        ok = np.isfinite(x)
+        # every particle a disc of diameter l0 (its share of the volume, l0^2)
+        coll = PatchCollection([Circle((a, b), l0 / 2) for a, b in zip(x[ok], y[ok], strict=True)],
+                               cmap="viridis", norm=norm, edgecolor="k", linewidth=0.3)
+        coll.set_array(v[ok])
+        ax.add_collection(coll)
+        ax.axhline(0.0, color="k", lw=1.5)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(-0.3, ytop)
+        ax.set_aspect("equal")
+        adv, rec = float(s.advancing_angle), float(s.receding_angle)
+        ang = "" if not np.isfinite(adv) else f", advancing {adv:.0f}°, receding {rec:.0f}°"
+        ax.set_title(f"l0 = {l0:.3f} mm, N = {int(s.n_particles)}, k = {float(s.k):.3g}, "
+                     f"wall contact {float(s.contact_fraction):.2f}{ang}", fontsize=7)
+        ax.set_ylabel("y [mm]")
+    axes[-1, 0].set_xlabel("x - centroid [mm] (down the slope →)")
+    if coll is not None:
+        fig.colorbar(coll, ax=axes[:, 0].tolist(), shrink=0.6, label="particle x-velocity [m/s]")
+    fig.suptitle(f"Droplet shapes at t = {sh.attrs['snapshot_time_s']:g} s", fontsize=9)
+    _footer(fig, sh)
+    _save(fig, stem)
+
+
+def _flow_points(fl, sel):
+    return (fl.vx_mean.values[sel], np.nan_to_num(fl.vx_std.values[sel]), fl.n_m.values[sel])
+
+
+def fig7(tables, stem, inflow=None):
+    fl = _open(tables["flow_stats"])
+    if inflow is None:
+        from .study.defaults import default
+        inflow = float(fl.attrs.get("fig7_inflow_mm2_s", default("flow", "fig7_inflow_mm2_s")))
+    sel = np.isclose(fl.inflow_mm2_s.values, inflow, rtol=1e-3)
+    fig, ax = _figure()
+    l0 = fl.l0_mm.values[sel]
+    m, s, nm = _flow_points(fl, sel)
+    ax.errorbar(l0, m, yerr=s, fmt="o", capsize=4)
+    ax.axhline(U_F_REFERENCE_M_S, color="0.5", ls=":", lw=1,
+               label=f"{U_F_REFERENCE_M_S:g} m/s (droplet reference)")
+    ax.set_xscale("log")
+    decimal_log_ticks(ax, "x")
+    place_labels(ax, l0, np.where(np.isfinite(m), m, 0) + s, [f"N_m = {int(n)}" for n in nm], fontsize=7)
+    ax.set_xlabel("initial particle distance l0 [mm]")
+    ax.set_ylabel("x-velocity at the line [m/s]")
+    ax.set_title(f"Flow velocity at the line, inflow {inflow:g} mm²/s (mean ± std over all seeds)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    _footer(fig, fl)
+    _save(fig, stem)
+
+
+def fig8(tables, stem, l0s=(1.0, 4.254, 0.5)):
+    fl = _open(tables["flow_stats"])
+    fig, ax = _figure()
+    labels = ([], [], [], [])   # x, y, text, colour of every N_m label
+    for i, l0 in enumerate(l0s):
+        sel = np.isclose(fl.l0_mm.values, l0, rtol=1e-4)
+        if not sel.any():
+            continue
+        q = fl.inflow_mm2_s.values[sel]
+        order = np.argsort(q)
+        m, s, nm = (a[order] for a in _flow_points(fl, sel))
+        q = q[order]
+        hard = fl.hard_case.values[sel][order].astype(bool)
+        off = 1.0 + 0.02 * (i - 1)
+        eb = ax.errorbar(q * off, m, yerr=s, fmt="-o", capsize=4, label=f"l0 = {l0:.3f} mm")
+        if hard.any():
+            ax.plot(q[hard] * off, m[hard], "o", ms=11, mfc="none", mec=eb[0].get_color())
+        for x, y, e, n in zip(q * off, m, s, nm, strict=True):
+            for lst, v in zip(labels, (x, (y if np.isfinite(y) else 0) + e, f"{int(n)}", eb[0].get_color()),
+                              strict=True):
+                lst.append(v)
+    place_labels(ax, *labels, fontsize=6)
+    ax.set_xlabel("inflow [mm²/s]")
+    ax.set_ylabel("x-velocity at the line [m/s]")
+    ax.set_title("Flow velocity against inflow (mean ± std, numbers: N_m; ringed: not in Table 3)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _footer(fig, fl)
+    _save(fig, stem)
+
+
+
+
+def fig_drift(tables, stem):
+    """vx(t) per l0 at its optimal k, the terminal window shaded."""
+    ds = _open(tables["drift"])
+    fig, ax = _figure("double", 0.5)
+    cmap = plt.get_cmap("viridis")
+    n = ds.sizes["l0_mm"]
+    for i, l0 in enumerate(ds.l0_mm.values):
+        d = ds.sel(l0_mm=l0)
+        ax.plot(ds.time, d.vx, color=cmap(i / max(n - 1, 1)), lw=1,
+                label=f"l0={l0:g} mm, k={float(d.k):.3g}: {float(d.terminal_velocity):.3f} m/s, "
+                      f"change {100 * float(d.relative_change):+.1f} %")
+    ax.axvspan(float(ds.window_start_s.min()), float(ds.window_end_s.max()), color="0.9", zorder=0,
+               label="terminal window")
+    ax.set(xlabel="time (s)", ylabel="droplet x-velocity (m/s)",
+           title="Droplet velocity at the optimal k of each l0 (alpha = 50 deg)")
+    ax.legend(loc="lower right")
+    _footer(fig, ds)
+    _save(fig, stem)
+
+
+SE_KINDS = {"opt": ("o", "optimal k"), "theory": ("s", "eq. 18 k"), "refk": ("*", "reference k")}
+
+
+def _se_droplets(ax, ds):
+    xs, ys, texts, colors = [], [], [], []
+    for kind, (marker, label) in SE_KINDS.items():
+        # the finest run is the reference itself (error 0): it is named in the title instead
+        sel = (ds.droplet_k_kind.values == kind) & (ds.droplet_rel_error.values != 0)
+        if not sel.any():
+            continue
+        x = ds.droplet_wall_time_s.values[sel]
+        y = np.maximum(np.abs(ds.droplet_rel_error.values[sel]) * 100, 1e-3)
+        pts = ax.scatter(x, y, marker=marker, label=label)
+        xs += list(x)
+        ys += list(y)
+        texts += [f"{v:g}" for v in ds.droplet_l0_mm.values[sel]]
+        colors += [pts.get_facecolor()[0]] * int(sel.sum())
+    ax.set(xscale="log", yscale="log", xlabel="wall time of one droplet run (s)",
+           ylabel="|terminal velocity error| vs finest (%)",
+           title=f"droplets vs l0 = {ds.attrs['finest_l0_mm']:g} mm "
+                 f"({ds.attrs['finest_terminal_velocity_m_s']:.3f} m/s); labels: l0 (mm)")
+    ax.legend()
+    return xs, ys, texts, colors
+
+
+def _se_dt(ax, ds):
+    for l0 in np.unique(ds.dt_l0_mm.values):
+        sel = ds.dt_l0_mm.values == l0
+        dt = ds.dt_dt_s.values[sel]
+        err = np.abs(ds.dt_rel_error.values[sel]) * 100
+        st = ds.dt_stable.values[sel].astype(bool) & (err != 0)   # err 0: the smallest dt itself
+        ax.plot(dt[st], np.maximum(err[st], 1e-3), "o-", label=f"l0 = {l0:g} mm")
+        bad = ~ds.dt_stable.values[sel].astype(bool)
+        if bad.any():
+            ax.plot(dt[bad], np.full(bad.sum(), 1e2), "x", color="k")
+    ax.set(xscale="log", yscale="log", xlabel="dt (s)", ylabel="|error| vs smallest dt (%)",
+           title="time step (x: diverged)")
+    ax.legend()
+
+
+def _se_flow(ax, ds):
+    xs, ys, texts, colors = [], [], [], []
+    if "flow_l0_mm" not in ds:
+        ax.set_visible(False)
+        return xs, ys, texts, colors
+    dev = ds.flow_rel_deviation.values
+    for q in np.unique(ds.flow_inflow_mm2_s.values):
+        sel = (ds.flow_inflow_mm2_s.values == q) & np.isfinite(dev) & (dev != 0)
+        x = ds.flow_wall_time_s.values[sel]
+        y = np.maximum(np.abs(dev[sel]) * 100, 1e-3)
+        pts = ax.scatter(x, y, label=f"Q = {q:g} mm²/s")
+        xs += list(x)
+        ys += list(y)
+        texts += [f"{v:g}" for v in ds.flow_l0_mm.values[sel]]
+        colors += [pts.get_facecolor()[0]] * int(sel.sum())
+    ax.set(xscale="log", yscale="log", xlabel="wall time of one flow run (s)",
+           ylabel="|mean line velocity deviation| vs finest l0 (%)", title="flow; labels: l0 (mm)")
+    ax.legend()
+    return xs, ys, texts, colors
+
+
+def fig_speed_error(tables, stem):
+    """Wall time against |error|: droplets, the time step, the flow."""
+    ds = _open(tables["speed_error"])
+    fig, ax = _figure("double", 0.95, ncols=3)
+    drop = _se_droplets(ax[0], ds)
+    _se_dt(ax[1], ds)
+    flow = _se_flow(ax[2], ds)
+    for a in ax:
+        decimal_log_ticks(a, "x")
+        decimal_log_ticks(a, "y")
+    fig.tight_layout()
+    place_labels(ax[0], *drop, fontsize=6)
+    place_labels(ax[2], *flow, fontsize=6)
+    _footer(fig, ds)
+    _save(fig, stem)
+
+
+@dataclass(frozen=True)
+class Figure:
+    make: object                 # function (tables: {name: path}, stem)
+    tables: tuple                # the tables (results/tables/<name>.nc) it reads
+    category: str                # its place in the Snakemake report
+    subcategory: str | None = None
+    needs: str | None = None     # "shapes" / "flow": made only when the config has them
+    target: str = "all"          # the Snakemake target it belongs to
+
+
+FIGURES = {
+    "fig3": Figure(fig3, ("optimal_k", "mode_fits"), "Droplet", "optimal k"),
+    "fig5": Figure(fig5, ("optimal_k", "mode_fits"), "Droplet", "optimal k"),
+    "fig_search": Figure(fig_search, ("optimal_k", "optimal_k_runs"), "Droplet", "optimal k"),
+    "fig_angle_k": Figure(fig_angle_k, ("angle_k",), "Droplet", "angle x k"),
+    "fig4": Figure(fig4, ("shapes",), "Droplet", "shapes", needs="shapes"),
+    "fig7": Figure(fig7, ("flow_stats",), "Flow", "flow", needs="flow"),
+    "fig8": Figure(fig8, ("flow_stats",), "Flow", "flow", needs="flow"),
+    "fig_drift": Figure(fig_drift, ("drift",), "Droplet", "terminal velocity"),
+    "fig_speed_error": Figure(fig_speed_error, ("speed_error",), "Speed against error", target="speed_error"),
+}
+
+
+def make(name, tables, stem, **kwargs):
+    """Figure `name` from {table name: path} into <stem>.png and <stem>.pdf, in the STYLE scheme."""
+    with plt.rc_context(STYLE):
+        FIGURES[name].make(tables, stem, **kwargs)

@@ -1,0 +1,77 @@
+"""The study's runs as small functions, shared by the Snakemake rules and notebooks.
+
+One case in, one small xarray Dataset out:
+
+- `DropletCase` -> `run_droplet_case`: one droplet (terminal velocity, wall
+  contact, and, with a snapshot, the shape and the advancing / receding contact
+  angles);
+- `SearchCase` -> `run_search`: the optimal k of one l0 (the k whose terminal
+  velocity equals the target), see mps.study.search;
+- `FlowCase` -> `run_flow_case`: one seed of one Table 3 flow case.
+
+`run_cases(cases, n_jobs=2)` runs a list of them in parallel with joblib and
+returns the same tables the workflow writes (`angle_k`, `optimal_k`,
+`optimal_k_runs`, `mode_fits`, `flow_stats`, `shapes`).
+
+One job per module:
+  cases        config -> cases, the run files' path names (the only place their keys are spelled)
+  defaults     the study's defaults, read from workflow/schemas/config.schema.yaml
+  analysis     terminal velocity, contact angles, the main cluster of a snapshot
+  runs         one droplet / flow run, the search's run cache, the compile warm-up, logs
+  search       the optimal-k search: bracket, classify, refine, ensemble
+  tables       the study's tables from the per-run Datasets
+  fits         Mode F / Mode C log-log fits (paper Figs. 3, 5) and the eq. 18 coefficient
+  speed_error  wall time against error
+  parallel     joblib over a list of cases
+  archive      netCDF and plain-CSV writers
+"""
+
+from .analysis import contact_angles, drop_snapshots, main_cluster, terminal_scalars, terminal_velocity
+from .archive import TABLE_DIMS, csv_paths, rewrite_csvs, write_csvs, write_table
+from .cases import (
+    RUN_FILES,
+    TABLE2_L0_MM,
+    TARGET_VELOCITY_M_S,
+    WILDCARD_PATTERNS,
+    DropletCase,
+    FlowCase,
+    SearchCase,
+    SearchSettings,
+    angle_k_case,
+    angle_k_cases,
+    angle_str,
+    dt_str,
+    flow_case,
+    flow_case_specs,
+    flow_cases,
+    flow_seeds,
+    fmt_fixed,
+    fmt_short,
+    inflow_str,
+    k_str,
+    l0_str,
+    param_angle,
+    param_inflow,
+    param_k,
+    param_l0,
+    param_perturb,
+    param_seed,
+    reference_case,
+    round_k,
+    run_file,
+    run_kwargs,
+    run_stem,
+    search_case,
+    search_cases,
+    search_settings,
+    shape_case,
+    study_cases,
+)
+from .fits import mode_fits, mode_fits_table, theory_coefficient
+from .parallel import run_case, run_cases
+from .runs import load_all, log_to, run_droplet_cached, run_droplet_case, run_flow_case, warmup
+from .search import SearchState, best_k, crossings, first_guess_k, loglog_root, run_search
+from .speed_error import speed_error_table
+from .tables import angle_k_table, drift_table, flow_table, optimal_k_table, reference_table, shapes_table
+
+__all__ = [name for name in dir() if not name.startswith("_")]

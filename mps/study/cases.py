@@ -1,0 +1,309 @@
+"""Config -> case objects, and the run files' path names.
+
+The only place the path keys (l0_mm=0.200, k=14.000, angle_deg=50,
+inflow_mm2_s=83.3, seed=0, k_kind=opt, dt_s=5.00e-05) are spelled: the
+workflow's rules build their patterns with `run_file`, the search cache its
+file names with `DropletCase.path_parts`. Parameters go into paths by these
+formatters, never by a float's repr. Units are the paper's: l0 in mm, angles in
+degrees, inflow in mm^2/s, velocities in m/s.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from .. import params as P
+from .defaults import default, section_defaults
+
+TARGET_VELOCITY_M_S = P.U_F_REFERENCE_M_S   # the paper's reference terminal velocity
+TABLE2_L0_MM = (0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254)
+
+
+# --------------------------------------------------------------------------- formatting
+
+def fmt_fixed(x, decimals=3):
+    """'0.200', '14.000': a fixed number of decimals, never a float's repr."""
+    s = f"{float(x):.{decimals}f}"
+    return "0." + "0" * decimals if s.startswith("-") and float(s) == 0 else s
+
+
+def fmt_short(x, decimals=3):
+    """'50', '83.3', '52.5': rounded to `decimals`, trailing zeros dropped."""
+    s = fmt_fixed(x, decimals)
+    return s.rstrip("0").rstrip(".") if "." in s else s
+
+
+def l0_str(x):
+    return fmt_fixed(x, 3)
+
+
+def k_str(x):
+    return fmt_fixed(x, 3)
+
+
+def angle_str(x):
+    return fmt_short(x, 3)
+
+
+def inflow_str(x):
+    return fmt_short(x, 3)
+
+
+def dt_str(x):
+    return f"{float(x):.2e}"
+
+
+def param_l0(x):
+    return f"l0_mm={l0_str(x)}"
+
+
+def param_k(x):
+    return f"k={k_str(x)}"
+
+
+def param_angle(x):
+    return f"angle_deg={angle_str(x)}"
+
+
+def param_inflow(x):
+    return f"inflow_mm2_s={inflow_str(x)}"
+
+
+def param_seed(s):
+    return f"seed={int(s)}"
+
+
+def param_perturb(x):
+    return f"perturb_l0={fmt_fixed(x, 3)}"
+
+
+def round_k(k):
+    """k as the search runs it: 5 significant digits, so that its path name (3 decimals)
+    is unique for every k >= 0.01 it can pick."""
+    return float(f"{float(k):.5g}")
+
+
+# --------------------------------------------------------------------------- run files
+
+# Relative to the runs directory. Values are formatted strings (l0_str, ...) or
+# Snakemake wildcards ("{l0}"); `wildcard_constraints` gives their forms.
+RUN_FILES = {
+    "search": "optimal_k/l0_mm={l0}/search.nc",
+    "search_cache": "optimal_k/l0_mm={l0}/runs",
+    "angle_k": "angle_k/l0_mm={l0}/angle_deg={angle}/k={k}.nc",
+    "reference": "reference/reference.nc",
+    "shape": "shapes/l0_mm={l0}.nc",
+    "flow": "flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc",
+    "speed_error": "speed_error/l0_mm={l0}/k_kind={kind}/dt_s={dt}.nc",
+}
+WILDCARD_PATTERNS = {
+    "l0": r"\d+\.\d{3}",
+    "k": r"\d+\.\d{3}",
+    "angle": r"\d+(\.\d{1,3})?",
+    "q": r"\d+(\.\d{1,3})?",
+    "seed": r"\d+",
+    "kind": "opt|theory|refk",
+    "dt": r"\d\.\d{2}e-\d{2}",
+}
+
+
+def run_file(runs_dir, which, /, **parts):
+    """runs_dir/<the run file `which`>, e.g. run_file("results/runs", "search", l0="0.200")."""
+    return f"{runs_dir}/{RUN_FILES[which].format(**parts)}"
+
+
+def run_stem(which, /, **parts):
+    """The run file's relative name without .nc (for its log and benchmark files)."""
+    return RUN_FILES[which].format(**parts).removesuffix(".nc")
+
+
+# --------------------------------------------------------------------------- cases
+
+@dataclass
+class DropletCase:
+    l0_mm: float
+    k: float
+    angle_deg: float = P.ALPHA_REFERENCE_DEG
+    t_end_s: float = P.T_END_S
+    dt_s: float = P.DT_S
+    sample_dt_s: float = P.SAMPLE_DT_S
+    terminal_window_s: float = P.TERMINAL_WINDOW_S
+    snapshot_time_s: float | None = None
+    perturb_l0: float = 0.0
+    seed: int = 0
+    numerics: dict = field(default_factory=dict)
+    label: str = "angle_k"            # which table it belongs to: angle_k, shape, reference
+
+    def path_parts(self):
+        parts = [param_l0(self.l0_mm), param_angle(self.angle_deg), param_k(self.k)]
+        if self.perturb_l0 > 0:
+            parts += [param_perturb(self.perturb_l0), param_seed(self.seed)]
+        return parts
+
+
+_SEARCH = section_defaults("optimal_k")
+
+
+@dataclass
+class SearchSettings:
+    """How `run_search` looks for the optimal k (defaults: the config schema's optimal_k)."""
+    mode_f_k: float = _SEARCH["mode_f_k"]                  # first guess where the Mode C theory is below it
+    bracket_points: int = _SEARCH["bracket_points"]        # log-spaced k of the first sweep
+    bracket_ratio: float = _SEARCH["bracket_ratio"]        # ratio of neighbouring k in the sweep
+    max_expansions: int = _SEARCH["max_expansions"]        # extra k beyond the ends until bracketed
+    rel_tol: float = _SEARCH["rel_tol"]                    # |u(k_opt) - target| / target accepted
+    max_refine: int = _SEARCH["max_refine"]                # log-log interpolation rounds
+    nonmonotonic_tol: float = _SEARCH["nonmonotonic_tol"]  # a rise of u with k beyond this * target: real
+    contact_mode_c: float = _SEARCH["contact_mode_c"]      # wall-contact fraction above which: Mode C
+    perturb_l0: float = _SEARCH["perturb_l0"]              # start displacement of the repeats (in l0)
+    perturb_seeds: int = _SEARCH["perturb_seeds"]          # perturbed starts per k where non-monotonic
+    k_min: float = _SEARCH["k_min"]
+    k_max: float = _SEARCH["k_max"]
+
+
+@dataclass
+class SearchCase:
+    l0_mm: float
+    target_velocity_m_s: float = TARGET_VELOCITY_M_S
+    angle_deg: float = P.ALPHA_REFERENCE_DEG
+    t_end_s: float = P.T_END_S
+    dt_s: float = P.DT_S
+    sample_dt_s: float = P.SAMPLE_DT_S
+    terminal_window_s: float = P.TERMINAL_WINDOW_S
+    numerics: dict = field(default_factory=dict)
+    settings: SearchSettings = field(default_factory=SearchSettings)
+
+
+@dataclass
+class FlowCase:
+    l0_mm: float
+    k: float
+    inflow_mm2_s: float
+    seed: int = 0
+    case: int = 0                     # Table 3 case number (10+ for the l0 = 0.5 mm hard cases)
+    hard: bool = False
+    angle_deg: float = default("flow", "angle_deg")
+    t_end_s: float = default("flow", "t_end_s")
+    line_mm: float = default("flow", "line_mm")
+    dt_s: float = P.DT_S
+    numerics: dict = field(default_factory=dict)
+
+    def path_parts(self):
+        return [param_l0(self.l0_mm), param_inflow(self.inflow_mm2_s), param_seed(self.seed)]
+
+
+# --------------------------------------------------------------------------- config -> cases
+
+def _get(config, *keys):
+    """config[keys...], or the schema's default where the config leaves it out."""
+    node = config
+    for key in keys:
+        if not isinstance(node, dict) or key not in node or node[key] is None and key != keys[-1]:
+            return default(*keys)
+        node = node[key]
+    return node
+
+
+def run_kwargs(config, section=None):
+    """The run settings every droplet of the study shares (t_end, dt, sampling, window, numerics)."""
+    sec = (config.get(section) or {}) if section else {}
+    numerics = dict(config.get("numerics") or {})
+    numerics.update(sec.get("numerics") or {})
+    return {
+        "t_end_s": float(sec.get("t_end_s", _get(config, "t_end_s"))),
+        "dt_s": float(_get(config, "dt_s")),
+        "sample_dt_s": float(_get(config, "sample_dt_s")),
+        "terminal_window_s": float(_get(config, "terminal_window_s")),
+        "numerics": numerics,
+    }
+
+
+def search_settings(config):
+    sec = dict(config.get("optimal_k") or {})
+    names = {f.name for f in dataclasses.fields(SearchSettings)}
+    return SearchSettings(**{k: v for k, v in sec.items() if k in names})
+
+
+def angle_k_case(config, angle_deg, k):
+    kw = run_kwargs(config)
+    snap = _get(config, "angle_k", "snapshot_time_s")
+    return DropletCase(float(_get(config, "angle_k", "l0_mm")), float(k), float(angle_deg),
+                       snapshot_time_s=None if snap is None else min(float(snap), kw["t_end_s"]),
+                       label="angle_k", **kw)
+
+
+def angle_k_cases(config):
+    sec = config["angle_k"]
+    return [angle_k_case(config, a, k) for a in sec["angles_deg"] for k in sec["k"]]
+
+
+def search_case(config, l0_mm):
+    return SearchCase(float(l0_mm), float(_get(config, "target_velocity_m_s")),
+                      float(_get(config, "optimal_k", "angle_deg")),
+                      settings=search_settings(config), **run_kwargs(config))
+
+
+def search_cases(config):
+    return [search_case(config, l0) for l0 in config["optimal_k"]["l0_mm"]]
+
+
+def shape_case(config, l0_mm, k, label="shape"):
+    kw = run_kwargs(config)
+    t_snap = float(_get(config, "shapes", "time_s"))
+    kw["t_end_s"] = max(t_snap, float((config.get("shapes") or {}).get("t_end_s", t_snap)))
+    kw["terminal_window_s"] = min(kw["terminal_window_s"], 0.5 * kw["t_end_s"])
+    angle = float(_get(config, "optimal_k", "angle_deg"))
+    return DropletCase(float(l0_mm), float(k), angle, snapshot_time_s=t_snap, label=label, **kw)
+
+
+def reference_case(config, k):
+    case = shape_case(config, _get(config, "reference", "l0_mm"), k, label="reference")
+    kw = run_kwargs(config)
+    case.t_end_s = max(kw["t_end_s"], case.snapshot_time_s)
+    case.terminal_window_s = kw["terminal_window_s"]
+    case.angle_deg = float(_get(config, "reference", "angle_deg"))
+    return case
+
+
+def flow_case_specs(config):
+    """[(case number, l0_mm, k, inflow_mm2_s, hard)] of the configured flow cases."""
+    sec = config.get("flow") or {}
+    out = []
+    for key, hard in (("cases", False), ("hard_cases", True)):
+        for c in sec.get(key) or []:
+            out.append((int(c["case"]), float(c["l0_mm"]), c.get("k"), float(c["inflow_mm2_s"]), hard))
+    return out
+
+
+def flow_seeds(config, hard=False):
+    sec = config.get("flow") or {}
+    seeds = int(sec.get("seeds", default("flow", "seeds")))
+    n = int(sec.get("hard_seeds", seeds)) if hard else seeds
+    first = int(_get(config, "flow", "first_seed"))
+    return list(range(first, first + n))
+
+
+def flow_case(config, l0_mm, inflow_mm2_s, seed, k=None):
+    sec = config.get("flow") or {}
+    for num, l0, kk, q, hard in flow_case_specs(config):
+        if l0_str(l0) == l0_str(l0_mm) and inflow_str(q) == inflow_str(inflow_mm2_s):
+            k_use = float(kk) if k is None else float(k)
+            numerics = dict(config.get("numerics") or {})
+            numerics.update(sec.get("numerics") or {})
+            return FlowCase(l0, k_use, q, int(seed), num, hard,
+                            float(_get(config, "flow", "angle_deg")), float(_get(config, "flow", "t_end_s")),
+                            float(_get(config, "flow", "line_mm")), float(_get(config, "dt_s")), numerics)
+    raise KeyError(f"no flow case with l0 = {l0_mm} mm and inflow {inflow_mm2_s} mm2/s in the config")
+
+
+def flow_cases(config):
+    return [flow_case(config, l0, q, s) for _n, l0, _k, q, hard in flow_case_specs(config)
+            for s in flow_seeds(config, hard)]
+
+
+def study_cases(config):
+    """The workflow's cases for a config dict (what `snakemake` runs, minus the reference
+    and shapes, which need k_opt first): {"angle_k": [...], "optimal_k": [...], "flow": [...]}"""
+    out = {"angle_k": angle_k_cases(config), "optimal_k": search_cases(config)}
+    if (config.get("flow") or {}).get("cases"):
+        out["flow"] = flow_cases(config)
+    return out

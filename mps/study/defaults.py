@@ -1,0 +1,36 @@
+"""The study's defaults, read from their one home: workflow/schemas/config.schema.yaml.
+
+Physics, numerics and the run-level defaults (dt, t_end, the reference velocity)
+live in mps/params.py; the schema's top-level run keys must agree with them
+(tests/test_study.py checks it).
+"""
+
+import functools
+from pathlib import Path
+
+SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+
+
+@functools.lru_cache(maxsize=1)
+def schema():
+    import yaml
+    if not SCHEMA_PATH.exists():
+        raise FileNotFoundError(f"the study's config schema {SCHEMA_PATH} is missing: mps.study reads its "
+                                "defaults from it (install the project from its checkout: pip install -e .)")
+    return yaml.safe_load(SCHEMA_PATH.read_text())
+
+
+def default(*keys):
+    """The schema default of a config key, e.g. default("optimal_k", "rel_tol")."""
+    node = schema()
+    for key in keys:
+        node = node["properties"][key]
+    if "default" not in node:
+        raise KeyError(f"config key {'.'.join(keys)} has no default in {SCHEMA_PATH.name}")
+    return node["default"]
+
+
+def section_defaults(section):
+    """{key: default} of every key of a config section that has one."""
+    props = schema()["properties"][section]["properties"]
+    return {k: v["default"] for k, v in props.items() if "default" in v}

@@ -1,0 +1,58 @@
+"""Run a list of cases in parallel (joblib) and build the tables the workflow writes."""
+
+from pathlib import Path
+
+from .cases import DropletCase, FlowCase, SearchCase, param_l0
+from .fits import mode_fits_table
+from .runs import run_droplet_case, run_flow_case, warmup
+from .search import run_search
+from .tables import angle_k_table, flow_table, optimal_k_table, shapes_table
+
+
+def run_case(case, cache_dir=None, log=None):
+    """Run one case of any kind; returns its small Dataset."""
+    if isinstance(case, SearchCase):
+        sub = None if cache_dir is None else Path(cache_dir, param_l0(case.l0_mm))
+        return run_search(case, cache_dir=sub, log=log)
+    if isinstance(case, FlowCase):
+        return run_flow_case(case)
+    if isinstance(case, DropletCase):
+        return run_droplet_case(case)
+    raise TypeError(f"not a study case: {case!r}")
+
+
+def run_cases(cases, n_jobs=2, cache_dir=None, mode_f_count=4, verbose=0, config=None):
+    """Run cases in parallel (joblib) and return the aggregated tables.
+
+    cases: DropletCase (label "angle_k" -> table angle_k, "shape"/"reference" ->
+    shapes), SearchCase (-> optimal_k, optimal_k_runs and, with three or more
+    l0, mode_fits) and FlowCase (-> flow_stats), in any mix. Returns a dict
+    {table name: xarray.Dataset} plus "runs": the per-case Datasets in order.
+    The solver is compiled (or loaded) once here before the workers start.
+    """
+    from joblib import Parallel, delayed
+    cases = list(cases)
+    if config is not None:
+        mode_f_count = int((config.get("optimal_k") or {}).get("mode_f_count", mode_f_count))
+    warmup(flow=any(isinstance(c, FlowCase) for c in cases))
+    results = Parallel(n_jobs=n_jobs, verbose=verbose)(delayed(run_case)(c, cache_dir) for c in cases)
+    tables = {"runs": results}
+    pairs = list(zip(cases, results, strict=True))
+    ak = [r for c, r in pairs if isinstance(c, DropletCase) and c.label == "angle_k"]
+    if ak:
+        tables["angle_k"] = angle_k_table(ak, config)
+    sh = [r for c, r in pairs if isinstance(c, DropletCase) and c.label != "angle_k"
+          and c.snapshot_time_s is not None]
+    if sh:
+        tables["shapes"] = shapes_table(sh, config)
+    se = [r for c, r in pairs if isinstance(c, SearchCase)]
+    if se:
+        tables["optimal_k"], tables["optimal_k_runs"] = optimal_k_table(se, mode_f_count, config)
+        if len(se) >= 3:
+            tables["mode_fits"] = mode_fits_table(tables["optimal_k"], mode_f_count,
+                                                  float(se[0].target_velocity),
+                                                  angle_deg=float(se[0].attrs["angle_deg"]), config=config)
+    fl = [r for c, r in pairs if isinstance(c, FlowCase)]
+    if fl:
+        tables["flow_stats"] = flow_table(fl, config)
+    return tables

@@ -1,0 +1,212 @@
+"""The layers above the solver: one home per thing (no import cycles, one variable
+registry, defaults from their home), the CSV archive, the ParaView writer and the
+main cluster of a snapshot."""
+
+import ast
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from mps import params as P
+from mps import study, variables
+
+ROOT = Path(__file__).resolve().parents[1]
+MPS = ROOT / "mps"
+TABLES = ROOT / "results" / "tables"
+
+
+def _module_name(path):
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def import_graph():
+    """{module: {mps modules it imports}} from the source (every import statement, also
+    those inside functions: any of them could close a cycle)."""
+    modules = {_module_name(p): p for p in MPS.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                deps |= {a.name for a in node.names if a.name.split(".")[0] == "mps"}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")
+                    up = up[:len(up) - node.level + 1]
+                    base = ".".join(up + ([base] if base else []))
+                if base.split(".")[0] != "mps":
+                    continue
+                for a in node.names:   # from pkg import submodule: the submodule
+                    sub = f"{base}.{a.name}"
+                    deps.add(sub if sub in modules else base)
+        graph[name] = {d for d in deps if d in modules and d != name}
+    return graph
+
+
+def find_cycle(graph):
+    state, stack = {}, []
+
+    def visit(n):
+        state[n] = "open"
+        stack.append(n)
+        for m in sorted(graph[n]):
+            if state.get(m) == "open":
+                return stack[stack.index(m):] + [m]
+            if m not in state:
+                found = visit(m)
+                if found:
+                    return found
+        state[n] = "done"
+        stack.pop()
+        return None
+
+    for n in sorted(graph):
+        if n not in state:
+            found = visit(n)
+            if found:
+                return found
+    return None
+
+
+def test_no_import_cycle_in_mps():
+    graph = import_graph()
+    assert "mps.study.search" in graph and "mps.variables" in graph["mps.study.search"]
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_no_long_name_written_outside_the_registry():
+    offenders = []
+    for path in list(MPS.rglob("*.py")) + list((ROOT / "workflow" / "scripts").glob("*.py")):
+        if path.name == "variables.py":
+            continue
+        text = path.read_text()
+        if '"long_name":' in text or "long_name=" in text:
+            offenders.append(str(path.relative_to(ROOT)))
+    assert offenders == [], offenders
+
+
+def test_registry_fails_on_an_unknown_variable():
+    ds = xr.Dataset({"surely_not_registered": ((), 1.0)})
+    with pytest.raises(KeyError, match="surely_not_registered"):
+        variables.finish_dataset(ds, "x")
+    ds = variables.finish_dataset(xr.Dataset({"k_opt": ((), 14.0), "run_k": ("run", [1.0])}), "x")
+    assert ds.k_opt.attrs["units"] == "1" and ds.run_k.attrs["long_name"] == variables.lookup("k")[1]
+    assert {"git_commit", "created_utc", "Conventions", "history"} <= set(ds.attrs)
+
+
+def test_schema_run_defaults_are_the_params_defaults():
+    d = study.defaults.default
+    assert d("t_end_s") == P.T_END_S and d("dt_s") == P.Numerics.dt_s
+    assert d("sample_dt_s") == P.SAMPLE_DT_S and d("terminal_window_s") == P.TERMINAL_WINDOW_S
+    assert d("target_velocity_m_s") == P.U_F_REFERENCE_M_S
+    assert d("flow", "line_mm") == P.FLOW_LINE_MM and d("flow", "t_end_s") == P.T_END_S
+    s = study.SearchSettings()
+    assert s.rel_tol == d("optimal_k", "rel_tol") and s.bracket_points == d("optimal_k", "bracket_points")
+
+
+def test_run_file_names_come_from_one_place():
+    assert study.run_file("R", "search", l0=study.l0_str(0.2)) == "R/optimal_k/l0_mm=0.200/search.nc"
+    assert study.run_file("R", "speed_error", l0="1.000", kind="opt", dt=study.dt_str(5e-5)) == \
+        "R/speed_error/l0_mm=1.000/k_kind=opt/dt_s=5.00e-05.nc"
+    case = study.DropletCase(0.2, 14.0, perturb_l0=0.02, seed=3)
+    assert "_".join(case.path_parts()) == "l0_mm=0.200_angle_deg=50_k=14.000_perturb_l0=0.020_seed=3"
+    smk = "".join(p.read_text() for p in (ROOT / "workflow" / "rules").glob("*.smk"))
+    for key in ("l0_mm=", "inflow_mm2_s=", "k_kind=", "dt_s="):
+        code = [ln for ln in smk.splitlines() if key in ln and not ln.lstrip().startswith("#")]
+        assert code == [], (key, code)
+
+
+def test_main_cluster_is_the_solvers_and_matches_a_graph_search():
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    def reference(x, y, link):
+        pts = np.column_stack([x, y])
+        idx = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
+        if len(idx) <= 1:
+            return idx
+        tree = cKDTree(pts[idx])
+        _n, labels = connected_components(tree.sparse_distance_matrix(tree, link, output_type="coo_matrix"),
+                                          directed=False)
+        return idx[labels == int(np.argmax(np.bincount(labels)))]
+
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        m = int(rng.integers(1, 60))
+        x, y = rng.uniform(0, 8, m), rng.uniform(0, 3, m)
+        if trial % 5 == 0:
+            x[: min(2, m)] = np.nan
+        assert np.array_equal(study.main_cluster(x, y, 1.0), reference(x, y, 1.0)), trial
+
+
+def _table_csvs():
+    return sorted(TABLES.glob("*.csv"))
+
+
+@pytest.mark.skipif(not _table_csvs(), reason="no archive in results/tables")
+def test_every_archive_csv_reads_plainly_and_holds_the_netcdf_variables():
+    csvs = _table_csvs()
+    columns = {}
+    for path in csvs:
+        df = pd.read_csv(path)                       # no options: line 1 is the header
+        assert len(df) >= 1 and not any(str(c).startswith("#") for c in df.columns), path.name
+        columns[path.stem] = set(df.columns)
+    for nc in sorted(TABLES.glob("*.nc")):
+        with xr.open_dataset(nc) as ds:
+            want = {n for n, v in ds.variables.items() if v.ndim or n in ds.data_vars}
+        have = set().union(*(c for stem, c in columns.items()
+                             if stem == nc.stem or stem.startswith(nc.stem + "_")))
+        assert want <= have, (nc.name, sorted(want - have))
+        if nc.stem != "stability":
+            meta = json.loads(nc.with_suffix(".csv.json").read_text())
+            assert meta["source"] == nc.name and meta["git_commit"]
+
+
+def test_csv_writer_splits_by_dims(tmp_path):
+    ds = xr.Dataset({"a": ("droplet", [1.0, 2.0]), "b": ("dt_case", [3.0]), "c": ("droplet", ["x", "y"])})
+    ds = variables.finish_dataset(ds.rename({"a": "droplet_k", "b": "dt_k", "c": "droplet_status"}), "t")
+    paths = study.write_table(ds, tmp_path / "speed_error.nc")
+    assert sorted(p.name for p in paths) == ["speed_error.csv", "speed_error_dt_case.csv"]
+    main = pd.read_csv(tmp_path / "speed_error.csv")
+    assert list(main.columns) == ["droplet", "droplet_k", "droplet_status"] and len(main) == 2
+    meta = json.loads((tmp_path / "speed_error.csv.json").read_text())
+    assert meta["columns"]["droplet_k"]["units"] == "1"
+
+
+def test_vtu_series_opens_with_meshio(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    from mps.vtk import VTKSeries
+
+    class Sim:
+        n = 7
+        pos = np.random.default_rng(0).random((9, 2))
+        vel = np.ones((9, 2))
+        press = np.arange(9.0)
+
+    series = VTKSeries(tmp_path)
+    for t in (0.0, 0.01, 0.02):
+        series.frame(Sim, t)
+    series.close()
+    files = [e.attrib["file"] for e in __import__("xml.etree.ElementTree").etree.ElementTree.parse(
+        tmp_path / "series.pvd").getroot().iter("DataSet")]
+    assert files == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu"]
+    for f in files:
+        m = meshio.read(tmp_path / f)
+        assert len(m.points) == 7 and np.allclose(m.point_data["pressure_pa"], np.arange(7.0))
+        head = (tmp_path / f).read_bytes()[:2000]
+        assert b'format="binary"' in head or b"appended" in head

@@ -1,0 +1,16 @@
+"""One figure of the registry mps.figures.FIGURES, from the tables alone."""
+import json
+from pathlib import Path
+
+from mps import figures
+
+sm = snakemake  # noqa: F821
+name = sm.wildcards.name
+tables = dict(sm.input.items())
+stem = Path(sm.output.png).with_suffix("")
+if Path(sm.output.pdf).with_suffix("") != stem:
+    raise RuntimeError("png and pdf outputs must share a stem")
+kwargs = {"inflow": float(sm.config["flow"]["fig7_inflow_mm2_s"])} if name == "fig7" else {}
+with open(sm.log[0], "w") as log:
+    print(json.dumps({"figure": name, "tables": tables}), file=log)
+    figures.make(name, tables, stem, **kwargs)
