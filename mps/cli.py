@@ -88,9 +88,9 @@ def cmd_constants(a):
         print(json.dumps(c, indent=2))
         return 0
     print(f"MPS constants at l0 = {a.l0:g} mm (re = {c['re']} l0, gradient re = {c['re_grad']} l0)")
-    print(f"  n0(re=3.1)            = {c['n0']:.4f}")
-    print(f"  n0(re=2.1)            = {c['n0_grad']:.4f}")
-    print(f"  lambda0(re=3.1)       = {c['lambda0_l0sq']:.4f} l0^2")
+    print(f"  n0(re={c['re']:g})            = {c['n0']:.4f}")
+    print(f"  n0(re={c['re_grad']:g})            = {c['n0_grad']:.4f}")
+    print(f"  lambda0(re={c['re']:g})       = {c['lambda0_l0sq']:.4f} l0^2")
     print(f"  S (potential cut sum) = {c['lattice_sum_S_l0cube']:.4f} l0^3")
     print(f"  C_ff                  = {c['c_ff_n_m3']:.6g} N/m^3   C_fs = {c['c_fs_n_m3']:.6g} N/m^3")
     print(f"  resting distance r_w  = {c['resting_distance_l0']:g} l0,  Z(r_w) = {c['wall_z_rest']:.4f}")

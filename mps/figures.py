@@ -25,7 +25,8 @@ from .provenance import atomic_path  # noqa: E402
 PAPER_COEF = 13.63            # the paper's eq. 19 coefficient, k / l0^2 (l0 in mm)
 MODE_STYLE = {"F": dict(marker="o", color="tab:blue"), "C": dict(marker="s", color="tab:red")}
 WIDTH_IN = {"single": 4.8, "double": 9.6}   # one column, the whole page
-STYLE = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
+STYLE = {"font.size": 8, "axes.titlesize": 8, "figure.titlesize": 9, "axes.labelsize": 8,
+         "legend.fontsize": 7,
          "xtick.labelsize": 7, "ytick.labelsize": 7, "figure.dpi": 100, "savefig.dpi": 200,
          "axes.grid": True, "grid.alpha": 0.3, "lines.markersize": 5}
 
@@ -162,7 +163,7 @@ def fig3(tables, stem):
     _optimal_k_axes(ax, opt, fits)
     agree = "agrees" if int(fits.split_agrees_with_paper) else "does not agree"
     ax.set_title(f"Optimal k against l0 (target {opt.attrs['target_velocity_m_s']:.3g} m/s); "
-                 f"best split: {int(fits.split_n_small)} smallest l0 ({agree} with the paper)", fontsize=8)
+                 f"best split: {int(fits.split_n_small)} smallest l0 ({agree} with the paper)")
     _footer(fig, opt)
     _save(fig, stem)
 
@@ -171,7 +172,7 @@ def fig5(tables, stem):
     opt, fits = _open(tables["optimal_k"]), _open(tables["mode_fits"])
     fig, ax = _figure()
     _optimal_k_axes(ax, opt, fits, with_theory=True)
-    ax.set_title("Optimal k and the Mode C theory line (eq. 18-19, solver constants)", fontsize=8)
+    ax.set_title("Optimal k and the Mode C theory line (eq. 18-19, solver constants)")
     _footer(fig, opt)
     _save(fig, stem)
 
@@ -204,7 +205,7 @@ def fig_search(tables, stem):
     ax.grid(True, which="both", alpha=0.3)
     decimal_log_ticks(ax, "y")
     ax.legend(fontsize=6, ncol=2)
-    ax.set_title("Optimal-k searches: every run (x: perturbed starts, *: k_opt)", fontsize=8)
+    ax.set_title("Optimal-k searches: every run (x: perturbed starts, *: k_opt)")
     _footer(fig, opt)
     _save(fig, stem)
 
@@ -224,10 +225,9 @@ def fig_angle_k(tables, stem):
     a2.set_xlabel("slope angle α [deg]")
     a2.set_ylabel("contact angle [deg]")
     a2.grid(alpha=0.3)
-    a2.legend(fontsize=6, ncol=2)
+    a2.legend(fontsize=6, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))
     l0 = float(ak.l0_mm)
-    fig.suptitle(f"Droplet at l0 = {l0:.3f} mm: terminal velocity and contact angles against α and k",
-                 fontsize=9)
+    fig.suptitle(f"Droplet at l0 = {l0:.3f} mm: terminal velocity and contact angles against α and k")
     _footer(fig, ak)
     _save(fig, stem)
 
@@ -245,8 +245,9 @@ def fig4(tables, stem):
     vx = sh.vx.values
     norm = matplotlib.colors.Normalize(np.nanmin(vx), np.nanmax(vx))
     width = WIDTH_IN["single"]
-    height = n * (0.75 * width * (ytop + 0.3) / (xlim[1] - xlim[0]) + 0.45) + 0.6
-    fig, axes = plt.subplots(n, 1, figsize=(width, height), sharex=True, squeeze=False)
+    # each panel: the axes at equal aspect plus a line of title; then x label, colour bar, title
+    height = n * (0.85 * width * (ytop + 0.3) / (xlim[1] - xlim[0]) + 0.3) + 1.3
+    fig, axes = plt.subplots(n, 1, figsize=(width, height), sharex=True, squeeze=False, layout="constrained")
     coll = None
     for ax, l0 in zip(axes[:, 0], l0s, strict=True):
         s = sh.sel(l0_mm=l0)
@@ -262,14 +263,15 @@ def fig4(tables, stem):
         ax.set_ylim(-0.3, ytop)
         ax.set_aspect("equal")
         adv, rec = float(s.advancing_angle), float(s.receding_angle)
-        ang = "" if not np.isfinite(adv) else f", advancing {adv:.0f}°, receding {rec:.0f}°"
-        ax.set_title(f"l0 = {l0:.3f} mm, N = {int(s.n_particles)}, k = {float(s.k):.3g}, "
-                     f"wall contact {float(s.contact_fraction):.2f}{ang}", fontsize=7)
+        ang = "" if not np.isfinite(adv) else f"; advancing {adv:.0f}°, receding {rec:.0f}°"
+        ax.set_title(f"l0 = {l0:.3f} mm, N = {int(s.n_particles)}, k = {float(s.k):.3g}; "
+                     f"contact {float(s.contact_fraction):.2f}{ang}", fontsize=7)
         ax.set_ylabel("y [mm]")
     axes[-1, 0].set_xlabel("x - centroid [mm] (down the slope →)")
     if coll is not None:
-        fig.colorbar(coll, ax=axes[:, 0].tolist(), shrink=0.6, label="particle x-velocity [m/s]")
-    fig.suptitle(f"Droplet shapes at t = {sh.attrs['snapshot_time_s']:g} s", fontsize=9)
+        fig.colorbar(coll, ax=axes[:, 0].tolist(), location="bottom", shrink=0.7, aspect=40,
+                     label="particle x-velocity [m/s]")
+    fig.suptitle(f"Droplet shapes at t = {sh.attrs['snapshot_time_s']:g} s")
     _footer(fig, sh)
     _save(fig, stem)
 

@@ -213,7 +213,7 @@ T_END_S = 2.0
 SAMPLE_DT_S = 0.005
 TERMINAL_WINDOW_S = 0.5
 U_F_REFERENCE_M_S = 0.47
-ALPHA_REFERENCE_DEG = 50.0
+ALPHA_REFERENCE_DEG = Physics.angle_deg
 # the water flow (paper 4): the measurement line 500 mm down the slope; the inlet
 # (mps/scenes/flow.py): 4 ports, no creation closer than 1 l0 to a particle
 FLOW_LINE_MM = 500.0

@@ -13,7 +13,7 @@ import pandas as pd
 import xarray as xr
 
 from .api import make_params, run_droplet
-from .params import stability_limits
+from .params import Numerics, Physics, stability_limits
 from .variables import finish_dataset
 from .wall import wall_z_direct
 
@@ -23,10 +23,10 @@ class Case:
     name: str
     l0_mm: float
     k: float
-    angle_deg: float = 50.0
+    angle_deg: float = Physics.angle_deg
     t_end_s: float = 0.3
-    theta_deg: float = 90.0
-    dt_s: float = 5.0e-5
+    theta_deg: float = Physics.theta_deg
+    dt_s: float = Numerics.dt_s
     lone: bool = False                 # a single particle at the resting height
     expect: str = "ok"                 # "ok" or "diverged": what a sound solver must report
     quick: bool = True                 # cheap enough for CI

@@ -1,4 +1,4 @@
-"""mps.fits against synthetic data with known slopes, intercepts and R^2."""
+"""mps.study.fits against synthetic data with known slopes, intercepts and R^2."""
 
 import math
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from mps.study import fits
 from mps.api import constants
+from mps.study import fits
 
 TABLE2_L0 = np.array([0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254])
 
