@@ -58,6 +58,22 @@ def _add_numerics(p):
                    help="run even when dt is past a derived stability limit")
 
 
+def _add_run(p):
+    """The arguments every simulation command shares."""
+    p.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
+    p.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
+    p.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                   help="slope angle in degrees, 0-90 (default %(default)g)")
+    p.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
+
+
+def _add_outputs(p, default_name):
+    p.add_argument("--out", default=None, help=f"netCDF output (default {default_name})")
+    p.add_argument("--vtk", default=None, metavar="DIR",
+                   help="also write a ParaView series to DIR (binary .vtu frames, series.pvd)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def _numerics(a):
     out = {}
     if a.no_collision:
@@ -250,19 +266,12 @@ def build_parser():
                        description="A 4.8 mm droplet (paper 3, Table 2) released at rest on a "
                                    "wall tilted by ANGLE; writes a netCDF file with its time "
                                    "series and terminal velocity.")
-    d.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
-    d.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
-    d.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
-                   help="slope angle in degrees, 0-90 (default %(default)g)")
-    d.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
+    _add_run(d)
     d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
                    help="sampling interval in s (default %(default)g)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
                    help="terminal-velocity window at the end of the run, s (default %(default)g)")
-    d.add_argument("--out", default=None,
-                   help="netCDF output (default droplet_l0_mm=..._k=..._angle_deg=....nc)")
-    d.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
-    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_outputs(d, "droplet_l0_mm=..._k=..._angle_deg=....nc")
     d.add_argument("--perturb", type=float, default=0.0, metavar="L0S",
                    help="displace every start position by up to this many l0 in x and y, "
                         "uniformly at random, 0-0.3 (default 0: the exact layout)")
@@ -274,13 +283,9 @@ def build_parser():
                        description="Particles created at inflow ports at the top of the slope "
                                    "(paper 4, Table 3); a measurement line LINE_MM down the "
                                    "slope records every crossing. Writes a netCDF file.")
-    f.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
-    f.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
+    _add_run(f)
     f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s (> 0)")
     f.add_argument("--seed", type=int, required=True, help="seed of the random port schedule (>= 0)")
-    f.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
-                   help="slope angle in degrees (default %(default)g)")
-    f.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
     f.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
                    help="distance of the measurement line down the slope, mm (default %(default)g)")
     f.add_argument("--ports", type=int, default=P.FLOW_PORTS,
@@ -289,9 +294,7 @@ def build_parser():
                    help="no creation closer than this to a particle, in l0 (default %(default)g)")
     f.add_argument("--inlet-velocity", type=float, default=P.U_F_REFERENCE_M_S,
                    help="initial down-slope velocity of created particles, m/s (default %(default)g)")
-    f.add_argument("--out", default=None, help="netCDF output (default flow_l0_mm=..._seed=....nc)")
-    f.add_argument("--vtk", default=None, metavar="DIR", help="also write a ParaView series to DIR")
-    f.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_outputs(f, "flow_l0_mm=..._seed=....nc")
     _add_numerics(f)
     f.set_defaults(func=cmd_flow)
 

@@ -1,9 +1,12 @@
 """One droplet run (angle x k sweep, reference or Fig. 4 shape) -> one small netCDF."""
+import logging
+
 import xarray as xr
 
 from mps import study
 from mps.provenance import write_netcdf
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 config = sm.config
 kind = sm.params.kind
@@ -22,11 +25,11 @@ with study.log_to(sm.log[0]):
             case = study.reference_case(config, k)
         else:
             case = study.shape_case(config, float(sm.wildcards.l0), k)
-    print(f"{kind}: {case}")
+    log.info(f"{kind}: {case}")
     ds = study.run_droplet_case(case)
     ds.attrs["target_velocity_m_s"] = float(config["target_velocity_m_s"])
     write_netcdf(ds, sm.output[0])
-    print(f"terminal velocity {float(ds.terminal_velocity):.4f} m/s, contact "
-          f"{float(ds.contact_fraction_terminal):.2f}, advancing {float(ds.advancing_angle):.1f} deg, "
-          f"receding {float(ds.receding_angle):.1f} deg, status {ds.attrs['status']}, "
-          f"{float(ds.wall_time_s):.1f} s")
+    log.info(f"terminal velocity {float(ds.terminal_velocity):.4f} m/s, contact "
+             f"{float(ds.contact_fraction_terminal):.2f}, advancing {float(ds.advancing_angle):.1f} deg, "
+             f"receding {float(ds.receding_angle):.1f} deg, status {ds.attrs['status']}, "
+             f"{float(ds.wall_time_s):.1f} s")

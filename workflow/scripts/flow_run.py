@@ -1,9 +1,12 @@
 """One seed of one flow case (mps.api.run_flow) -> one small netCDF."""
+import logging
+
 import xarray as xr
 
 from mps import study
 from mps.provenance import write_netcdf
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 
 with study.log_to(sm.log[0]):
@@ -13,8 +16,8 @@ with study.log_to(sm.log[0]):
             k = study.best_k(s.load())
     case = study.flow_case(sm.config, float(sm.wildcards.l0), float(sm.wildcards.q),
                            int(sm.wildcards.seed), k=k)
-    print(case)
+    log.info(case)
     ds = study.run_flow_case(case)
     write_netcdf(ds, sm.output[0])
-    print(f"line: {int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "
-          f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")
+    log.info(f"line: {int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "
+             f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")

@@ -1,11 +1,14 @@
 """The optimal-k search of one l0 (mps.study.run_search) -> search.nc."""
+import logging
+
 from mps import study
 from mps.provenance import write_netcdf
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 
 with study.log_to(sm.log[0]):
     case = study.search_case(sm.config, float(sm.wildcards.l0))
-    print(case)
+    log.info(case)
     ds = study.run_search(case, cache_dir=sm.params.cache_dir, log="logging")
     write_netcdf(ds, sm.output[0])

@@ -1,10 +1,13 @@
 """One droplet of the speed-vs-error study -> one small netCDF."""
+import logging
+
 import xarray as xr
 
 from mps import study
 from mps.provenance import write_netcdf
 from mps.study.speed_error import droplet_k
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 config = sm.config
 l0 = float(sm.wildcards.l0)
@@ -24,9 +27,9 @@ with study.log_to(sm.log[0]):
     kw["numerics"] = dict(kw["numerics"], check_dt=False)
     case = study.DropletCase(l0, study.round_k(k), float(config["optimal_k"]["angle_deg"]),
                              label="speed_error", **kw)
-    print(f"speed_error {kind}: {case}")
+    log.info(f"speed_error {kind}: {case}")
     ds = study.drop_snapshots(study.run_droplet_case(case))
     ds.attrs["k_kind"] = kind
     write_netcdf(ds, sm.output[0])
-    print(f"u = {float(ds.terminal_velocity):.4f} m/s, status {ds.attrs['status']}, "
-          f"{float(ds.wall_time_s):.1f} s")
+    log.info(f"u = {float(ds.terminal_velocity):.4f} m/s, status {ds.attrs['status']}, "
+             f"{float(ds.wall_time_s):.1f} s")

@@ -1,8 +1,10 @@
 """The speed-vs-error table (netCDF + one plain CSV per group of rows) from the per-run files."""
+import logging
 from pathlib import Path
 
 from mps import study
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 load = study.load_all
 
@@ -17,4 +19,4 @@ with study.log_to(sm.log[0]):
     declared = {str(Path(v)) for k, v in sm.output.items() if k != "nc"}
     if written != declared:
         raise RuntimeError(f"speed_error: CSV copies {sorted(written)} != declared {sorted(declared)}")
-    print(ds)
+    log.info(ds)

@@ -1,8 +1,10 @@
 """Aggregate per-run files into one table (netCDF + plain CSV copies with sidecars)."""
+import logging
 from pathlib import Path
 
 from mps import study
 
+log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
 config = sm.config
 name = sm.params.table
@@ -26,13 +28,13 @@ with study.log_to(sm.log[0]):
         table, runs = study.optimal_k_table(load(sm.input), config["optimal_k"]["mode_f_count"], config)
         write(table, name)
         write(runs, "optimal_k_runs", "runs_")
-        print(table[["k_opt", "velocity_at_k_opt", "residual", "contact_fraction"]].to_dataframe())
+        log.info(table[["k_opt", "velocity_at_k_opt", "residual", "contact_fraction"]].to_dataframe())
     elif name == "mode_fits":
         (opt,) = load(sm.input)
         ds = study.mode_fits_table(opt, config["optimal_k"]["mode_f_count"], config["target_velocity_m_s"],
                                    config["optimal_k"]["angle_deg"], config)
         write(ds, name)
-        print(ds)
+        log.info(ds)
     elif name == "reference":
         (ref,) = load(sm.input)
         write(study.reference_table(ref, config["target_velocity_m_s"], config), name)
@@ -41,10 +43,10 @@ with study.log_to(sm.log[0]):
     elif name == "flow_stats":
         ds = study.flow_table(load(sm.input), config)
         write(ds, name)
-        print(ds[["vx_mean", "vx_std", "n_m"]].to_dataframe())
+        log.info(ds[["vx_mean", "vx_std", "n_m"]].to_dataframe())
     elif name == "drift":
         ds = study.drift_table([study.drop_snapshots(d) for d in load(sm.input)], config)
         write(ds, name)
-        print(ds[["k", "terminal_velocity", "terminal_drift", "relative_change"]].to_dataframe())
+        log.info(ds[["k", "terminal_velocity", "terminal_drift", "relative_change"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")
