@@ -203,6 +203,7 @@ def fig_search(tables, stem):
     ax.set_xlabel("roughness parameter k")
     ax.set_ylabel("terminal velocity [m/s]")
     ax.grid(True, which="both", alpha=0.3)
+    decimal_log_ticks(ax, "x", max_decades=3.0)   # k from ~5 to ~500: 5, 10, 20, 50, ...
     decimal_log_ticks(ax, "y")
     ax.legend(fontsize=6, ncol=2)
     ax.set_title("Optimal-k searches: every run (x: perturbed starts, *: k_opt)")
