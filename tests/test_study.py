@@ -210,3 +210,18 @@ def test_vtu_series_opens_with_meshio(tmp_path):
         assert len(m.points) == 7 and np.allclose(m.point_data["pressure_pa"], np.arange(7.0))
         head = (tmp_path / f).read_bytes()[:2000]
         assert b'format="binary"' in head or b"appended" in head
+
+
+def test_reference_k_comes_from_the_archive(tmp_path):
+    from mps.cli import reference_k
+    from mps.params import ParameterError
+    if (TABLES / "optimal_k.nc").exists():
+        with xr.open_dataset(TABLES / "optimal_k.nc") as ds:
+            assert reference_k() == float(ds.k_opt.sel(l0_mm=0.2))
+    table = tmp_path / "optimal_k.nc"
+    xr.Dataset({"k_opt": ("l0_mm", [14.5, 60.0])}, coords={"l0_mm": [0.2, 2.127]}).to_netcdf(table)
+    assert reference_k(table) == 14.5 and reference_k(table, l0_mm=2.127) == 60.0
+    with pytest.raises(ParameterError, match="pass --k"):
+        reference_k(table, l0_mm=0.5)
+    with pytest.raises(ParameterError, match="missing"):
+        reference_k(tmp_path / "absent.nc")
