@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from . import line_statistics as L
+from .variables import finish_dataset
 
 VELOCITY_BINS_M_S = np.linspace(0.0, 1.5, 61)   # 25 mm/s bins for the distribution figure
 
@@ -60,26 +61,10 @@ def pooled(datasets):
     return out
 
 
-SCALARS = {
-    # name: (units, long_name)
-    "vx_mean": ("m s-1", "mean x-velocity of all crossings of all seeds"),
-    "vx_std": ("m s-1", "standard deviation (population) of the crossing x-velocities"),
-    "n_m": ("1", "crossings of the line, all seeds (N_m)"),
-    "single_fraction": ("1", "fraction of crossings by single particles (cluster of 1)"),
-    "one_layer_fraction": ("1", "fraction of crossings by one-layer clusters (chains on the wall)"),
-    "wall_contact_fraction": ("1", "fraction of crossing particles touching the wall (< 1.5 l0)"),
-    "cluster_size_median": ("1", "median size of the crossing particles' clusters"),
-    "layers_median": ("1", "median layers (round(top / l0)) of the crossing particles' clusters"),
-    "ejections_total": ("1", "particles ever faster than 3 x 0.47 m/s or above the inlet band"),
-    "fast_total": ("1", "particles ever faster than 3 x 0.47 m/s, splashes included"),
-    "delivered_inflow_mean": ("mm2 s-1", "delivered inflow (created l0^2 / t), mean over seeds"),
-    "queue_end_total": ("1", "creations still waiting at the end (inlet clogged), all seeds"),
-    "wall_time_mean_s": ("s", "wall-clock time of one run's time loop, mean over seeds"),
-    "particle_steps_per_s_mean": ("s-1", "particle-steps per second, mean over seeds"),
-    "alive_max": ("1", "most particles in the domain at a sample time, any seed"),
-    "runs": ("1", "runs of the case"),
-    "runs_ok": ("1", "runs that ended with status ok"),
-}
+SCALARS = ("vx_mean", "vx_std", "n_m", "single_fraction", "one_layer_fraction",
+           "wall_contact_fraction", "cluster_size_median", "layers_median", "ejections_total",
+           "fast_total", "delivered_inflow_mean", "queue_end_total", "wall_time_mean_s",
+           "particle_steps_per_s_mean", "alive_max", "runs", "runs_ok")
 
 
 def line_table(datasets, title):
@@ -105,25 +90,20 @@ def line_table(datasets, title):
         hist.append(np.histogram(c["vx"], bins=VELOCITY_BINS_M_S)[0])
         classes.append(L.size_class_counts(c["size"]))
     centres = 0.5 * (VELOCITY_BINS_M_S[1:] + VELOCITY_BINS_M_S[:-1])
-    ds = xr.Dataset(coords={
-        "case": ("case", np.arange(len(keys)), {"long_name": "case index"}),
-        "velocity_bin": ("velocity_bin", centres, {"units": "m s-1",
-                                                   "long_name": "centre of a 25 mm/s velocity bin"}),
-        "size_class": ("size_class", list(L.SIZE_CLASS_LABELS),
-                       {"long_name": "cluster-size class of the crossing particle (particles)"}),
-    })
-    ds["inlet"] = ("case", [k[0] for k in keys], {"long_name": "inlet family (mps flow --inlet)"})
-    ds["l0_mm"] = ("case", [k[1] for k in keys], {"units": "mm", "long_name": "particle spacing l0"})
-    ds["k"] = ("case", [k[2] for k in keys], {"units": "1", "long_name": "roughness parameter k"})
-    ds["inflow_mm2_s"] = ("case", [k[3] for k in keys], {"units": "mm2 s-1", "long_name": "inflow Q"})
-    for name, (units, long_name) in SCALARS.items():
-        ds[name] = ("case", np.asarray(rows[name], dtype=float), {"units": units, "long_name": long_name})
+    ds = xr.Dataset(coords={"case": ("case", np.arange(len(keys))),
+                            "velocity_bin": ("velocity_bin", centres),
+                            "size_class": ("size_class", list(L.SIZE_CLASS_LABELS))})
+    ds["inlet"] = ("case", [k[0] for k in keys])
+    ds["l0_mm"] = ("case", [k[1] for k in keys])
+    ds["k"] = ("case", [k[2] for k in keys])
+    ds["inflow_mm2_s"] = ("case", [k[3] for k in keys])
+    for name in SCALARS:
+        ds[name] = ("case", np.asarray(rows[name], dtype=float))
     ds["velocity_histogram"] = (("case", "velocity_bin"), np.asarray(hist, dtype=np.int64).reshape(
-        len(keys), len(centres)), {"units": "1", "long_name": "crossings per velocity bin, all seeds"})
+        len(keys), len(centres)))
     ds["size_class_count"] = (("case", "size_class"), np.asarray(classes, dtype=np.int64).reshape(
-        len(keys), len(L.SIZE_CLASSES)), {"units": "1",
-                                           "long_name": "crossings per cluster-size class, all seeds"})
-    ds.attrs["title"] = title
+        len(keys), len(L.SIZE_CLASSES)))
+    finish_dataset(ds, title, context="flow_reference", history=False, writer="mps.flow_reference")
     return ds, cases
 
 
@@ -144,37 +124,28 @@ def versus_reference(coarse, reference):
         tr = float(np.mean(ref["wall_time_s"])) if ref["wall_time_s"] else np.nan
         rows.append((key, mc, mr, sc, sr, L.wasserstein1(c["vx"], ref["vx"]), tc, tr))
     n = len(rows)
-    ds = xr.Dataset(coords={"case": ("case", np.arange(n), {"long_name": "coarse case index"})})
-    ds["inlet"] = ("case", [r[0][0] for r in rows], {"long_name": "inlet family"})
-    ds["l0_mm"] = ("case", [r[0][1] for r in rows], {"units": "mm", "long_name": "particle spacing l0"})
-    ds["k"] = ("case", [r[0][2] for r in rows], {"units": "1", "long_name": "roughness parameter k"})
-    ds["inflow_mm2_s"] = ("case", [r[0][3] for r in rows], {"units": "mm2 s-1", "long_name": "inflow Q"})
-    cols = [("vx_mean", 1, "m s-1", "mean crossing x-velocity"),
-            ("reference_vx_mean", 2, "m s-1", "mean crossing x-velocity of the reference"),
-            ("vx_std", 3, "m s-1", "std of the crossing x-velocities"),
-            ("reference_vx_std", 4, "m s-1", "std of the reference's crossing x-velocities"),
-            ("wasserstein1_m_s", 5, "m s-1",
-             "Wasserstein-1 distance between the case's and the reference's velocity distributions"),
-            ("wall_time_mean_s", 6, "s", "wall time of one run, mean over seeds"),
-            ("reference_wall_time_mean_s", 7, "s", "wall time of one reference run, mean over seeds")]
-    for name, i, units, long_name in cols:
-        ds[name] = ("case", np.array([r[i] for r in rows], dtype=float), {"units": units,
-                                                                          "long_name": long_name})
-    ds["mean_error"] = ("case", (ds.vx_mean - ds.reference_vx_mean).values / ds.reference_vx_mean.values,
-                        {"units": "1", "long_name": "relative error of the mean against the reference"})
-    ds["std_error_m_s"] = ("case", (ds.vx_std - ds.reference_vx_std).values,
-                           {"units": "m s-1", "long_name": "std minus the reference's std"})
-    ds["wall_time_ratio"] = ("case", ds.reference_wall_time_mean_s.values / ds.wall_time_mean_s.values,
-                             {"units": "1", "long_name": "reference wall time / case wall time"})
-    ds.attrs["title"] = "Water flow: coarse resolutions against the reference (l0 = 0.2 mm)"
+    ds = xr.Dataset(coords={"case": ("case", np.arange(n))})
+    ds["inlet"] = ("case", [r[0][0] for r in rows])
+    ds["l0_mm"] = ("case", [r[0][1] for r in rows])
+    ds["k"] = ("case", [r[0][2] for r in rows])
+    ds["inflow_mm2_s"] = ("case", [r[0][3] for r in rows])
+    for i, name in enumerate(("vx_mean", "reference_vx_mean", "vx_std", "reference_vx_std",
+                              "wasserstein1_m_s", "wall_time_mean_s", "reference_wall_time_mean_s"),
+                             start=1):
+        ds[name] = ("case", np.array([r[i] for r in rows], dtype=float))
+    ds["mean_error"] = ("case", (ds.vx_mean - ds.reference_vx_mean).values / ds.reference_vx_mean.values)
+    ds["std_error_m_s"] = ("case", (ds.vx_std - ds.reference_vx_std).values)
+    ds["wall_time_ratio"] = ("case", ds.reference_wall_time_mean_s.values / ds.wall_time_mean_s.values)
+    finish_dataset(ds, "Water flow: coarse resolutions against the reference (l0 = 0.2 mm)",
+                   context="flow_reference", history=False, writer="mps.flow_reference")
     return ds
 
 
 def run_file_name(inlet, l0_mm, k, inflow_mm2_s, seed):
-    """Run-file path below the runs directory (the only place these keys are spelled)."""
-    from .study import inflow_str, k_str, l0_str
-    return (f"flow_study/inlet={inlet}/l0_mm={l0_str(l0_mm)}/k={k_str(k)}/"
-            f"inflow_mm2_s={inflow_str(inflow_mm2_s)}/seed={int(seed)}.nc")
+    """Run-file path below the runs directory (keys spelled in mps.study.cases.RUN_FILES)."""
+    from .study import cases
+    return cases.RUN_FILES["flow_study"].format(inlet=inlet, l0=cases.l0_str(l0_mm), k=cases.k_str(k),
+                                               q=cases.inflow_str(inflow_mm2_s), seed=int(seed))
 
 
 def run_case(inlet, l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, **numerics):
@@ -227,36 +198,9 @@ def regime_exponents(table, growth_rel=0.02):
                         ("b_all", power_law_exponent(q, u)), ("single_speed_m_s", u1),
                         ("one_layer_capacity_mm2_s", u1 * l0 * 1e3), ("n_inflows", len(q))):
             rows[name].append(v)
-    attrs = {"k": ("1", "roughness parameter k"),
-             "onset_inflow_mm2_s": ("mm2 s-1", "smallest inflow from which the mean stays more than "
-                                    f"{100 * growth_rel:g} % above the lowest inflow's"),
-             "b_growth": ("1", "exponent b of u ~ Q^b from the last flat inflow on (film: 2/3)"),
-             "b_all": ("1", "exponent b of u ~ Q^b over every inflow"),
-             "single_speed_m_s": ("m s-1", "terminal speed of a lone wall particle (eq. 17-18)"),
-             "one_layer_capacity_mm2_s": ("mm2 s-1", "most one layer of wall particles carries: "
-                                          "u_single l0"),
-             "n_inflows": ("1", "inflows measured")}
-    ds = xr.Dataset(coords={"l0": ("l0", np.array(l0s), {"units": "mm",
-                                                           "long_name": "particle spacing l0"})})
-    for name, (units, long_name) in attrs.items():
-        ds[name] = ("l0", np.asarray(rows[name], dtype=float), {"units": units, "long_name": long_name})
-    ds.attrs["title"] = "Water flow: regime change with inflow per resolution"
+    ds = xr.Dataset(coords={"l0_mm": ("l0_mm", np.array(l0s))})
+    for name, values in rows.items():
+        ds[name] = ("l0_mm", np.asarray(values, dtype=float))
+    finish_dataset(ds, "Water flow: regime change with inflow per resolution",
+                   context="flow_reference", history=False, writer="mps.flow_reference")
     return ds
-
-
-def write_csv(ds, path, dims=("case",)):
-    """Plain CSV (header on line 1) of the variables of `ds` along `dims`, atomically;
-    units and long names stay in the netCDF beside it."""
-    import os
-
-    from .provenance import atomic_path
-    keep = [v for v in ds.data_vars if tuple(ds[v].dims) == tuple(dims)]
-    df = ds[keep].to_dataframe()
-    tmp = atomic_path(path)
-    try:
-        df.to_csv(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path

@@ -169,12 +169,15 @@ def test_reference_tables_from_short_runs(tmp_path):
     assert float(vs.wasserstein1_m_s[0]) == pytest.approx(L.wasserstein1(both, ref[0].crossing_vx.values))
     assert float(vs.mean_error[0]) == pytest.approx(both.mean() / ref[0].crossing_vx.values.mean() - 1)
     ex = FR.regime_exponents(xr_concat(table, rtable))
-    assert ex.sizes["l0"] == 2
+    assert ex.sizes["l0_mm"] == 2
     # eq. 18: a lone wall particle at l0 = 1 mm, k = 15 slides at 0.4272 m/s
-    assert float(ex.single_speed_m_s.sel(l0=1.0)) == pytest.approx(0.4272, rel=2e-3)
-    path = FR.write_csv(table, tmp_path / "t.csv")
-    df = pd.read_csv(path)
+    assert float(ex.single_speed_m_s.sel(l0_mm=1.0)) == pytest.approx(0.4272, rel=2e-3)
+    from mps.study.archive import write_table
+    written = write_table(table, tmp_path / "reference_flow.nc", ("case",))
+    df = pd.read_csv(tmp_path / "reference_flow.csv")
     assert {"vx_mean", "n_m", "inflow_mm2_s"} <= set(df.columns) and len(df) == 2
+    assert {p.name for p in written} == {"reference_flow.csv", "reference_flow_velocity_bin.csv",
+                                         "reference_flow_size_class.csv"}
 
 
 def xr_concat(a, b):

@@ -19,14 +19,16 @@ def _reference_k():
         raise ValueError(f"config: flow_reference.k is null but {path} does not exist: run the "
                          "study's optimal-k search first (snakemake optimal_k) or set flow_reference.k")
     with xr.open_dataset(path) as opt:
-        return float(opt.k_opt.sel(l0_mm=FREF["l0_mm"], method="nearest").item())
+        at = {"l0_mm": FREF["l0_mm"]}
+        return float(opt.k_opt.sel(at, method="nearest").item())
 
 
 REF_FLOW_K = _reference_k() if FREF["inflow_mm2_s"] else None
 
 
 def flow_study_file(inlet, l0, k, q, seed):
-    return f"{RUNS}/{FR.run_file_name(inlet, float(l0), float(k), float(q), int(seed))}"
+    return run_file("flow_study", inlet=inlet, l0=study.l0_str(l0), k=study.k_str(k),
+                    q=study.inflow_str(q), seed=int(seed))
 
 
 def _table3_runs(l0, k, q):

@@ -11,11 +11,11 @@ rule flow_study_run:
     input:
         warmup=ancient(WARMUP),
     output:
-        f"{RUNS}/flow_study/inlet={{inlet}}/l0_mm={{l0}}/k={{k}}/inflow_mm2_s={{q}}/seed={{seed}}.nc",
+        run_file("flow_study", inlet="{inlet}", l0="{l0}", k="{k}", q="{q}", seed="{seed}"),
     log:
-        f"{LOGS}/flow_study/inlet={{inlet}}_l0_mm={{l0}}_k={{k}}_inflow_mm2_s={{q}}_seed={{seed}}.log",
+        log_file("flow_study_run", "flow_study", inlet="{inlet}", l0="{l0}", k="{k}", q="{q}", seed="{seed}"),
     benchmark:
-        f"{BENCH}/flow_study/inlet={{inlet}}_l0_mm={{l0}}_k={{k}}_inflow_mm2_s={{q}}_seed={{seed}}.tsv"
+        bench_file("flow_study_run", "flow_study", inlet="{inlet}", l0="{l0}", k="{k}", q="{q}", seed="{seed}")
     wildcard_constraints:
         inlet="|".join(INLETS),
     params:
@@ -39,6 +39,8 @@ rule table_reference_flow:
     output:
         reference=table("reference_flow"),
         reference_csv=table("reference_flow", "csv"),
+        reference_bins_csv=table("reference_flow_velocity_bin", "csv"),
+        reference_sizes_csv=table("reference_flow_size_class", "csv"),
         versus=table("flow_vs_reference"),
         versus_csv=table("flow_vs_reference", "csv"),
     log:
@@ -60,6 +62,9 @@ rule table_flow_regime:
     output:
         nc=table("flow_regime"),
         csv=table("flow_regime", "csv"),
+        bins_csv=table("flow_regime_velocity_bin", "csv"),
+        sizes_csv=table("flow_regime_size_class", "csv"),
+        exponents=table("flow_regime_exponents"),
         exponents_csv=table("flow_regime_exponents", "csv"),
     log:
         f"{LOGS}/tables/flow_regime.log",
@@ -79,6 +84,9 @@ rule table_flow_inlets:
     output:
         nc=table("flow_inlets"),
         csv=table("flow_inlets", "csv"),
+        bins_csv=table("flow_inlets_velocity_bin", "csv"),
+        sizes_csv=table("flow_inlets_size_class", "csv"),
+        versus=table("flow_inlets_vs_reference"),
         versus_csv=table("flow_inlets_vs_reference", "csv"),
     log:
         f"{LOGS}/tables/flow_inlets.log",
@@ -97,6 +105,7 @@ rule fig_flow_reference:
         reference=table("reference_flow"),
         versus=table("flow_vs_reference"),
         regime=table("flow_regime"),
+        exponents=table("flow_regime_exponents"),
     output:
         distributions=figure("fig_flow_distributions"),
         distributions_pdf=figure("fig_flow_distributions", "pdf"),

@@ -74,7 +74,7 @@ def fig_distributions(reference, regime, versus, png, pdf):
     _save(fig, png, pdf)
 
 
-def fig_regime(regime, png, pdf):
+def fig_regime(regime, exponents, png, pdf):
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8))
     l0s = sorted(set(np.round(regime.l0_mm.values, 3).tolist()))
     for l0 in l0s:
@@ -88,9 +88,10 @@ def fig_regime(regime, png, pdf):
         a.errorbar(q, m, yerr=s, color=_colour(l0), marker="o", ms=4, capsize=3, label=lab)
         b.plot(q, regime.one_layer_fraction.values[sel][order], color=_colour(l0), marker="o", ms=4,
                label=lab)
-        if "one_layer_capacity_mm2_s" in regime and l0 in np.round(regime.l0.values, 3):
-            cap = float(regime.one_layer_capacity_mm2_s.sel(l0=l0, method="nearest"))
-            a.axvline(cap, color=_colour(l0), ls=":", lw=1)
+        if l0 in np.round(exponents.l0_mm.values, 3):
+            cap = float(exponents.one_layer_capacity_mm2_s.sel(l0_mm=l0, method="nearest"))
+            if 50.0 < cap < 1500.0:
+                a.axvline(cap, color=_colour(l0), ls=":", lw=1)
     qq = np.geomspace(60, 1200, 50)
     h = (3e-6 * qq * 1e-6 / (9.8 * np.sin(np.radians(50)))) ** (1 / 3)
     a.plot(qq, qq * 1e-6 / h, color="0.6", ls="--", label="laminar film (Nusselt), ~Q$^{2/3}$")
@@ -114,7 +115,7 @@ def main(sm):
     versus = _open(sm.input.versus)
     regime = _open(sm.input.regime)
     fig_distributions(reference, regime, versus, sm.output.distributions, sm.output.distributions_pdf)
-    fig_regime(regime, sm.output.regime, sm.output.regime_pdf)
+    fig_regime(regime, _open(sm.input.exponents), sm.output.regime, sm.output.regime_pdf)
 
 
 if "snakemake" in globals():
