@@ -28,6 +28,13 @@ def _add_numerics(p):
                    help="CG tolerance on the SSOR-preconditioned residual, relative (default 1e-6)")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
+    _add_threads(g)
+
+
+def _add_threads(g):
+    g.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads of the step (default 1). Only runs of 1000 particles or more "
+                        "use them; give a large run 2 on this 2-core host (README 'Threads')")
 
 
 def _numerics(a):
@@ -46,6 +53,8 @@ def _numerics(a):
         out["cg_tol"] = a.cg_tol
     if a.allow_unstable_dt:
         out["check_dt"] = False
+    if a.threads is not None:
+        out["threads"] = a.threads
     return out
 
 
@@ -144,6 +153,8 @@ def cmd_bench(a):
     from .api import run_droplet
     compile_s = _compile_warmup()
     numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
+    if a.threads is not None:
+        numerics["threads"] = a.threads
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a), **numerics)
     n, steps, wall = int(ds.n_particles), int(ds.steps), float(ds.wall_time_s)
     res = {
@@ -153,6 +164,7 @@ def cmd_bench(a):
         "compile_or_load_s": compile_s, "cg_iterations_mean": float(ds.cg_iterations_mean),
         "terminal_velocity_m_s": float(ds.terminal_velocity), "status": ds.attrs["status"],
         "projected_2s_wall_time_s": wall * (2.0 / a.t_end),
+        "threads": int(ds.attrs["param_threads"]), "threaded_steps": int(ds.attrs["stat_threaded_steps"]),
     }
     if a.json:
         print(json.dumps(res, indent=2))
@@ -179,7 +191,8 @@ def cmd_profile(a):
               f"in the flow loop (empty schedule): the flow machinery costs {f_us - d_us:+.1f} "
               f"us/step ({100 * (f_us - d_us) / d_us:+.1f} %), which a droplet run does not pay")
         return 0
-    p = make_params(a.l0, a.k, a.angle)
+    p = make_params(a.l0, a.k, a.angle, **({} if a.dt is None else {"dt_s": a.dt}),
+                    **({} if a.threads is None else {"threads": a.threads}))
     positions = [[0.0, p.l0_m]] if a.lone else droplet_positions(p.l0_m)
     sim = Simulation(p, positions, flat_wall(-0.1, 25.0))
     from .clock import constant_rate
@@ -193,7 +206,8 @@ def cmd_profile(a):
         print(f"  {name:<19} {sec:8.3f} s {us:9.1f} us/step {pct:5.1f} %")
     st = sim.stats()
     print(f"  CG solves {st['cg_solves']} ({st['cg_iterations_mean']:.1f} it/solve), "
-          f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps")
+          f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps, "
+          f"threaded steps {st['threaded_steps']} (threads {st['threads']})")
     return 0
 
 
@@ -271,6 +285,7 @@ def build_parser():
                    help="CG tolerance (default: the solver's, 1e-6)")
     b.add_argument("--json", action="store_true")
     b.add_argument("--no-progress", action="store_true")
+    _add_threads(b)
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("stability", help="run the suite of hard cases, write a table",
@@ -290,6 +305,8 @@ def build_parser():
     pr.add_argument("--steps", type=int, default=2000)
     pr.add_argument("--warmup", type=int, default=2000)
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
+    pr.add_argument("--dt", type=float, default=None, help="time step in s (default 5e-5)")
+    _add_threads(pr)
     pr.add_argument("--flow-overhead", action="store_true",
                     help="time the same droplet in the droplet loop and in the flow loop")
     pr.set_defaults(func=cmd_profile)

@@ -7,7 +7,7 @@ of the previous sweep are used for every pair (order-independent), and each
 position moves by dt times its velocity change, as in the textbook code.
 """
 
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -47,6 +47,66 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
                 hits += 1
     dt = cfg.dt
     for i in range(n):
+        vel[i, 0] += dvel[i, 0]
+        vel[i, 1] += dvel[i, 1]
+        pos[i, 0] += dt * dvel[i, 0]
+        pos[i, 1] += dt * dvel[i, 1]
+    return hits
+
+
+@njit(parallel=True, cache=True)
+def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, hit, row_hits, tstart, tpair):
+    """collide in two threaded sweeps, the same numbers.
+
+    Sweep 1 (rows): each pair's impulse into pval[a] and hit[a]; sweep 2
+    (particles): a particle's velocity change gathers, in the serial order,
+    the impulses it receives as the later particle of a pair (+), then those
+    of its own row (-). Pairs without an impulse are skipped, as in collide.
+    """
+    dist = cfg.collision_distance * cfg.l0
+    d2lim = dist * dist
+    coef = 0.5 * (1.0 + cfg.restitution)
+    for s in prange(n):
+        i = order[s]
+        h = 0
+        for a in range(start[s], start[s + 1]):
+            j = nbr[a]
+            hit[a] = False
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            r2 = dx * dx + dy * dy
+            if r2 >= d2lim or r2 == 0.0:
+                continue
+            r = r2 ** 0.5
+            ex = dx / r
+            ey = dy / r
+            approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+            if approach > 0.0:
+                pval[a, 0] = coef * approach * ex
+                pval[a, 1] = coef * approach * ey
+                hit[a] = True
+                h += 1
+        row_hits[s] = h
+    for t in prange(n):
+        i = order[t]
+        gx = 0.0
+        gy = 0.0
+        for b in range(tstart[t], tstart[t + 1]):
+            a = tpair[b]
+            if hit[a]:
+                gx += pval[a, 0]
+                gy += pval[a, 1]
+        for a in range(start[t], start[t + 1]):
+            if hit[a]:
+                gx -= pval[a, 0]
+                gy -= pval[a, 1]
+        dvel[i, 0] = gx
+        dvel[i, 1] = gy
+    hits = 0
+    for s in range(n):
+        hits += row_hits[s]
+    dt = cfg.dt
+    for i in prange(n):
         vel[i, 0] += dvel[i, 0]
         vel[i, 1] += dvel[i, 1]
         pos[i, 0] += dt * dvel[i, 0]

@@ -7,7 +7,7 @@ friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .wall import nearest_wall, table_lookup
 
@@ -79,6 +79,8 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
         lap[i, 1] += lap_y
         lap[i, 2] += fx
         lap[i, 3] += fy
+
+
 @njit(cache=True)
 def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, acc, gamma):
     """Acceleration of every particle from the pair sums, gravity and the wall tables.
@@ -124,5 +126,120 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
         else:
             vel[i, 0] += dt * (acc[i, 0] - gamma[i] * vel[i, 0])
             vel[i, 1] += dt * (acc[i, 1] - gamma[i] * vel[i, 1])
+        pos[i, 0] += dt * vel[i, 0]
+        pos[i, 1] += dt * vel[i, 1]
+
+
+# ---- The threaded step's versions (timestep.step_par). Each gives bit for bit what
+# the serial function above gives: a particle's sums are added in the serial order.
+
+
+@njit(parallel=True, cache=True)
+def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
+    for i in prange(n):
+        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
+        wall_d[i] = d
+        wall_nx[i] = nx
+        wall_ny[i] = ny
+        wall_on[i] = found
+
+
+@njit(parallel=True, cache=True)
+def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pval, own, tstart, tpair):
+    """pair_forces in two threaded sweeps, the same numbers.
+
+    Sweep 1 (rows): each pair's terms into pval[a], each row's own sums into
+    own[i]. Sweep 2 (particles): the terms a particle receives as the second
+    particle of a pair, through the transposed list in the serial order,
+    then its own sum: (0 - t_1 - t_2 ...) + own, as the serial scatter adds.
+    """
+    l0 = cfg.l0
+    re = cfg.re * l0
+    re2 = re * re
+    c_ff = cfg.c_ff
+    for s in prange(n):
+        i = order[s]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        uxi = vel[i, 0]
+        uyi = vel[i, 1]
+        lap_x = 0.0
+        lap_y = 0.0
+        fx = 0.0
+        fy = 0.0
+        for a in range(start[s], start[s + 1]):
+            j = np.uint64(nbr[a])
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            inside = r2 < re2 and r2 > 0.0
+            r = r2 ** 0.5 if inside else re
+            inv_r = 1.0 / r
+            w = re * inv_r - 1.0
+            vx = w * (vel[j, 0] - uxi)
+            vy = w * (vel[j, 1] - uyi)
+            lap_x += vx
+            lap_y += vy
+            f = c_ff * (r - l0) * (r - re) * inv_r
+            fdx = f * dx
+            fdy = f * dy
+            fx += fdx
+            fy += fdy
+            pval[a, 0] = vx
+            pval[a, 1] = vy
+            pval[a, 2] = fdx
+            pval[a, 3] = fdy
+        own[i, 0] = lap_x
+        own[i, 1] = lap_y
+        own[i, 2] = fx
+        own[i, 3] = fy
+    for t in prange(n):
+        i = order[t]
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        g3 = 0.0
+        for b in range(tstart[t], tstart[t + 1]):
+            a = tpair[b]
+            g0 -= pval[a, 0]
+            g1 -= pval[a, 1]
+            g2 -= pval[a, 2]
+            g3 -= pval[a, 3]
+        lap[i, 0] = g0 + own[i, 0]
+        lap[i, 1] = g1 + own[i, 1]
+        lap[i, 2] = g2 + own[i, 2]
+        lap[i, 3] = g3 + own[i, 3]
+
+
+@njit(parallel=True, cache=True)
+def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab,
+                           lap, acc, gamma):
+    """wall_forces then provisional_update, one threaded sweep (each particle alone)."""
+    l0 = cfg.l0
+    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
+    inv_m = 1.0 / cfg.mass
+    dt = cfg.dt
+    for i in prange(n):
+        ax = visc_coef * lap[i, 0] + cfg.gx + lap[i, 2] * inv_m
+        ay = visc_coef * lap[i, 1] + cfg.gy + lap[i, 3] * inv_m
+        g_i = 0.0
+        if wall_on[i]:
+            d = wall_d[i] / l0
+            if d < cfg.re:
+                z = table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
+                fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
+                ax += fw * wall_nx[i] * inv_m
+                ay += fw * wall_ny[i] * inv_m
+                g_i = cfg.friction_per_z * z
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        gamma[i] = g_i
+        if cfg.implicit_friction:
+            sc = 1.0 / (1.0 + dt * g_i)
+            vel[i, 0] = (vel[i, 0] + dt * ax) * sc
+            vel[i, 1] = (vel[i, 1] + dt * ay) * sc
+        else:
+            vel[i, 0] += dt * (ax - g_i * vel[i, 0])
+            vel[i, 1] += dt * (ay - g_i * vel[i, 1])
         pos[i, 0] += dt * vel[i, 0]
         pos[i, 1] += dt * vel[i, 1]

@@ -10,7 +10,7 @@ fstat[] slots (int64): see F_* below. fpar[] (float64): see P_* below.
 import numpy as np
 from numba import njit
 
-from .timestep import C_STEPS, counted_step
+from .timestep import C_STEPS, counted_step, counted_step_par
 
 F_PTR, F_QUEUE, F_CREATED, F_REMOVED_END, F_REMOVED_OUT, F_CROSSINGS, F_DEFERRED, \
     F_MAX_QUEUE, F_EJECTED = range(9)
@@ -176,3 +176,29 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
         mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
     return nbr, wpair, pair_idx, a_val
+
+
+@njit(cache=True)
+def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
+                     n_tasks, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint, n_steps, ids,
+                     sched_step, sched_port, ports, fpar, fstat, x_old, crossed, ejected, cross_t,
+                     cross_id, cross_vx, cross_vy, cross_h):
+    """advance_flow with the threaded step (timestep.step_par): the same loop."""
+    dt = cfg.dt
+    for _ in range(n_steps):
+        step_no = ws.counters[C_STEPS]
+        create_particles(pos, vel, press, ws.press_raw, ids, n_arr, step_no, sched_step,
+                         sched_port, ports, fpar, fstat, ws.ref_pos)
+        n = n_arr[0]
+        for i in range(n):
+            x_old[i] = pos[i, 0]
+        ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = counted_step_par(
+            cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
+            wpair, pair_idx, a_val, pval, pinv, flags, pint)
+        if not ok:
+            break
+        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cross_t,
+                         cross_id, cross_vx, cross_vy, cross_h, fstat)
+        mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
+        remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint

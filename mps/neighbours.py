@@ -128,3 +128,36 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
             cursor += dx * dx + dy * dy < cut2
     start[n] = cursor
     return nbr
+
+
+@njit(cache=True)
+def transpose_list(n, order, start, nbr, rank, tstart, tpair, tsrc):
+    """The half list seen from its second particle, for the threaded step.
+
+    For the particle of rank t, tpair[tstart[t]:tstart[t+1]] are the list
+    positions a with nbr[a] = order[t], in increasing a (that is, in the
+    order the serial sweep adds them to that particle), and tsrc the first
+    particle of each. A threaded sweep then gathers each particle's
+    contributions from the other side of its pairs in exactly the serial
+    order, with no two threads writing the same particle. Built once per
+    list build (the list holds for several steps).
+    """
+    for s in range(n):
+        rank[order[s]] = s
+    for t in range(n + 1):
+        tstart[t] = 0
+    for a in range(start[n]):
+        tstart[rank[nbr[a]] + 1] += 1
+    for t in range(n):
+        tstart[t + 1] += tstart[t]
+    for s in range(n):
+        i = order[s]
+        for a in range(start[s], start[s + 1]):
+            t = rank[nbr[a]]
+            b = tstart[t]
+            tpair[b] = a
+            tsrc[b] = i
+            tstart[t] = b + 1
+    for t in range(n, 0, -1):  # the fill advanced every start by its count: shift back
+        tstart[t] = tstart[t - 1]
+    tstart[0] = 0

@@ -52,6 +52,8 @@ class Numerics:
     # Runtime divergence guard: a particle moving more than this many l0 in a step
     max_step_l0: float = 1.0
     check_dt: bool = True            # refuse a dt past the stability limits
+    # Threads of the step (README "Threads"); 1: the serial step. Only large runs use them.
+    threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,8 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("ssor_omega", nu.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
     _check_range("skin", nu.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", nu.max_step_l0, lo=0.0, lo_open=True)
+    if not isinstance(nu.threads, int) or isinstance(nu.threads, bool) or nu.threads < 1:
+        raise ParameterError(f"threads = {nu.threads!r} is outside its valid range: an integer >= 1")
     if nu.check_dt:
         if z_max is None:
             from .wall import wall_z_direct

@@ -16,6 +16,7 @@ from .timestep import (
     C_CG_SOLVES,
     C_COLLISIONS,
     C_DIVERGED_STEP,
+    C_PAR_STEPS,
     C_REBUILDS,
     C_STATUS,
     C_STEPS,
@@ -24,6 +25,8 @@ from .timestep import (
     STATUS_TEXT,
     Config,
     advance,
+    advance_par,
+    make_par_work,
     make_work,
     sample,
 )
@@ -33,6 +36,19 @@ CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in cont
 SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
 
 _TABLE_CACHE = {}
+
+# Threads (Numerics.threads > 1) pay from about this many particles on (README
+# "Threads": measured break-even); below it a run takes the serial step even when
+# it may use threads. The numbers do not depend on the choice (pressure_par.py).
+PAR_MIN_PARTICLES = 1000
+
+
+def set_threads(threads):
+    """numba's thread count for the threaded step, capped at what numba started with."""
+    import numba
+    k = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(k)
+    return k
 
 
 def wall_tables(re_over_l0):
@@ -79,6 +95,9 @@ class Simulation:
                 self.vel[:n] = np.asarray(velocities, dtype=np.float64)
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
         self.work, self.growable = make_work(cap)
+        self.threads = int(params.numerics.threads)
+        self.par_work = None   # the threaded step's work, made when first used
+        self.par_pairs = None
         self.time_s = 0.0
 
     @property
@@ -89,10 +108,31 @@ class Simulation:
     def counters(self):
         return self.work.counters
 
+    def use_threads(self):
+        """The threaded step for the next block: threads asked for, and enough particles."""
+        return self.threads > 1 and self.n >= PAR_MIN_PARTICLES
+
+    def call_step_loop(self, serial_loop, par_loop, head, tail):
+        """Run a compiled step loop, serial_loop(*head, *growable, *tail) or its
+        threaded twin par_loop(*head, par_work, split_min, n_tasks, *growable,
+        *par_pairs, *tail) when use_threads(); keeps the grown arrays."""
+        if not self.use_threads():
+            self.growable = serial_loop(*head, *self.growable, *tail)
+            return
+        from .pressure_par import SPLIT_MIN_ROWS
+        k = set_threads(self.threads)
+        if self.par_work is None:
+            self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
+                                                          self.growable[0].shape[0])
+        split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
+        out = par_loop(*head, self.par_work, int(split_min), 4 * k, *self.growable,
+                       *self.par_pairs, *tail)
+        self.growable, self.par_pairs = tuple(out[:4]), tuple(out[4:])
+
     def advance(self, n_steps):
-        self.growable = advance(self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos,
-                                self.vel, self.press, self.n, self.work, *self.growable,
-                                int(n_steps))
+        self.call_step_loop(advance, advance_par,
+                            (self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos,
+                             self.vel, self.press, self.n, self.work), (int(n_steps),))
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 
@@ -120,6 +160,8 @@ class Simulation:
             "neighbour_rebuilds": int(c[C_REBUILDS]),
             "unanchored_particle_steps": int(c[C_UNANCHORED]),
             "collision_pairs": int(c[C_COLLISIONS]),
+            "threads": self.threads,
+            "threaded_steps": int(c[C_PAR_STEPS]),
         }
 
     def snapshot(self):

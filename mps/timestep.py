@@ -17,10 +17,19 @@ from numba import njit
 
 from .clock import cycles
 from .clusters import label_clusters
-from .collision import collide
-from .forces import pair_forces, provisional_update, wall_forces, wall_geometry
-from .neighbours import build_list, needs_rebuild
+from .collision import collide, collide_par
+from .forces import (
+    pair_forces,
+    pair_forces_par,
+    provisional_update,
+    wall_forces,
+    wall_forces_update_par,
+    wall_geometry,
+    wall_geometry_par,
+)
+from .neighbours import build_list, needs_rebuild, transpose_list
 from .pressure import correct, number_density, poisson_system, solve_pressure
+from .pressure_par import correct_par, number_density_par, solve_pressure_par
 
 # Scalars the compiled code needs, SI units (lengths relative to l0 are marked).
 Config = namedtuple(
@@ -52,8 +61,8 @@ Work = namedtuple(
 
 # counters[] slots
 C_STEPS, C_CG_ITERS, C_CG_SOLVES, C_REBUILDS, C_UNANCHORED, C_COLLISIONS, \
-    C_CG_FAILED, C_STATUS, C_DIVERGED_STEP = range(9)
-N_COUNTERS = 9
+    C_CG_FAILED, C_STATUS, C_DIVERGED_STEP, C_PAR_STEPS = range(10)
+N_COUNTERS = 10
 STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST = 0, 1, 2
 PHASES = ["neighbour_list", "viscosity_surface_tension", "wall_tables", "collision",
           "wall_geometry", "number_density", "poisson_assembly", "conjugate_gradient",
@@ -254,3 +263,148 @@ def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, pair_idx, a_val, out):
     out[6] = n - m
     out[7] = vmax
     return nbr, wpair, pair_idx, a_val
+
+
+# ---- The threaded step (used when a run asks for threads and is large enough; see
+# simulation.PAR_MIN_PARTICLES). Same order of operations as `step`, each phase in
+# threaded sweeps that give the serial numbers (mps/pressure_par.py says where the
+# conjugate gradient of a large body differs). Compiled only when first used.
+
+# Work of the threaded step, particle-sized (capacity c). pairs: the list-sized part
+# (grown with the list): pval (m, 4) pair terms, pinv (m) 1/r, flags (2, m) bool
+# (interacting at r*, collision), pint (4, m) int: transposed list (pair, first
+# particle), couplings between CG pieces (position, row).
+ParWork = namedtuple(
+    "ParWork",
+    ["rank", "tstart", "own", "row_count", "lab", "comp_of", "comp_size", "comp_seen",
+     "piece_of", "prow", "pstart", "task_start", "terms", "list_version"],
+)
+
+
+def make_par_work(capacity, m):
+    c = int(capacity)
+    f = np.zeros
+    pw = ParWork(
+        rank=f(c, np.int64), tstart=f(c + 1, np.int64), own=f((c, 4)), row_count=f(c + 1, np.int64),
+        lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
+        comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), prow=f(c, np.int64),
+        pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64), terms=f((2, c)),
+        list_version=f(1, np.int64) - 1,
+    )
+    return pw, _par_pairs(m)
+
+
+def _par_pairs(m):
+    return (np.zeros((m, 4)), np.zeros(m), np.zeros((2, m), np.bool_), np.zeros((4, m), np.int64))
+
+
+@njit(cache=True)
+def _ensure_list_par(cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint):
+    """_ensure_list, and the transposed list whenever the list is new (also after a
+    build elsewhere, e.g. in `sample`)."""
+    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
+    if pw.list_version[0] != ws.counters[C_REBUILDS]:
+        m = nbr.shape[0]
+        if pval.shape[0] < m:
+            pval = np.empty((m, 4))
+            pinv = np.empty(m)
+            flags = np.empty((2, m), dtype=np.bool_)
+            pint = np.empty((4, m), dtype=np.int64)
+        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pint[0], pint[1])
+        pw.list_version[0] = ws.counters[C_REBUILDS]
+    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+
+
+@njit(cache=True)
+def _guard(cfg, pos, vel, press, n, ws):
+    """The divergence guard of `step` (see there)."""
+    vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
+    wall_reach = cfg.re * cfg.l0
+    for i in range(n):
+        v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+        if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
+                and np.isfinite(press[i])):
+            return STATUS_NONFINITE
+        if v2 > vmax2:
+            near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
+            if near_wall or ws.nd_fluid[i] > 0.0:
+                return STATUS_TOO_FAST
+    return STATUS_OK
+
+
+@njit(cache=True)
+def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
+             wpair, pair_idx, a_val, pval, pinv, flags, pint):
+    """`step` on threads. Returns (status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)."""
+    pf = cfg.profile
+    tm = ws.timers
+    t = _now(pf)
+    nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = _ensure_list_par(
+        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)
+    t = _lap(pf, tm, T_LIST, t)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    t = _lap(pf, tm, T_WALL, t)
+    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.lap, pval, pw.own, pw.tstart,
+                    pint[0])
+    t = _lap(pf, tm, T_PAIRS, t)
+    wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
+                           fwet_tab, ws.lap, ws.acc, ws.gamma)
+    t = _lap(pf, tm, T_WALL_TABLES, t)
+    nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = _ensure_list_par(
+        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)
+    t = _lap(pf, tm, T_LIST, t)
+    if cfg.collision:
+        ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
+                                                 pval, flags[1], pw.row_count, pw.tstart, pint[0])
+    t = _lap(pf, tm, T_COLLISION, t)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    t = _lap(pf, tm, T_WALL, t)
+    cnbr = pair_idx[1]
+    number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
+                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, flags[0], pw.own,
+                       pw.row_count, pw.tstart, pint[0])
+    t = _lap(pf, tm, T_DENSITY, t)
+    n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
+                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
+                            ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
+    t = _lap(pf, tm, T_ASSEMBLY, t)
+    ok = solve_pressure_par(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
+                            ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters,
+                            ws.parent, pw, pint[2], pint[3], split_min, n_tasks)
+    t = _lap(pf, tm, T_CG, t)
+    if not ok:
+        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], press, ws.wall_d,
+                ws.wall_nx, ws.wall_ny, ws.wall_on, pval, pw.own, pw.tstart, pint[0], pint[1])
+    t = _lap(pf, tm, T_CORRECT, t)
+    status = _guard(cfg, pos, vel, press, n, ws)
+    t = _lap(pf, tm, T_GUARD, t)
+    return status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+
+
+@njit(cache=True)
+def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks,
+                     nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint):
+    """counted_step with step_par. Returns (ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)."""
+    status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = step_par(
+        cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr, wpair,
+        pair_idx, a_val, pval, pinv, flags, pint)
+    ws.counters[C_STEPS] += 1
+    ws.counters[C_PAR_STEPS] += 1
+    if status != STATUS_OK:
+        ws.counters[C_STATUS] = status
+        ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
+    return status == STATUS_OK, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+
+
+@njit(cache=True)
+def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
+                wpair, pair_idx, a_val, pval, pinv, flags, pint, n_steps):
+    """advance with step_par."""
+    for _ in range(n_steps):
+        ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = counted_step_par(
+            cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
+            wpair, pair_idx, a_val, pval, pinv, flags, pint)
+        if not ok:
+            break
+    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint

@@ -96,12 +96,13 @@ class FlowSimulation(Simulation):
                        "dt_in_s": self.dt_in_s, "scheduled": m}
 
     def advance(self, n_steps):
-        self.growable = F.advance_flow(
-            self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
-            self.n_arr, self.work, *self.growable, int(n_steps), self.ids, self.sched_step,
-            self.sched_port, self.ports, self.fpar, self.fstat, self.x_old, self.crossed,
-            self.ejected, self.cross["t"], self.cross_id, self.cross["vx"], self.cross["vy"],
-            self.cross["h"])
+        self.call_step_loop(
+            F.advance_flow, F.advance_flow_par,
+            (self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
+             self.n_arr, self.work),
+            (int(n_steps), self.ids, self.sched_step, self.sched_port, self.ports, self.fpar,
+             self.fstat, self.x_old, self.crossed, self.ejected, self.cross["t"], self.cross_id,
+             self.cross["vx"], self.cross["vy"], self.cross["h"]))
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 

@@ -1,0 +1,109 @@
+"""The threaded step (Numerics.threads > 1): the same numbers as the serial step,
+on any number of threads, and the thread count in the run file."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+from mps import pressure, pressure_par
+from mps.api import make_params
+from mps.scenes.droplet import droplet_positions
+from mps.simulation import Simulation
+from mps.timestep import make_par_work
+from mps.wall import flat_wall
+
+# Run in a child with two numba threads (conftest keeps this session on one).
+# PAR_MIN_PARTICLES = 1 makes these small runs take the threaded step.
+_CHILD = r"""
+import numpy as np
+import mps.simulation as S
+import mps.pressure_par as PP
+from mps.api import run_droplet, run_flow
+S.PAR_MIN_PARTICLES = 1
+orig = S.set_threads
+
+def same(a, b):
+    for name in a.data_vars:
+        if name in ("wall_time_s", "particle_steps_per_s"):
+            continue
+        x, y = a[name].values, b[name].values
+        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), name
+
+def threaded(fn, one_thread=False):
+    S.set_threads = (lambda k: (orig(1), 1)[1]) if one_thread else orig
+    try:
+        return fn()
+    finally:
+        S.set_threads = orig
+
+for l0 in (1.0, 0.5):
+    f = lambda th: run_droplet(l0, 14.7, t_end_s=0.05, sample_dt_s=0.005, threads=th)
+    serial, par = f(1), threaded(lambda: f(2))
+    assert par.attrs["param_threads"] == 2 and serial.attrs["param_threads"] == 1
+    assert par.attrs["stat_threaded_steps"] == par.attrs["stat_steps"] > 0
+    assert serial.attrs["stat_threaded_steps"] == 0
+    same(serial, par)
+g = lambda th: run_flow(1.0, 14.7, 333.0, 3, t_end_s=0.15, line_mm=20.0, threads=th)
+serial, par = g(1), threaded(lambda: g(2))
+assert par.attrs["stat_threaded_steps"] > 0 and int(par.line_count) > 0
+same(serial, par)
+# a body cut into CG pieces: other numbers than serial, but the same on 1 and 2 threads
+PP.SPLIT_MIN_ROWS = 20
+h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)
+two, one = threaded(h), threaded(h, one_thread=True)
+assert two.attrs["stat_threaded_steps"] > 0
+same(two, one)
+print("THREADS-OK")
+"""
+
+
+def test_threaded_step_equals_serial_on_droplets_and_flow():
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "THREADS-OK" in out.stdout
+
+
+def _system_of_a_droplet():
+    p = make_params(0.5, 17.6)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    sim.advance(300)
+    ws = sim.work
+    n_rows = int(np.sum(ws.row_of[:sim.n] >= 0))
+    return sim, n_rows
+
+
+def test_pieces_cg_solves_the_system():
+    sim, n_rows = _system_of_a_droplet()
+    ws = sim.work
+    nbr, _, pidx, a_val = sim.growable
+    us, uc, d, b = ws.a_start, pidx[0], ws.a_diag, ws.rhs
+    nnz = us[n_rows]
+    rows = np.repeat(np.arange(n_rows), np.diff(us[:n_rows + 1]))
+    upper = sp.csr_matrix((a_val[:nnz], (rows, uc[:nnz])), shape=(n_rows, n_rows))
+    direct = spl.spsolve((upper + upper.T + sp.diags(d[:n_rows])).tocsc(), b[:n_rows])
+    cap = sim.pos.shape[0]
+    x_serial = np.zeros(cap)
+    its = pressure.pcg(n_rows, us, uc, a_val, d, b, x_serial, 1.2, 1e-8, 500, np.zeros((8, cap)))
+    assert its > 0
+    pw, (_, _, _, pint) = make_par_work(cap, nbr.shape[0])
+    for split_min, identical in ((10 ** 9, True), (10, False)):
+        x = np.zeros(cap)
+        n_pieces, n_tasks, n_cross = pressure_par.build_pieces(
+            n_rows, ws.particle_of, ws.parent, us, uc, split_min, 4, pw.lab, pw.comp_of,
+            pw.comp_size, pw.comp_seen, pw.piece_of, pw.prow, pw.pstart, pw.task_start, pint[2],
+            pint[3])
+        assert (n_cross == 0) == identical and n_pieces == (1 if identical else pressure_par.N_PIECES)
+        its_p = pressure_par.pcg_par(n_rows, us, uc, a_val, d, b, x, 1.2, 1e-8, 500,
+                                     np.zeros((8, cap)), pw.piece_of, pw.comp_of, pw.prow, pw.pstart,
+                                     pw.task_start, n_tasks, pint[2], pint[3], n_cross, pw.terms[0],
+                                     pw.terms[1])
+        assert its_p > 0
+        err = np.linalg.norm(x[:n_rows] - direct) / np.linalg.norm(direct)
+        assert err < 1e-6
+        assert np.array_equal(x[:n_rows], x_serial[:n_rows]) == identical
