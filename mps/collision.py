@@ -55,10 +55,12 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
 
 
 @njit(parallel=True, cache=True)
-def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, hit, row_hits, tstart, tpair):
+def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t, row_hits, tstart,
+                tpos):
     """collide in two threaded sweeps, the same numbers.
 
-    Sweep 1 (rows): each pair's impulse into pval[a] and hit[a]; sweep 2
+    Sweep 1 (rows): each pair's impulse into pval[a] and hit[a], and into its
+    transposed slot (pvt, hit_t at tpos[a]); sweep 2
     (particles): a particle's velocity change gathers, in the serial order,
     the impulses it receives as the later particle of a pair (+), then those
     of its own row (-). Pairs without an impulse are skipped, as in collide.
@@ -72,6 +74,7 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, hit, row_hits, 
         for a in range(start[s], start[s + 1]):
             j = nbr[a]
             hit[a] = False
+            hit_t[tpos[a]] = False
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             r2 = dx * dx + dy * dy
@@ -82,9 +85,15 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, hit, row_hits, 
             ey = dy / r
             approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
             if approach > 0.0:
-                pval[a, 0] = coef * approach * ex
-                pval[a, 1] = coef * approach * ey
+                jx = coef * approach * ex
+                jy = coef * approach * ey
+                b = tpos[a]
+                pval[a, 0] = jx
+                pval[a, 1] = jy
+                pvt[b, 0] = jx
+                pvt[b, 1] = jy
                 hit[a] = True
+                hit_t[b] = True
                 h += 1
         row_hits[s] = h
     for t in prange(n):
@@ -92,10 +101,9 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, hit, row_hits, 
         gx = 0.0
         gy = 0.0
         for b in range(tstart[t], tstart[t + 1]):
-            a = tpair[b]
-            if hit[a]:
-                gx += pval[a, 0]
-                gy += pval[a, 1]
+            if hit_t[b]:
+                gx += pvt[b, 0]
+                gy += pvt[b, 1]
         for a in range(start[t], start[t + 1]):
             if hit[a]:
                 gx -= pval[a, 0]

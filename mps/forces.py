@@ -145,13 +145,14 @@ def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
 
 
 @njit(parallel=True, cache=True)
-def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pval, own, tstart, tpair):
+def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pvt, own, tstart, tpos):
     """pair_forces in two threaded sweeps, the same numbers.
 
-    Sweep 1 (rows): each pair's terms into pval[a], each row's own sums into
-    own[i]. Sweep 2 (particles): the terms a particle receives as the second
-    particle of a pair, through the transposed list in the serial order,
-    then its own sum: (0 - t_1 - t_2 ...) + own, as the serial scatter adds.
+    Sweep 1 (rows): each pair's terms into its transposed slot pvt[tpos[a]],
+    each row's own sums into own[i]. Sweep 2 (particles): the terms a
+    particle receives as the later particle of its pairs, in the serial
+    order, then its own sum: (0 - t_1 - t_2 ...) + own, as the serial
+    scatter adds them.
     """
     l0 = cfg.l0
     re = cfg.re * l0
@@ -185,10 +186,11 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pval, own, tstart,
             fdy = f * dy
             fx += fdx
             fy += fdy
-            pval[a, 0] = vx
-            pval[a, 1] = vy
-            pval[a, 2] = fdx
-            pval[a, 3] = fdy
+            b = tpos[a]
+            pvt[b, 0] = vx
+            pvt[b, 1] = vy
+            pvt[b, 2] = fdx
+            pvt[b, 3] = fdy
         own[i, 0] = lap_x
         own[i, 1] = lap_y
         own[i, 2] = fx
@@ -200,11 +202,10 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pval, own, tstart,
         g2 = 0.0
         g3 = 0.0
         for b in range(tstart[t], tstart[t + 1]):
-            a = tpair[b]
-            g0 -= pval[a, 0]
-            g1 -= pval[a, 1]
-            g2 -= pval[a, 2]
-            g3 -= pval[a, 3]
+            g0 -= pvt[b, 0]
+            g1 -= pvt[b, 1]
+            g2 -= pvt[b, 2]
+            g3 -= pvt[b, 3]
         lap[i, 0] = g0 + own[i, 0]
         lap[i, 1] = g1 + own[i, 1]
         lap[i, 2] = g2 + own[i, 2]

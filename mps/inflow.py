@@ -180,7 +180,7 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
 
 @njit(cache=True)
 def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
-                     n_tasks, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint, n_steps, ids,
+                     n_tasks, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint, n_steps, ids,
                      sched_step, sched_port, ports, fpar, fstat, x_old, crossed, ejected, cross_t,
                      cross_id, cross_vx, cross_vy, cross_h):
     """advance_flow with the threaded step (timestep.step_par): the same loop."""
@@ -192,13 +192,13 @@ def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws,
         n = n_arr[0]
         for i in range(n):
             x_old[i] = pos[i, 0]
-        ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = counted_step_par(
+        ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
             cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-            wpair, pair_idx, a_val, pval, pinv, flags, pint)
+            wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
         if not ok:
             break
         record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cross_t,
                          cross_id, cross_vx, cross_vy, cross_h, fstat)
         mark_ejections(pos, vel, n, ids, fpar, ejected, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
-    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint

@@ -131,16 +131,16 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
 
 
 @njit(cache=True)
-def transpose_list(n, order, start, nbr, rank, tstart, tpair, tsrc):
+def transpose_list(n, order, start, nbr, rank, tstart, tpos):
     """The half list seen from its second particle, for the threaded step.
 
-    For the particle of rank t, tpair[tstart[t]:tstart[t+1]] are the list
-    positions a with nbr[a] = order[t], in increasing a (that is, in the
-    order the serial sweep adds them to that particle), and tsrc the first
-    particle of each. A threaded sweep then gathers each particle's
-    contributions from the other side of its pairs in exactly the serial
-    order, with no two threads writing the same particle. Built once per
-    list build (the list holds for several steps).
+    The pairs whose later particle is order[t] get the slots
+    tstart[t]:tstart[t+1] of a second, transposed list, in increasing list
+    position a (the order in which the serial sweep adds them to that
+    particle); tpos[a] is pair a's slot there. A threaded sweep writes each
+    pair's terms for the later particle into its slot, then every particle
+    reads its slots in order: the serial sums, with no two threads writing
+    the same particle and no scattered reads. Built once per list build.
     """
     for s in range(n):
         rank[order[s]] = s
@@ -150,14 +150,10 @@ def transpose_list(n, order, start, nbr, rank, tstart, tpair, tsrc):
         tstart[rank[nbr[a]] + 1] += 1
     for t in range(n):
         tstart[t + 1] += tstart[t]
-    for s in range(n):
-        i = order[s]
-        for a in range(start[s], start[s + 1]):
-            t = rank[nbr[a]]
-            b = tstart[t]
-            tpair[b] = a
-            tsrc[b] = i
-            tstart[t] = b + 1
+    for a in range(start[n]):  # in increasing a: each particle's slots fill in serial order
+        t = rank[nbr[a]]
+        tpos[a] = tstart[t]
+        tstart[t] += 1
     for t in range(n, 0, -1):  # the fill advanced every start by its count: shift back
         tstart[t] = tstart[t - 1]
     tstart[0] = 0

@@ -33,7 +33,8 @@ SPLIT_MIN_ROWS = 2000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, pval, pinv, inside_re, own, row_count, tstart, tpair):
+                       cstart, cnbr, pval, pvt, pinv, inside_re, inside_t, own, row_count, tstart,
+                       tpos):
     """pressure.number_density in threaded sweeps, the same numbers and compact list.
 
     Also keeps, per list pair a, 1/r (pinv) and whether it interacts
@@ -60,6 +61,9 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             pval[a, 0] = w
             pinv[a] = inv_r
             inside_re[a] = inside
+            b = tpos[a]
+            pvt[b, 0] = w
+            inside_t[b] = inside
             c += inside
         own[i, 0] = w_sum
         row_count[s] = c
@@ -72,7 +76,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         i = order[t]
         g = 0.0
         for b in range(tstart[t], tstart[t + 1]):
-            g += pval[tpair[b], 0]
+            g += pvt[b, 0]
         v = g + own[i, 0]
         nd_fluid[i] = v
         if wall_on[i]:
@@ -91,7 +95,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
 
 @njit(cache=True)
 def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks_target, lab,
-                 comp_of, comp_size, comp_seen, piece_of, prow, pstart, task_start, xa, xk):
+                 comp_of, comp_size, comp_seen, piece_of, prow, pstart, task_start, xa, xk, u_mid):
     """Bodies (connected blocks of the matrix) and their pieces, for pcg_par.
 
     parent is the union-find of the step's anchor check (pressure.classify*),
@@ -101,6 +105,11 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks
     that couple two pieces. Pieces are grouped into tasks of about equal
     rows (task_start), the threads' unit of work; tasks do not change the
     numbers. Returns (n_pieces, n_tasks, n_cross).
+
+    A row's columns increase (the half list holds later ranks in increasing
+    order, rows are numbered in rank order), and a piece holds all of its
+    body's rows up to its last, so a row's entries within its piece are a
+    prefix, u_start[k]:u_mid[k], and its couplings to later pieces the rest.
     """
     n_comp = 0
     for k in range(n_rows):
@@ -144,13 +153,19 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks
         comp_seen[p] += 1
     n_cross = 0
     for k in range(n_rows):
+        e = u_start[k + 1]
+        mid = e
         if comp_size[comp_of[k]] >= split_min:
-            pk = piece_of[k]
-            for a in range(u_start[k], u_start[k + 1]):
-                if piece_of[u_col[a]] != pk:
-                    xa[n_cross] = a
-                    xk[n_cross] = k
-                    n_cross += 1
+            p = piece_of[k]
+            last = prow[pstart[p + 1] - 1]
+            mid = u_start[k]
+            while mid < e and u_col[mid] <= last:
+                mid += 1
+            for a in range(mid, e):
+                xa[n_cross] = a
+                xk[n_cross] = k
+                n_cross += 1
+        u_mid[k] = mid
     # tasks: consecutive pieces, about n_rows / n_tasks_target rows each
     target = max(1, (n_rows + n_tasks_target - 1) // n_tasks_target)
     n_tasks = 0
@@ -162,23 +177,18 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks
             n_tasks += 1
             task_start[n_tasks] = p + 1
             acc = 0
-    for k in range(n_rows):
-        comp_of[k] = 1 if comp_size[comp_of[k]] >= split_min else 0  # reused: row is split
     return n_pieces, n_tasks, n_cross
 
 
 @njit(cache=True)
-def _piece_residual(p, prow, pstart, piece_of, split, u_start, u_col, u_val, dtl, x, r, xh):
+def _piece_residual(p, prow, pstart, u_start, u_mid, u_col, u_val, dtl, x, r, xh):
     """r -= (U + U^T) x within piece p (scatter in row order), xhat = (Dt + U_in) x."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
         s = 0.0
         xk = x[k]
-        chk = split[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
-            if chk and piece_of[j] != p:
-                continue
             s += u_val[a] * x[j]
             r[j] -= u_val[a] * xk
         r[k] -= s
@@ -186,18 +196,15 @@ def _piece_residual(p, prow, pstart, piece_of, split, u_start, u_col, u_val, dtl
 
 
 @njit(cache=True)
-def _piece_forward_setup(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt, dtl, r,
-                         t, pv, e1, e2):
+def _piece_forward_setup(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, r, t, pv, e1,
+                         e2):
     """rhat = (Dt+L_in)^-1 r and bhat (in t) in piece p; terms of rz and |bhat|^2."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
         rk = r[k] * inv_dt[k]
         bk = t[k] * inv_dt[k]
-        chk = split[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
-            if chk and piece_of[j] != p:
-                continue
             r[j] -= u_val[a] * rk
             t[j] -= u_val[a] * bk
         r[k] = rk
@@ -208,8 +215,8 @@ def _piece_forward_setup(p, prow, pstart, piece_of, split, u_start, u_col, u_val
 
 
 @njit(cache=True)
-def _piece_backward(p, it, beta, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt, dtl,
-                    kk, r, pv, t, q):
+def _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, kk, r,
+                    pv, t, q):
     """p = Dt rhat + beta p, t = (Dt+U_in)^-1 p, q = p + (D - 2 Dt) t, rows of piece p down."""
     for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
         k = prow[q_]
@@ -218,36 +225,27 @@ def _piece_backward(p, it, beta, prow, pstart, piece_of, split, u_start, u_col, 
         s0 = pk
         s1 = 0.0
         a = u_start[k]
-        e = u_start[k + 1]
-        if split[k]:
-            while a < e:
-                j = np.uint64(u_col[a])
-                if piece_of[j] == p:
-                    s0 -= u_val[a] * t[j]
-                a += 1
-        else:  # the serial sweep's two partial sums, the same numbers
-            while a + 1 < e:
-                s0 -= u_val[a] * t[np.uint64(u_col[a])]
-                s1 -= u_val[a + 1] * t[np.uint64(u_col[a + 1])]
-                a += 2
-            if a < e:
-                s0 -= u_val[a] * t[np.uint64(u_col[a])]
+        e = u_mid[k]
+        # the serial sweep's two partial sums: the same numbers for a whole body
+        while a + 1 < e:
+            s0 -= u_val[a] * t[np.uint64(u_col[a])]
+            s1 -= u_val[a + 1] * t[np.uint64(u_col[a + 1])]
+            a += 2
+        if a < e:
+            s0 -= u_val[a] * t[np.uint64(u_col[a])]
         tk = (s0 + s1) * inv_dt[k]
         t[k] = tk
         q[k] = pk + kk[k] * tk
 
 
 @njit(cache=True)
-def _piece_forward(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt, pv, t, q, e1):
+def _piece_forward(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, pv, t, q, e1):
     """q <- (Dt+L_in)^-1 q + t = Ahat p in piece p; terms of p.q."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
         yk = q[k] * inv_dt[k]
-        chk = split[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
-            if chk and piece_of[j] != p:
-                continue
             q[j] -= u_val[a] * yk
         qk = yk + t[k]
         q[k] = qk
@@ -255,22 +253,19 @@ def _piece_forward(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_
 
 
 @njit(cache=True)
-def _piece_upper_solve(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt, v, out):
+def _piece_upper_solve(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, v, out):
     for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
         k = prow[q_]
         s = v[k]
-        chk = split[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
-            if chk and piece_of[j] != p:
-                continue
             s -= u_val[a] * out[j]
         out[k] = s * inv_dt[k]
 
 
 @njit(parallel=True, cache=True)
-def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg, piece_of, split,
-            prow, pstart, task_start, n_tasks, xa, xk, n_cross, e1, e2):
+def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg, prow, pstart,
+            task_start, n_tasks, xa, xk, n_cross, e1, e2):
     """pressure.pcg on the pieces (see the module text); the same numbers when no
     body is split. Dot products are summed in row order, as pcg sums them."""
     dtl = cg[0]
@@ -289,7 +284,7 @@ def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, c
         t[k] = b[k]
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_residual(p, prow, pstart, piece_of, split, u_start, u_col, u_val, dtl, x, r, xh)
+            _piece_residual(p, prow, pstart, u_start, u_mid, u_col, u_val, dtl, x, r, xh)
     for c in range(n_cross):  # couplings between pieces: in r, not in xhat
         a = xa[c]
         k = xk[c]
@@ -298,8 +293,8 @@ def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, c
         r[j] -= u_val[a] * x[k]
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_forward_setup(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt,
-                                 dtl, r, t, pv, e1, e2)
+            _piece_forward_setup(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, r, t,
+                                 pv, e1, e2)
     rz = 0.0
     bnorm2 = 0.0
     for k in range(n_rows):
@@ -313,8 +308,8 @@ def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, c
         for it in range(1, max_iter + 1):
             for task in prange(n_tasks):
                 for p in range(task_start[task], task_start[task + 1]):
-                    _piece_backward(p, it, beta, prow, pstart, piece_of, split, u_start, u_col,
-                                    u_val, inv_dt, dtl, kk, r, pv, t, q)
+                    _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val,
+                                    inv_dt, dtl, kk, r, pv, t, q)
             for c in range(n_cross):  # q += E t, E the couplings between pieces
                 a = xa[c]
                 k = xk[c]
@@ -323,8 +318,8 @@ def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, c
                 q[j] += u_val[a] * t[k]
             for task in prange(n_tasks):
                 for p in range(task_start[task], task_start[task + 1]):
-                    _piece_forward(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt,
-                                   pv, t, q, e1)
+                    _piece_forward(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, pv, t, q,
+                                   e1)
             pq = 0.0
             for k in range(n_rows):
                 pq += e1[k]
@@ -351,17 +346,18 @@ def pcg_par(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, c
             rz = rz_new
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_upper_solve(p, prow, pstart, piece_of, split, u_start, u_col, u_val, inv_dt, xh, x)
+            _piece_upper_solve(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, xh, x)
     return its
 
 
 @njit(parallel=True, cache=True)
-def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, press, wall_d, wall_nx,
-                wall_ny, wall_on, pval, own, tstart, tpair, tsrc):
+def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, press, wall_d,
+                wall_nx, wall_ny, wall_on, pvt, own, tstart, tpos):
     """pressure.correct in threaded sweeps, the same numbers.
 
-    Sweep 1 (rows): each interacting pair's c_ij = (r_j - r_i) w / r^2 into
-    pval[a], each row's sums of P_j c_ij and c_ij into own[i]. Sweep 2
+    Sweep 1 (rows): each interacting pair's c_ij = (r_j - r_i) w / r^2, P_i
+    and P_i's term of the minimum into its transposed slot pvt[tpos[a]],
+    each row's sums of P_j c_ij and c_ij into own[i]. Sweep 2
     (particles): what the particle receives as the later particle of a pair
     (-P_i c_ij, -c_ij, the minimum with P_i), then its own row, in the
     serial order; then its velocity and position. The list's pairs that do
@@ -397,8 +393,11 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, press, wal
             sy += pj * ey
             cx += ex
             cy += ey
-            pval[a, 0] = ex
-            pval[a, 1] = ey
+            b = tpos[a]
+            pvt[b, 0] = ex
+            pvt[b, 1] = ey
+            pvt[b, 2] = press[i]
+            pvt[b, 3] = press[i] if inside else np.inf
         own[i, 0] = sx
         own[i, 1] = sy
         own[i, 2] = cx
@@ -411,17 +410,16 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, press, wal
         g3 = 0.0
         pm = press[i]
         for b in range(tstart[t], tstart[t + 1]):
-            a = tpair[b]
-            if not inside_re[a]:
+            if not inside_t[b]:
                 continue
-            pi = press[tsrc[b]]
-            ex = pval[a, 0]
-            ey = pval[a, 1]
+            pi = pvt[b, 2]
+            ex = pvt[b, 0]
+            ey = pvt[b, 1]
             g0 -= pi * ex
             g1 -= pi * ey
             g2 -= ex
             g3 -= ey
-            pm = min(pm, pi if pinv[a] > inv_re else np.inf)
+            pm = min(pm, pvt[b, 3])
         for a in range(start[t], start[t + 1]):
             if not inside_re[a]:
                 continue
@@ -456,10 +454,10 @@ def solve_pressure_par(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, parti
     n_pieces, n_tasks, n_cross = build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min,
                                               n_tasks_target, pw.lab, pw.comp_of, pw.comp_size,
                                               pw.comp_seen, pw.piece_of, pw.prow, pw.pstart,
-                                              pw.task_start, xa, xk)
-    its = pcg_par(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
-                  cfg.cg_max_iter, cg, pw.piece_of, pw.comp_of, pw.prow, pw.pstart, pw.task_start,
-                  n_tasks, xa, xk, n_cross, pw.terms[0], pw.terms[1])
+                                              pw.task_start, xa, xk, pw.u_mid)
+    its = pcg_par(n_rows, u_start, pw.u_mid, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
+                  cfg.cg_max_iter, cg, pw.prow, pw.pstart, pw.task_start, n_tasks, xa, xk, n_cross,
+                  pw.terms[0], pw.terms[1])
     if its == -2:
         return False
     if its < 0:

@@ -271,13 +271,14 @@ def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, pair_idx, a_val, out):
 # conjugate gradient of a large body differs). Compiled only when first used.
 
 # Work of the threaded step, particle-sized (capacity c). pairs: the list-sized part
-# (grown with the list): pval (m, 4) pair terms, pinv (m) 1/r, flags (2, m) bool
-# (interacting at r*, collision), pint (4, m) int: transposed list (pair, first
-# particle), couplings between CG pieces (position, row).
+# (grown with the list): pval (m, 4) pair terms by list position, pvt (m, 4) by
+# transposed slot, pinv (m) 1/r, flags (4, m) bool (interacting at r*, collision; by
+# position, then by slot), pint (3, m) int: slot of each pair (neighbours.transpose_list),
+# couplings between CG pieces (position, row).
 ParWork = namedtuple(
     "ParWork",
     ["rank", "tstart", "own", "row_count", "lab", "comp_of", "comp_size", "comp_seen",
-     "piece_of", "prow", "pstart", "task_start", "terms", "list_version"],
+     "piece_of", "prow", "pstart", "task_start", "terms", "u_mid", "list_version"],
 )
 
 
@@ -289,17 +290,19 @@ def make_par_work(capacity, m):
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
         comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), prow=f(c, np.int64),
         pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64), terms=f((2, c)),
+        u_mid=f(c + 1, np.int64),
         list_version=f(1, np.int64) - 1,
     )
     return pw, _par_pairs(m)
 
 
 def _par_pairs(m):
-    return (np.zeros((m, 4)), np.zeros(m), np.zeros((2, m), np.bool_), np.zeros((4, m), np.int64))
+    return (np.zeros((m, 4)), np.zeros((m, 4)), np.zeros(m), np.zeros((4, m), np.bool_),
+            np.zeros((3, m), np.int64))
 
 
 @njit(cache=True)
-def _ensure_list_par(cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint):
+def _ensure_list_par(cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
     """_ensure_list, and the transposed list whenever the list is new (also after a
     build elsewhere, e.g. in `sample`)."""
     nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
@@ -307,12 +310,13 @@ def _ensure_list_par(cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pin
         m = nbr.shape[0]
         if pval.shape[0] < m:
             pval = np.empty((m, 4))
+            pvt = np.empty((m, 4))
             pinv = np.empty(m)
-            flags = np.empty((2, m), dtype=np.bool_)
-            pint = np.empty((4, m), dtype=np.int64)
-        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pint[0], pint[1])
+            flags = np.empty((4, m), dtype=np.bool_)
+            pint = np.empty((3, m), dtype=np.int64)
+        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pint[0])
         pw.list_version[0] = ws.counters[C_REBUILDS]
-    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
 
 
 @njit(cache=True)
@@ -334,35 +338,37 @@ def _guard(cfg, pos, vel, press, n, ws):
 
 @njit(cache=True)
 def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-             wpair, pair_idx, a_val, pval, pinv, flags, pint):
-    """`step` on threads. Returns (status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)."""
+             wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
+    """`step` on threads. Returns (status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags,
+    pint)."""
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
-    nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = _ensure_list_par(
-        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)
+    nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
+        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
     t = _lap(pf, tm, T_LIST, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
-    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.lap, pval, pw.own, pw.tstart,
+    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.lap, pvt, pw.own, pw.tstart,
                     pint[0])
     t = _lap(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
                            fwet_tab, ws.lap, ws.acc, ws.gamma)
     t = _lap(pf, tm, T_WALL_TABLES, t)
-    nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = _ensure_list_par(
-        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)
+    nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
+        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
     t = _lap(pf, tm, T_LIST, t)
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
-                                                 pval, flags[1], pw.row_count, pw.tstart, pint[0])
+                                                 pval, pvt, flags[1], flags[3], pw.row_count,
+                                                 pw.tstart, pint[0])
     t = _lap(pf, tm, T_COLLISION, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _lap(pf, tm, T_WALL, t)
     cnbr = pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, flags[0], pw.own,
-                       pw.row_count, pw.tstart, pint[0])
+                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pvt, pinv, flags[0], flags[2],
+                       pw.own, pw.row_count, pw.tstart, pint[0])
     t = _lap(pf, tm, T_DENSITY, t)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
@@ -370,41 +376,41 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _lap(pf, tm, T_ASSEMBLY, t)
     ok = solve_pressure_par(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
                             ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters,
-                            ws.parent, pw, pint[2], pint[3], split_min, n_tasks)
+                            ws.parent, pw, pint[1], pint[2], split_min, n_tasks)
     t = _lap(pf, tm, T_CG, t)
     if not ok:
-        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
-    correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], press, ws.wall_d,
-                ws.wall_nx, ws.wall_ny, ws.wall_on, pval, pw.own, pw.tstart, pint[0], pint[1])
+        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+    correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], flags[2], press, ws.wall_d,
+                ws.wall_nx, ws.wall_ny, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
     t = _lap(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _lap(pf, tm, T_GUARD, t)
-    return status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    return status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
 
 
 @njit(cache=True)
 def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks,
-                     nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint):
-    """counted_step with step_par. Returns (ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint)."""
-    status, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = step_par(
+                     nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
+    """counted_step with step_par. Returns (ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)."""
+    status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = step_par(
         cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr, wpair,
-        pair_idx, a_val, pval, pinv, flags, pint)
+        pair_idx, a_val, pval, pvt, pinv, flags, pint)
     ws.counters[C_STEPS] += 1
     ws.counters[C_PAR_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
         ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
-    return status == STATUS_OK, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    return status == STATUS_OK, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
 
 
 @njit(cache=True)
 def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-                wpair, pair_idx, a_val, pval, pinv, flags, pint, n_steps):
+                wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint, n_steps):
     """advance with step_par."""
     for _ in range(n_steps):
-        ok, nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint = counted_step_par(
+        ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
             cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-            wpair, pair_idx, a_val, pval, pinv, flags, pint)
+            wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
         if not ok:
             break
-    return nbr, wpair, pair_idx, a_val, pval, pinv, flags, pint
+    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint

@@ -91,18 +91,17 @@ def test_pieces_cg_solves_the_system():
     x_serial = np.zeros(cap)
     its = pressure.pcg(n_rows, us, uc, a_val, d, b, x_serial, 1.2, 1e-8, 500, np.zeros((8, cap)))
     assert its > 0
-    pw, (_, _, _, pint) = make_par_work(cap, nbr.shape[0])
+    pw, (_, _, _, _, pint) = make_par_work(cap, nbr.shape[0])
     for split_min, identical in ((10 ** 9, True), (10, False)):
         x = np.zeros(cap)
         n_pieces, n_tasks, n_cross = pressure_par.build_pieces(
             n_rows, ws.particle_of, ws.parent, us, uc, split_min, 4, pw.lab, pw.comp_of,
-            pw.comp_size, pw.comp_seen, pw.piece_of, pw.prow, pw.pstart, pw.task_start, pint[2],
-            pint[3])
+            pw.comp_size, pw.comp_seen, pw.piece_of, pw.prow, pw.pstart, pw.task_start, pint[1],
+            pint[2], pw.u_mid)
         assert (n_cross == 0) == identical and n_pieces == (1 if identical else pressure_par.N_PIECES)
-        its_p = pressure_par.pcg_par(n_rows, us, uc, a_val, d, b, x, 1.2, 1e-8, 500,
-                                     np.zeros((8, cap)), pw.piece_of, pw.comp_of, pw.prow, pw.pstart,
-                                     pw.task_start, n_tasks, pint[2], pint[3], n_cross, pw.terms[0],
-                                     pw.terms[1])
+        its_p = pressure_par.pcg_par(n_rows, us, pw.u_mid, uc, a_val, d, b, x, 1.2, 1e-8, 500,
+                                     np.zeros((8, cap)), pw.prow, pw.pstart, pw.task_start, n_tasks,
+                                     pint[1], pint[2], n_cross, pw.terms[0], pw.terms[1])
         assert its_p > 0
         err = np.linalg.norm(x[:n_rows] - direct) / np.linalg.norm(direct)
         assert err < 1e-6
