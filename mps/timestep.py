@@ -10,6 +10,7 @@ The Python side calls `advance` for a block of steps (one output interval),
 so the loop over steps runs in compiled code.
 """
 
+import os
 from collections import namedtuple
 
 import numpy as np
@@ -30,6 +31,14 @@ from .forces import (
 from .neighbours import build_list, needs_rebuild, transpose_list
 from .pressure import correct, number_density, poisson_system, solve_pressure
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
+
+# The threaded step meets its threads at a barrier some 150 times a step (3 per CG
+# iteration). OpenMP's default lets a waiting thread spin for about 300,000 turns:
+# on a host whose other core is busy with another job that spinning holds the core
+# the late thread needs, and a barrier took 7 ms instead of 20 us (measured here,
+# load 4.7 on 2 cores). A short spin, then sleep: 17-26 us there, ~10 us when idle.
+# Set before numba starts its OpenMP pool (at the first threaded call).
+os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 # Scalars the compiled code needs, SI units (lengths relative to l0 are marked).
 Config = namedtuple(
