@@ -185,14 +185,15 @@ def _piece_residual(p, prow, pstart, u_start, u_mid, u_col, u_val, dtl, x, r, xh
     """r -= (U + U^T) x within piece p (scatter in row order), xhat = (Dt + U_in) x."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
+        ku = np.uint64(k)  # unsigned: no wraparound test per access
         s = 0.0
-        xk = x[k]
+        xk = x[ku]
         for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
             s += u_val[a] * x[j]
             r[j] -= u_val[a] * xk
-        r[k] -= s
-        xh[k] = dtl[k] * xk + s
+        r[ku] -= s
+        xh[ku] = dtl[ku] * xk + s
 
 
 @njit(cache=True)
@@ -201,17 +202,18 @@ def _piece_forward_setup(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, 
     """rhat = (Dt+L_in)^-1 r and bhat (in t) in piece p; terms of rz and |bhat|^2."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
-        rk = r[k] * inv_dt[k]
-        bk = t[k] * inv_dt[k]
+        ku = np.uint64(k)  # unsigned: no wraparound test per access
+        rk = r[ku] * inv_dt[ku]
+        bk = t[ku] * inv_dt[ku]
         for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
             r[j] -= u_val[a] * rk
             t[j] -= u_val[a] * bk
-        r[k] = rk
-        pk = dtl[k] * rk
-        pv[k] = pk
-        e1[k] = rk * pk
-        e2[k] = bk * dtl[k] * bk
+        r[ku] = rk
+        pk = dtl[ku] * rk
+        pv[ku] = pk
+        e1[ku] = rk * pk
+        e2[ku] = bk * dtl[ku] * bk
 
 
 @njit(cache=True)
@@ -220,8 +222,9 @@ def _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val, inv
     """p = Dt rhat + beta p, t = (Dt+U_in)^-1 p, q = p + (D - 2 Dt) t, rows of piece p down."""
     for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
         k = prow[q_]
-        pk = pv[k] if it == 1 else dtl[k] * r[k] + beta * pv[k]
-        pv[k] = pk
+        ku = np.uint64(k)  # unsigned: no wraparound test per access
+        pk = pv[ku] if it == 1 else dtl[ku] * r[ku] + beta * pv[ku]
+        pv[ku] = pk
         s0 = pk
         s1 = 0.0
         a = u_start[k]
@@ -233,9 +236,9 @@ def _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val, inv
             a += 2
         if a < e:
             s0 -= u_val[a] * t[np.uint64(u_col[a])]
-        tk = (s0 + s1) * inv_dt[k]
-        t[k] = tk
-        q[k] = pk + kk[k] * tk
+        tk = (s0 + s1) * inv_dt[ku]
+        t[ku] = tk
+        q[ku] = pk + kk[ku] * tk
 
 
 @njit(cache=True)
@@ -243,24 +246,26 @@ def _piece_forward(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, pv, t,
     """q <- (Dt+L_in)^-1 q + t = Ahat p in piece p; terms of p.q."""
     for q_ in range(pstart[p], pstart[p + 1]):
         k = prow[q_]
-        yk = q[k] * inv_dt[k]
+        ku = np.uint64(k)  # unsigned: no wraparound test per access
+        yk = q[ku] * inv_dt[ku]
         for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
             q[j] -= u_val[a] * yk
-        qk = yk + t[k]
-        q[k] = qk
-        e1[k] = pv[k] * qk
+        qk = yk + t[ku]
+        q[ku] = qk
+        e1[ku] = pv[ku] * qk
 
 
 @njit(cache=True)
 def _piece_upper_solve(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, v, out):
     for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
         k = prow[q_]
-        s = v[k]
+        ku = np.uint64(k)  # unsigned: no wraparound test per access
+        s = v[ku]
         for a in range(u_start[k], u_mid[k]):
             j = np.uint64(u_col[a])
             s -= u_val[a] * out[j]
-        out[k] = s * inv_dt[k]
+        out[ku] = s * inv_dt[ku]
 
 
 @njit(parallel=True, cache=True)
