@@ -28,7 +28,7 @@ from .clusters import _find
 from .wall import table_lookup
 
 N_PIECES = 2  # pieces of a large body: one per core of this 2-core host (README "Threads")
-SPLIT_MIN_ROWS = 2000  # a body of fewer rows is solved whole (serial numbers); see README
+SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); see README
 
 
 @njit(parallel=True, cache=True)

@@ -37,10 +37,14 @@ SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detach
 
 _TABLE_CACHE = {}
 
-# Threads (Numerics.threads > 1) pay from about this many particles on (README
-# "Threads": measured break-even); below it a run takes the serial step even when
-# it may use threads. The numbers do not depend on the choice (pressure_par.py).
-PAR_MIN_PARTICLES = 1000
+# Threads (Numerics.threads > 1) are used from this many particles on; below it a
+# run takes the serial step even when it may use threads. Why 3000 (README
+# "Threads"): the threaded step meets its threads about 3 times per CG iteration,
+# 10-25 us each (measured), and its CG runs one body on one thread unless the body
+# has pressure_par.SPLIT_MIN_ROWS (= 3000) rows; a 1000-particle droplet's step
+# (about 1 ms on a quiet core) would gain nothing. Not larger than SPLIT_MIN_ROWS,
+# so the threaded step's numbers are the serial ones whenever no body is split.
+PAR_MIN_PARTICLES = 3000
 
 
 def set_threads(threads):

@@ -106,3 +106,20 @@ def test_pieces_cg_solves_the_system():
         err = np.linalg.norm(x[:n_rows] - direct) / np.linalg.norm(direct)
         assert err < 1e-6
         assert np.array_equal(x[:n_rows], x_serial[:n_rows]) == identical
+
+
+def test_threads_validated_and_recorded(tmp_path):
+    import pytest
+
+    from mps import params as P
+    from mps.api import run_droplet
+    from mps.provenance import write_netcdf
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(P.ParameterError, match="threads"):
+            P.validate(make_params(1.0, 14.7, threads=bad))
+    ds = run_droplet(4.254, 250.0, t_end_s=0.002, sample_dt_s=0.001, threads=2)
+    write_netcdf(ds, tmp_path / "d.nc")
+    import xarray as xr
+    with xr.open_dataset(tmp_path / "d.nc") as back:
+        # 1 particle: far below PAR_MIN_PARTICLES, so the serial step ran
+        assert back.attrs["param_threads"] == 2 and back.attrs["stat_threaded_steps"] == 0
