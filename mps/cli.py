@@ -149,7 +149,28 @@ def _compile_warmup():
     return time.perf_counter() - t0
 
 
+def cmd_bench_scaling(a):
+    import numpy as np
+
+    from .profiling import thread_scaling
+    threads = a.threads or 2
+    n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
+                                     threads=threads)
+    for mode, ts in times.items():
+        med = float(np.median(ts))
+        print(f"{mode:<12} N={n}: median {1e3 * med:.2f} ms/step, {n / med / 1e6:.3f} M particle-steps/s "
+              f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms), CG {iters[mode]:.1f} it/solve")
+    two = np.array(times[f"threaded_{threads}"])
+    for ref in ("serial", "threaded_1"):
+        r = np.array(times[ref]) / two
+        print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
+              f"median {np.median(r):.2f}")
+    return 0
+
+
 def cmd_bench(a):
+    if a.scaling:
+        return cmd_bench_scaling(a)
     from .api import run_droplet
     compile_s = _compile_warmup()
     numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
@@ -286,6 +307,13 @@ def build_parser():
     b.add_argument("--json", action="store_true")
     b.add_argument("--no-progress", action="store_true")
     _add_threads(b)
+    b.add_argument("--scaling", action="store_true",
+                   help="time one state of the droplet by the serial step and the threaded step on "
+                        "1 and on --threads (default 2) threads, in turn (README 'Threads'); "
+                        "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles")
+    b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
+    b.add_argument("--steps", type=int, default=20, help="timed steps per run with --scaling")
+    b.add_argument("--repeats", type=int, default=4, help="runs of each with --scaling")
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("stability", help="run the suite of hard cases, write a table",

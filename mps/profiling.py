@@ -84,3 +84,50 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
         b.growable = F.advance_flow(*head, *b.growable, n_steps, *extra)
         best_f = min(best_f, (time.perf_counter() - t0) / n_steps)
     return 1e6 * best_d, 1e6 * best_f
+
+
+def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20):
+    """Per-step time of one droplet state advanced by the serial step, the threaded
+    step on 1 thread and on `threads` threads, in turn, `repeats` times.
+
+    Every run starts from a copy of the same state (the droplet after
+    warmup_steps serial steps) and is timed after 2 untimed steps (cache
+    load, work arrays). The threaded step is used whatever the size (the
+    PAR_MIN_PARTICLES switch is bypassed). Returns (n, {mode: [s per step]},
+    {mode: CG iterations per solve}); modes "serial", "threaded_1",
+    f"threaded_{threads}".
+    """
+    import copy
+
+    from . import simulation as S
+    from .api import make_params
+    from .scenes.droplet import droplet_positions
+    from .wall import flat_wall
+
+    p = make_params(l0_mm, k, dt_s=dt_s)
+    base = S.Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    base.advance(warmup_steps)
+    modes = [("serial", 1), ("threaded_1", 1), (f"threaded_{threads}", threads)]
+    times = {m: [] for m, _ in modes}
+    iters = {}
+    par_min = S.PAR_MIN_PARTICLES
+    S.PAR_MIN_PARTICLES = 0
+    try:
+        for _ in range(repeats):
+            for mode, k_threads in modes:
+                sim = copy.deepcopy(base)
+                sim.threads = 1 if mode == "serial" else max(2, k_threads)
+                # the threaded step on k_threads numba threads
+                sim.set_threads_to = k_threads
+                sim.advance(2)
+                c0 = sim.stats()
+                t0 = time.perf_counter()
+                sim.advance(steps)
+                times[mode].append((time.perf_counter() - t0) / steps)
+                c1 = sim.stats()
+                iters[mode] = ((c1["cg_iterations_mean"] * c1["cg_solves"]
+                                - c0["cg_iterations_mean"] * c0["cg_solves"])
+                               / max(c1["cg_solves"] - c0["cg_solves"], 1))
+    finally:
+        S.PAR_MIN_PARTICLES = par_min
+    return base.n, times, iters

@@ -124,7 +124,7 @@ class Simulation:
             self.growable = serial_loop(*head, *self.growable, *tail)
             return
         from .pressure_par import SPLIT_MIN_ROWS
-        k = set_threads(self.threads)
+        k = set_threads(getattr(self, "set_threads_to", self.threads))
         if self.par_work is None:
             self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
                                                           self.growable[0].shape[0])
