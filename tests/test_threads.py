@@ -123,3 +123,11 @@ def test_threads_validated_and_recorded(tmp_path):
     with xr.open_dataset(tmp_path / "d.nc") as back:
         # 1 particle: far below PAR_MIN_PARTICLES, so the serial step ran
         assert back.attrs["param_threads"] == 2 and back.attrs["stat_threaded_steps"] == 0
+
+
+def test_bench_scaling_runs(capsys):
+    from mps.cli import main
+    assert main(["bench", "--scaling", "--l0", "2.127", "--k", "1", "--steps", "2",
+                 "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "serial" in out and "threaded_1" in out and "threaded_2" in out and "median" in out
