@@ -56,6 +56,13 @@ def _add_numerics(p):
                         f"(default {_NU.cg_tol:g})")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
+    _add_threads(g)
+
+
+def _add_threads(g):
+    g.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads of the step (default 1). Only runs of 3000 particles or more "
+                        "use them; give a large run 2 on this 2-core host (README 'Threads')")
 
 
 def _add_run(p):
@@ -90,6 +97,8 @@ def _numerics(a):
         out["cg_tol"] = a.cg_tol
     if a.allow_unstable_dt:
         out["check_dt"] = False
+    if a.threads is not None:
+        out["threads"] = a.threads
     return out
 
 
@@ -186,11 +195,34 @@ def _k_or_reference(a):
     return reference_k(l0_mm=a.l0) if a.k is None else a.k
 
 
+def cmd_bench_scaling(a):
+    import numpy as np
+
+    from .profiling import thread_scaling
+    threads = a.threads or 2
+    n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
+                                     threads=threads)
+    for mode, ts in times.items():
+        med = float(np.median(ts))
+        print(f"{mode:<12} N={n}: median {1e3 * med:.2f} ms/step, {n / med / 1e6:.3f} M particle-steps/s "
+              f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms), CG {iters[mode]:.1f} it/solve")
+    two = np.array(times[f"threaded_{threads}"])
+    for ref in ("serial", "threaded_1"):
+        r = np.array(times[ref]) / two
+        print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
+              f"median {np.median(r):.2f}")
+    return 0
+
+
 def cmd_bench(a):
+    if a.scaling:
+        return cmd_bench_scaling(a)
     from .api import run_droplet
     a.k = _k_or_reference(a)
     compile_s = _compile_warmup()
     numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
+    if a.threads is not None:
+        numerics["threads"] = a.threads
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a), **numerics)
     n, steps, wall = int(ds.n_particles), int(ds.steps), float(ds.wall_time_s)
     res = {
@@ -200,6 +232,7 @@ def cmd_bench(a):
         "compile_or_load_s": compile_s, "cg_iterations_mean": float(ds.cg_iterations_mean),
         "terminal_velocity_m_s": float(ds.terminal_velocity), "status": ds.attrs["status"],
         "projected_2s_wall_time_s": wall * (2.0 / a.t_end),
+        "threads": int(ds.attrs["param_threads"]), "threaded_steps": int(ds.attrs["stat_threaded_steps"]),
     }
     if a.json:
         print(json.dumps(res, indent=2))
@@ -227,7 +260,8 @@ def cmd_profile(a):
               f"in the flow loop (empty schedule): the flow machinery costs {f_us - d_us:+.1f} "
               f"us/step ({100 * (f_us - d_us) / d_us:+.1f} %), which a droplet run does not pay")
         return 0
-    p = make_params(a.l0, a.k, a.angle)
+    p = make_params(a.l0, a.k, a.angle, **({} if a.dt is None else {"dt_s": a.dt}),
+                    **({} if a.threads is None else {"threads": a.threads}))
     positions = [[0.0, p.l0_m]] if a.lone else droplet_positions(p.l0_m)
     sim = Simulation(p, positions, flat_wall(-0.1, 25.0))
     from .clock import constant_rate
@@ -241,7 +275,8 @@ def cmd_profile(a):
         print(f"  {name:<19} {sec:8.3f} s {us:9.1f} us/step {pct:5.1f} %")
     st = sim.stats()
     print(f"  CG solves {st['cg_solves']} ({st['cg_iterations_mean']:.1f} it/solve), "
-          f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps")
+          f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps, "
+          f"threaded steps {st['threaded_steps']} (threads {st['threads']})")
     return 0
 
 
@@ -320,6 +355,14 @@ def build_parser():
                    help="CG tolerance (default: the solver's, 1e-6)")
     b.add_argument("--json", action="store_true")
     b.add_argument("--no-progress", action="store_true")
+    _add_threads(b)
+    b.add_argument("--scaling", action="store_true",
+                   help="time one state of the droplet by the serial step and the threaded step on "
+                        "1 and on --threads (default 2) threads, in turn (README 'Threads'); "
+                        "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles")
+    b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
+    b.add_argument("--steps", type=int, default=20, help="timed steps per run with --scaling")
+    b.add_argument("--repeats", type=int, default=4, help="runs of each with --scaling")
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("stability", help="run the suite of hard cases, write a table",
@@ -340,6 +383,8 @@ def build_parser():
     pr.add_argument("--steps", type=int, default=2000)
     pr.add_argument("--warmup", type=int, default=2000)
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
+    pr.add_argument("--dt", type=float, default=None, help="time step in s (default 5e-5)")
+    _add_threads(pr)
     pr.add_argument("--flow-overhead", action="store_true",
                     help="time the same droplet in the droplet loop and in the flow loop")
     pr.set_defaults(func=cmd_profile)

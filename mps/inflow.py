@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from .clusters import label_clusters
-from .timestep import C_STEPS, _ensure_list, counted_step
+from .timestep import C_STEPS, _ensure_list, counted_step, counted_step_par
 
 # What crosses the line, one entry per first crossing (capacity = particles a
 # run can create): time, particle id, velocity, height, and the size and top
@@ -270,3 +270,36 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr
         mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
         remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
     return nbr, wpair, pair_idx, a_val
+
+
+@njit(cache=True)
+def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
+                     n_tasks, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint, n_steps, ids,
+                     sched_step, sched_port, port_start, sites, fpar, fstat, x_old, crossed, ejected,
+                     fast, cr, top):
+    """advance_flow with the threaded step (timestep.step_par): the same loop. A list
+    rebuilt for the crossings' clusters is transposed by the next step (list version)."""
+    dt = cfg.dt
+    for _ in range(n_steps):
+        step_no = ws.counters[C_STEPS]
+        create_particles(pos, vel, press, ws.press_raw, ids, n_arr, step_no, sched_step,
+                         sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
+        n = n_arr[0]
+        for i in range(n):
+            x_old[i] = pos[i, 0]
+        ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
+            cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
+            wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
+        if not ok:
+            break
+        c0 = fstat[F_CROSSINGS]
+        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
+                         cr.pid, cr.vx, cr.vy, cr.h, fstat)
+        if fstat[F_CROSSINGS] > c0:
+            nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx,
+                                                       a_val)
+            label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
+                                    fstat[F_CROSSINGS], top)
+        mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
+        remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint

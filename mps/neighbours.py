@@ -128,3 +128,32 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
             cursor += dx * dx + dy * dy < cut2
     start[n] = cursor
     return nbr
+
+
+@njit(cache=True)
+def transpose_list(n, order, start, nbr, rank, tstart, tpos):
+    """The half list seen from its second particle, for the threaded step.
+
+    The pairs whose later particle is order[t] get the slots
+    tstart[t]:tstart[t+1] of a second, transposed list, in increasing list
+    position a (the order in which the serial sweep adds them to that
+    particle); tpos[a] is pair a's slot there. A threaded sweep writes each
+    pair's terms for the later particle into its slot, then every particle
+    reads its slots in order: the serial sums, with no two threads writing
+    the same particle and no scattered reads. Built once per list build.
+    """
+    for s in range(n):
+        rank[order[s]] = s
+    for t in range(n + 1):
+        tstart[t] = 0
+    for a in range(start[n]):
+        tstart[rank[nbr[a]] + 1] += 1
+    for t in range(n):
+        tstart[t + 1] += tstart[t]
+    for a in range(start[n]):  # in increasing a: each particle's slots fill in serial order
+        t = rank[nbr[a]]
+        tpos[a] = tstart[t]
+        tstart[t] += 1
+    for t in range(n, 0, -1):  # the fill advanced every start by its count: shift back
+        tstart[t] = tstart[t - 1]
+    tstart[0] = 0

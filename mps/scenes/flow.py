@@ -166,11 +166,13 @@ class FlowSimulation(Simulation):
             self.layout["droplet_diameter_mm"] = float(inlet_droplet_diameter_mm)
 
     def advance(self, n_steps):
-        self.growable = F.advance_flow(
-            self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
-            self.n_arr, self.work, *self.growable, int(n_steps), self.ids, self.sched_step,
-            self.sched_port, self.port_start, self.sites, self.fpar, self.fstat, self.x_old,
-            self.crossed, self.ejected, self.fast, self.cross, self.cluster_top_scratch)
+        self.call_step_loop(
+            F.advance_flow, F.advance_flow_par,
+            (self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
+             self.n_arr, self.work),
+            (int(n_steps), self.ids, self.sched_step, self.sched_port, self.port_start, self.sites,
+             self.fpar, self.fstat, self.x_old, self.crossed, self.ejected, self.fast, self.cross,
+             self.cluster_top_scratch))
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 
