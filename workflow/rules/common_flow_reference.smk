@@ -2,28 +2,21 @@
 # of the reference, regime and inlet studies, their runtimes.
 from pathlib import Path
 
-import xarray as xr
-
 from mps import flow_reference as FR
 from mps.params import INLETS
 
 FREF = config["flow_reference"]
 
 
-def _reference_k():
-    """The reference k: the config's, or the archive's optimal k at the reference l0."""
+def reference_flow_k():
+    """The reference k: the config's, else the optimal k at the reference l0 from this run's
+    optimal_k table, else from the project's archive (mps.cli.reference_k). Called only
+    when a flow-reference job is in the DAG (input functions), so other targets never need it."""
     if FREF["k"] is not None:
         return float(FREF["k"])
+    from mps.cli import reference_k
     path = Path(table("optimal_k"))
-    if not path.exists():
-        raise ValueError(f"config: flow_reference.k is null but {path} does not exist: run the "
-                         "study's optimal-k search first (snakemake optimal_k) or set flow_reference.k")
-    with xr.open_dataset(path) as opt:
-        at = {"l0_mm": FREF["l0_mm"]}
-        return float(opt.k_opt.sel(at, method="nearest").item())
-
-
-REF_FLOW_K = _reference_k() if FREF["inflow_mm2_s"] else None
+    return reference_k(table=path if path.exists() else None, l0_mm=FREF["l0_mm"])
 
 
 def flow_study_file(inlet, l0, k, q, seed):
@@ -44,7 +37,7 @@ def _table3_runs(l0, k, q):
 def reference_runs(inlet=None, inflows=None):
     inlet = inlet or FREF["inlet"]
     inflows = FREF["inflow_mm2_s"] if inflows is None else inflows
-    return [flow_study_file(inlet, FREF["l0_mm"], REF_FLOW_K, q, s)
+    return [flow_study_file(inlet, FREF["l0_mm"], reference_flow_k(), q, s)
             for q in inflows for s in range(FREF["seeds"])]
 
 
@@ -71,7 +64,7 @@ def inlet_runs():
     ins = FREF["inlets"]
     out = []
     for case in ins["cases"]:
-        k = REF_FLOW_K if case["k"] is None else case["k"]
+        k = reference_flow_k() if case["k"] is None else case["k"]
         out += [flow_study_file(inlet, case["l0_mm"], k, q, s) for inlet in ins["families"]
                 for q in ins["inflow_mm2_s"] for s in range(ins["seeds"])]
     return out

@@ -34,8 +34,8 @@ rule flow_study_run:
 
 rule table_reference_flow:
     input:
-        reference=reference_runs(),
-        coarse=coarse_runs(),
+        reference=lambda w: reference_runs(),
+        coarse=lambda w: coarse_runs(),
     output:
         reference=table("reference_flow"),
         reference_csv=table("reference_flow", "csv"),
@@ -57,8 +57,8 @@ rule table_reference_flow:
 
 rule table_flow_regime:
     input:
-        regime=regime_runs(),
-        reference=reference_runs(),
+        regime=lambda w: regime_runs(),
+        reference=lambda w: reference_runs(),
     output:
         nc=table("flow_regime"),
         csv=table("flow_regime", "csv"),
@@ -80,7 +80,7 @@ rule table_flow_regime:
 
 rule table_flow_inlets:
     input:
-        inlets=inlet_runs(),
+        inlets=lambda w: inlet_runs(),
     output:
         nc=table("flow_inlets"),
         csv=table("flow_inlets", "csv"),
