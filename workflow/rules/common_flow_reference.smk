@@ -16,7 +16,7 @@ def reference_flow_k():
         return float(FREF["k"])
     from mps.cli import reference_k
     path = Path(table("optimal_k"))
-    return reference_k(table=path if path.exists() else None, l0_mm=FREF["l0_mm"])
+    return reference_k(path if path.exists() else None, FREF["l0_mm"])
 
 
 def flow_study_file(inlet, l0, k, q, seed):
