@@ -42,10 +42,10 @@ def reference_runs(inlet=None, inflows=None):
 
 
 def coarse_runs():
-    """Table 3's cases (not the hard ones) at the reference's inflows, as the flow study ran them."""
+    """Table 3's cases and the hard ones at the reference's inflows, as the flow study ran them."""
     qs = {study.inflow_str(q) for q in FREF["inflow_mm2_s"]}
     return [flow_file(study.l0_str(l0), study.inflow_str(q), str(s))
-            for _n, l0, _k, q, hard in FLOW_SPECS if not hard and study.inflow_str(q) in qs
+            for _n, l0, _k, q, hard in FLOW_SPECS if study.inflow_str(q) in qs
             for s in study.flow_seeds(config, hard)]
 
 

@@ -40,7 +40,7 @@ def _colour(l0):
 
 def fig_distributions(reference, regime, versus, png, pdf):
     qs = sorted(set(np.round(reference.inflow_mm2_s.values, 3).tolist()))
-    fig, axes = plt.subplots(1, len(qs), figsize=(3.2 * len(qs), 3.0), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(qs), figsize=(3.4 * len(qs), 4.2), sharey=True, squeeze=False)
     centres = reference.velocity_bin.values
     width = centres[1] - centres[0]
     for ax, q in zip(axes[0], qs, strict=True):
@@ -65,7 +65,7 @@ def fig_distributions(reference, regime, versus, png, pdf):
         ax.set_title(f"Q = {q:g} mm$^2$/s", fontsize=9)
         ax.set_xlabel("x-velocity at the line (m/s)")
         ax.set_xlim(0.0, 1.2)
-        ax.legend(fontsize=6, loc="upper right")
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
     axes[0][0].set_ylabel("probability density (s/m)")
     axes[0][0].set_yscale("log")
     fig.suptitle("Crossing velocities: reference (l0 = 0.2 mm, black) and coarse resolutions",
