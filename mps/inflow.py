@@ -243,32 +243,51 @@ def label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0, c1, 
 
 
 @njit(cache=True)
+def before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites, fpar,
+                fstat, x_old):
+    """Create the particles due, keep every x for the crossing test; returns n."""
+    create_particles(pos, vel, press, ws.press_raw, ids, n_arr, ws.counters[C_STEPS], sched_step,
+                     sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
+    n = n_arr[0]
+    for i in range(n):
+        x_old[i] = pos[i, 0]
+    return n
+
+
+@njit(cache=True)
+def after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair, pair_idx, a_val, fpar, fstat,
+               x_old, crossed, ejected, fast, cr, top):
+    """Record the step's crossings (and what crosses), ejections, removals; returns the list
+    arrays (rebuilt here only when stale, as the next step would at the same positions)."""
+    dt = cfg.dt
+    step_no = ws.counters[C_STEPS] - 1   # the step just counted
+    c0 = fstat[F_CROSSINGS]
+    record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
+                     cr.pid, cr.vx, cr.vy, cr.h, fstat)
+    if fstat[F_CROSSINGS] > c0:
+        nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
+        label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
+                                fstat[F_CROSSINGS], top)
+    mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
+    remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+    return nbr, wpair, pair_idx, a_val
+
+
+@njit(cache=True)
 def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr, wpair,
                  pair_idx, a_val, n_steps, ids, sched_step, sched_port, port_start, sites, fpar,
                  fstat, x_old, crossed, ejected, fast, cr, top):
     """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove."""
-    dt = cfg.dt
     for _ in range(n_steps):
-        step_no = ws.counters[C_STEPS]
-        create_particles(pos, vel, press, ws.press_raw, ids, n_arr, step_no, sched_step,
-                         sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
-        n = n_arr[0]
-        for i in range(n):
-            x_old[i] = pos[i, 0]
+        n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
+                        fpar, fstat, x_old)
         ok, nbr, wpair, pair_idx, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
                                                     press, n, ws, nbr, wpair, pair_idx, a_val)
         if not ok:
             break
-        c0 = fstat[F_CROSSINGS]
-        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
-                         cr.pid, cr.vx, cr.vy, cr.h, fstat)
-        if fstat[F_CROSSINGS] > c0:
-            nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx,
-                                                       a_val)
-            label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
-                                    fstat[F_CROSSINGS], top)
-        mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
-        remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+        nbr, wpair, pair_idx, a_val = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair,
+                                                 pair_idx, a_val, fpar, fstat, x_old, crossed,
+                                                 ejected, fast, cr, top)
     return nbr, wpair, pair_idx, a_val
 
 
@@ -279,27 +298,15 @@ def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws,
                      fast, cr, top):
     """advance_flow with the threaded step (timestep.step_par): the same loop. A list
     rebuilt for the crossings' clusters is transposed by the next step (list version)."""
-    dt = cfg.dt
     for _ in range(n_steps):
-        step_no = ws.counters[C_STEPS]
-        create_particles(pos, vel, press, ws.press_raw, ids, n_arr, step_no, sched_step,
-                         sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
-        n = n_arr[0]
-        for i in range(n):
-            x_old[i] = pos[i, 0]
+        n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
+                        fpar, fstat, x_old)
         ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
             cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
             wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
         if not ok:
             break
-        c0 = fstat[F_CROSSINGS]
-        record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
-                         cr.pid, cr.vx, cr.vy, cr.h, fstat)
-        if fstat[F_CROSSINGS] > c0:
-            nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx,
-                                                       a_val)
-            label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
-                                    fstat[F_CROSSINGS], top)
-        mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
-        remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+        nbr, wpair, pair_idx, a_val = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair,
+                                                 pair_idx, a_val, fpar, fstat, x_old, crossed,
+                                                 ejected, fast, cr, top)
     return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
