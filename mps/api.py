@@ -11,7 +11,7 @@ import xarray as xr
 
 from . import kernels
 from . import params as P
-from .scenes.droplet import DIAMETER_M, droplet_positions
+from .scenes.droplet import droplet_positions
 from .simulation import SAMPLE_FIELDS, Simulation
 from .variables import describe, finish_dataset
 from .wall import flat_wall, wall_fwet_direct, wall_z_direct
@@ -19,6 +19,33 @@ from .wall import flat_wall, wall_fwet_direct, wall_z_direct
 U_F_REFERENCE_M_S = P.U_F_REFERENCE_M_S      # paper: terminal velocity at l0 = 0.2 mm, alpha = 50 deg
 ALPHA_REFERENCE_DEG = P.ALPHA_REFERENCE_DEG
 _PH, _NU = P.Physics, P.Numerics               # the defaults of every argument below
+
+
+K_MODELS = ("constant", "size")
+
+
+def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
+    """(k for Params, the solver's size table or None, attributes) of a roughness model.
+
+    constant: the paper's one k for every particle (k required). size: each particle's k
+    from the size of its cluster (mps.roughness) in the calibration map k_map (a path, a
+    KMap, or None for the archive's results/tables/k_map.nc); k must then be None and
+    Params.k is the largest k of the run's table (what the explicit-friction limit needs)."""
+    if k_model not in K_MODELS:
+        raise P.ParameterError(f"k_model = {k_model!r} is outside its valid range {K_MODELS}")
+    if k_model == "constant":
+        if k is None:
+            raise P.ParameterError("k is required with k_model = 'constant'")
+        return k, None, {"k_model": "constant"}
+    if k is not None:
+        raise P.ParameterError("k is taken from the k map with k_model = 'size': pass k=None (no --k)")
+    from .k_map import KMap
+    kmap = k_map if isinstance(k_map, KMap) else KMap.from_file(k_map)
+    table = kmap.size_table(l0_mm, extrapolate=extrapolate)
+    attrs = {"k_model": "size", "k_map_file": kmap.source,
+             "k_map_nodes": "; ".join(f"N={int(round(math.exp(a)))}: k={b:.6g}"
+                                      for a, b in zip(table[0], table[2], strict=True))}
+    return float(table[2].max()), table, attrs
 
 
 def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, **numerics):
@@ -115,18 +142,23 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
                 progress=False, vtk_dir=None,
                 vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
-                **numerics):
+                diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
 
-    positions: optional (N, 2) start in metres (default: the Table 2 layout).
+    diameter_mm: the droplet's diameter (default 4.8 mm, Table 2's counts); N, layout and
+      tie rules as for 4.8 mm (mps.scenes.droplet).
+    positions: optional (N, 2) start in metres (default: the Table 2 layout of diameter_mm).
     snapshot_times_s: times at which particle positions and velocities are kept
       (variables snapshot_x, snapshot_y, snapshot_vx, snapshot_vy; dims snapshot, particle),
       e.g. (1.0,) for the droplet shapes of Fig. 4.
     perturb_l0, seed: displace every start position by a uniform random vector of up to
       perturb_l0 * l0 in each direction, drawn from numpy's default_rng(seed) (for
       repeating a bistable case with perturbed starts; 0 = the exact layout).
+    k_model, k_map: "constant" (the paper's one k) or "size" (k by cluster size from the
+      map k_map, k=None; see `roughness`).
     numerics: any Numerics field (collision=False, implicit_friction=False, ...).
     """
+    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
     if not (isinstance(t_end_s, (int, float)) and t_end_s > 0):
@@ -138,7 +170,11 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     snaps = sorted(float(t) for t in snapshot_times_s)
     if snaps and not (0.0 <= snaps[0] and snaps[-1] <= t_end_s):
         raise P.ParameterError(f"snapshot times {snaps} must lie within [0, t_end = {t_end_s}] s")
-    pos0 = droplet_positions(p.l0_m) if positions is None else np.asarray(positions, float)
+    if not (isinstance(diameter_mm, (int, float)) and not isinstance(diameter_mm, bool)
+            and math.isfinite(diameter_mm) and diameter_mm > 0):
+        raise P.ParameterError(f"diameter = {diameter_mm!r} mm is outside its valid range (0, inf) mm")
+    pos0 = (droplet_positions(p.l0_m, diameter_mm * 1e-3) if positions is None
+            else np.asarray(positions, float))
     if perturb_l0 > 0.0:
         rng = np.random.default_rng(seed)
         pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
@@ -146,12 +182,17 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     # One segment, long enough for the run: sliding at a free-fall bound.
     reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
     segments = flat_wall(-0.1, reach)
-    sim = Simulation(p, pos0, segments)
+    sim = Simulation(p, pos0, segments, k_table=k_table)
     times, rows, snapshots = _run_with_outputs(
-        sim, f"droplet l0={l0_mm:g}mm k={k:g}", t_end_s, sample_dt_s, progress, vtk_dir,
-        vtk_dt_s, snaps)
+        sim, f"droplet l0={l0_mm:g}mm k={'size' if k_table is not None else f'{k:g}'}", t_end_s,
+        sample_dt_s, progress, vtk_dir, vtk_dt_s, snaps)
     ds = droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
-    ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed)})
+    ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed),
+                     "diameter_mm": float(diameter_mm)})
+    if k_table is not None:
+        ds.attrs.update(k_attrs)
+        ds["k_main_cluster"] = ((), main_cluster_k(sim))
+        describe(ds)
     if snaps:
         arr = np.array([s[1] for s in snapshots])  # (snapshot, particle, 4)
         dims = ("snapshot", "particle")
@@ -160,6 +201,16 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
             ds[name] = (dims, arr[:, :, idx])
         describe(ds)
     return ds
+
+
+def main_cluster_k(sim):
+    """The k of the main cluster's particles at the end of a run (size model)."""
+    parent = sim.work.parent[:sim.n]
+    if sim.n == 0:
+        return float("nan")
+    roots, counts = np.unique(parent, return_counts=True)
+    main = roots[np.argmax(counts)]
+    return float(np.mean(sim.particle_k()[parent == main]))
 
 
 def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s):
@@ -189,7 +240,6 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     ds["cg_iterations_mean"] = ((), stats["cg_iterations_mean"])
     ds.attrs.update({
         "scene": "droplet",
-        "diameter_mm": DIAMETER_M * 1e3,
         "t_end_s": float(t_end_s),
         "sample_dt_s": float(sample_dt_s),
         "terminal_window_s": float(window),
@@ -208,7 +258,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
              line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,
              progress=False, vtk_dir=None, vtk_dt_s=0.02, inlet=P.DEFAULT_INLET,
-             inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM,
+             inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM, k_model="constant", k_map=None,
              **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
 
@@ -218,6 +268,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     and top height of the cluster the particle belongs to.
     inlet_velocity_m_s: None = the inlet family's own (column and droplet 0.47 m/s,
     rest 0, film Q / (layers l0)).
+    k_model, k_map: as for run_droplet; with "size", crossing_k is the map's k of each
+    crossing's cluster size.
     """
     from .inflow import (
         F_CREATED,
@@ -230,6 +282,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
         F_REMOVED_OUT,
     )
     from .scenes.flow import FlowSimulation, validate_flow
+    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
@@ -239,7 +292,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
                          n_ports=n_ports, clearance_l0=clearance_l0,
                          inlet_velocity_m_s=inlet_velocity_m_s, inlet=inlet,
-                         inlet_droplet_diameter_mm=inlet_droplet_diameter_mm)
+                         inlet_droplet_diameter_mm=inlet_droplet_diameter_mm, k_table=k_table)
     times, rows, _ = _run_with_outputs(sim, f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}", t_end_s,
                                        sample_dt_s, progress, vtk_dir, vtk_dt_s)
     status, div_step = sim.status()
@@ -281,6 +334,12 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     if created != sim.n + int(fs[F_REMOVED_END]) + int(fs[F_REMOVED_OUT]):
         raise RuntimeError("flow bookkeeping: created != alive + removed")  # nothing lost
     ds.attrs.update({f"inlet_{kk}": v for kk, v in sim.layout.items()})
+    if k_table is not None:
+        from .roughness import k_of_size
+        ds.attrs.update(k_attrs)
+        ds["crossing_k"] = ("crossing", np.array([k_of_size(k_table, int(m)) for m in cr.cluster_size],
+                                                 dtype=float))
+        describe(ds)
     ds.attrs.update({
         "scene": "flow",
         "inflow_mm2_s": float(inflow_mm2_s), "seed": int(seed), "line_mm": float(line_mm),

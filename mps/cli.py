@@ -124,7 +124,8 @@ def cmd_constants(a):
 
 
 def _default_out(a):
-    return f"droplet_l0_mm={a.l0:.3f}_k={a.k:g}_angle_deg={a.angle:g}.nc"
+    size = "" if a.diameter_mm == P.DROPLET_DIAMETER_MM else f"_diameter_mm={a.diameter_mm:g}"
+    return f"droplet_l0_mm={a.l0:.3f}_k={a.k:g}_angle_deg={a.angle:g}{size}.nc"
 
 
 def cmd_droplet(a):
@@ -136,10 +137,10 @@ def cmd_droplet(a):
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=a.sample_dt, terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
-                     seed=a.seed, **numerics)
+                     seed=a.seed, diameter_mm=a.diameter_mm, **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
-    print(f"droplet l0={a.l0:g}mm N={int(ds.n_particles)} k={a.k:g} angle={a.angle:g}deg: "
+    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={a.k:g} angle={a.angle:g}deg: "
           f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
           f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
@@ -299,10 +300,13 @@ def build_parser():
     c.set_defaults(func=cmd_constants)
 
     d = sub.add_parser("droplet", help="simulate one droplet sliding down the wall",
-                       description="A 4.8 mm droplet (paper 3, Table 2) released at rest on a "
-                                   "wall tilted by ANGLE; writes a netCDF file with its time "
-                                   "series and terminal velocity.")
+                       description="A droplet (default 4.8 mm, paper 3, Table 2) released at "
+                                   "rest on a wall tilted by ANGLE; writes a netCDF file with its "
+                                   "time series and terminal velocity.")
     _add_run(d)
+    d.add_argument("--diameter-mm", type=float, default=P.DROPLET_DIAMETER_MM, metavar="D",
+                   help="droplet diameter in mm: N = round(pi D^2 / (4 l0^2)) lattice sites nearest "
+                        "its centre (default %(default)g, Table 2's counts)")
     d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
                    help="sampling interval in s (default %(default)g)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,

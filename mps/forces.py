@@ -82,12 +82,12 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
 
 
 @njit(cache=True)
-def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, acc, gamma):
+def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, fric, acc, gamma):
     """Acceleration of every particle from the pair sums, gravity and the wall tables.
 
     Wall terms (eq. 12) come from the tables: wettability along the normal and
-    gamma[i], the wall friction rate (1/s), which the caller applies
-    explicitly or implicitly.
+    gamma[i] = fric[i] Z(r_iw), the wall friction rate (1/s; fric[i] from mps/roughness.py),
+    which the caller applies explicitly or implicitly.
     """
     l0 = cfg.l0
     visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
@@ -103,7 +103,7 @@ def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap,
                 fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
                 ax += fw * wall_nx[i] * inv_m
                 ay += fw * wall_ny[i] * inv_m
-                g_i = cfg.friction_per_z * z
+                g_i = fric[i] * z
         acc[i, 0] = ax
         acc[i, 1] = ay
         gamma[i] = g_i
@@ -214,7 +214,7 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pvt, own, tstart, 
 
 @njit(parallel=True, cache=True)
 def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab,
-                           lap, acc, gamma):
+                           lap, fric, acc, gamma):
     """wall_forces then provisional_update, one threaded sweep (each particle alone)."""
     l0 = cfg.l0
     visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
@@ -231,7 +231,7 @@ def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, 
                 fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
                 ax += fw * wall_nx[i] * inv_m
                 ay += fw * wall_ny[i] * inv_m
-                g_i = cfg.friction_per_z * z
+                g_i = fric[i] * z
         acc[i, 0] = ax
         acc[i, 1] = ay
         gamma[i] = g_i

@@ -16,7 +16,8 @@ CAPILLARY_SAFETY = 0.5
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
 INLETS = ("column", "rest", "film", "droplet")
 DEFAULT_INLET = "column"
-INLET_DROPLET_DIAMETER_MM = 4.8   # the droplet study's size (paper 3, Table 2)
+DROPLET_DIAMETER_MM = 4.8         # the droplet study's size (paper 3, Table 2)
+INLET_DROPLET_DIAMETER_MM = DROPLET_DIAMETER_MM
 
 
 class ParameterError(ValueError):

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from . import kernels
 from . import params as P
 from .timestep import (
     C_CG_FAILED,
@@ -62,7 +63,7 @@ def wall_tables(re_over_l0):
     return _TABLE_CACHE[key]
 
 
-def make_config(p: P.Params, table_r0, table_dr) -> Config:
+def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
     d = P.derive(p)
     nu = p.numerics
     return Config(
@@ -70,7 +71,9 @@ def make_config(p: P.Params, table_r0, table_dr) -> Config:
         mass=d.mass_kg_m, gx=d.gx, gy=d.gy, n0=d.n0, n0_grad=d.n0_grad,
         lambda0=d.lambda0_m2, beta=nu.beta, re=nu.re, re_grad=nu.re_grad,
         h_wall=nu.h_wall, skin=nu.skin, c_ff=d.c_ff, c_fs=d.c_fs,
-        friction_per_z=d.friction_per_z_1_s, table_r0=table_r0, table_dr=table_dr,
+        friction_per_z=d.friction_per_z_1_s, k_by_size=bool(k_by_size),
+        friction_per_k=4.0 * kernels.DIM * p.physics.nu_m2_s / (d.lambda0_m2 * d.n0),
+        table_r0=table_r0, table_dr=table_dr,
         collision=bool(nu.collision), collision_distance=nu.collision_distance,
         restitution=nu.restitution, clamp_negative_pressure=bool(nu.clamp_negative_pressure),
         compressibility=nu.compressibility_1_pa, relaxation=nu.relaxation,
@@ -82,11 +85,15 @@ def make_config(p: P.Params, table_r0, table_dr) -> Config:
 
 
 class Simulation:
-    def __init__(self, params: P.Params, positions, segments, velocities=None, capacity=None):
+    """k_table: None for the paper's one k (params.physics.k), or a size table
+    (mps.roughness.size_table: k by the size of each particle's cluster)."""
+
+    def __init__(self, params: P.Params, positions, segments, velocities=None, capacity=None,
+                 k_table=None):
         P.validate(params)
         self.params = params
         r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re)
-        self.cfg = make_config(params, r0, dr)
+        self.cfg = make_config(params, r0, dr, k_by_size=k_table is not None)
         self.segments = np.ascontiguousarray(segments, dtype=np.float64)
         n = len(positions)
         cap = max(n, 1) if capacity is None else max(int(capacity), n, 1)
@@ -98,7 +105,8 @@ class Simulation:
             if velocities is not None:
                 self.vel[:n] = np.asarray(velocities, dtype=np.float64)
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
-        self.work, self.growable = make_work(cap)
+        self.work, self.growable = make_work(cap, friction_per_z=self.cfg.friction_per_z,
+                                             k_table=k_table)
         self.threads = int(params.numerics.threads)
         self.par_work = None   # the threaded step's work, made when first used
         self.par_pairs = None
@@ -167,6 +175,10 @@ class Simulation:
             "threads": self.threads,
             "threaded_steps": int(c[C_PAR_STEPS]),
         }
+
+    def particle_k(self):
+        """Each live particle's k now (the constant, or its cluster's by size)."""
+        return self.work.fric[:self.n] / self.cfg.friction_per_k
 
     def snapshot(self):
         return np.column_stack([self.pos[:self.n], self.vel[:self.n]]).copy()

@@ -31,6 +31,7 @@ from .forces import (
 from .neighbours import build_list, needs_rebuild, transpose_list
 from .pressure import correct, number_density, poisson_system, solve_pressure
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
+from .roughness import assign_size_friction, constant_table
 
 # The threaded step meets its threads at a barrier some 150 times a step (3 per CG
 # iteration). OpenMP's default lets a waiting thread spin for about 300,000 turns:
@@ -48,6 +49,7 @@ Config = namedtuple(
         "n0", "n0_grad", "lambda0", "beta",
         "re", "re_grad", "h_wall", "skin",            # in units of l0
         "c_ff", "c_fs", "friction_per_z",
+        "k_by_size", "friction_per_k",                # size-aware k (mps/roughness.py)
         "table_r0", "table_dr",                       # wall tables, units of l0
         "collision", "collision_distance", "restitution",
         "clamp_negative_pressure", "compressibility", "relaxation",
@@ -65,6 +67,7 @@ Work = namedtuple(
         "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "nd_fluid", "row_of", "anchored",
         "a_start", "a_diag", "rhs", "particle_of", "x", "cg", "grad", "pmin",
         "parent", "size", "counters", "press_raw", "timers",
+        "fric", "k_table",
     ],
 )
 
@@ -85,7 +88,7 @@ STATUS_TEXT = {
 }
 
 
-def make_work(capacity, nbr_per_particle=24):
+def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None):
     c = int(capacity)
     f = np.zeros
     work = Work(
@@ -98,6 +101,10 @@ def make_work(capacity, nbr_per_particle=24):
         x=f(c), cg=f((8, c)), grad=f((c, 4)), pmin=f(c), parent=f(c, np.int64),
         size=f(c, np.int64),
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
+        # fric: each particle's friction rate per unit Z (1/s), 4 d nu k_i / (lambda0 n0)
+        # (eq. 16); k_table: the size model's (log N, log k, k) nodes (mps/roughness.py)
+        fric=np.full(c, float(friction_per_z)),
+        k_table=constant_table() if k_table is None else np.ascontiguousarray(k_table, float),
     )
     m = max(c * nbr_per_particle, 64)
     # nbr (the half Verlet list); wpair, (w, 1/r) of the step's compact pairs (those within
@@ -132,6 +139,9 @@ def _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val):
         nbr = build_list(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos,
                          ws.order, ws.cell_keys, ws.start, nbr)
         ws.counters[C_REBUILDS] += 1
+        if cfg.k_by_size:
+            assign_size_friction(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent,
+                                 ws.size, ws.k_table, cfg.friction_per_k, ws.fric)
         if wpair.shape[0] < nbr.shape[0]:
             wpair = np.empty((nbr.shape[0], 2))
             pair_idx = np.empty((2, nbr.shape[0]), dtype=np.int64)
@@ -154,7 +164,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
     pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.lap)
     t = _lap(pf, tm, T_PAIRS, t)
     wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab, fwet_tab, ws.lap,
-                ws.acc, ws.gamma)
+                ws.fric, ws.acc, ws.gamma)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
     t = _lap(pf, tm, T_WALL_TABLES, t)
     nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
@@ -362,7 +372,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                     pint[0])
     t = _lap(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
-                           fwet_tab, ws.lap, ws.acc, ws.gamma)
+                           fwet_tab, ws.lap, ws.fric, ws.acc, ws.gamma)
     t = _lap(pf, tm, T_WALL_TABLES, t)
     nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
         cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)

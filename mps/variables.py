@@ -58,6 +58,8 @@ VARIABLES = {
     "advancing_angle": ("degree", "advancing (downslope) contact angle at the snapshot"),
     "receding_angle": ("degree", "receding (upslope) contact angle at the snapshot"),
     "contact_angle_rows": ("1", "particle rows the contact angles use"),
+    "k_main_cluster": ("1", "roughness k of the main cluster's particles at the end (size-aware k)"),
+    "crossing_k": ("1", "roughness k the map gives the crossing particle's cluster size (size-aware k)"),
     "contact_angle_hysteresis": ("degree", "advancing minus receding contact angle"),
     # ---- flow run
     "n_alive": ("1", "particles in the domain"),

@@ -1,4 +1,4 @@
-"""Droplet scene (paper 3, Table 2): a circle of d = 4.8 mm at rest on the wall.
+"""Droplet scene (paper 3, Table 2): a circle of d = 4.8 mm (or any d) at rest on the wall.
 
 Layout. N = round(pi d^2 / (4 l0^2)) particles: the N sites of a square
 lattice of spacing l0 nearest the circle's centre. The lattice rows sit at
@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from ..params import ParameterError
+from ..params import DROPLET_DIAMETER_MM, ParameterError
 
-DIAMETER_M = 4.8e-3
+DIAMETER_M = DROPLET_DIAMETER_MM * 1e-3
 
 
 def droplet_particle_count(l0_m, diameter_m=DIAMETER_M):
@@ -48,6 +48,8 @@ def _is_mirror_symmetric(x, y, l0):
 
 def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     """Initial particle positions (N, 2) in metres, sorted by (y, x)."""
+    if not (isinstance(diameter_m, (int, float)) and math.isfinite(diameter_m) and diameter_m > 0):
+        raise ParameterError(f"diameter = {diameter_m!r} m is outside its valid range (0, inf)")
     n = droplet_particle_count(l0_m, diameter_m)
     if n < 1:
         l0_max = diameter_m * math.sqrt(math.pi / 2.0)  # where round(N) drops to 0

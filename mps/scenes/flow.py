@@ -112,10 +112,10 @@ class FlowSimulation(Simulation):
                  clearance_l0=1.0, inlet_velocity_m_s=None, margin_m=None,
                  eject_speed_m_s=3.0 * U_REFERENCE_M_S, eject_band_m=0.010, inlet=DEFAULT_INLET,
                  inlet_droplet_diameter_mm=INLET_DROPLET_DIAMETER_MM, initial_positions=None,
-                 initial_velocities=None):
+                 initial_velocities=None, k_table=None):
         """initial_positions / initial_velocities (N, 2), m and m/s: particles present at
         t = 0 besides the inlet's (ids 0..N-1, counted as created), for constructed
-        cases and profiling."""
+        cases and profiling. k_table: the size-aware k's table (mps.roughness), or None."""
         from ..wall import flat_wall
         re_m = params.numerics.re * l0_m
         margin = max(0.010, 5.0 * re_m) if margin_m is None else margin_m
@@ -132,7 +132,8 @@ class FlowSimulation(Simulation):
         start = np.zeros((0, 2)) if initial_positions is None else np.asarray(initial_positions,
                                                                                dtype=np.float64)
         m = len(self.sched_step) * group + len(start)
-        super().__init__(params, start, segments, velocities=initial_velocities, capacity=m + 1)
+        super().__init__(params, start, segments, velocities=initial_velocities, capacity=m + 1,
+                         k_table=k_table)
         self.ports = self.sites
         self.fpar = np.zeros(F.N_FPAR)
         self.fpar[F.P_X_LINE] = line_m

@@ -72,6 +72,14 @@ def param_seed(s):
     return f"seed={int(s)}"
 
 
+def param_diameter(x):
+    return f"diameter_mm={fmt_short(x, 3)}"
+
+
+def diameter_str(x):
+    return fmt_short(x, 3)
+
+
 def param_perturb(x):
     return f"perturb_l0={fmt_fixed(x, 3)}"
 
@@ -133,9 +141,12 @@ class DropletCase:
     seed: int = 0
     numerics: dict = field(default_factory=dict)
     label: str = "angle_k"            # which table it belongs to: angle_k, shape, reference
+    diameter_mm: float = P.DROPLET_DIAMETER_MM
 
     def path_parts(self):
         parts = [param_l0(self.l0_mm), param_angle(self.angle_deg), param_k(self.k)]
+        if diameter_str(self.diameter_mm) != diameter_str(P.DROPLET_DIAMETER_MM):
+            parts.insert(0, param_diameter(self.diameter_mm))
         if self.perturb_l0 > 0:
             parts += [param_perturb(self.perturb_l0), param_seed(self.seed)]
         return parts
@@ -172,6 +183,7 @@ class SearchCase:
     terminal_window_s: float = P.TERMINAL_WINDOW_S
     numerics: dict = field(default_factory=dict)
     settings: SearchSettings = field(default_factory=SearchSettings)
+    diameter_mm: float = P.DROPLET_DIAMETER_MM
 
 
 @dataclass

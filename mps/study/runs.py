@@ -20,7 +20,7 @@ from .cases import DropletCase, FlowCase
 
 logger = logging.getLogger("mps.study")
 
-_CASE_ATTRS = ("t_end_s", "sample_dt_s", "terminal_window_s", "perturb_l0", "seed")
+_CASE_ATTRS = ("t_end_s", "sample_dt_s", "terminal_window_s", "perturb_l0", "seed", "diameter_mm")
 
 
 @contextlib.contextmanager
@@ -85,7 +85,7 @@ def run_droplet_case(case: DropletCase, progress=False):
     ds = api.run_droplet(case.l0_mm, case.k, case.angle_deg, t_end_s=case.t_end_s, dt_s=case.dt_s,
                          sample_dt_s=case.sample_dt_s, terminal_window_s=case.terminal_window_s,
                          progress=progress, snapshot_times_s=snaps, perturb_l0=case.perturb_l0,
-                         seed=case.seed, **case.numerics)
+                         seed=case.seed, diameter_mm=case.diameter_mm, **case.numerics)
     adv = rec = math.nan
     rows = 0
     if snaps and "snapshot_x" in ds:

@@ -136,7 +136,8 @@ def run_one(st, k, seed=0, perturb=0.0, stage="bracket"):
     if key in st.by_key:
         return st.by_key[key]
     dc = DropletCase(c.l0_mm, k, c.angle_deg, c.t_end_s, c.dt_s, c.sample_dt_s, c.terminal_window_s,
-                     None, float(perturb), int(seed), dict(c.numerics), label="search")
+                     None, float(perturb), int(seed), dict(c.numerics), label="search",
+                     diameter_mm=c.diameter_mm)
     ds = run_droplet_cached(dc, st.cache_dir, st.log)
     rec = {"k": k, "seed": int(seed), "perturb_l0": float(perturb), "stage": stage, **terminal_scalars(ds)}
     if not st.records:
@@ -354,7 +355,8 @@ def search_dataset(st):
     cfrac = res["contact_fraction"]
     mode = ("C" if cfrac >= st.s.contact_mode_c else "F") if np.isfinite(cfrac) else "?"
     ds.attrs.update({
-        "l0_mm": float(case.l0_mm), "angle_deg": float(case.angle_deg), "t_end_s": float(case.t_end_s),
+        "l0_mm": float(case.l0_mm), "diameter_mm": float(case.diameter_mm),
+        "angle_deg": float(case.angle_deg), "t_end_s": float(case.t_end_s),
         "dt_s": float(case.dt_s), "search_status": st.status, "mode_by_contact": mode,
         "notes": "; ".join(st.reasons) if st.reasons else "single crossing, monotonic",
         "settings": json.dumps(dataclasses.asdict(st.s), sort_keys=True),
