@@ -28,12 +28,14 @@ report: "workflow/report/workflow.rst"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/common_flow_reference.smk"
+include: "workflow/rules/common_size_k.smk"
 include: "workflow/rules/droplet.smk"
 include: "workflow/rules/flow.smk"
 include: "workflow/rules/tables.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/speed_error.smk"
 include: "workflow/rules/flow_reference.smk"
+include: "workflow/rules/size_k.smk"
 
 
 localrules:

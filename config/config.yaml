@@ -113,3 +113,21 @@ flow_reference:
     cases:
       - {l0_mm: 0.200, k: null}   # null: the reference k
       - {l0_mm: 1.000, k: 15}
+
+# Beyond the paper: a droplet-size-aware k (snakemake size_k; not in the default
+# target, README "A size-aware k"). u_ref(D) at the reference (reference.l0_mm and
+# its k), the map k_opt(l0, D) over these l0 and D (searched as optimal_k does, with
+# u_ref(D) as the target), held-out sizes at every l0, and the flow with the size-aware
+# k at flow_reference's inflows against the reference flow.
+size_k:
+  l0_mm: [0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254]
+  diameters_mm: [0.6, 1.2, 2.4, 4.8, 9.6]
+  held_out_diameters_mm: [3.4, 6.8]
+  reference_seeds: 3          # seed 0 the exact layout, 1-2 perturbed by perturb_l0 l0
+  perturb_l0: 0.02
+  flow_inflow_mm2_s: [83.3, 167, 250, 333]
+  flow_seeds: 1
+  flow_cases:
+    - {l0_mm: 0.500}
+    - {l0_mm: 1.000}
+    - {l0_mm: 4.254}

@@ -68,7 +68,14 @@ def _add_threads(g):
 def _add_run(p):
     """The arguments every simulation command shares."""
     p.add_argument("--l0", type=float, required=True, help="particle spacing in mm (> 0)")
-    p.add_argument("--k", type=float, required=True, help="roughness parameter k (>= 0)")
+    p.add_argument("--k", type=float, default=None,
+                   help="roughness parameter k (>= 0); required with --k-model constant")
+    p.add_argument("--k-model", choices=("constant", "size"), default="constant",
+                   help="constant: one k for every particle (the paper's, default); size: each "
+                        "particle's k from its cluster's size in the map --k-map (no --k)")
+    p.add_argument("--k-map", default=None, metavar="FILE",
+                   help="calibration map k_opt(l0, D) for --k-model size (default: the archive's "
+                        "results/tables/k_map.nc, made by `snakemake size_k`)")
     p.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
                    help="slope angle in degrees, 0-90 (default %(default)g)")
     p.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
@@ -123,24 +130,38 @@ def cmd_constants(a):
     return 0
 
 
+def _k_label(a):
+    return "size" if a.k_model == "size" else f"{a.k:g}"
+
+
+def _check_k(a):
+    if a.k_model == "constant" and a.k is None:
+        raise ParameterError("--k is required with --k-model constant")
+    if a.k_model == "size" and a.k is not None:
+        raise ParameterError("--k-model size takes each particle's k from --k-map: drop --k")
+
+
 def _default_out(a):
     size = "" if a.diameter_mm == P.DROPLET_DIAMETER_MM else f"_diameter_mm={a.diameter_mm:g}"
-    return f"droplet_l0_mm={a.l0:.3f}_k={a.k:g}_angle_deg={a.angle:g}{size}.nc"
+    return f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}{size}.nc"
 
 
 def cmd_droplet(a):
     from .api import run_droplet
     from .provenance import write_netcdf
     numerics = _numerics(a)
+    _check_k(a)
     # run_droplet validates every input before any work; the file is written only at the end
     out = a.out or _default_out(a)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=a.sample_dt, terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
-                     seed=a.seed, diameter_mm=a.diameter_mm, **numerics)
+                     seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
+                     **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
-    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={a.k:g} angle={a.angle:g}deg: "
+    k_text = f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size" else f"{a.k:g}"
+    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={k_text} angle={a.angle:g}deg: "
           f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
           f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
@@ -153,14 +174,16 @@ def cmd_flow(a):
     from .api import run_flow
     from .provenance import write_netcdf
     numerics = _numerics(a)
-    out = a.out or f"flow_l0_mm={a.l0:.3f}_k={a.k:g}_inflow_mm2_s={a.inflow:g}_seed={a.seed}.nc"
+    _check_k(a)
+    out = a.out or f"flow_l0_mm={a.l0:.3f}_k={_k_label(a)}_inflow_mm2_s={a.inflow:g}_seed={a.seed}.nc"
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
                   inlet=a.inlet, inlet_droplet_diameter_mm=a.inlet_diameter_mm,
-                  progress=_progress_flag(a), vtk_dir=a.vtk, **numerics)
+                  progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
+                  **numerics)
     write_netcdf(ds, out)
-    print(f"flow l0={a.l0:g}mm k={a.k:g} Q={a.inflow:g}mm2/s seed={a.seed}: line velocity "
+    print(f"flow l0={a.l0:g}mm k={_k_label(a)} Q={a.inflow:g}mm2/s seed={a.seed}: line velocity "
           f"{float(ds.line_vx_mean):.4f} +- {float(ds.line_vx_std):.4f} m/s over "
           f"N_m={int(ds.line_count)} crossings; created {int(ds.created)} "
           f"(delivered {float(ds.delivered_inflow_mm2_s):.1f} mm2/s), alive {int(ds.alive)}, "

@@ -65,12 +65,13 @@ def k_of_size(table, n_particles):
 
 
 @njit(cache=True)
-def assign_size_friction(pos, n, order, start, nbr, link, parent, size, table, fric_per_k, fric):
-    """fric[i] = fric_per_k * k_of_size(size of i's cluster), the clusters labelled afresh
-    (parent, size: work arrays of mps.clusters.label_clusters)."""
+def assign_size_friction(pos, n, order, start, nbr, link, parent, size, table, num, den, fric):
+    """fric[i] = num k / den with k = k_of_size(size of i's cluster), num = 4 d nu and
+    den = lambda0 n0 (eq. 16); the clusters labelled afresh (parent, size: work arrays
+    of mps.clusters.label_clusters)."""
     label_clusters(pos, n, order, start, nbr, link, parent, size)
     for i in range(n):
         if parent[i] == i:
-            fric[i] = fric_per_k * k_of_size(table, size[i])
+            fric[i] = num * k_of_size(table, size[i]) / den
     for i in range(n):
         fric[i] = fric[parent[i]]

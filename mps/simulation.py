@@ -72,7 +72,9 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
         lambda0=d.lambda0_m2, beta=nu.beta, re=nu.re, re_grad=nu.re_grad,
         h_wall=nu.h_wall, skin=nu.skin, c_ff=d.c_ff, c_fs=d.c_fs,
         friction_per_z=d.friction_per_z_1_s, k_by_size=bool(k_by_size),
-        friction_per_k=4.0 * kernels.DIM * p.physics.nu_m2_s / (d.lambda0_m2 * d.n0),
+        # fric = num k / den in the order of params.derive's friction_per_z_1_s, so that a
+        # size table giving every cluster the same k runs the constant model's numbers
+        friction_num=4.0 * kernels.DIM * p.physics.nu_m2_s, friction_den=d.lambda0_m2 * d.n0,
         table_r0=table_r0, table_dr=table_dr,
         collision=bool(nu.collision), collision_distance=nu.collision_distance,
         restitution=nu.restitution, clamp_negative_pressure=bool(nu.clamp_negative_pressure),
@@ -178,7 +180,7 @@ class Simulation:
 
     def particle_k(self):
         """Each live particle's k now (the constant, or its cluster's by size)."""
-        return self.work.fric[:self.n] / self.cfg.friction_per_k
+        return self.work.fric[:self.n] * self.cfg.friction_den / self.cfg.friction_num
 
     def snapshot(self):
         return np.column_stack([self.pos[:self.n], self.vel[:self.n]]).copy()

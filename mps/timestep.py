@@ -49,7 +49,7 @@ Config = namedtuple(
         "n0", "n0_grad", "lambda0", "beta",
         "re", "re_grad", "h_wall", "skin",            # in units of l0
         "c_ff", "c_fs", "friction_per_z",
-        "k_by_size", "friction_per_k",                # size-aware k (mps/roughness.py)
+        "k_by_size", "friction_num", "friction_den",  # size-aware k: fric = num k / den
         "table_r0", "table_dr",                       # wall tables, units of l0
         "collision", "collision_distance", "restitution",
         "clamp_negative_pressure", "compressibility", "relaxation",
@@ -141,7 +141,7 @@ def _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val):
         ws.counters[C_REBUILDS] += 1
         if cfg.k_by_size:
             assign_size_friction(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent,
-                                 ws.size, ws.k_table, cfg.friction_per_k, ws.fric)
+                                 ws.size, ws.k_table, cfg.friction_num, cfg.friction_den, ws.fric)
         if wpair.shape[0] < nbr.shape[0]:
             wpair = np.empty((nbr.shape[0], 2))
             pair_idx = np.empty((2, nbr.shape[0]), dtype=np.int64)

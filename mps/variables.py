@@ -265,6 +265,38 @@ CONTEXT["flow_reference"] = {
     "n_inflows": ("1", "inflows measured"),
 }
 
+# the size-aware k (mps.study.size_k); its flow table shares the flow reference's names
+CONTEXT["size_k"] = {
+    **CONTEXT["flow_reference"],
+    "diameter_mm": ("mm", "droplet diameter D (N = round(pi D^2 / (4 l0^2)) particles)"),
+    "k_model": (NONE, "roughness model: constant (one k per l0) or size (k by cluster size, k_map)"),
+    "start_velocity": ("m s-1", "terminal velocity of one start of the reference droplet"),
+    "start_contact_fraction": ("1", f"wall-contact fraction of one start, {TW}"),
+    "start_drift": ("m s-2", "least-squares slope of vx over the terminal window, one start"),
+    "start_wall_time_s": ("s", "wall-clock time of one start's time loop"),
+    "u_ref": ("m s-1", "reference velocity u_ref(D): mean terminal velocity of the reference starts"),
+    "u_ref_std": ("m s-1", "standard deviation of the reference starts' terminal velocities"),
+    "u_ref_exact": ("m s-1", "terminal velocity of the exact (unperturbed) reference start"),
+    "n_particles": ("1", "particles in the droplet"),
+    "held_out": ("1", "size not calibrated by the map (checked against its own u_ref)"),
+    "k_opt": ("1", "optimal k: the droplet of D at l0 slides at u_ref(D)"),
+    "k_opt_std": ("1", "scatter of k_opt over perturbed starts (irregular searches)"),
+    "velocity_at_k_opt": ("m s-1", "terminal velocity at k_opt"),
+    "residual_rel": ("1", "(velocity at k_opt - u_ref) / u_ref"),
+    "contact_fraction": ("1", "wall-contact fraction at k_opt"),
+    "target_velocity": ("m s-1", "the search's target, u_ref(D)"),
+    "n_runs": ("1", "droplet runs of the search"),
+    "method": (NONE, "how k_opt was found: reference, single_particle (eq. 18), search, no_particle"),
+    "search_status": (NONE, "search status (ok, irregular, not_bracketed; empty: no search)"),
+    "k_theory_single": ("1", "eq. 18: the k with which a lone particle at l0 slides at u_ref(D)"),
+    "mode_c_slope": ("1", "slope of log k_opt against log l0 over the Mode C points of D"),
+    "mode_c_first_l0_mm": ("mm", "smallest l0 at which the droplet of D is in Mode C"),
+    "terminal_velocity": ("m s-1", "terminal velocity of the held-out droplet"),
+    "k_used": ("1", "k of the run: the constant, or the main cluster's k at the end (size model)"),
+    "error_rel": ("1", "(terminal velocity - u_ref(D)) / u_ref(D)"),
+    "within_scatter": ("1", "error within the reference's scatter (within_scatter_rule)"),
+}
+
 PREFIXES = ("run_",)   # run_<name>: a search's per-run column, the same metadata as <name>
 
 

@@ -47,6 +47,7 @@ from .cases import (
     flow_seeds,
     fmt_fixed,
     fmt_short,
+    diameter_str,
     inflow_str,
     k_str,
     l0_str,

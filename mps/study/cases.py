@@ -103,6 +103,12 @@ RUN_FILES = {
     "flow": "flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc",
     "speed_error": "speed_error/l0_mm={l0}/k_kind={kind}/dt_s={dt}.nc",
     "flow_study": "flow_study/inlet={inlet}/l0_mm={l0}/k={k}/inflow_mm2_s={q}/seed={seed}.nc",
+    # the size-aware k (mps.study.size_k)
+    "size_reference": "size_k/reference/diameter_mm={d}/seed={seed}.nc",
+    "size_search": "size_k/search/diameter_mm={d}/l0_mm={l0}/search.nc",
+    "size_search_cache": "size_k/search/diameter_mm={d}/l0_mm={l0}/runs",
+    "size_check": "size_k/check/k_model={model}/diameter_mm={d}/l0_mm={l0}.nc",
+    "size_flow": "size_k/flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc",
 }
 WILDCARD_PATTERNS = {
     "l0": r"\d+\.\d{3}",
@@ -112,6 +118,8 @@ WILDCARD_PATTERNS = {
     "seed": r"\d+",
     "kind": "opt|theory|refk",
     "dt": r"\d\.\d{2}e-\d{2}",
+    "d": r"\d+(\.\d{1,3})?",
+    "model": "constant|size",
 }
 
 

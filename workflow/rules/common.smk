@@ -145,6 +145,15 @@ def all_targets():
     return table_targets() + [figure(n, e) for n in FIGURE_NAMES for e in ("png", "pdf")]
 
 
+def archived_k(l0_mm):
+    """The optimal k at l0_mm from this run's optimal_k table, else from the project's
+    archive (mps.cli.reference_k), read when the DAG is built: for the studies beyond
+    the paper, which start from the paper study's finished table."""
+    from mps.cli import reference_k
+    path = Path(table("optimal_k"))
+    return reference_k(path if path.exists() else None, float(l0_mm))
+
+
 def reference_inputs(wildcards):
     return [search_file(study.l0_str(REF["l0_mm"]))] if REF["k"] is None else []
 

@@ -1,7 +1,5 @@
 # Helpers of workflow/rules/flow_reference.smk: the reference k, run-file lists
 # of the reference, regime and inlet studies, their runtimes.
-from pathlib import Path
-
 from mps import flow_reference as FR
 from mps.params import INLETS
 
@@ -9,14 +7,12 @@ FREF = config["flow_reference"]
 
 
 def reference_flow_k():
-    """The reference k: the config's, else the optimal k at the reference l0 from this run's
-    optimal_k table, else from the project's archive (mps.cli.reference_k). Called only
-    when a flow-reference job is in the DAG (input functions), so other targets never need it."""
+    """The reference k: the config's, else the optimal k at the reference l0 (archived_k).
+    Called only when a flow-reference job is in the DAG (input functions), so other
+    targets never need it."""
     if FREF["k"] is not None:
         return float(FREF["k"])
-    from mps.cli import reference_k
-    path = Path(table("optimal_k"))
-    return reference_k(path if path.exists() else None, FREF["l0_mm"])
+    return archived_k(FREF["l0_mm"])
 
 
 def flow_study_file(inlet, l0, k, q, seed):

@@ -134,6 +134,32 @@ properties:
               additionalProperties: false
         additionalProperties: false
     additionalProperties: false
+  size_k:
+    type: object
+    default: {}
+    description: the size-aware k (snakemake size_k; docs/design.md "A size-aware k")
+    properties:
+      l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: [],
+              description: "the map's spacings (the reference l0 among them)"}
+      diameters_mm: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
+                     description: "calibrated droplet diameters"}
+      held_out_diameters_mm: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
+                              description: "sizes the map does not calibrate, checked at every l0"}
+      reference_seeds: {type: integer, minimum: 1, default: 3,
+                        description: "starts per size at the reference: seed 0 exact, others perturbed"}
+      perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
+      flow_inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+      flow_seeds: {type: integer, minimum: 1, default: 1}
+      flow_cases:
+        type: array
+        default: []
+        items:
+          type: object
+          properties:
+            l0_mm: {$ref: "#/$defs/l0"}
+          required: [l0_mm]
+          additionalProperties: false
+    additionalProperties: false
   speed_error:
     type: object
     default: {}

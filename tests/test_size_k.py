@@ -1,0 +1,198 @@
+"""The size-aware k: droplets of any diameter, the calibration map, the per-cluster
+lookup in the solver (merge and split), bad map files."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import mps
+from mps.k_map import KMap
+from mps.params import ParameterError
+from mps.roughness import k_of_size, size_table
+from mps.scenes.droplet import droplet_particle_count, droplet_positions
+from mps.simulation import Simulation
+from mps.wall import flat_wall
+
+L0S = [0.5, 1.0, 2.127]
+DS = [1.2, 2.4, 4.8, 9.6]
+
+
+def toy_map():
+    # k grows with l0 and with D; NaN where a droplet of D holds no particle at l0
+    k = np.array([[10.0 * l0 ** 2 * (1 + 0.1 * j) + 5 for j, _ in enumerate(DS)] for l0 in L0S])
+    for i, l0 in enumerate(L0S):
+        for j, d in enumerate(DS):
+            if droplet_particle_count(l0 * 1e-3, d * 1e-3) == 0:
+                k[i, j] = np.nan
+    return KMap(L0S, DS, k)
+
+
+def write_map(path, l0, d, k):
+    ds = xr.Dataset({"k_opt": (("l0_mm", "diameter_mm"), np.asarray(k, float))},
+                    coords={"l0_mm": l0, "diameter_mm": d})
+    ds.to_netcdf(path)
+    return path
+
+
+# ------------------------------------------------------------------ droplets of any size
+
+@pytest.mark.parametrize("d_mm, l0_mm", [(9.6, 1.0), (2.4, 0.5), (3.4, 0.8), (1.2, 1.0)])
+def test_droplet_of_any_diameter_has_its_count_and_is_symmetric(d_mm, l0_mm):
+    pos = droplet_positions(l0_mm * 1e-3, d_mm * 1e-3)
+    n = round(math.pi * d_mm ** 2 / (4 * l0_mm ** 2))
+    assert len(pos) == n
+    assert np.all(pos[:, 1] >= l0_mm * 1e-3 * (1 - 1e-12))   # never below the resting height
+    keys = {(round(x / (l0_mm * 1e-3), 6), round(y / (l0_mm * 1e-3), 6)) for x, y in pos}
+    mirror = {(round(-x / (l0_mm * 1e-3), 6), round(y / (l0_mm * 1e-3), 6)) for x, y in pos}
+    if n in (1, 2, 4, 72):  # these counts allow a mirror-symmetric set
+        assert keys == mirror
+
+
+def test_default_diameter_keeps_table2():
+    ds = mps.run_droplet(4.254, 246.7, t_end_s=0.01, sample_dt_s=0.005)
+    assert int(ds.n_particles) == 1 and ds.attrs["diameter_mm"] == 4.8
+
+
+def test_bad_diameter_is_a_clear_error():
+    with pytest.raises(ParameterError, match="diameter"):
+        mps.run_droplet(1.0, 15, diameter_mm=-1.0, t_end_s=0.01)
+    with pytest.raises(ParameterError, match="would hold no particle"):
+        mps.run_droplet(1.0, 15, diameter_mm=0.5, t_end_s=0.01)
+
+
+# ------------------------------------------------------------------ the map
+
+def test_map_is_exact_at_nodes_and_monotone_between():
+    km = toy_map()
+    for i, l0 in enumerate(L0S):
+        for j, d in enumerate(DS):
+            if np.isfinite(km.k_opt[i, j]):
+                assert km.k(l0, d) == km.k_opt[i, j]
+    ds = np.geomspace(2.4, 9.6, 25)
+    ks = [km.k(1.0, d) for d in ds]
+    assert np.all(np.diff(ks) > 0)            # the nodes increase with D, so must the line
+    ls = np.geomspace(0.5, 2.127, 25)
+    kl = [km.k(l, 4.8) for l in ls]
+    assert np.all(np.diff(kl) > 0)
+    # log-log: the geometric midpoint of two nodes is their geometric mean
+    assert math.isclose(km.k(1.0, math.sqrt(2.4 * 4.8)), math.sqrt(km.k(1.0, 2.4) * km.k(1.0, 4.8)),
+                        rel_tol=1e-12)
+
+
+def test_map_outside_its_range_is_an_error_unless_extrapolation_is_asked():
+    km = toy_map()
+    with pytest.raises(ParameterError, match="outside the k map's range"):
+        km.k(0.2, 4.8)
+    with pytest.raises(ParameterError, match="outside the k map's range"):
+        km.k(1.0, 20.0)
+    assert km.k(0.2, 4.8, extrapolate=True) == km.k(0.5, 4.8)
+    assert km.k(1.0, 20.0, extrapolate=True) == km.k(1.0, 9.6)
+    with pytest.raises(ParameterError, match="outside the k map's range"):
+        km.size_table(4.254)
+
+
+def test_size_table_lookup_exact_at_nodes_clamped_beyond():
+    table = size_table([1, 5, 18], [12.0, 14.0, 16.0])
+    assert k_of_size(table, 1) == 12.0 and k_of_size(table, 5) == 14.0 and k_of_size(table, 18) == 16.0
+    assert k_of_size(table, 400) == 16.0        # larger than every node: the largest's k
+    mid = k_of_size(table, 3)
+    assert 12.0 < mid < 14.0
+    assert math.isclose(mid, math.exp(np.interp(math.log(3), np.log([1, 5]), np.log([12, 14]))))
+
+
+def test_bad_map_files_give_clear_errors(tmp_path):
+    with pytest.raises(ParameterError, match="missing"):
+        KMap.from_file(tmp_path / "none.nc")
+    bad = write_map(tmp_path / "nan.nc", [0.5, 1.0], [2.4, 4.8], [[10, np.nan], [12, 14]])
+    with pytest.raises(ParameterError, match="must be finite"):
+        KMap.from_file(bad)
+    (tmp_path / "junk.nc").write_text("not netcdf")
+    with pytest.raises(ParameterError, match="cannot be read"):
+        KMap.from_file(tmp_path / "junk.nc")
+    novar = tmp_path / "novar.nc"
+    xr.Dataset({"k": ("l0_mm", [1.0])}, coords={"l0_mm": [1.0]}).to_netcdf(novar)
+    with pytest.raises(ParameterError, match="no variable k_opt"):
+        KMap.from_file(novar)
+    order = write_map(tmp_path / "order.nc", [1.0, 0.5], [2.4, 4.8], [[10, 11], [12, 14]])
+    with pytest.raises(ParameterError, match="increase strictly"):
+        KMap.from_file(order)
+
+
+def test_cli_bad_map_writes_nothing(tmp_path):
+    bad = write_map(tmp_path / "range.nc", [0.5, 1.0], [2.4, 4.8], [[10, 11], [12, 14]])
+    out = tmp_path / "out.nc"
+    r = subprocess.run([sys.executable, "-m", "mps.cli", "droplet", "--l0", "2.127", "--k-model", "size",
+                        "--k-map", str(bad), "--t-end", "0.01", "--out", str(out), "--no-progress"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "outside the k map's range" in r.stderr
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------ the solver
+
+def _blob(cx, l0, n_side):
+    xs = (np.arange(n_side) - (n_side - 1) / 2) * l0 + cx
+    ys = (np.arange(n_side) + 1) * l0
+    return np.array([(x, y) for y in ys for x in xs])
+
+
+def test_merge_and_split_change_the_k_of_exactly_the_particles_involved():
+    l0 = 1.0e-3
+    p = mps.api.make_params(1.0, 15.0)
+    table = size_table([1, 4, 9, 13], [10.0, 20.0, 30.0, 40.0])
+    a, b, c = _blob(0.0, l0, 2), _blob(10 * l0, l0, 3), _blob(40 * l0, l0, 2)   # 4, 9, 4 particles
+    sim = Simulation(p, np.vstack([a, b, c]), flat_wall(-0.1, 0.2), k_table=table)
+    sim.advance(1)
+    k0 = sim.particle_k()
+    assert np.allclose(k0[:4], 20.0) and np.allclose(k0[4:13], 30.0) and np.allclose(k0[13:], 20.0)
+    # merge a and b: a is moved next to b; the list is stale, so the next step relabels
+    sim.pos[:4, 0] += 6.5 * l0
+    sim.work.ref_pos[0, 0] = np.inf
+    sim.advance(1)
+    k1 = sim.particle_k()
+    assert np.allclose(k1[:13], 40.0)          # one cluster of 13
+    assert np.array_equal(k1[13:], k0[13:])    # c is not involved
+    # split: a moves far away again
+    sim.pos[:4, 0] -= 30.0 * l0
+    sim.work.ref_pos[0, 0] = np.inf
+    sim.advance(1)
+    k2 = sim.particle_k()
+    assert np.allclose(k2[:4], 20.0) and np.allclose(k2[4:13], 30.0)
+    assert np.array_equal(k2[13:], k0[13:])
+
+
+def test_size_model_with_one_k_equals_the_constant_model_bit_for_bit():
+    """The per-particle friction path is exact: a map that gives every size k = 19 runs
+    the very numbers of --k 19 (the constant model itself is checked against the
+    archive's digest in test_study)."""
+    km = KMap([0.5, 1.0], [1.2, 4.8], [[19.0, 19.0], [19.0, 19.0]])
+    a = mps.run_droplet(0.5, 19.0, t_end_s=0.05, sample_dt_s=0.01)
+    b = mps.run_droplet(0.5, None, t_end_s=0.05, sample_dt_s=0.01, k_model="size", k_map=km)
+    assert np.array_equal(a.vx.values, b.vx.values)
+    assert np.array_equal(a.cx.values, b.cx.values)
+    assert b.attrs["k_model"] == "size" and math.isclose(float(b.k_main_cluster), 19.0, rel_tol=1e-12)
+
+
+def test_size_model_changes_a_droplet_by_its_own_size():
+    km = toy_map()
+    ds = mps.run_droplet(1.0, None, t_end_s=0.05, sample_dt_s=0.01, diameter_mm=2.4, k_model="size",
+                         k_map=km)
+    assert math.isclose(float(ds.k_main_cluster), km.k(1.0, 2.4), rel_tol=1e-12)  # 5 particles: a node
+    ref = mps.run_droplet(1.0, km.k(1.0, 2.4), t_end_s=0.05, sample_dt_s=0.01, diameter_mm=2.4)
+    assert np.array_equal(ds.vx.values, ref.vx.values)
+
+
+def test_size_model_flow_records_each_crossing_k():
+    km = toy_map()
+    fl = mps.run_flow(1.0, None, 333, 0, t_end_s=0.2, line_mm=40, k_model="size", k_map=km)
+    assert fl.attrs["status"] == "ok" and int(fl.line_count) > 0
+    sizes = fl.crossing_cluster_size.values
+    table = km.size_table(1.0)
+    assert np.array_equal(fl.crossing_k.values, [k_of_size(table, int(m)) for m in sizes])
+    with pytest.raises(ParameterError, match="k is taken from the k map"):
+        mps.run_flow(1.0, 15.0, 333, 0, t_end_s=0.01, k_model="size", k_map=km)

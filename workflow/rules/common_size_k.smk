@@ -1,0 +1,40 @@
+# Helpers of workflow/rules/size_k.smk: the size-aware k's run-file lists, the
+# reference k, runtimes.
+from mps.study import size_k as SK
+
+SIZE = config["size_k"]
+SIZE_D = [study.diameter_str(d) for d in SIZE["diameters_mm"]]
+SIZE_HELD = [study.diameter_str(d) for d in SIZE["held_out_diameters_mm"]]
+SIZE_L0 = [study.l0_str(v) for v in SIZE["l0_mm"]]
+SIZE_SEEDS = list(range(SIZE["reference_seeds"]))
+
+
+def size_reference_files(d):
+    return [run_file("size_reference", d=d, seed=s) for s in SIZE_SEEDS]
+
+
+def size_map_inputs(wildcards):
+    """The k_map table's inputs: a search where the map needs one (mps.study.size_k.map_method)."""
+    return [run_file("size_search", d=d, l0=l0) for d in SIZE_D for l0 in SIZE_L0
+            if SK.map_method(config, float(l0), float(d)) == "search"]
+
+
+def size_check_files():
+    return [run_file("size_check", model=m, d=d, l0=l0) for m in ("constant", "size")
+            for d in SIZE_HELD for l0 in SIZE_L0 if l0 != REF_L0
+            and droplet_particle_count(float(l0) * 1e-3, float(d) * 1e-3) >= 1]
+
+
+def size_flow_files():
+    return [run_file("size_flow", l0=study.l0_str(c["l0_mm"]), q=study.inflow_str(q), seed=s)
+            for c in SIZE["flow_cases"] for q in SIZE["flow_inflow_mm2_s"] for s in range(SIZE["flow_seeds"])]
+
+
+def runtime_size_droplet(wildcards, attempt):
+    l0 = float(getattr(wildcards, "l0", REF["l0_mm"]))
+    n = droplet_particle_count(l0 * 1e-3, float(wildcards.d) * 1e-3)
+    return attempt * max(5, math.ceil(4 * (0.1 * n + 1.0) * config["t_end_s"] / 2.0 / 60))
+
+
+def size_reference_k():
+    return float(REF["k"]) if REF["k"] is not None else archived_k(REF["l0_mm"])

@@ -1,0 +1,132 @@
+"""Figures of the size-aware k, made only from its tables.
+
+fig_size_reference: u_ref(D) against D (every start, the mean and its scatter).
+fig_k_map: k_opt against l0 per D, with eq. 18's single-particle line per D.
+fig_size_check: held-out sizes' error against l0 (constant vs size-aware k), and the
+flow's mean line velocity against inflow with both models beside the reference.
+"""
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+
+sm = snakemake  # noqa: F821
+
+
+def _open(path):
+    with xr.open_dataset(path) as ds:
+        return ds.load()
+
+
+def _save(fig, png, pdf):
+    for path in (png, pdf):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name("." + path.name + ".tmp" + path.suffix)
+        fig.savefig(tmp, dpi=150, bbox_inches="tight")
+        os.replace(tmp, path)
+    plt.close(fig)
+
+
+def fig_reference(ref):
+    fig, ax = plt.subplots(figsize=(4.6, 3.4))
+    d = ref.diameter_mm.values
+    for j in range(ref.sizes["seed"]):
+        ax.plot(d, ref.start_velocity.values[:, j], "o", ms=3, color="0.6",
+                label="each start" if j == 0 else None)
+    held = ref.held_out.values.astype(bool)
+    ax.errorbar(d[~held], ref.u_ref.values[~held], yerr=ref.u_ref_std.values[~held], fmt="s-", color="k",
+                capsize=3, label="u_ref(D), calibrated")
+    ax.errorbar(d[held], ref.u_ref.values[held], yerr=ref.u_ref_std.values[held], fmt="D", color="tab:red",
+                mfc="none", capsize=3, label="u_ref(D), held out")
+    ax.set_xscale("log")
+    ax.set_xticks(d)
+    ax.set_xticklabels([f"{v:g}" for v in d])
+    ax.minorticks_off()
+    ax.set_xlabel("droplet diameter D (mm)")
+    ax.set_ylabel("terminal velocity (m/s)")
+    ax.set_title(f"reference: l0 = {ref.attrs['l0_mm']:g} mm, k = {ref.attrs['k']:.4g}", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    _save(fig, sm.output.u_ref, sm.output.u_ref_pdf)
+
+
+def fig_map(km):
+    fig, ax = plt.subplots(figsize=(5.2, 3.8))
+    l0 = km.l0_mm.values
+    colours = plt.cm.viridis(np.linspace(0, 0.9, km.sizes["diameter_mm"]))
+    for j, d in enumerate(km.diameter_mm.values):
+        k = km.k_opt.values[:, j]
+        meth = km.method.values[:, j]
+        c = colours[j]
+        ok = np.isfinite(k)
+        ax.plot(l0[ok], k[ok], "-", color=c, lw=1, label=f"D = {d:g} mm")
+        single = meth == "single_particle"
+        irregular = km.search_status.values[:, j] == "irregular"
+        ax.plot(l0[ok & ~single], k[ok & ~single], "o", color=c, ms=4)
+        ax.plot(l0[single], k[single], "^", color=c, ms=6, mfc="none")
+        ax.plot(l0[irregular], k[irregular], "x", color="tab:red", ms=7)
+        ax.plot(l0, km.k_theory_single.values[:, j], ":", color=c, lw=0.8)
+    ax.plot([], [], "k^", mfc="none", label="one particle: eq. 18")
+    ax.plot([], [], "k:", lw=0.8, label="eq. 18 with u_ref(D)")
+    ax.plot([], [], "x", color="tab:red", label="irregular search")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(l0)
+    ax.set_xticklabels([f"{v:g}" for v in l0], rotation=60, fontsize=7)
+    ax.minorticks_off()
+    ax.set_xlabel("l0 (mm)")
+    ax.set_ylabel("k_opt")
+    ax.legend(fontsize=6.5, ncol=2, loc="upper left")
+    ax.grid(alpha=0.3, which="both")
+    _save(fig, sm.output.k_map, sm.output.k_map_pdf)
+
+
+def fig_check(chk, flow):
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 3.6))
+    style = {"constant": ("o--", "constant k (4.8 mm's k_opt)"), "size": ("s-", "size-aware k")}
+    colours = {d: c for d, c in zip(chk.diameter_mm.values, ("tab:blue", "tab:orange", "tab:green"),
+                                    strict=False)}
+    for m in chk.k_model.values:
+        for d in chk.diameter_mm.values:
+            e = chk.error_rel.sel(k_model=m, diameter_mm=d).values
+            ok = np.isfinite(e)
+            a1.plot(chk.l0_mm.values[ok], 100 * e[ok], style[m][0], color=colours.get(d, "k"), ms=4,
+                    label=f"D = {d:g} mm, {style[m][1]}")
+    for d in chk.diameter_mm.values:
+        ref = chk.sel(diameter_mm=d)
+        tol = 100 * max(2 * float(ref.u_ref_std), 0.01 * float(ref.u_ref)) / float(ref.u_ref)
+        a1.axhspan(-tol, tol, color=colours.get(d, "k"), alpha=0.08)
+    a1.axhline(0, color="k", lw=0.6)
+    a1.set_xscale("log")
+    a1.set_xlabel("l0 (mm)")
+    a1.set_ylabel("error of the terminal velocity against u_ref(D) (%)")
+    a1.legend(fontsize=6.5)
+    a1.grid(alpha=0.3)
+    for m, mk in (("constant", "o--"), ("size", "s-")):
+        for l0 in sorted(set(np.round(flow.l0_mm.values, 3))):
+            sel = (flow.k_model.values == m) & (np.round(flow.l0_mm.values, 3) == l0)
+            if not sel.any():
+                continue
+            q = flow.inflow_mm2_s.values[sel]
+            o = np.argsort(q)
+            a2.plot(q[o], flow.vx_mean.values[sel][o], mk, ms=4, label=f"l0 = {l0:g} mm, {m} k")
+    qs = flow.inflow_mm2_s.values
+    o = np.argsort(qs)
+    a2.plot(qs[o], flow.reference_vx_mean.values[o], "k*-", ms=8, label="reference (l0 = 0.2 mm)")
+    a2.set_xlabel("inflow Q (mm$^2$/s)")
+    a2.set_ylabel("mean crossing velocity at the line (m/s)")
+    a2.legend(fontsize=6.5)
+    a2.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, sm.output.check, sm.output.check_pdf)
+
+
+fig_reference(_open(sm.input.reference))
+fig_map(_open(sm.input.k_map))
+fig_check(_open(sm.input.check), _open(sm.input.flow))

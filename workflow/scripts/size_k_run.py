@@ -1,0 +1,49 @@
+"""One run of the size-aware-k study (mps.study.size_k) -> one netCDF:
+a reference start of a droplet size, a k search for (l0, D), a held-out check, a flow."""
+import logging
+
+from mps import study
+from mps.provenance import write_netcdf
+from mps.study import size_k as SK
+
+log = logging.getLogger("mps.workflow")
+sm = snakemake  # noqa: F821
+config, w, kind = sm.config, sm.wildcards, sm.params.kind
+
+with study.log_to(sm.log[0]):
+    if kind == "size_reference":
+        case = SK.reference_case(config, float(w.d), int(w.seed), float(sm.params.k))
+        log.info(case)
+        ds = study.run_droplet_case(case)
+        log.info(f"D={w.d} mm seed={w.seed}: N={int(ds.n_particles)} u={float(ds.terminal_velocity):.4f} m/s "
+                 f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")
+    elif kind == "search":
+        runs = study.load_all(sm.input.reference)
+        target, spread, n_ok = SK.u_ref(runs)
+        if n_ok == 0:
+            raise RuntimeError(f"no reference start of D = {w.d} mm ended ok: no target")
+        case = SK.size_search_case(config, float(w.l0), float(w.d), target)
+        log.info(f"target u_ref({w.d} mm) = {target:.4f} +- {spread:.4f} m/s ({n_ok} starts); {case}")
+        ds = study.run_search(case, cache_dir=sm.params.cache_dir, log="logging")
+    elif kind == "check":
+        l0, d = float(w.l0), float(w.d)
+        k = None if w.model == "size" else float(sm.params.k)
+        case = study.DropletCase(l0, k, float(config["optimal_k"]["angle_deg"]), label="size_check",
+                                 diameter_mm=d, **study.run_kwargs(config))
+        from mps import api
+        ds = api.run_droplet(l0, k, case.angle_deg, t_end_s=case.t_end_s, dt_s=case.dt_s,
+                             sample_dt_s=case.sample_dt_s, terminal_window_s=case.terminal_window_s,
+                             diameter_mm=d, k_model=w.model,
+                             k_map=sm.input.k_map if w.model == "size" else None, **case.numerics)
+        log.info(f"{w.model} D={d} l0={l0}: N={int(ds.n_particles)} u={float(ds.terminal_velocity):.4f} m/s")
+    elif kind == "flow":
+        fref = config["flow_reference"]
+        from mps import api
+        ds = api.run_flow(float(w.l0), None, float(w.q), int(w.seed), angle_deg=fref["angle_deg"],
+                          t_end_s=fref["t_end_s"], line_mm=fref["line_mm"], inlet=fref["inlet"],
+                          k_model="size", k_map=sm.input.k_map)
+        log.info(f"size-k flow {w}: {int(ds.line_count)} crossings, mean {float(ds.line_vx_mean):.4f} m/s, "
+                 f"ejections {int(ds.ejections)}, status {ds.attrs['status']}")
+    else:
+        raise ValueError(f"unknown kind {kind}")
+    write_netcdf(ds, sm.output[0])
