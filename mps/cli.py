@@ -160,8 +160,10 @@ def cmd_droplet(a):
                      **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
-    k_text = f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size" else f"{a.k:g}"
-    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={k_text} angle={a.angle:g}deg: "
+    k_text = (f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size"
+              else f"{a.k:g}")
+    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={k_text} "
+          f"angle={a.angle:g}deg: "
           f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
           f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "

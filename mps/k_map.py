@@ -45,8 +45,8 @@ class KMap:
         self.k_opt = np.asarray(k, float)
         self.source = str(source)
         if self.k_opt.shape != (self.l0_mm.size, self.diameter_mm.size):
-            raise ParameterError(f"k map {self.source}: k_opt has shape {self.k_opt.shape}, "
-                                 f"expected ({self.l0_mm.size}, {self.diameter_mm.size}) (l0_mm, diameter_mm)")
+            raise ParameterError(f"k map {self.source}: k_opt has shape {self.k_opt.shape}, expected "
+                                 f"({self.l0_mm.size}, {self.diameter_mm.size}) (l0_mm, diameter_mm)")
         for i, l0 in enumerate(self.l0_mm):
             for j, d in enumerate(self.diameter_mm):
                 n = droplet_particle_count(l0 * 1e-3, d * 1e-3)

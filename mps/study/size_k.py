@@ -167,7 +167,8 @@ def size_check_table(runs, reference):
     diams = sorted({round(float(d.attrs["diameter_mm"]), 3) for d in runs})
     l0s = sorted({round(float(d.attrs["param_l0_mm"]), 3) for d in runs})
     shape = (len(models), len(diams), len(l0s))
-    u, kk, c, n = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape, np.nan), np.zeros(shape, np.int64)
+    u, kk, c = (np.full(shape, np.nan) for _ in range(3))
+    n = np.zeros(shape, np.int64)
     for d in runs:
         idx = (models.index(str(d.attrs.get("k_model", "constant"))),
                diams.index(round(float(d.attrs["diameter_mm"]), 3)),
@@ -193,7 +194,8 @@ def size_check_table(runs, reference):
 
 def finish_check(ds, rel_tol):
     tol = np.maximum(2.0 * ds.u_ref_std.values, rel_tol * ds.u_ref.values)[None, :, None]
-    ds["within_scatter"] = (ds.error_rel.dims, np.abs(ds.error_rel.values * ds.u_ref.values[None, :, None]) <= tol)
+    err = np.abs(ds.error_rel.values * ds.u_ref.values[None, :, None])
+    ds["within_scatter"] = (ds.error_rel.dims, err <= tol)
     ds.attrs["within_scatter_rule"] = (f"|u - u_ref| <= max(2 u_ref_std, {rel_tol:g} u_ref) "
                                        "(u_ref_std: scatter of the reference starts; rel_tol: the search's)")
     return finish_dataset(ds, "Held-out droplet sizes at every l0: the size-aware k against the constant k",
