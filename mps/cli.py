@@ -279,6 +279,14 @@ def cmd_profile(a):
     from .wall import flat_wall
     a.k = _k_or_reference(a)
     _compile_warmup()
+    if a.size_k_overhead:
+        from .profiling import size_k_overhead
+        c_us, s_us, per_step = size_k_overhead(a.l0, a.k, a.steps)
+        print(f"droplet l0={a.l0:g}mm k={a.k:g}: {c_us:.1f} us/step with the constant k, {s_us:.1f} "
+              f"us/step with the size model (same k for every size, same steps): the size-aware k "
+              f"costs {s_us - c_us:+.1f} us/step ({100 * (s_us - c_us) / c_us:+.1f} %); neighbour "
+              f"rebuilds {per_step:.3f} per step")
+        return 0
     if a.flow_overhead:
         from .profiling import flow_machinery_overhead
         d_us, f_us = flow_machinery_overhead(a.l0, a.k, a.steps)
@@ -414,6 +422,10 @@ def build_parser():
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
     pr.add_argument("--dt", type=float, default=None, help="time step in s (default 5e-5)")
     _add_threads(pr)
+    pr.add_argument("--size-k-overhead", action="store_true",
+                    help="time the droplet with the constant k and with the size-aware k (a map "
+                         "giving every size that k: the same steps), alternated: what the "
+                         "per-cluster lookup costs")
     pr.add_argument("--flow-overhead", action="store_true",
                     help="time the same droplet in the droplet loop and in the flow loop")
     pr.set_defaults(func=cmd_profile)

@@ -3,8 +3,10 @@
 Two particles are connected when they are closer than re (3.1 l0), the reach
 of every force between them: a particle farther than that from all others
 feels nothing of the droplet, so it has detached. Union-find over the
-half neighbour list (each pair once); the main cluster is the largest, ties going to the one with
-the smallest particle index (deterministic).
+half neighbour list (each pair once); every root is the smallest index of its cluster
+whatever the order of the unions (the larger root always goes under the smaller), so the
+labels are deterministic; the main cluster is the largest, ties going to the one with
+the smallest particle index.
 """
 
 from numba import njit
@@ -40,12 +42,17 @@ def label_clusters(pos, n, order, start, nbr, link, parent, size):
         parent[i] = i
     for s in range(n):
         i = order[s]
+        ri = _find(parent, i)  # i's root, kept current through the row's unions
+        xi = pos[i, 0]
+        yi = pos[i, 1]
         for a in range(start[s], start[s + 1]):
             j = nbr[a]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
             if dx * dx + dy * dy < link2:
-                _link(parent, _find(parent, i), _find(parent, j))
+                rj = _find(parent, j)
+                if rj != ri:
+                    ri = _link(parent, ri, rj)
     for i in range(n):
         size[i] = 0
     for i in range(n):

@@ -70,6 +70,34 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
     return 1e6 * best_d, 1e6 * best_f
 
 
+def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
+    """Per-step time of the same droplet with the constant k and with the size model
+    given a table whose every node is that k: the two runs take the very same steps
+    (bit for bit), so the difference is what the size model's relabelling and lookup
+    cost. Alternated `repeats` times; returns (constant_us, size_us, rebuilds per step),
+    best of each."""
+    from .api import make_params
+    from .roughness import size_table
+    from .scenes.droplet import droplet_positions
+    from .simulation import Simulation
+    from .wall import flat_wall
+
+    p = make_params(l0_mm, k)
+    pos0 = droplet_positions(p.l0_m)
+    table = size_table([1, len(pos0)], [k, k])
+    best = {"constant": float("inf"), "size": float("inf")}
+    rebuilds = 0.0
+    for _ in range(repeats):
+        for model, tab in (("constant", None), ("size", table)):
+            sim = Simulation(p, pos0, flat_wall(-0.1, 25.0), k_table=tab)
+            sim.advance(10)
+            t0 = time.perf_counter()
+            sim.advance(n_steps)
+            best[model] = min(best[model], (time.perf_counter() - t0) / n_steps)
+            rebuilds = sim.stats()["neighbour_rebuilds"] / sim.stats()["steps"]
+    return 1e6 * best["constant"], 1e6 * best["size"], rebuilds
+
+
 def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20):
     """Per-step time of one droplet state advanced by the serial step, the threaded
     step on 1 thread and on `threads` threads, in turn, `repeats` times.
