@@ -196,3 +196,22 @@ def test_size_model_flow_records_each_crossing_k():
     assert np.array_equal(fl.crossing_k.values, [k_of_size(table, int(m)) for m in sizes])
     with pytest.raises(ParameterError, match="k is taken from the k map"):
         mps.run_flow(1.0, 15.0, 333, 0, t_end_s=0.01, k_model="size", k_map=km)
+
+
+# ------------------------------------------------------------------ the study's map entries
+
+def test_map_methods_and_the_single_particle_k_of_eq18():
+    import yaml
+
+    from mps.study import size_k as SK
+    cfg = yaml.safe_load(open("config/config.yaml"))
+    assert SK.map_method(cfg, 0.2, 9.6) == "reference"
+    assert SK.map_method(cfg, 4.254, 4.8) == "single_particle"      # N = 1
+    assert SK.map_method(cfg, 4.254, 2.4) == "no_particle"          # N = 0
+    assert SK.map_method(cfg, 1.0, 4.8) == "search"                 # N = 18
+    # eq. 18 gives a lone particle's k exactly: with it the particle slides at the target
+    target = 0.30
+    k = SK.single_particle_k(4.254, target, 50.0)
+    ds = mps.run_droplet(4.254, k, t_end_s=0.6, sample_dt_s=0.01, terminal_window_s=0.1)
+    assert int(ds.n_particles) == 1
+    assert abs(float(ds.terminal_velocity) / target - 1) < 0.005
