@@ -24,12 +24,12 @@ def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
 
 
 @njit(cache=True)
-def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
+def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
     """Fluid pair terms: the viscous Laplacian sums and Kondo's potential force.
 
     Both pair terms are antisymmetric, so each pair
     of the half list is evaluated once and added to i and subtracted from j;
-    lap is a work array (n, 4) for the viscous and the potential sums (one
+    pair_sums is a work array (n, 4) for the viscous and the potential sums (one
     cache line per particle for the scatter).
     """
     l0 = cfg.l0
@@ -37,10 +37,10 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
     re2 = re * re
     c_ff = cfg.c_ff
     for i in range(n):
-        lap[i, 0] = 0.0
-        lap[i, 1] = 0.0
-        lap[i, 2] = 0.0
-        lap[i, 3] = 0.0
+        pair_sums[i, 0] = 0.0
+        pair_sums[i, 1] = 0.0
+        pair_sums[i, 2] = 0.0
+        pair_sums[i, 3] = 0.0
     for s in range(n):
         i = order[s]
         xi = pos[i, 0]
@@ -67,22 +67,22 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, lap):
             vy = w * (vel[j, 1] - uyi)
             lap_x += vx
             lap_y += vy
-            lap[j, 0] -= vx
-            lap[j, 1] -= vy
+            pair_sums[j, 0] -= vx
+            pair_sums[j, 1] -= vy
             # Kondo pair force c (r - l0)(r - re) (r_i - r_j)/r  (eq. 9)
             f = c_ff * (r - l0) * (r - re) * inv_r
             fx += f * dx
             fy += f * dy
-            lap[j, 2] -= f * dx
-            lap[j, 3] -= f * dy
-        lap[i, 0] += lap_x
-        lap[i, 1] += lap_y
-        lap[i, 2] += fx
-        lap[i, 3] += fy
+            pair_sums[j, 2] -= f * dx
+            pair_sums[j, 3] -= f * dy
+        pair_sums[i, 0] += lap_x
+        pair_sums[i, 1] += lap_y
+        pair_sums[i, 2] += fx
+        pair_sums[i, 3] += fy
 
 
 @njit(cache=True)
-def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap, fric, acc, gamma):
+def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, pair_sums, fric, acc, gamma):
     """Acceleration of every particle from the pair sums, gravity and the wall tables.
 
     Wall terms (eq. 12) come from the tables: wettability along the normal and
@@ -93,8 +93,8 @@ def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, lap,
     visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
     inv_m = 1.0 / cfg.mass
     for i in range(n):
-        ax = visc_coef * lap[i, 0] + cfg.gx + lap[i, 2] * inv_m
-        ay = visc_coef * lap[i, 1] + cfg.gy + lap[i, 3] * inv_m
+        ax = visc_coef * pair_sums[i, 0] + cfg.gx + pair_sums[i, 2] * inv_m
+        ay = visc_coef * pair_sums[i, 1] + cfg.gy + pair_sums[i, 3] * inv_m
         g_i = 0.0
         if wall_on[i]:
             d = wall_d[i] / l0
@@ -145,7 +145,7 @@ def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
 
 
 @njit(parallel=True, cache=True)
-def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pvt, own, tstart, tpos):
+def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, pvt, own, tstart, tpos):
     """pair_forces in two threaded sweeps, the same numbers.
 
     Sweep 1 (rows): each pair's terms into its transposed slot pvt[tpos[a]],
@@ -206,23 +206,23 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, lap, pvt, own, tstart, 
             g1 -= pvt[b, 1]
             g2 -= pvt[b, 2]
             g3 -= pvt[b, 3]
-        lap[i, 0] = g0 + own[i, 0]
-        lap[i, 1] = g1 + own[i, 1]
-        lap[i, 2] = g2 + own[i, 2]
-        lap[i, 3] = g3 + own[i, 3]
+        pair_sums[i, 0] = g0 + own[i, 0]
+        pair_sums[i, 1] = g1 + own[i, 1]
+        pair_sums[i, 2] = g2 + own[i, 2]
+        pair_sums[i, 3] = g3 + own[i, 3]
 
 
 @njit(parallel=True, cache=True)
 def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab,
-                           lap, fric, acc, gamma):
+                           pair_sums, fric, acc, gamma):
     """wall_forces then provisional_update, one threaded sweep (each particle alone)."""
     l0 = cfg.l0
     visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
     inv_m = 1.0 / cfg.mass
     dt = cfg.dt
     for i in prange(n):
-        ax = visc_coef * lap[i, 0] + cfg.gx + lap[i, 2] * inv_m
-        ay = visc_coef * lap[i, 1] + cfg.gy + lap[i, 3] * inv_m
+        ax = visc_coef * pair_sums[i, 0] + cfg.gx + pair_sums[i, 2] * inv_m
+        ay = visc_coef * pair_sums[i, 1] + cfg.gy + pair_sums[i, 3] * inv_m
         g_i = 0.0
         if wall_on[i]:
             d = wall_d[i] / l0

@@ -115,16 +115,16 @@ class Derived:
 
 def derive(p: Params) -> Derived:
     l0 = p.l0_m
-    ph, nu = p.physics, p.numerics
-    n0 = kernels.lattice_n0(nu.re)
-    lam = kernels.lattice_lambda0(nu.re) * l0 * l0
-    s = kernels.surface_tension_lattice_sum(nu.re) * l0 ** 3
+    ph, num = p.physics, p.numerics
+    n0 = kernels.lattice_n0(num.re)
+    lam = kernels.lattice_lambda0(num.re) * l0 * l0
+    s = kernels.surface_tension_lattice_sum(num.re) * l0 ** 3
     c_ff = 2.0 * ph.sigma_n_m * l0 / s
     c_fs = c_ff * (1.0 + math.cos(math.radians(ph.theta_deg))) / 2.0
     a = math.radians(ph.angle_deg)
     return Derived(
         n0=n0,
-        n0_grad=kernels.lattice_n0(nu.re_grad),
+        n0_grad=kernels.lattice_n0(num.re_grad),
         lambda0_m2=lam,
         lattice_sum_s_m3=s,
         c_ff=c_ff,
@@ -175,7 +175,7 @@ def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, un
 
 def validate(p: Params, z_max: float | None = None) -> None:
     """Raise ParameterError naming the first parameter outside its range."""
-    ph, nu = p.physics, p.numerics
+    ph, num = p.physics, p.numerics
     _check_range("l0", p.l0_m * 1e3, lo=0.0, lo_open=True, hi=100.0, unit=" mm")
     _check_range("k", ph.k, lo=0.0)
     _check_range("angle", ph.angle_deg, lo=0.0, hi=90.0, unit=" deg")
@@ -184,33 +184,33 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("nu", ph.nu_m2_s, lo=0.0)
     _check_range("sigma", ph.sigma_n_m, lo=0.0)
     _check_range("g", ph.g_m_s2, lo=0.0)
-    _check_range("dt", nu.dt_s, lo=0.0, lo_open=True, unit=" s")
-    _check_range("beta", nu.beta, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    _check_range("re", nu.re, lo=1.0, hi=6.0, lo_open=True)
-    _check_range("re_grad", nu.re_grad, lo=1.0, hi=nu.re, lo_open=True)
-    _check_range("h_wall", nu.h_wall, lo=0.0, hi=nu.re, lo_open=True)
-    _check_range("collision_distance", nu.collision_distance, lo=0.0, hi=1.0)
-    _check_range("restitution", nu.restitution, lo=0.0, hi=1.0)
-    _check_range("compressibility", nu.compressibility_1_pa, lo=0.0)
-    _check_range("relaxation", nu.relaxation, lo=0.0, hi=1.0, lo_open=True)
-    _check_range("cg_tol", nu.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    _check_range("cg_max_iter", nu.cg_max_iter, lo=1)
-    _check_range("ssor_omega", nu.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
-    _check_range("skin", nu.skin, lo=0.0, hi=2.0, lo_open=True)
-    _check_range("max_step_l0", nu.max_step_l0, lo=0.0, lo_open=True)
-    if not isinstance(nu.threads, int) or isinstance(nu.threads, bool) or nu.threads < 1:
-        raise ParameterError(f"threads = {nu.threads!r} is outside its valid range: an integer >= 1")
-    if nu.check_dt:
+    _check_range("dt", num.dt_s, lo=0.0, lo_open=True, unit=" s")
+    _check_range("beta", num.beta, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    _check_range("re", num.re, lo=1.0, hi=6.0, lo_open=True)
+    _check_range("re_grad", num.re_grad, lo=1.0, hi=num.re, lo_open=True)
+    _check_range("h_wall", num.h_wall, lo=0.0, hi=num.re, lo_open=True)
+    _check_range("collision_distance", num.collision_distance, lo=0.0, hi=1.0)
+    _check_range("restitution", num.restitution, lo=0.0, hi=1.0)
+    _check_range("compressibility", num.compressibility_1_pa, lo=0.0)
+    _check_range("relaxation", num.relaxation, lo=0.0, hi=1.0, lo_open=True)
+    _check_range("cg_tol", num.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    _check_range("cg_max_iter", num.cg_max_iter, lo=1)
+    _check_range("ssor_omega", num.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
+    _check_range("skin", num.skin, lo=0.0, hi=2.0, lo_open=True)
+    _check_range("max_step_l0", num.max_step_l0, lo=0.0, lo_open=True)
+    if not isinstance(num.threads, int) or isinstance(num.threads, bool) or num.threads < 1:
+        raise ParameterError(f"threads = {num.threads!r} is outside its valid range: an integer >= 1")
+    if num.check_dt:
         if z_max is None:
             from .wall import wall_z_direct
             # particles sit at >= h after every step (eq. 13): Z(h) is the largest seen
-            z_max = wall_z_direct(nu.h_wall, nu.re)
+            z_max = wall_z_direct(num.h_wall, num.re)
         lim = stability_limits(p, z_max)
-        names = ["capillary", "viscous"] + ([] if nu.implicit_friction else ["friction_explicit"])
+        names = ["capillary", "viscous"] + ([] if num.implicit_friction else ["friction_explicit"])
         for name in names:
-            if nu.dt_s > lim[name]:
+            if num.dt_s > lim[name]:
                 raise ParameterError(
-                    f"dt = {nu.dt_s:.4g} s is outside its valid range (0, {lim[name]:.4g}] s: "
+                    f"dt = {num.dt_s:.4g} s is outside its valid range (0, {lim[name]:.4g}] s: "
                     f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
                     "(pass check_dt=False / --allow-unstable-dt to run it anyway)"
                 )

@@ -65,23 +65,23 @@ def wall_tables(re_over_l0):
 
 def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
     d = P.derive(p)
-    nu = p.numerics
+    num = p.numerics
     return Config(
-        l0=p.l0_m, dt=nu.dt_s, rho=p.physics.rho_kg_m3, nu=p.physics.nu_m2_s,
+        l0=p.l0_m, dt=num.dt_s, rho=p.physics.rho_kg_m3, nu=p.physics.nu_m2_s,
         mass=d.mass_kg_m, gx=d.gx, gy=d.gy, n0=d.n0, n0_grad=d.n0_grad,
-        lambda0=d.lambda0_m2, beta=nu.beta, re=nu.re, re_grad=nu.re_grad,
-        h_wall=nu.h_wall, skin=nu.skin, c_ff=d.c_ff, c_fs=d.c_fs,
+        lambda0=d.lambda0_m2, beta=num.beta, re=num.re, re_grad=num.re_grad,
+        h_wall=num.h_wall, skin=num.skin, c_ff=d.c_ff, c_fs=d.c_fs,
         friction_per_z=d.friction_per_z_1_s, k_by_size=bool(k_by_size),
         # fric = num k / den in the order of params.derive's friction_per_z_1_s, so that a
         # size table giving every cluster the same k runs the constant model's numbers
         friction_num=4.0 * kernels.DIM * p.physics.nu_m2_s, friction_den=d.lambda0_m2 * d.n0,
         table_r0=table_r0, table_dr=table_dr,
-        collision=bool(nu.collision), collision_distance=nu.collision_distance,
-        restitution=nu.restitution, clamp_negative_pressure=bool(nu.clamp_negative_pressure),
-        compressibility=nu.compressibility_1_pa, relaxation=nu.relaxation,
-        implicit_friction=bool(nu.implicit_friction), cg_tol=nu.cg_tol,
-        cg_max_iter=int(nu.cg_max_iter), ssor_omega=nu.ssor_omega,
-        max_step_l0=nu.max_step_l0,
+        collision=bool(num.collision), collision_distance=num.collision_distance,
+        restitution=num.restitution, clamp_negative_pressure=bool(num.clamp_negative_pressure),
+        compressibility=num.compressibility_1_pa, relaxation=num.relaxation,
+        implicit_friction=bool(num.implicit_friction), cg_tol=num.cg_tol,
+        cg_max_iter=int(num.cg_max_iter), ssor_omega=num.ssor_omega,
+        max_step_l0=num.max_step_l0,
         contact_distance=CONTACT_DISTANCE_L0, profile=False,
     )
 

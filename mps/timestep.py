@@ -63,7 +63,7 @@ Config = namedtuple(
 Work = namedtuple(
     "Work",
     [
-        "ref_pos", "order", "cell_keys", "start", "cstart", "acc", "gamma", "dvel", "lap",
+        "ref_pos", "order", "cell_keys", "start", "cstart", "acc", "gamma", "dvel", "pair_sums",
         "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "nd_fluid", "row_of", "anchored",
         "a_start", "a_diag", "rhs", "particle_of", "x", "cg", "grad", "pmin",
         "parent", "size", "counters", "press_raw", "timers",
@@ -94,7 +94,7 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None):
     work = Work(
         ref_pos=f((c, 2)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
         start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c),
-        dvel=f((c, 2)), lap=f((c, 4)),
+        dvel=f((c, 2)), pair_sums=f((c, 4)),
         wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
         nd_fluid=f(c), row_of=f(c, np.int64), anchored=f(c, np.int64),
         a_start=f(c + 1, np.int64), a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64),
@@ -122,7 +122,7 @@ def _now(profile):
 
 
 @njit(cache=True)
-def _lap(profile, timers, k, t_prev):
+def _tick(profile, timers, k, t_prev):
     """Add the cycles since t_prev to timers[k] when profiling; returns now."""
     if not profile:
         return 0.0
@@ -157,43 +157,43 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
     t = _now(pf)
     nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     start = ws.start
-    t = _lap(pf, tm, T_LIST, t)
+    t = _tick(pf, tm, T_LIST, t)
     # 1. explicit terms at r^n
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
-    t = _lap(pf, tm, T_WALL, t)
-    pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.lap)
-    t = _lap(pf, tm, T_PAIRS, t)
-    wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab, fwet_tab, ws.lap,
+    t = _tick(pf, tm, T_WALL, t)
+    pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.pair_sums)
+    t = _tick(pf, tm, T_PAIRS, t)
+    wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab, fwet_tab, ws.pair_sums,
                 ws.fric, ws.acc, ws.gamma)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
-    t = _lap(pf, tm, T_WALL_TABLES, t)
+    t = _tick(pf, tm, T_WALL_TABLES, t)
     nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
     start = ws.start
-    t = _lap(pf, tm, T_LIST, t)
+    t = _tick(pf, tm, T_LIST, t)
     # 2. collisions at r*
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide(cfg, pos, vel, n, ws.order, start, nbr, ws.dvel)
-    t = _lap(pf, tm, T_COLLISION, t)
+    t = _tick(pf, tm, T_COLLISION, t)
     # 3.-4. number density, surface, pressure at r*
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
-    t = _lap(pf, tm, T_WALL, t)
+    t = _tick(pf, tm, T_WALL, t)
     cnbr = pair_idx[1]
     number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                    ws.nd_fluid, wpair, ws.cstart, cnbr)
-    t = _lap(pf, tm, T_DENSITY, t)
+    t = _tick(pf, tm, T_DENSITY, t)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
                             ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
-    t = _lap(pf, tm, T_ASSEMBLY, t)
+    t = _tick(pf, tm, T_ASSEMBLY, t)
     ok = solve_pressure(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
                         ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters)
-    t = _lap(pf, tm, T_CG, t)
+    t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val
     # 5. correction
     correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
             ws.wall_on, ws.dvel, ws.grad, ws.pmin)
-    t = _lap(pf, tm, T_CORRECT, t)
+    t = _tick(pf, tm, T_CORRECT, t)
     # Divergence guard: NaN anywhere, or an *interacting* particle (one with a
     # fluid neighbour within re at r*, or within re of the wall) moving more than
     # max_step_l0 * l0 in a step. A detached particle in free flight moves
@@ -210,7 +210,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
             near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
             if near_wall or ws.nd_fluid[i] > 0.0:
                 return STATUS_TOO_FAST, nbr, wpair, pair_idx, a_val
-    t = _lap(pf, tm, T_GUARD, t)
+    t = _tick(pf, tm, T_GUARD, t)
     return STATUS_OK, nbr, wpair, pair_idx, a_val
 
 
@@ -365,45 +365,45 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _now(pf)
     nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
         cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
-    t = _lap(pf, tm, T_LIST, t)
+    t = _tick(pf, tm, T_LIST, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
-    t = _lap(pf, tm, T_WALL, t)
-    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.lap, pvt, pw.own, pw.tstart,
+    t = _tick(pf, tm, T_WALL, t)
+    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.pair_sums, pvt, pw.own, pw.tstart,
                     pint[0])
-    t = _lap(pf, tm, T_PAIRS, t)
+    t = _tick(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
-                           fwet_tab, ws.lap, ws.fric, ws.acc, ws.gamma)
-    t = _lap(pf, tm, T_WALL_TABLES, t)
+                           fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
+    t = _tick(pf, tm, T_WALL_TABLES, t)
     nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
         cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
-    t = _lap(pf, tm, T_LIST, t)
+    t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
                                                  pval, pvt, flags[1], flags[3], pw.row_count,
                                                  pw.tstart, pint[0])
-    t = _lap(pf, tm, T_COLLISION, t)
+    t = _tick(pf, tm, T_COLLISION, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
-    t = _lap(pf, tm, T_WALL, t)
+    t = _tick(pf, tm, T_WALL, t)
     cnbr = pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                        ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pvt, pinv, flags[0], flags[2],
                        pw.own, pw.row_count, pw.tstart, pint[0])
-    t = _lap(pf, tm, T_DENSITY, t)
+    t = _tick(pf, tm, T_DENSITY, t)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
                             ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
-    t = _lap(pf, tm, T_ASSEMBLY, t)
+    t = _tick(pf, tm, T_ASSEMBLY, t)
     ok = solve_pressure_par(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
                             ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters,
                             ws.parent, pw, pint[1], pint[2], split_min, n_tasks)
-    t = _lap(pf, tm, T_CG, t)
+    t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
     correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], flags[2], press, ws.wall_d,
                 ws.wall_nx, ws.wall_ny, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
-    t = _lap(pf, tm, T_CORRECT, t)
+    t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
-    t = _lap(pf, tm, T_GUARD, t)
+    t = _tick(pf, tm, T_GUARD, t)
     return status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
 
 
