@@ -215,3 +215,54 @@ def test_map_methods_and_the_single_particle_k_of_eq18():
     ds = mps.run_droplet(4.254, k, t_end_s=0.6, sample_dt_s=0.01, terminal_window_s=0.1)
     assert int(ds.n_particles) == 1
     assert abs(float(ds.terminal_velocity) / target - 1) < 0.005
+
+
+# ------------------------------------------------------------------ the workflow, tiny
+
+def test_size_k_workflow_tiny_end_to_end(tmp_path):
+    """u_ref(D), the k map and the held-out runs of a tiny config through Snakemake: the
+    reference row is the reference k, one-particle entries are eq. 18's, searched entries
+    reach their own u_ref(D)."""
+    import os
+    import shutil
+
+    import yaml
+    from snakemake.utils import update_config
+
+    from mps.study import size_k as SK
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    exe = shutil.which("snakemake") or str(__import__("pathlib").Path(sys.executable).parent / "snakemake")
+    config = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    update_config(config, yaml.safe_load((root / "config" / "quick.yaml").read_text()))
+    update_config(config, {"results_dir": "results", "t_end_s": 0.3, "terminal_window_s": 0.1,
+                           "reference": {"l0_mm": 1.0, "k": 15.0},
+                           "size_k": {"l0_mm": [1.0, 2.127, 4.254], "diameters_mm": [4.8, 9.6],
+                                      "held_out_diameters_mm": [6.8], "reference_seeds": 1}})
+    cfg_path = tmp_path / "tiny.yaml"
+    cfg_path.write_text(yaml.safe_dump(config))
+    targets = ["results/tables/k_map.nc", "results/runs/size_k/check/k_model=size/diameter_mm=6.8/"
+               "l0_mm=2.127.nc"]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    r = subprocess.run([exe, "-s", str(root / "Snakefile"), "--directory", str(tmp_path), "-c2",
+                        "--configfile", str(cfg_path), "--", *targets], capture_output=True, text=True,
+                       timeout=900, env=env)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
+    km = xr.open_dataset(tmp_path / "results" / "tables" / "k_map.nc")
+    ref = xr.open_dataset(tmp_path / "results" / "tables" / "size_reference.nc")
+    assert km.method.sel(l0_mm=1.0, diameter_mm=4.8).item() == "reference"
+    assert float(km.k_opt.sel(l0_mm=1.0, diameter_mm=9.6)) == 15.0
+    single = km.sel(l0_mm=4.254, diameter_mm=4.8)
+    assert single.method.item() == "single_particle"
+    u48 = float(ref.u_ref.sel(diameter_mm=4.8))
+    assert math.isclose(float(single.k_opt), SK.single_particle_k(4.254, u48, 50.0), rel_tol=1e-12)
+    searched = km.where(km.method == "search").k_opt.values
+    assert np.isfinite(searched).sum() == 3          # (2.127, 4.8), (2.127, 9.6), (4.254, 9.6)
+    ok = (km.method == "search") & (km.search_status == "ok")
+    assert np.all(np.abs(km.residual_rel.values[ok.values]) <= config["optimal_k"]["rel_tol"] + 1e-12)
+    # the map the solver reads back is the table's, and the held-out run used it
+    kmap = KMap.from_file(tmp_path / "results" / "tables" / "k_map.nc")
+    assert kmap.k(2.127, 9.6) == float(km.k_opt.sel(l0_mm=2.127, diameter_mm=9.6))
+    chk = xr.open_dataset(tmp_path / "results" / "runs" / "size_k" / "check" / "k_model=size" /
+                          "diameter_mm=6.8" / "l0_mm=2.127.nc")
+    assert chk.attrs["k_model"] == "size" and int(chk.n_particles) == 8
+    assert math.isclose(float(chk.k_main_cluster), k_of_size(kmap.size_table(2.127), 8), rel_tol=1e-12)
