@@ -295,6 +295,7 @@ CONTEXT["size_k"] = {
     "k_used": ("1", "k of the run: the constant, or the main cluster's k at the end (size model)"),
     "error_rel": ("1", "(terminal velocity - u_ref(D)) / u_ref(D)"),
     "within_scatter": ("1", "error within the reference's scatter (within_scatter_rule)"),
+    "volume_ratio": ("1", "droplet volume on the lattice N l0^2 / (pi D^2 / 4)"),
 }
 
 PREFIXES = ("run_",)   # run_<name>: a search's per-run column, the same metadata as <name>

@@ -189,6 +189,9 @@ def size_check_table(runs, reference):
     ds["u_ref_std"] = ("diameter_mm", ref.u_ref_std.values)
     err = u - ref.u_ref.values[None, :, None]
     ds["error_rel"] = (dims, err / ref.u_ref.values[None, :, None])
+    # what the lattice makes of the size: N l0^2 against the circle's pi D^2 / 4
+    area = math.pi * np.asarray(diams)[None, :, None] ** 2 / 4.0
+    ds["volume_ratio"] = (dims, n * np.asarray(l0s)[None, None, :] ** 2 / area)
     return ds
 
 

@@ -55,13 +55,14 @@ def map_rows(km):
 
 
 def check_rows(chk):
-    head = ["D (mm)", "u_ref (m/s)", "l0 (mm)", "N", "constant k", "u constant (m/s)", "error",
+    head = ["D (mm)", "u_ref (m/s)", "l0 (mm)", "N", "N l0² / (π D²/4)", "constant k", "u constant (m/s)", "error",
             "size-aware k", "u size (m/s)", "error"]
     out = [_row(head), _row(["---"] * len(head))]
     for d in chk.diameter_mm.values:
         for l0 in chk.l0_mm.values:
             c = chk.sel(diameter_mm=d, l0_mm=l0)
-            cells = [f"{d:g}", f"{float(c.u_ref):.4f}", f"{l0:g}", f"{int(c.n_particles.max())}"]
+            cells = [f"{d:g}", f"{float(c.u_ref):.4f}", f"{l0:g}", f"{int(c.n_particles.max())}",
+                     f"{float(c.volume_ratio.max()):.2f}"]
             for m in ("constant", "size"):
                 if m not in chk.k_model.values:
                     cells += ["", "", ""]
