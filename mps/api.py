@@ -116,21 +116,45 @@ def terminal_velocity(times, vx, window_s):
     return float(v.mean()), float(slope), float(start)
 
 
-def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_dt_s, snaps=()):
-    """sim.run with the progress bar ("auto": on a terminal) and the ParaView series."""
+def _frame_callback(sim, outputs):
+    """One on_frame for several (callback, dt_s) outputs: called every min(dt_s) of
+    simulated time, each output at the frames on (a multiple of) its own dt_s."""
+    dt = sim.cfg.dt
+    base = min(max(1, int(round(d / dt))) for _f, d in outputs)
+    every = [max(1, int(round(d / dt))) for _f, d in outputs]
+    if any(e % base for e in every):
+        raise ValueError(f"frame intervals {[d for _f, d in outputs]} s: each must be a multiple "
+                         "of the smallest")
+
+    def on_frame(s, time_s):
+        step = int(round(time_s / dt))
+        for (f, _d), e in zip(outputs, every, strict=True):
+            if step % e == 0:
+                f(s, time_s)
+    return on_frame, base * dt
+
+
+def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_dt_s, snaps=(),
+                      frames=None, frame_dt_s=None):
+    """sim.run with the progress bar ("auto": on a terminal), the ParaView series and a
+    FrameRecorder (`frames`, every frame_dt_s)."""
     bar = None
     if progress:
         from .progress import Progress
         bar = Progress(round(t_end_s / sim.cfg.dt), label=label,
                        enabled=None if progress == "auto" else bool(progress))
     writer = None
+    outputs = []
     if vtk_dir is not None:
         from .vtk import VTKSeries
         writer = VTKSeries(vtk_dir)
+        outputs.append((writer.frame, vtk_dt_s))
+    if frames is not None:
+        outputs.append((frames.frame, frame_dt_s))
+    on_frame, every_s = _frame_callback(sim, outputs) if outputs else (None, None)
     try:
-        return sim.run(t_end_s, sample_dt_s, progress=bar,
-                       on_frame=None if writer is None else writer.frame,
-                       frame_dt_s=vtk_dt_s if writer else None, snapshot_times_s=snaps)
+        return sim.run(t_end_s, sample_dt_s, progress=bar, on_frame=on_frame,
+                       frame_dt_s=every_s, snapshot_times_s=snaps)
     finally:
         if bar is not None:
             bar.close()
@@ -259,7 +283,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,
              progress=False, vtk_dir=None, vtk_dt_s=0.02, inlet=P.DEFAULT_INLET,
              inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM, k_model="constant", k_map=None,
-             **numerics):
+             frame_dt_s=None, frame_x_range_mm=None, **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
 
     Particles are created at the inlet (see mps.scenes.flow for the families
@@ -270,6 +294,9 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     rest 0, film Q / (layers l0)).
     k_model, k_map: as for run_droplet; with "size", crossing_k is the map's k of each
     crossing's cluster size.
+    frame_dt_s: keep every live particle's position and velocity every frame_dt_s (from
+    t = 0) in the returned Dataset (mps.frames: frame_time, frame_x, ...), for pictures;
+    frame_x_range_mm (lo, hi): only the particles inside it. None: no frames.
     """
     from .inflow import (
         F_CREATED,
@@ -293,8 +320,16 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
                          n_ports=n_ports, clearance_l0=clearance_l0,
                          inlet_velocity_m_s=inlet_velocity_m_s, inlet=inlet,
                          inlet_droplet_diameter_mm=inlet_droplet_diameter_mm, k_table=k_table)
+    frames = None
+    if frame_dt_s is not None:
+        if not frame_dt_s >= dt_s:
+            raise P.ParameterError(f"frame_dt_s = {frame_dt_s!r} is outside its valid range: >= dt_s")
+        from .frames import FrameRecorder
+        frames = FrameRecorder(None if frame_x_range_mm is None
+                               else [1e-3 * float(v) for v in frame_x_range_mm])
     times, rows, _ = _run_with_outputs(sim, f"flow l0={l0_mm:g}mm Q={inflow_mm2_s:g}", t_end_s,
-                                       sample_dt_s, progress, vtk_dir, vtk_dt_s)
+                                       sample_dt_s, progress, vtk_dir, vtk_dt_s,
+                                       frames=frames, frame_dt_s=frame_dt_s)
     status, div_step = sim.status()
     cr = sim.crossings()
     ct, cid, cvx, cvy, ch = cr.t, cr.pid, cr.vx, cr.vy, cr.h
@@ -331,6 +366,12 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     }
     for name, v in scalars.items():
         ds[name] = ((), v)
+    if frames is not None:
+        for name, var in frames.variables().items():
+            ds[name] = var
+        ds.attrs["frame_dt_s"] = float(frame_dt_s)
+        ds.attrs["frame_x_range_mm"] = ("all" if frame_x_range_mm is None
+                                        else [float(v) for v in frame_x_range_mm])
     if created != sim.n + int(fs[F_REMOVED_END]) + int(fs[F_REMOVED_OUT]):
         raise RuntimeError("flow bookkeeping: created != alive + removed")  # nothing lost
     ds.attrs.update({f"inlet_{kk}": v for kk, v in sim.layout.items()})

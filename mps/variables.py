@@ -91,6 +91,15 @@ VARIABLES = {
     "queue_end": ("1", "creations still waiting at the end"),
     "queue_max": ("1", "largest number of waiting creations"),
     "delivered_inflow_mm2_s": ("mm2 s-1", "delivered inflow: created l0^2 / t"),
+    # ---- flow run with frames kept (mps.frames; CF contiguous ragged array)
+    "frame_time": ("s", "time of the frame", "time"),
+    "frame_count": ("1", "particles in the frame (sample_dimension: frame_particle)"),
+    "frame_start": ("1", "index of the frame's first particle along frame_particle"),
+    "frame_x": ("m", "particle x (along the slope, down) in the frame"),
+    "frame_y": ("m", "particle y (height above the wall) in the frame"),
+    "frame_vx": ("m s-1", "particle x-velocity (down the slope) in the frame"),
+    "frame_vy": ("m s-1", "particle y-velocity (normal to the wall) in the frame"),
+    "frame_id": ("1", "particle id (creation order) in the frame"),
     # ---- optimal-k search and table
     "k_opt": ("1", "optimal roughness parameter k (terminal velocity = target)"),
     "k_opt_std": ("1", "scatter (std) of k_opt over perturbed starts (0: regular point, one run)"),
