@@ -114,6 +114,27 @@ flow_reference:
       - {l0_mm: 0.200, k: null}   # null: the reference k
       - {l0_mm: 1.000, k: 15}
 
+# Pictures of the flow (snakemake flow_animation; not in the default target: the
+# reference run takes about 10 min on one core): one run per case with the
+# particles' positions and velocities kept every frame_dt_s, one GIF each
+# (results/figures/flow_animation_l0_<l0>mm.gif): the whole slope, and the
+# windows_mm at true aspect.
+flow_animation:
+  cases:
+    - {l0_mm: 0.200, k: null}   # null: the flow reference's k
+    - {l0_mm: 1.000, k: 15}
+  inflow_mm2_s: 83.3
+  seed: 0
+  inlet: column
+  t_end_s: 2.0
+  line_mm: 500.0
+  angle_deg: 50.0
+  frame_dt_s: 0.02
+  windows_mm: [[0, 30], [475, 505]]
+  vmax_m_s: 0.8
+  fps: 10
+  dpi: 80
+
 # Beyond the paper: a droplet-size-aware k (snakemake size_k; not in the default
 # target, README "A size-aware k"). u_ref(D) at the reference (reference.l0_mm and
 # its k), the map k_opt(l0, D) over these l0 and D (searched as optimal_k does, with

@@ -144,3 +144,4 @@ rule flow_reference_all:
         rules.reference_flow.input,
         rules.flow_regime.input,
         rules.flow_inlets.input,
+        rules.flow_animation.input,

@@ -134,6 +134,38 @@ properties:
               additionalProperties: false
         additionalProperties: false
     additionalProperties: false
+  flow_animation:
+    type: object
+    default: {}
+    description: "pictures of the flow (snakemake flow_animation): runs with frames kept, one GIF each"
+    properties:
+      cases:
+        type: array
+        default: []
+        items:
+          type: object
+          properties:
+            l0_mm: {$ref: "#/$defs/l0"}
+            k: {type: ["number", "null"], exclusiveMinimum: 0,
+                description: "null: the flow reference's k (flow_reference.k, else the optimal k at l0_mm)"}
+          required: [l0_mm, k]
+          additionalProperties: false
+      inflow_mm2_s: {$ref: "#/$defs/positive", default: 83.3}
+      seed: {type: integer, minimum: 0, default: 0}
+      inlet: {enum: [column, rest, film, droplet], default: column}
+      t_end_s: {$ref: "#/$defs/positive", default: 2.0}
+      line_mm: {$ref: "#/$defs/positive", default: 500.0}
+      angle_deg: {$ref: "#/$defs/angle", default: 50.0}
+      frame_dt_s: {$ref: "#/$defs/positive", default: 0.02, description: "frames kept every frame_dt_s"}
+      windows_mm:
+        type: array
+        default: [[0, 30], [475, 505]]
+        description: "x ranges (mm) drawn at true aspect below the whole slope"
+        items: {type: array, items: {type: number}, minItems: 2, maxItems: 2}
+      vmax_m_s: {$ref: "#/$defs/positive", default: 0.8, description: "top of the velocity colour scale"}
+      fps: {$ref: "#/$defs/positive", default: 10}
+      dpi: {$ref: "#/$defs/positive", default: 80}
+    additionalProperties: false
   size_k:
     type: object
     default: {}
