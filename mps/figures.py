@@ -281,8 +281,26 @@ def _flow_points(fl, sel):
     return (fl.vx_mean.values[sel], np.nan_to_num(fl.vx_std.values[sel]), fl.n_m.values[sel])
 
 
+REFERENCE_STYLE = dict(marker="*", ms=11, color="k", mfc="gold", mec="k", capsize=4)
+
+
+def _reference_flow(tables):
+    """The reference-flow table (results/tables/reference_flow.nc) if the figure reads it, and
+    its legend label (l0, k, runs per inflow); (None, None) for the figures of the default target."""
+    if "reference_flow" not in tables:
+        return None, None
+    ref = _open(tables["reference_flow"])
+    runs = sorted({int(v) for v in ref.runs_ok.values})
+    label = (f"reference l0 = {float(ref.l0_mm.values[0]):g} mm, k = {float(ref.k.values[0]):.4g}, "
+             f"{'/'.join(map(str, runs))} run{'s' if runs != [1] else ''}/inflow")
+    return ref, label
+
+
 def fig7(tables, stem, inflow=None):
+    """Paper Fig. 7: line velocity against l0 at one inflow; with the reference_flow table
+    among `tables` (fig7_reference) the fine-resolution reference too, as a star."""
     fl = _open(tables["flow_stats"])
+    ref, ref_label = _reference_flow(tables)
     if inflow is None:
         from .study.defaults import default
         inflow = float(fl.attrs.get("fig7_inflow_mm2_s", default("flow", "fig7_inflow_mm2_s")))
@@ -290,25 +308,48 @@ def fig7(tables, stem, inflow=None):
     fig, ax = _figure()
     l0 = fl.l0_mm.values[sel]
     m, s, nm = _flow_points(fl, sel)
-    ax.errorbar(l0, m, yerr=s, fmt="o", capsize=4)
+    ax.errorbar(l0, m, yerr=s, fmt="o", capsize=4, label="Table 3 cases (the paper's k)" if ref else None)
+    xs, ys, texts = list(l0), list(np.where(np.isfinite(m), m, 0) + s), [f"N_m = {int(n)}" for n in nm]
+    if ref is not None:
+        rsel = np.isclose(ref.inflow_mm2_s.values, inflow, rtol=1e-3)
+        if rsel.any():
+            rl0 = ref.l0_mm.values[rsel]
+            rm, rs, rn = _flow_points(ref, rsel)
+            ax.errorbar(rl0, rm, yerr=rs, ls="none", label=ref_label, **REFERENCE_STYLE)
+            xs += list(rl0)
+            ys += list(np.where(np.isfinite(rm), rm, 0) + rs)
+            texts += [f"reference, N_m = {int(n)}" for n in rn]
     ax.axhline(U_F_REFERENCE_M_S, color="0.5", ls=":", lw=1,
                label=f"{U_F_REFERENCE_M_S:g} m/s (droplet reference)")
     ax.set_xscale("log")
     decimal_log_ticks(ax, "x")
-    place_labels(ax, l0, np.where(np.isfinite(m), m, 0) + s, [f"N_m = {int(n)}" for n in nm], fontsize=7)
+    place_labels(ax, xs, ys, texts, fontsize=7)
     ax.set_xlabel("initial particle distance l0 [mm]")
     ax.set_ylabel("x-velocity at the line [m/s]")
     ax.set_title(f"Flow velocity at the line, inflow {inflow:g} mm²/s (mean ± std over all seeds)")
     ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    ax.legend(**({} if ref is None else {"fontsize": 6, "loc": "lower right"}))
     _footer(fig, fl)
     _save(fig, stem)
 
 
 def fig8(tables, stem, l0s=(1.0, 4.254, 0.5)):
+    """Paper Fig. 8: line velocity against inflow per l0; with the reference_flow table among
+    `tables` (fig8_reference) the fine-resolution reference as a series of its own."""
     fl = _open(tables["flow_stats"])
+    ref, ref_label = _reference_flow(tables)
     fig, ax = _figure()
     labels = ([], [], [], [])   # x, y, text, colour of every N_m label
+
+    def series(q, m, s, nm, off, **kw):
+        eb = ax.errorbar(q * off, m, yerr=s, **kw)
+        colour = kw.get("color") or eb[0].get_color()
+        for x, y, e, n in zip(q * off, m, s, nm, strict=True):
+            for lst, v in zip(labels, (x, (y if np.isfinite(y) else 0) + e, f"{int(n)}", colour),
+                              strict=True):
+                lst.append(v)
+        return eb
+
     for i, l0 in enumerate(l0s):
         sel = np.isclose(fl.l0_mm.values, l0, rtol=1e-4)
         if not sel.any():
@@ -319,23 +360,26 @@ def fig8(tables, stem, l0s=(1.0, 4.254, 0.5)):
         q = q[order]
         hard = fl.hard_case.values[sel][order].astype(bool)
         off = 1.0 + 0.02 * (i - 1)
-        eb = ax.errorbar(q * off, m, yerr=s, fmt="-o", capsize=4, label=f"l0 = {l0:.3f} mm")
+        eb = series(q, m, s, nm, off, fmt="-o", capsize=4, label=f"l0 = {l0:.3f} mm")
         if hard.any():
             ax.plot(q[hard] * off, m[hard], "o", ms=11, mfc="none", mec=eb[0].get_color())
-        for x, y, e, n in zip(q * off, m, s, nm, strict=True):
-            for lst, v in zip(labels, (x, (y if np.isfinite(y) else 0) + e, f"{int(n)}", eb[0].get_color()),
-                              strict=True):
-                lst.append(v)
+    if ref is not None:
+        q = ref.inflow_mm2_s.values
+        order = np.argsort(q)
+        m, s, nm = (a[order] for a in _flow_points(ref, slice(None)))
+        series(q[order], m, s, nm, 1.0 + 0.02 * (len(l0s) - 1), ls="-", lw=1.2, label=ref_label,
+               **REFERENCE_STYLE)
+    if ref is not None:   # room below the bars for the longer legend, above them for N_m
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo - 0.25 * (hi - lo), hi + 0.06 * (hi - lo))
     place_labels(ax, *labels, fontsize=6)
     ax.set_xlabel("inflow [mm²/s]")
     ax.set_ylabel("x-velocity at the line [m/s]")
     ax.set_title("Flow velocity against inflow (mean ± std, numbers: N_m; ringed: not in Table 3)")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(**({} if ref is None else {"fontsize": 6, "loc": "lower center", "ncol": 2}))
     _footer(fig, fl)
     _save(fig, stem)
-
-
 
 
 def fig_drift(tables, stem):
@@ -455,6 +499,12 @@ FIGURES = {
     "fig7": Figure(fig7, ("flow_stats",), "Flow", "flow", needs="flow"),
     "fig8": Figure(fig8, ("flow_stats",), "Flow", "flow", needs="flow"),
     "fig_drift": Figure(fig_drift, ("drift",), "Droplet", "terminal velocity"),
+    # Figs. 7 and 8 with the fine-resolution reference flow beside them (target reference_flow:
+    # the default study does not run the reference, so fig7 / fig8 do not read its table)
+    "fig7_reference": Figure(fig7, ("flow_stats", "reference_flow"), "Flow", "flow against the reference",
+                             needs="flow", target="reference_flow"),
+    "fig8_reference": Figure(fig8, ("flow_stats", "reference_flow"), "Flow", "flow against the reference",
+                             needs="flow", target="reference_flow"),
     "fig_speed_error": Figure(fig_speed_error, ("speed_error",), "Speed against error", target="speed_error"),
 }
 

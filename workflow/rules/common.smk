@@ -133,6 +133,12 @@ HAVE = {None: True, "shapes": bool(SHAPE_L0), "flow": HAS_FLOW}
 FIGURE_NAMES = [n for n, f in FIGURE_REGISTRY.items() if f.target == "all" and HAVE[f.needs]]
 
 
+def registry_figures(target):
+    """PNG and PDF of every registry figure of a target (mps.figures.FIGURES[...].target)."""
+    return [figure(n, e) for n, f in FIGURE_REGISTRY.items() if f.target == target and HAVE[f.needs]
+            for e in ("png", "pdf")]
+
+
 def figure_inputs(wildcards):
     return {t: table(t) for t in FIGURE_REGISTRY[wildcards.name].tables}
 

@@ -126,6 +126,8 @@ rule reference_flow:
         table("reference_flow"),
         table("flow_vs_reference"),
         figure("fig_flow_distributions"),
+        # Figs. 7 and 8 with the reference (mps.figures.FIGURES: fig7_reference, fig8_reference)
+        registry_figures("reference_flow"),
 
 
 rule flow_regime:

@@ -10,7 +10,9 @@ tables = dict(sm.input.items())
 stem = Path(sm.output.png).with_suffix("")
 if Path(sm.output.pdf).with_suffix("") != stem:
     raise RuntimeError("png and pdf outputs must share a stem")
-kwargs = {"inflow": float(sm.config["flow"]["fig7_inflow_mm2_s"])} if name == "fig7" else {}
+kwargs = {}
+if name in ("fig7", "fig7_reference"):
+    kwargs = {"inflow": float(sm.config["flow"]["fig7_inflow_mm2_s"])}
 with open(sm.log[0], "w") as log:
     print(json.dumps({"figure": name, "tables": tables}), file=log)
     figures.make(name, tables, stem, **kwargs)
