@@ -22,7 +22,7 @@ rule flow_frames_run:
         t_end_s=ANIM["t_end_s"],
         line_mm=ANIM["line_mm"],
         angle_deg=ANIM["angle_deg"],
-        frame_dt_s=ANIM["frame_dt_s"],
+        frame_interval_s=ANIM["frame_dt_s"],
     threads: 1
     resources:
         runtime=runtime_flow_study,
