@@ -5,6 +5,14 @@ and water flow on wall surface using roughness parameter in particle method".
 """
 
 from ._version import __version__
-from .api import constants, run_droplet, run_flow  # noqa: F401
 
 __all__ = ["constants", "run_droplet", "run_flow", "__version__"]
+
+
+def __getattr__(name):
+    # mps.run_droplet etc. import mps.api (numba, xarray: ~1 s) at first use, so that
+    # `import mps.study.cases` (the Snakefile, once per Snakemake process) stays light
+    if name in ("constants", "run_droplet", "run_flow"):
+        from . import api
+        return getattr(api, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

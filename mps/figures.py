@@ -11,16 +11,10 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
-from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter  # noqa: E402
-
-from .params import U_F_REFERENCE_M_S  # noqa: E402
-from .provenance import atomic_path  # noqa: E402
+from .params import U_F_REFERENCE_M_S
+from .provenance import atomic_path
 
 PAPER_COEF = 13.63            # the paper's eq. 19 coefficient, k / l0^2 (l0 in mm)
 MODE_STYLE = {"F": dict(marker="o", color="tab:blue"), "C": dict(marker="s", color="tab:red")}
@@ -31,14 +25,24 @@ STYLE = {"font.size": 8, "axes.titlesize": 8, "figure.titlesize": 9, "axes.label
          "axes.grid": True, "grid.alpha": 0.3, "lines.markersize": 5}
 
 
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, imported when a figure is made: the
+    Snakefile reads FIGURES in every Snakemake process and needs no matplotlib."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
 def _open(path):
+    import xarray as xr
     with xr.open_dataset(path) as ds:
         return ds.load()
 
 
 def _figure(width="single", aspect=0.72, ncols=1, **kw):
     w = WIDTH_IN[width]
-    return plt.subplots(1, ncols, figsize=(w, w * aspect / (1 if ncols == 1 else ncols * 0.8)), **kw)
+    return _pyplot().subplots(1, ncols, figsize=(w, w * aspect / (1 if ncols == 1 else ncols * 0.8)), **kw)
 
 
 def _save(fig, stem):
@@ -53,7 +57,7 @@ def _save(fig, stem):
         finally:
             if tmp.exists():
                 tmp.unlink()
-    plt.close(fig)
+    _pyplot().close(fig)
 
 
 def _footer(fig, ds):
@@ -70,6 +74,7 @@ def decimal_log_ticks(ax, axis="x", max_decades=2.0):
     """Decimal labels on a log axis that spans few decades: ticks at 1, 2, 5 x 10^n
     (1, 2, 3, 5 on less than one decade; 1-9, then evenly spaced values, on shorter
     ranges, so that at least two show), no minor labels. Longer axes keep 10^n labels."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter
     lo, hi = ax.get_xlim() if axis == "x" else ax.get_ylim()
     if not (lo > 0 and hi > lo) or np.log10(hi / lo) > max_decades:
         return
@@ -181,7 +186,7 @@ def fig_search(tables, stem):
     opt, runs = _open(tables["optimal_k"]), _open(tables["optimal_k_runs"])
     target = float(opt.attrs["target_velocity_m_s"])
     fig, ax = _figure()
-    cmap = plt.get_cmap("viridis")
+    cmap = _pyplot().get_cmap("viridis")
     l0s = opt.l0_mm.values
     for i, l0 in enumerate(l0s):
         sel = runs.l0_mm.values == l0
@@ -235,6 +240,7 @@ def fig_angle_k(tables, stem):
 
 def fig4(tables, stem):
     from matplotlib.collections import PatchCollection
+    from matplotlib.colors import Normalize
     from matplotlib.patches import Circle
     sh = _open(tables["shapes"])
     n = sh.sizes["l0_mm"]
@@ -244,10 +250,11 @@ def fig4(tables, stem):
     xlim = (np.nanmin(xs) - pad, np.nanmax(xs) + pad)
     ytop = np.nanmax(ys + l0s[:, None] / 2) + 0.3
     vx = sh.vx.values
-    norm = matplotlib.colors.Normalize(np.nanmin(vx), np.nanmax(vx))
+    norm = Normalize(np.nanmin(vx), np.nanmax(vx))
     width = WIDTH_IN["single"]
     # each panel: the axes at equal aspect plus a line of title; then x label, colour bar, title
     height = n * (0.85 * width * (ytop + 0.3) / (xlim[1] - xlim[0]) + 0.3) + 1.3
+    plt = _pyplot()
     fig, axes = plt.subplots(n, 1, figsize=(width, height), sharex=True, squeeze=False, layout="constrained")
     coll = None
     for ax, l0 in zip(axes[:, 0], l0s, strict=True):
@@ -342,7 +349,7 @@ def fig_drift(tables, stem):
     """vx(t) per l0 at its optimal k, the terminal window shaded."""
     ds = _open(tables["drift"])
     fig, ax = _figure("double", 0.5)
-    cmap = plt.get_cmap("viridis")
+    cmap = _pyplot().get_cmap("viridis")
     n = ds.sizes["l0_mm"]
     for i, l0 in enumerate(ds.l0_mm.values):
         d = ds.sel(l0_mm=l0)
@@ -461,5 +468,5 @@ FIGURES = {
 
 def make(name, tables, stem, **kwargs):
     """Figure `name` from {table name: path} into <stem>.png and <stem>.pdf, in the STYLE scheme."""
-    with plt.rc_context(STYLE):
+    with _pyplot().rc_context(STYLE):
         FIGURES[name].make(tables, stem, **kwargs)

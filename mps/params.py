@@ -9,8 +9,6 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from . import kernels
-
 CAPILLARY_SAFETY = 0.5
 
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
@@ -114,6 +112,7 @@ class Derived:
 
 
 def derive(p: Params) -> Derived:
+    from . import kernels  # numba: here, not at import (the Snakefile reads params)
     l0 = p.l0_m
     ph, nu = p.physics, p.numerics
     n0 = kernels.lattice_n0(nu.re)
@@ -147,6 +146,7 @@ def stability_limits(p: Params, z_max: float) -> dict:
     friction (explicit treatment only): dt * gamma_max < 1, gamma the eq. 16
     rate at the wall table's largest Z, so the velocity never changes sign.
     """
+    from . import kernels
     ph = p.physics
     d = derive(p)
     l0 = p.l0_m

@@ -26,53 +26,67 @@ One job per module:
   archive      netCDF and plain-CSV writers
 """
 
-from .analysis import contact_angles, drop_snapshots, main_cluster, terminal_scalars, terminal_velocity
-from .archive import TABLE_DIMS, csv_paths, rewrite_csvs, write_csvs, write_table
-from .cases import (
-    RUN_FILES,
-    TABLE2_L0_MM,
-    TARGET_VELOCITY_M_S,
-    WILDCARD_PATTERNS,
-    DropletCase,
-    FlowCase,
-    SearchCase,
-    SearchSettings,
-    angle_k_case,
-    angle_k_cases,
-    angle_str,
-    diameter_str,
-    dt_str,
-    flow_case,
-    flow_case_specs,
-    flow_cases,
-    flow_seeds,
-    fmt_fixed,
-    fmt_short,
-    inflow_str,
-    k_str,
-    l0_str,
-    param_angle,
-    param_inflow,
-    param_k,
-    param_l0,
-    param_perturb,
-    param_seed,
-    reference_case,
-    round_k,
-    run_file,
-    run_kwargs,
-    run_stem,
-    search_case,
-    search_cases,
-    search_settings,
-    shape_case,
-    study_cases,
-)
-from .fits import mode_fits, mode_fits_table, theory_coefficient
-from .parallel import run_case, run_cases
-from .runs import load_all, log_to, run_droplet_cached, run_droplet_case, run_flow_case, warmup
-from .search import SearchState, best_k, crossings, first_guess_k, loglog_root, run_search
-from .speed_error import speed_error_table
-from .tables import angle_k_table, drift_table, flow_table, optimal_k_table, reference_table, shapes_table
+import importlib
 
-__all__ = [name for name in dir() if not name.startswith("_")]
+# name -> its module, imported at first use (PEP 562): `from mps import study` then
+# `study.l0_str(...)` imports only mps.study.cases (no numba, xarray, pandas), which
+# is all the Snakefile needs in every Snakemake process; study.run_droplet_case
+# imports mps.study.runs and the solver when a job calls it.
+_MODULES = {
+    "analysis": (
+        "contact_angles", "drop_snapshots", "main_cluster", "terminal_scalars",
+        "terminal_velocity",
+    ),
+    "archive": (
+        "TABLE_DIMS", "csv_paths", "rewrite_csvs", "write_csvs", "write_table",
+    ),
+    "cases": (
+        "RUN_FILES", "TABLE2_L0_MM", "TARGET_VELOCITY_M_S", "WILDCARD_PATTERNS", "DropletCase",
+        "FlowCase", "SearchCase", "SearchSettings", "angle_k_case", "angle_k_cases", "angle_str",
+        "diameter_str", "dt_str", "flow_case", "flow_case_specs", "flow_cases", "flow_seeds",
+        "fmt_fixed", "fmt_short", "inflow_str", "k_str", "l0_str", "param_angle", "param_inflow",
+        "param_k", "param_l0", "param_perturb", "param_seed", "reference_case", "round_k",
+        "run_file", "run_kwargs", "run_stem", "search_case", "search_cases", "search_settings",
+        "shape_case", "study_cases",
+    ),
+    "fits": (
+        "mode_fits", "mode_fits_table", "theory_coefficient",
+    ),
+    "parallel": (
+        "run_case", "run_cases",
+    ),
+    "runs": (
+        "load_all", "log_to", "run_droplet_cached", "run_droplet_case", "run_flow_case", "warmup",
+    ),
+    "search": (
+        "SearchState", "best_k", "crossings", "first_guess_k", "loglog_root", "run_search",
+    ),
+    "speed_error": (
+        "speed_error_table",
+    ),
+    "tables": (
+        "angle_k_table", "drift_table", "flow_table", "optimal_k_table", "reference_table",
+        "shapes_table",
+    ),
+}
+_WHERE = {name: module for module, names in _MODULES.items() for name in names}
+
+__all__ = sorted(_WHERE)
+
+
+_SUBMODULES = set(_MODULES) | {"defaults", "size_k"}
+
+
+def __getattr__(name):
+    if name in _SUBMODULES:                     # study.search, study.defaults, ...
+        return importlib.import_module(f".{name}", __name__)
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE) | _SUBMODULES)

@@ -1,6 +1,5 @@
 # Helpers of workflow/rules/flow_reference.smk: the reference k, run-file lists
 # of the reference, regime and inlet studies, their runtimes.
-from mps import flow_reference as FR
 from mps.params import INLETS
 
 FREF = config["flow_reference"]

@@ -1,6 +1,5 @@
 # Helpers of workflow/rules/size_k.smk: the size-aware k's run-file lists, the
 # reference k, runtimes.
-from mps.study import size_k as SK
 
 SIZE = config["size_k"]
 SIZE_D = [study.diameter_str(d) for d in SIZE["diameters_mm"]]
@@ -15,8 +14,9 @@ def size_reference_files(d):
 
 def size_map_inputs(wildcards):
     """The k_map table's inputs: a search where the map needs one (mps.study.size_k.map_method)."""
+    from mps.study.size_k import map_method   # here: size_k imports the solver (numba, xarray)
     return [run_file("size_search", d=d, l0=l0) for d in SIZE_D for l0 in SIZE_L0
-            if SK.map_method(config, float(l0), float(d)) == "search"]
+            if map_method(config, float(l0), float(d)) == "search"]
 
 
 def size_check_files():
