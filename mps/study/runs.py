@@ -67,7 +67,7 @@ def warmup(out=None, flow=True):
     if flow:
         t1 = time.perf_counter()
         try:
-            fl = api.run_flow(4.254, 250.0, 333.0, 0, t_end_s=0.02, line_mm=20.0)
+            fl = api.run_flow(4.254, 250.0, 333.0, 0, t_end_s=0.02, line_mm=100.0)
             lines.append(f"flow: {time.perf_counter() - t1:.1f} s, status {fl.attrs['status']}")
         except Exception as exc:  # a flow scene still being written must not stop the droplets
             lines.append(f"flow: skipped ({type(exc).__name__}: {exc})")
