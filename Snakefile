@@ -38,8 +38,27 @@ include: "workflow/rules/flow_reference.smk"
 include: "workflow/rules/size_k.smk"
 
 
+# Tables and figures: seconds of work each, in the main Snakemake process (on a
+# cluster, the submitting host) rather than as SLURM jobs. Through SLURM each job
+# of theirs paid a Snakemake start-up (imports, parse, DAG: 4-9 s) inside the
+# allocation, one after another (the jobstep runs a group's members one at a
+# time), plus the queue: the quick study's summary group of 16 was its longest
+# job. Here they run a few at a time, seconds in all.
 localrules:
     all,
+    table_angle_k,
+    table_optimal_k,
+    table_mode_fits,
+    table_reference,
+    table_shapes,
+    table_flow,
+    table_drift,
+    table_speed_error,
+    figure,
+    table_reference_flow,
+    table_flow_regime,
+    table_flow_inlets,
+    fig_flow_reference,
 
 
 rule all:

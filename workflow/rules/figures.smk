@@ -20,8 +20,6 @@ rule figure:
         name="|".join(FIGURE_REGISTRY),
     params:
         caption=figure_caption,
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:

@@ -47,8 +47,6 @@ rule table_reference_flow:
         f"{LOGS}/tables/reference_flow.log",
     params:
         table="reference_flow",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -70,8 +68,6 @@ rule table_flow_regime:
         f"{LOGS}/tables/flow_regime.log",
     params:
         table="flow_regime",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -92,8 +88,6 @@ rule table_flow_inlets:
         f"{LOGS}/tables/flow_inlets.log",
     params:
         table="flow_inlets",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -113,8 +107,6 @@ rule fig_flow_reference:
         regime_pdf=figure("fig_flow_regime", "pdf"),
     log:
         f"{LOGS}/figures/fig_flow_reference.log",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:

@@ -35,8 +35,6 @@ rule table_speed_error:
         **table_outputs("speed_error"),
     log:
         f"{LOGS}/tables/speed_error.log",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -61,8 +59,6 @@ rule table_drift:
         f"{LOGS}/tables/drift.log",
     params:
         table="drift",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:

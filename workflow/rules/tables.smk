@@ -13,8 +13,6 @@ rule table_angle_k:
         f"{LOGS}/tables/angle_k.log",
     params:
         table="angle_k",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -31,8 +29,6 @@ rule table_optimal_k:
         f"{LOGS}/tables/optimal_k.log",
     params:
         table="optimal_k",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -50,8 +46,6 @@ rule table_mode_fits:
         f"{LOGS}/tables/mode_fits.log",
     params:
         table="mode_fits",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -67,8 +61,6 @@ rule table_reference:
         f"{LOGS}/tables/reference.log",
     params:
         table="reference",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -84,8 +76,6 @@ rule table_shapes:
         f"{LOGS}/tables/shapes.log",
     params:
         table="shapes",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:
@@ -101,8 +91,6 @@ rule table_flow:
         f"{LOGS}/tables/flow_stats.log",
     params:
         table="flow_stats",
-    group:
-        "summary"
     conda:
         "../envs/mps.yaml"
     script:

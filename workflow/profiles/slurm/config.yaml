@@ -14,11 +14,13 @@
 # must this project tree and its venv (jobs run the submitting python).
 executor: slurm
 jobs: 20                      # SLURM jobs in flight at once
-# Width of one group job (below): its members run `cores` at a time inside one
-# allocation of `cores` CPUs and `cores` x mem_mb, for the sum of the runtimes of
-# its rounds. Raise it (--cores 8) for wider, shorter group jobs; 2 fits the
-# local test node (workflow/slurm). It also caps a rule's threads (all are 1).
-cores: 2
+# Width of one group job (below): its allocation is `cores` CPUs and `cores` x
+# mem_mb. The plugin's jobstep runs a group's members one at a time (it starts
+# them with --jobs 1, each in its own `srun snakemake`), so a width above 1 only
+# holds CPUs idle: with 2 the local test node (2 CPUs) ran one group job at a
+# time, the searches queued behind it. With 1, group jobs and searches share the
+# node two at a time. It also caps a rule's threads (all are 1).
+cores: 1
 latency-wait: 60              # shared file systems can be slow to show outputs
 retries: 1                    # runtime doubles on the retry (rules use `attempt`)
 keep-going: true
@@ -64,6 +66,7 @@ set-resources:
     mem_mb: 1500
   flow_run:
     mem_mb: 1500
+  # tables and figures run as local rules (Snakefile): these matter if they become jobs again
   table_angle_k: {mem_mb: 1000, runtime: 5}
   table_optimal_k: {mem_mb: 1000, runtime: 5}
   table_mode_fits: {mem_mb: 1000, runtime: 5}
@@ -75,8 +78,7 @@ set-resources:
   table_speed_error: {mem_mb: 1000, runtime: 5}
 
 # Grouping: short jobs travel together so one DAG level is a few submissions.
-# Counts are connected components per group job (a component of summary is a
-# table with its figures). The rules put angle_k_run in droplet_runs with
+# Counts are connected components per group job. The rules put angle_k_run in droplet_runs with
 # reference, shape and speed_error_run, but those wait for the optimal-k
 # searches while angle_k_run waits only for warmup; group-components chunks
 # components regardless of DAG level, so a mixed chunk would hold the angle x k
@@ -92,6 +94,7 @@ groups:
   - angle_k_run=angle_k_runs
 group-components:
   - angle_k_runs=10           # angle x k sweep (quick: 6 runs -> 1 job; full: 20 -> 2)
-  - droplet_runs=10           # reference, shapes, speed_error runs (quick: 11 -> 2; full default target: 15 -> 2)
+  - droplet_runs=6            # reference, shapes, speed_error runs (quick: 11 -> 2 of 6 and 5; full default target: 15 -> 3)
   - flow_runs=10              # flow seeds (quick: 11 -> 2 jobs; full: 120 -> 12)
-  - summary=50                # all tables and figures: one job at the end
+# Tables and figures are local rules (Snakefile): they run in this Snakemake
+# process, not through SLURM.
