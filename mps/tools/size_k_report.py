@@ -55,8 +55,8 @@ def map_rows(km):
 
 
 def check_rows(chk):
-    head = ["D (mm)", "u_ref (m/s)", "l0 (mm)", "N", "N l0² / (π D²/4)", "constant k", "u constant (m/s)", "error",
-            "size-aware k", "u size (m/s)", "error"]
+    head = ["D (mm)", "u_ref (m/s)", "l0 (mm)", "N", "N l0² / (π D²/4)", "constant k", "u constant (m/s)",
+            "error", "size-aware k", "u size (m/s)", "error"]
     out = [_row(head), _row(["---"] * len(head))]
     for d in chk.diameter_mm.values:
         for l0 in chk.l0_mm.values:
