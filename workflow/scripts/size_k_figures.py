@@ -104,10 +104,15 @@ def fig_check(chk, flow):
         a1.axhspan(-tol, tol, color=colours.get(d, "k"), alpha=0.08)
     a1.axhline(0, color="k", lw=0.6)
     a1.set_xscale("log")
+    a1.set_xticks(chk.l0_mm.values)
+    a1.set_xticklabels([f"{v:g}" for v in chk.l0_mm.values], rotation=60, fontsize=7)
+    a1.minorticks_off()
     a1.set_xlabel("l0 (mm)")
     a1.set_ylabel("error of the terminal velocity against u_ref(D) (%)")
     a1.legend(fontsize=6.5)
     a1.grid(alpha=0.3)
+    l0_colour = {l0: c for l0, c in zip(sorted(set(np.round(flow.l0_mm.values, 3))),
+                                         ("tab:blue", "tab:orange", "tab:red", "tab:green"), strict=False)}
     for m, mk in (("constant", "o--"), ("size", "s-")):
         for l0 in sorted(set(np.round(flow.l0_mm.values, 3))):
             sel = (flow.k_model.values == m) & (np.round(flow.l0_mm.values, 3) == l0)
@@ -115,7 +120,8 @@ def fig_check(chk, flow):
                 continue
             q = flow.inflow_mm2_s.values[sel]
             o = np.argsort(q)
-            a2.plot(q[o], flow.vx_mean.values[sel][o], mk, ms=4, label=f"l0 = {l0:g} mm, {m} k")
+            a2.plot(q[o], flow.vx_mean.values[sel][o], mk, ms=4, color=l0_colour[l0],
+                    label=f"l0 = {l0:g} mm, {m} k")
     qs = flow.inflow_mm2_s.values
     o = np.argsort(qs)
     a2.plot(qs[o], flow.reference_vx_mean.values[o], "k*-", ms=8, label="reference (l0 = 0.2 mm)")
