@@ -34,10 +34,25 @@ def _pyplot():
     return plt
 
 
-def _open(path):
+def open_table(path):
+    """A table (netCDF), loaded and closed."""
     import xarray as xr
     with xr.open_dataset(path) as ds:
         return ds.load()
+
+
+_open = open_table
+
+
+def save_png_pdf(fig, png, pdf, dpi=150):
+    """Save a figure to the two paths a rule declares (atomic: temp file, then rename)."""
+    for path in (png, pdf):
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name("." + path.name + ".tmp" + path.suffix)
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        os.replace(tmp, path)
+    _pyplot().close(fig)
 
 
 def _figure(width="single", aspect=0.72, ncols=1, **kw):

@@ -7,16 +7,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import xarray as xr
 
-
-def _open(path):
-    with xr.open_dataset(path) as ds:
-        return ds.load()
-
-
-def _row(cells):
-    return "| " + " | ".join(cells) + " |"
+from .flow_reference_report import _open, _row
 
 
 def reference_rows(ref):

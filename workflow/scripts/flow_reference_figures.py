@@ -5,33 +5,17 @@ reference (l0 = 0.2 mm) beside each coarse resolution, with the Wasserstein-1
 distance. fig_flow_regime: mean +- std against inflow per resolution, the
 laminar film's Q^(2/3), and what crosses (fraction of one-layer clusters).
 """
-import os
 import sys
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
+
+from mps.figures import open_table, save_png_pdf  # noqa: E402
 
 COLOURS = {0.2: "black", 0.5: "tab:blue", 1.0: "tab:orange", 4.254: "tab:red"}
-
-
-def _open(path):
-    with xr.open_dataset(path) as ds:
-        return ds.load()
-
-
-def _save(fig, png, pdf):
-    for path in (png, pdf):
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name("." + path.name + ".tmp" + path.suffix)
-        fig.savefig(tmp, dpi=150, bbox_inches="tight")
-        os.replace(tmp, path)
-    plt.close(fig)
 
 
 def _colour(l0):
@@ -71,7 +55,7 @@ def fig_distributions(reference, regime, versus, png, pdf):
     fig.suptitle("Crossing velocities: reference (l0 = 0.2 mm, black) and coarse resolutions",
                  fontsize=10)
     fig.tight_layout()
-    _save(fig, png, pdf)
+    save_png_pdf(fig, png, pdf)
 
 
 def fig_regime(regime, exponents, png, pdf):
@@ -107,15 +91,15 @@ def fig_regime(regime, exponents, png, pdf):
     b.set_title("What crosses: chains on the wall (1) or stacked droplets (0)", fontsize=9)
     a.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, png, pdf)
+    save_png_pdf(fig, png, pdf)
 
 
 def main(sm):
-    reference = _open(sm.input.reference)
-    versus = _open(sm.input.versus)
-    regime = _open(sm.input.regime)
+    reference = open_table(sm.input.reference)
+    versus = open_table(sm.input.versus)
+    regime = open_table(sm.input.regime)
     fig_distributions(reference, regime, versus, sm.output.distributions, sm.output.distributions_pdf)
-    fig_regime(regime, _open(sm.input.exponents), sm.output.regime, sm.output.regime_pdf)
+    fig_regime(regime, open_table(sm.input.exponents), sm.output.regime, sm.output.regime_pdf)
 
 
 if "snakemake" in globals():

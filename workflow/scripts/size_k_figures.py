@@ -5,32 +5,16 @@ fig_k_map: k_opt against l0 per D, with eq. 18's single-particle line per D.
 fig_size_check: held-out sizes' error against l0 (constant vs size-aware k), and the
 flow's mean line velocity against inflow with both models beside the reference.
 """
-import os
-from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
+
+from mps.figures import open_table, save_png_pdf  # noqa: E402
 
 sm = snakemake  # noqa: F821
-
-
-def _open(path):
-    with xr.open_dataset(path) as ds:
-        return ds.load()
-
-
-def _save(fig, png, pdf):
-    for path in (png, pdf):
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name("." + path.name + ".tmp" + path.suffix)
-        fig.savefig(tmp, dpi=150, bbox_inches="tight")
-        os.replace(tmp, path)
-    plt.close(fig)
 
 
 def fig_reference(ref):
@@ -53,7 +37,7 @@ def fig_reference(ref):
     ax.set_title(f"reference: l0 = {ref.attrs['l0_mm']:g} mm, k = {ref.attrs['k']:.4g}", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
-    _save(fig, sm.output.u_ref, sm.output.u_ref_pdf)
+    save_png_pdf(fig, sm.output.u_ref, sm.output.u_ref_pdf)
 
 
 def fig_map(km):
@@ -84,7 +68,7 @@ def fig_map(km):
     ax.set_ylabel("k_opt")
     ax.legend(fontsize=6.5, ncol=2, loc="upper left")
     ax.grid(alpha=0.3, which="both")
-    _save(fig, sm.output.k_map, sm.output.k_map_pdf)
+    save_png_pdf(fig, sm.output.k_map, sm.output.k_map_pdf)
 
 
 def fig_check(chk, flow):
@@ -130,9 +114,9 @@ def fig_check(chk, flow):
     a2.legend(fontsize=6.5)
     a2.grid(alpha=0.3)
     fig.tight_layout()
-    _save(fig, sm.output.check, sm.output.check_pdf)
+    save_png_pdf(fig, sm.output.check, sm.output.check_pdf)
 
 
-fig_reference(_open(sm.input.reference))
-fig_map(_open(sm.input.k_map))
-fig_check(_open(sm.input.check), _open(sm.input.flow))
+fig_reference(open_table(sm.input.reference))
+fig_map(open_table(sm.input.k_map))
+fig_check(open_table(sm.input.check), open_table(sm.input.flow))
