@@ -119,14 +119,12 @@ class KMap:
     def nodes_at(self, l0_mm, extrapolate=False):
         """[(N particles, k)] at spacing l0: the calibrated sizes that hold a particle there,
         N = round(pi D^2 / (4 l0^2)) and k interpolated in l0 only."""
+        i0, i1, wl = self._bracket(self.l0_mm, float(l0_mm), "l0", extrapolate)
         out = []
-        for d in self.diameter_mm:
+        for j, d in enumerate(self.diameter_mm):
             n = droplet_particle_count(float(l0_mm) * 1e-3, d * 1e-3)
-            if n < 1:
-                continue
-            i0, i1, wl = self._bracket(self.l0_mm, float(l0_mm), "l0", extrapolate)
-            ks = [self.k_opt[i, list(self.diameter_mm).index(d)] for i in (i0, i1)]
-            if not all(np.isfinite(ks)):
+            ks = self.k_opt[[i0, i1], j]
+            if n < 1 or not np.all(np.isfinite(ks)):
                 continue
             k = ks[0] if wl == 0.0 else math.exp((1 - wl) * math.log(ks[0]) + wl * math.log(ks[1]))
             out.append((n, float(k)))

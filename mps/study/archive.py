@@ -83,10 +83,17 @@ def write_csvs(ds, nc_path, main_dims=None):
     return written
 
 
-def write_table(ds, nc_path, main_dims=None):
-    """netCDF (atomic) and its CSV copies. Returns the CSV paths."""
+def write_table(ds, nc_path, main_dims=None, declared_csvs=None):
+    """netCDF (atomic) and its CSV copies. Returns the CSV paths.
+
+    declared_csvs: the CSV paths a rule declares; a different set written is an error
+    (a rule's outputs and the table's dims must agree)."""
     write_netcdf(ds, nc_path)
-    return write_csvs(ds, nc_path, main_dims)
+    written = write_csvs(ds, nc_path, main_dims)
+    if declared_csvs is not None and {str(p) for p in written} != {str(p) for p in declared_csvs}:
+        raise RuntimeError(f"table {nc_path}: CSVs {sorted(map(str, written))} != declared "
+                           f"{sorted(map(str, declared_csvs))}")
+    return written
 
 
 def rewrite_csvs(tables_dir):

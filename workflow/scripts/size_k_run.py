@@ -2,7 +2,7 @@
 a reference start of a droplet size, a k search for (l0, D), a held-out check, a flow."""
 import logging
 
-from mps import study
+from mps import api, study
 from mps.provenance import write_netcdf
 from mps.study import size_k as SK
 
@@ -28,17 +28,14 @@ with study.log_to(sm.log[0]):
     elif kind == "check":
         l0, d = float(w.l0), float(w.d)
         k = None if w.model == "size" else float(sm.params.k)
-        case = study.DropletCase(l0, k, float(config["optimal_k"]["angle_deg"]), label="size_check",
-                                 diameter_mm=d, **study.run_kwargs(config))
-        from mps import api
-        ds = api.run_droplet(l0, k, case.angle_deg, t_end_s=case.t_end_s, dt_s=case.dt_s,
-                             sample_dt_s=case.sample_dt_s, terminal_window_s=case.terminal_window_s,
-                             diameter_mm=d, k_model=w.model,
-                             k_map=sm.input.k_map if w.model == "size" else None, **case.numerics)
+        run = study.run_kwargs(config)
+        numerics = run.pop("numerics")
+        ds = api.run_droplet(l0, k, float(config["optimal_k"]["angle_deg"]), diameter_mm=d,
+                             k_model=w.model, k_map=sm.input.k_map if w.model == "size" else None,
+                             **run, **numerics)
         log.info(f"{w.model} D={d} l0={l0}: N={int(ds.n_particles)} u={float(ds.terminal_velocity):.4f} m/s")
     elif kind == "flow":
         fref = config["flow_reference"]
-        from mps import api
         ds = api.run_flow(float(w.l0), None, float(w.q), int(w.seed), angle_deg=fref["angle_deg"],
                           t_end_s=fref["t_end_s"], line_mm=fref["line_mm"], inlet=fref["inlet"],
                           k_model="size", k_map=sm.input.k_map)

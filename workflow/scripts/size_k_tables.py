@@ -14,12 +14,6 @@ config = sm.config
 log = logging.getLogger("mps.workflow")
 
 
-def check(written, declared):
-    """The CSV copies written must be exactly the rule's declared outputs."""
-    if {str(p) for p in written} != {str(p) for p in declared}:
-        raise RuntimeError(f"CSVs {sorted(map(str, written))} != declared {sorted(map(str, declared))}")
-
-
 def finish(ds, n_inputs):
     ds.attrs["n_source_files"] = n_inputs
     ds.attrs["config_size_k"] = str(config["size_k"])
@@ -31,8 +25,8 @@ with study.log_to(sm.log[0]):
     if sm.params.table == "k_map":
         runs = study.load_all(sm.input.reference)
         ref = SK.size_reference_table(runs, sec["held_out_diameters_mm"])
-        check(write_table(finish(ref, len(runs)), sm.output.reference, ("diameter_mm",)),
-              [sm.output.reference_csv, sm.output.reference_seed_csv])
+        write_table(finish(ref, len(runs)), sm.output.reference, ("diameter_mm",),
+                    declared_csvs=[sm.output.reference_csv, sm.output.reference_seed_csv])
         u_by_d = {round(float(d), 3): (float(ref.u_ref.sel(diameter_mm=round(float(d), 3))),
                                        float(ref.u_ref_std.sel(diameter_mm=round(float(d), 3))))
                   for d in sec["diameters_mm"]}
@@ -48,8 +42,8 @@ with study.log_to(sm.log[0]):
                 entries[key] = SK.map_entry(config, l0, d, u_by_d[key[1]][0], float(sm.params.k_ref),
                                             searches.get(key))
         kmap = SK.k_map_table(config, entries, u_by_d)
-        check(write_table(finish(kmap, len(runs) + len(searches)), sm.output.k_map, ("l0_mm", "diameter_mm")),
-              [sm.output.k_map_csv])
+        write_table(finish(kmap, len(runs) + len(searches)), sm.output.k_map, ("l0_mm", "diameter_mm"),
+                    declared_csvs=[sm.output.k_map_csv])
         log.info("%s", ref[["u_ref", "u_ref_std", "n_particles"]].to_dataframe())
         log.info("%s", kmap.k_opt.to_pandas())
     elif sm.params.table == "size_check":
@@ -57,8 +51,8 @@ with study.log_to(sm.log[0]):
             ref = r.load()
         runs = study.load_all(sm.input.checks)
         tab = SK.finish_check(SK.size_check_table(runs, ref), SK.target_tolerance(config))
-        check(write_table(finish(tab, len(runs)), sm.output.check, ("k_model", "diameter_mm", "l0_mm")),
-              [sm.output.check_csv])
+        write_table(finish(tab, len(runs)), sm.output.check, ("k_model", "diameter_mm", "l0_mm"),
+                    declared_csvs=[sm.output.check_csv])
         # the flow with the size-aware k, and the constant-k cases, against the reference flow
         size_runs = study.load_all(sm.input.flows)
         const_runs = study.load_all(sm.input.coarse)
@@ -67,8 +61,8 @@ with study.log_to(sm.log[0]):
         const_pool = FR.pooled(const_runs)
         flow = SK.flow_versus(FR.versus_reference(const_pool, ref_pool),
                               FR.versus_reference(size_pool, ref_pool))
-        check(write_table(finish(flow, len(size_runs) + len(const_runs)), sm.output.flow, ("case",)),
-              [sm.output.flow_csv])
+        write_table(finish(flow, len(size_runs) + len(const_runs)), sm.output.flow, ("case",),
+                    declared_csvs=[sm.output.flow_csv])
         log.info("%s", tab.error_rel.to_dataframe())
         log.info("%s", flow.to_dataframe())
     else:
