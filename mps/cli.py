@@ -226,6 +226,11 @@ def cmd_bench_scaling(a):
 
     from .profiling import thread_scaling
     threads = a.threads or 2
+    if a.k is None:    # a scaling state is about cost: the reference k where l0 has no optimal k
+        try:
+            a.k = reference_k(l0_mm=a.l0)
+        except ParameterError:
+            a.k = reference_k()
     n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
                                      threads=threads)
     for mode, ts in times.items():
@@ -385,7 +390,8 @@ def build_parser():
                                    "second; compile (or cache load) time is measured apart.")
     b.add_argument("--l0", type=float, default=REFERENCE_L0_MM)
     b.add_argument("--k", type=float, default=None,
-                   help="default: the optimal k at --l0 in results/tables/optimal_k.nc")
+                   help="default: the optimal k at --l0 in results/tables/optimal_k.nc (with "
+                        "--scaling, the reference l0's k where --l0 has none)")
     b.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG)
     b.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
     b.add_argument("--cg-tol", type=float, default=None,

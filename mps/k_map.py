@@ -12,6 +12,18 @@ between two nodes. Outside the calibrated ranges `k` raises ParameterError unles
 extrapolate=True (then the nearest node's value: clamped, never extrapolated).
 `size_table(l0)` gives the solver's per-run table of (N particles, k) nodes
 (mps.roughness).
+
+A map may also carry the reference velocity curve u_ref(D) (`u_ref_curve` on
+`curve_diameter_mm`, every calibrated D among its sizes) and the k of a lone particle
+per l0 (`k_single`, eq. 18 with u_ref at the particle's own equivalent diameter
+sqrt(4/pi) l0). Then the map interpolates along the curve: between two calibrated
+sizes it interpolates C = k u_ref (log-log) and divides by u_ref of the size itself,
+k = C / u_ref(D). That is the terminal-velocity law u ~ 1/k of a droplet sliding on
+its wall friction (exact for a lone particle, eq. 18; measured over the map's own
+searches: d ln u / d ln k = -0.76 to -1.0 from l0 = 0.3 to 4.254 mm), applied to
+u_ref(D), which changes sixfold between 1.2 and 2.4 mm where the calibrated k does
+not (docs/design.md "A size-aware k"). At the nodes it is exact; without a curve the
+map interpolates k itself, as before.
 """
 
 import math
@@ -22,6 +34,12 @@ import numpy as np
 from .params import ParameterError
 from .roughness import size_table
 from .scenes.droplet import droplet_particle_count
+
+# the solver's nodes along a u_ref curve: every N up to FINE_GRID_ALL_N, then
+# FINE_GRID_LOG_N log-spaced N up to the curve's largest droplet (between two nodes k is
+# log-log linear in N, mps.roughness.k_of_size)
+FINE_GRID_ALL_N = 32
+FINE_GRID_LOG_N = 48
 
 # the study's archive: the map the solver uses when none is given
 ARCHIVE_K_MAP = Path(__file__).resolve().parents[1] / "results" / "tables" / "k_map.nc"
@@ -36,10 +54,24 @@ def _log_axis(values, name):
     return v
 
 
+def loglog(xs, ys, x):
+    """y(x) log-log linear between the points (xs ascending), the end value beyond them."""
+    xs = np.asarray(xs, float)
+    ys = np.asarray(ys, float)
+    x = float(x)
+    if x <= xs[0]:
+        return float(ys[0])
+    if x >= xs[-1]:
+        return float(ys[-1])
+    return float(np.exp(np.interp(math.log(x), np.log(xs), np.log(ys))))
+
+
 class KMap:
     """k_opt on a grid l0_mm x diameter_mm (mm). k: array (len(l0_mm), len(diameter_mm))."""
 
-    def __init__(self, l0_mm, diameter_mm, k, source="(in memory)"):
+    def __init__(self, l0_mm, diameter_mm, k, source="(in memory)", curve=None, k_single=None):
+        """curve: optional (diameters_mm, u_ref_m_s), the reference velocity curve;
+        k_single: optional k of a lone particle per l0 (NaN where none)."""
         self.l0_mm = _log_axis(l0_mm, "l0_mm")
         self.diameter_mm = _log_axis(diameter_mm, "diameter_mm")
         self.k_opt = np.asarray(k, float)
@@ -57,6 +89,25 @@ class KMap:
                         f"(a droplet of {n} particles) must be finite and > 0")
             if not np.any(np.isfinite(self.k_opt[i])):
                 raise ParameterError(f"k map {self.source}: no finite k_opt at l0 = {l0:g} mm")
+        self.curve_d_mm = self.curve_u = self.k_single = None
+        if curve is not None:
+            self._set_curve(*curve, k_single)
+
+    def _set_curve(self, curve_d_mm, curve_u_m_s, k_single):
+        d = _log_axis(curve_d_mm, "curve_diameter_mm")
+        u = np.asarray(curve_u_m_s, float)
+        if u.shape != d.shape or not (np.all(np.isfinite(u)) and np.all(u > 0)):
+            raise ParameterError(f"k map {self.source}: u_ref_curve must be finite and > 0 at every "
+                                 f"curve_diameter_mm, got {u.tolist()}")
+        missing = [float(x) for x in self.diameter_mm
+                   if not np.any(np.isclose(d, x, rtol=1e-9, atol=0.0))]
+        if missing:
+            raise ParameterError(f"k map {self.source}: the u_ref curve lacks the calibrated "
+                                 f"diameters {missing} mm")
+        ks = np.full(self.l0_mm.size, np.nan) if k_single is None else np.asarray(k_single, float)
+        if ks.shape != self.l0_mm.shape or np.any(ks[np.isfinite(ks)] <= 0):
+            raise ParameterError(f"k map {self.source}: k_single must be one k > 0 (or NaN) per l0")
+        self.curve_d_mm, self.curve_u, self.k_single = d, u, ks
 
     @classmethod
     def from_file(cls, path=None):
@@ -70,7 +121,13 @@ class KMap:
                 if "k_opt" not in ds or set(ds.k_opt.dims) != {"l0_mm", "diameter_mm"}:
                     raise ParameterError(f"k map {path}: no variable k_opt(l0_mm, diameter_mm)")
                 k = ds.k_opt.transpose("l0_mm", "diameter_mm")
-                return cls(k.l0_mm.values, k.diameter_mm.values, k.values, source=path)
+                curve = k_single = None
+                if "u_ref_curve" in ds:
+                    curve = (ds.curve_diameter_mm.values, ds.u_ref_curve.values)
+                    if "k_single" in ds:
+                        k_single = ds.k_single.sel(l0_mm=k.l0_mm).values
+                return cls(k.l0_mm.values, k.diameter_mm.values, k.values, source=path,
+                           curve=curve, k_single=k_single)
         except (OSError, ValueError) as exc:
             if isinstance(exc, ParameterError):
                 raise
@@ -96,10 +153,25 @@ class KMap:
         w = (math.log(x) - math.log(axis[i])) / (math.log(axis[j]) - math.log(axis[i]))
         return i, j, w
 
+    def u_ref(self, diameter_mm):
+        """u_ref(D) on the map's curve: log-log between its sizes, the end value beyond them
+        (None without a curve)."""
+        if self.curve_u is None:
+            return None
+        return loglog(self.curve_d_mm, self.curve_u, diameter_mm)
+
+    def _node_u(self, j):
+        """u_ref of calibrated size j (its target)."""
+        return self.u_ref(self.diameter_mm[j])
+
     def k(self, l0_mm, diameter_mm, extrapolate=False):
-        """k_opt(l0, D) by log-log interpolation (exact at the nodes)."""
+        """k_opt(l0, D): exact at the nodes; between them log-log in k, or, with a u_ref
+        curve, log-log in C = k u_ref and divided by u_ref(D)."""
         i0, i1, wl = self._bracket(self.l0_mm, float(l0_mm), "l0", extrapolate)
         j0, j1, wd = self._bracket(self.diameter_mm, float(diameter_mm), "diameter", extrapolate)
+        if wl == 0.0 and wd == 0.0:
+            return float(self.k_opt[i0, j0])
+        along_curve = self.curve_u is not None
         acc = 0.0
         for i, wi in ((i0, 1 - wl), (i1, wl)):
             for j, wj in ((j0, 1 - wd), (j1, wd)):
@@ -111,26 +183,72 @@ class KMap:
                     raise ParameterError(
                         f"k map {self.source}: no k at l0 = {self.l0_mm[i]:g} mm, D = "
                         f"{self.diameter_mm[j]:g} mm (no particle there) to interpolate from")
-                acc += w * math.log(k)
-        if wl == 0.0 and wd == 0.0:
-            return float(self.k_opt[i0, j0])
+                acc += w * (math.log(k * self._node_u(j)) if along_curve else math.log(k))
+        if along_curve:
+            d = min(max(float(diameter_mm), self.diameter_mm[0]), self.diameter_mm[-1])
+            return math.exp(acc) / self.u_ref(d)
         return math.exp(acc)
 
-    def nodes_at(self, l0_mm, extrapolate=False):
-        """[(N particles, k)] at spacing l0: the calibrated sizes that hold a particle there,
-        N = round(pi D^2 / (4 l0^2)) and k interpolated in l0 only."""
+    def _in_l0(self, values, i0, i1, wl):
+        """A per-l0 value interpolated log-log in l0 (NaN if either side is)."""
+        a, b = values[i0], values[i1]
+        if wl == 0.0:
+            return float(a)
+        if not (np.isfinite(a) and np.isfinite(b)):
+            return math.nan
+        return math.exp((1 - wl) * math.log(a) + wl * math.log(b))
+
+    def calibrated_nodes(self, l0_mm, extrapolate=False):
+        """[(N particles, k, j)] at spacing l0: the calibrated sizes j that hold a particle
+        there, N = round(pi D^2 / (4 l0^2)) and k interpolated in l0 only."""
         i0, i1, wl = self._bracket(self.l0_mm, float(l0_mm), "l0", extrapolate)
         out = []
         for j, d in enumerate(self.diameter_mm):
             n = droplet_particle_count(float(l0_mm) * 1e-3, d * 1e-3)
-            ks = self.k_opt[[i0, i1], j]
-            if n < 1 or not np.all(np.isfinite(ks)):
+            k = self._in_l0(self.k_opt[:, j], i0, i1, wl)
+            if n < 1 or not np.isfinite(k):
                 continue
-            k = ks[0] if wl == 0.0 else math.exp((1 - wl) * math.log(ks[0]) + wl * math.log(ks[1]))
-            out.append((n, float(k)))
+            out.append((n, k, j))
         if not out:
             raise ParameterError(f"k map {self.source}: no calibrated droplet size holds a particle "
                                  f"at l0 = {l0_mm:g} mm")
+        return out
+
+    def nodes_at(self, l0_mm, extrapolate=False):
+        """[(N particles, k)]: the solver's nodes at spacing l0.
+
+        Without a u_ref curve: the calibrated sizes (calibrated_nodes). With one: C = k u_ref
+        at the calibrated sizes and at a lone particle (k_single, eq. 18), interpolated
+        log-log in N on a fine grid of N up to the curve's largest size, k = C / u_ref(D_eq(N))
+        with D_eq(N) = sqrt(4 N / pi) l0 the cluster's equivalent diameter. Where every
+        calibrated size has the same k (the reference resolution) that k is every size's."""
+        cal = self.calibrated_nodes(l0_mm, extrapolate)
+        if self.curve_u is None:
+            return [(n, k) for n, k, _ in cal]
+        ks = [k for _, k, _ in cal]
+        if max(ks) - min(ks) <= 1e-12 * max(ks):
+            return [(1, ks[0])]
+        l0 = float(l0_mm)
+        d_eq = lambda n: math.sqrt(4.0 * n / math.pi) * l0   # noqa: E731
+        c_by_n = {}
+        for n, k, j in cal:
+            c_by_n.setdefault(n, []).append(math.log(k * self._node_u(j)))
+        i0, i1, wl = self._bracket(self.l0_mm, l0, "l0", extrapolate)
+        k1 = self._in_l0(self.k_single, i0, i1, wl)
+        if np.isfinite(k1):       # a lone particle: eq. 18 exactly (replaces a calibrated N = 1)
+            c_by_n[1] = [math.log(k1 * self.u_ref(d_eq(1)))]
+        n_nodes = np.array(sorted(c_by_n), float)
+        log_c = np.array([np.mean(c_by_n[int(n)]) for n in n_nodes])
+        n_top = max(n_nodes[-1], math.ceil(math.pi * self.curve_d_mm[-1] ** 2 / (4 * l0 ** 2)))
+        grid = np.unique(np.concatenate([np.arange(1, min(n_top, FINE_GRID_ALL_N) + 1),
+                                         np.round(np.geomspace(FINE_GRID_ALL_N, max(n_top, FINE_GRID_ALL_N),
+                                                               FINE_GRID_LOG_N)),
+                                         n_nodes]))
+        grid = grid[(grid >= 1) & (grid <= n_top)]
+        out = []
+        for n in grid:
+            c = loglog(n_nodes, np.exp(log_c), n)
+            out.append((int(n), c / self.u_ref(d_eq(n))))
         return out
 
     def size_table(self, l0_mm, extrapolate=False):

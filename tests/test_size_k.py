@@ -104,6 +104,83 @@ def test_size_table_lookup_exact_at_nodes_clamped_beyond():
     assert math.isclose(mid, math.exp(np.interp(math.log(3), np.log([1, 5]), np.log([12, 14]))))
 
 
+# a curve u_ref(D) that changes fast between the calibrated sizes, and a map on which the
+# law u ~ 1/k holds exactly (C = k u_ref = 10 l0^2 at every size): along the curve the
+# map must then be exact everywhere, not only at the nodes
+CURVE_D = [0.6, 1.2, 1.7, 2.4, 3.0, 4.0, 4.8, 8.0, 9.6]
+CURVE_U = [0.02, 0.03, 0.09, 0.20, 0.30, 0.42, 0.47, 0.50, 0.51]
+
+
+def curve_map(with_single=True):
+    u = dict(zip(CURVE_D, CURVE_U, strict=True))
+    k = np.array([[10.0 * l0 ** 2 / u[d] for d in DS] for l0 in L0S])
+    for i, l0 in enumerate(L0S):
+        for j, d in enumerate(DS):
+            if droplet_particle_count(l0 * 1e-3, d * 1e-3) == 0:
+                k[i, j] = np.nan
+    single = None
+    if with_single:
+        from mps.k_map import loglog
+        single = [10.0 * l0 ** 2 / loglog(CURVE_D, CURVE_U, math.sqrt(4 / math.pi) * l0) for l0 in L0S]
+    return KMap(L0S, DS, k, curve=(CURVE_D, CURVE_U), k_single=single)
+
+
+def test_map_along_the_u_ref_curve_is_exact_at_nodes_and_follows_the_curve():
+    km = curve_map()
+    for i, l0 in enumerate(L0S):
+        for j, d in enumerate(DS):
+            if np.isfinite(km.k_opt[i, j]):
+                assert km.k(l0, d) == km.k_opt[i, j]
+    # between calibrated sizes the map follows u_ref(D), not a straight line in k
+    for d in (1.7, 3.0, 4.0, 3.4, 8.0):
+        assert math.isclose(km.k(1.0, d), 10.0 / km.u_ref(d), rel_tol=1e-12)
+    plain = KMap(L0S, DS, km.k_opt)
+    assert abs(plain.k(1.0, 3.0) / km.k(1.0, 3.0) - 1) > 0.05   # the curve matters here
+    # the solver's nodes: k = C / u_ref(D_eq(N)) at every N, C = 10 l0^2 exactly
+    for l0 in (1.0, 2.127):
+        nodes = km.nodes_at(l0)
+        ns = [n for n, _ in nodes]
+        assert ns[0] == 1 and ns == sorted(set(ns))
+        for n, k in nodes:
+            d_eq = math.sqrt(4 * n / math.pi) * l0
+            assert math.isclose(k, 10.0 * l0 ** 2 / km.u_ref(d_eq), rel_tol=1e-9)
+        table = km.size_table(l0)
+        for n, k in nodes:
+            assert math.isclose(k_of_size(table, n), k, rel_tol=1e-12)
+
+
+def test_lone_particle_node_is_eq18_and_the_reference_l0_one_k():
+    km = curve_map()
+    for i, l0 in enumerate(L0S):
+        n1, k1 = km.nodes_at(l0)[0]
+        assert n1 == 1 and math.isclose(k1, km.k_single[i], rel_tol=1e-12)
+    flat = KMap([0.2, 0.5], [2.4, 4.8], [[14.2, 14.2], [12.0, 17.0]], curve=([2.4, 4.8], [0.2, 0.47]),
+                k_single=[np.nan, 3.0])
+    assert flat.nodes_at(0.2) == [(1, 14.2)]          # every size has the one reference k
+    without = KMap([0.2, 0.5], [2.4, 4.8], [[14.2, 14.2], [12.0, 17.0]], curve=([2.4, 4.8], [0.2, 0.47]))
+    assert without.nodes_at(0.5)[0][0] == 1           # lone particle: C of the nearest node
+    assert math.isclose(without.nodes_at(0.5)[0][1], 12.0, rel_tol=1e-12)
+
+
+def test_bad_curves_give_clear_errors(tmp_path):
+    k = [[10.0, 11.0], [12.0, 14.0]]
+    with pytest.raises(ParameterError, match="lacks the calibrated diameters"):
+        KMap([0.5, 1.0], [2.4, 4.8], k, curve=([2.4, 3.0], [0.2, 0.3]))
+    with pytest.raises(ParameterError, match="finite and > 0"):
+        KMap([0.5, 1.0], [2.4, 4.8], k, curve=([2.4, 4.8], [0.2, np.nan]))
+    with pytest.raises(ParameterError, match="k_single"):
+        KMap([0.5, 1.0], [2.4, 4.8], k, curve=([2.4, 4.8], [0.2, 0.4]), k_single=[1.0])
+    path = tmp_path / "curve.nc"
+    ds = xr.Dataset({"k_opt": (("l0_mm", "diameter_mm"), np.asarray(k, float)),
+                     "u_ref_curve": ("curve_diameter_mm", [0.2, 0.3, 0.4]),
+                     "k_single": ("l0_mm", [50.0, 200.0])},
+                    coords={"l0_mm": [0.5, 1.0], "diameter_mm": [2.4, 4.8],
+                            "curve_diameter_mm": [2.4, 3.0, 4.8]})
+    ds.to_netcdf(path)
+    km = KMap.from_file(path)
+    assert km.u_ref(3.0) == 0.3 and km.k_single.tolist() == [50.0, 200.0]
+
+
 def test_bad_map_files_give_clear_errors(tmp_path):
     with pytest.raises(ParameterError, match="missing"):
         KMap.from_file(tmp_path / "none.nc")

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import xarray as xr
 
+from ..k_map import loglog
 from ..scenes.droplet import droplet_particle_count
 from ..variables import finish_dataset
 from .analysis import terminal_scalars
@@ -67,7 +68,7 @@ def single_particle_k(l0_mm, target_m_s, angle_deg):
 
 # ------------------------------------------------------------------ tables
 
-def size_reference_table(runs, held_out_mm):
+def size_reference_table(runs, held_out_mm, curve_only_mm=()):
     """Dims (diameter_mm, seed): every start; per diameter u_ref, its scatter, held_out."""
     diams = sorted({round(float(d.attrs["diameter_mm"]), 3) for d in runs})
     seeds = sorted({int(d.attrs["seed"]) for d in runs})
@@ -90,6 +91,8 @@ def size_reference_table(runs, held_out_mm):
     ds["u_ref_exact"] = ("diameter_mm", u[:, seeds.index(0)] if 0 in seeds else np.full(len(diams), np.nan))
     ds["n_particles"] = ("diameter_mm", n)
     ds["held_out"] = ("diameter_mm", np.array([any(math.isclose(x, h) for h in held_out_mm) for x in diams]))
+    ds["curve_only"] = ("diameter_mm", np.array([any(math.isclose(x, c) for c in curve_only_mm)
+                                                 for x in diams]))
     a = runs[0].attrs
     ds.attrs.update({"l0_mm": float(a["param_l0_mm"]), "k": float(a["param_k"]),
                      "perturb_l0": max(float(d.attrs["perturb_l0"]) for d in runs)})
@@ -119,9 +122,28 @@ def map_entry(config, l0_mm, diameter_mm, target_m_s, k_ref, search_ds=None):
     return row
 
 
-def k_map_table(config, entries, u_ref_by_d):
+def reference_curve(reference):
+    """(diameters_mm, u_ref): u_ref(D) of every size of the size_reference table that is
+    not held out, the curve the size model interpolates along."""
+    keep = ~reference.held_out.values.astype(bool)
+    return (reference.diameter_mm.values[keep].astype(float), reference.u_ref.values[keep].astype(float),
+            reference.u_ref_std.values[keep].astype(float))
+
+
+def lone_particle_k(config, l0_mm, curve_d_mm, curve_u):
+    """eq. 18 with u_ref at a lone particle's equivalent diameter sqrt(4/pi) l0 (NaN at the
+    reference l0, where every size has the reference k)."""
+    if l0_str(l0_mm) == l0_str(config["reference"]["l0_mm"]):
+        return math.nan
+    d_eq = math.sqrt(4.0 / math.pi) * float(l0_mm)
+    return single_particle_k(l0_mm, loglog(curve_d_mm, curve_u, d_eq), config["optimal_k"]["angle_deg"])
+
+
+def k_map_table(config, entries, u_ref_by_d, curve=None):
     """entries: {(l0_mm, D): map_entry}. Dims (l0_mm, diameter_mm), with u_ref(D) and, per
-    D, the Mode C slope of log k against log l0 over the l0 where the droplet is in Mode C."""
+    D, the Mode C slope of log k against log l0 over the l0 where the droplet is in Mode C.
+    curve: (diameters, u_ref, u_ref_std) of reference_curve: stored on curve_diameter_mm,
+    with the lone particle's k per l0 (lone_particle_k)."""
     l0s = sorted({k[0] for k in entries})
     ds_ = sorted({k[1] for k in entries})
     dims = ("l0_mm", "diameter_mm")
@@ -149,6 +171,16 @@ def k_map_table(config, entries, u_ref_by_d):
         sel = mode_c & (np.array(l0s) > 0)
         slope.append(float(np.polyfit(np.log(np.array(l0s)[sel]), np.log(k[sel]), 1)[0])
                      if sel.sum() >= 2 else math.nan)
+    if curve is not None:
+        cd, cu, cs = curve
+        ds = ds.assign_coords(curve_diameter_mm=("curve_diameter_mm", np.asarray(cd, float)))
+        ds["u_ref_curve"] = ("curve_diameter_mm", np.asarray(cu, float))
+        ds["u_ref_curve_std"] = ("curve_diameter_mm", np.asarray(cs, float))
+        ds["k_single"] = ("l0_mm", np.array([lone_particle_k(config, a, cd, cu) for a in l0s]))
+        ds["u_ref_single"] = ("l0_mm", np.array([loglog(cd, cu, math.sqrt(4.0 / math.pi) * a)
+                                                 for a in l0s]))
+        ds.attrs["interpolation"] = ("along the u_ref curve: C = k u_ref log-log between the calibrated "
+                                     "sizes and the lone particle, k = C / u_ref(D) (mps.k_map)")
     ds["mode_c_slope"] = ("diameter_mm", np.array(slope))
     ds["mode_c_first_l0_mm"] = ("diameter_mm", np.array(first_c))
     ds.attrs["mode_c_rule"] = (f"Mode C where the droplet is one particle or its wall-contact fraction at "

@@ -20,7 +20,9 @@ def reference_rows(ref):
         out.append(_row([f"{d:g}", f"{int(r.n_particles)}", f"{float(r.u_ref):.4f}",
                          f"{float(r.u_ref_std):.4f}", f"{float(r.u_ref_exact):.4f}",
                          f"{float(np.nanmean(r.start_contact_fraction)):.2f}",
-                         "yes" if bool(r.held_out) else "", f"{float(np.nanmean(r.start_wall_time_s)):.0f}"]))
+                         "yes" if bool(r.held_out) else ("curve only" if bool(r.get("curve_only", False))
+                                                         else ""),
+                         f"{float(np.nanmean(r.start_wall_time_s)):.0f}"]))
     return out
 
 
@@ -43,6 +45,18 @@ def map_rows(km):
     out.append(_row(["Mode C slope"] + [f"{float(km.mode_c_slope.sel(diameter_mm=d)):.2f}" for d in ds_]))
     out.append(_row(["Mode C from l0 (mm)"] + [f"{float(km.mode_c_first_l0_mm.sel(diameter_mm=d)):g}"
                                               for d in ds_]))
+    return out
+
+
+def single_rows(km):
+    """The lone particle's node of the size model at each l0 (eq. 18, u_ref at D_eq)."""
+    head = ["l0 (mm)", "D_eq = sqrt(4/π) l0 (mm)", "u_ref(D_eq) (m/s)", "k of a lone particle"]
+    out = [_row(head), _row(["---"] * len(head))]
+    for l0 in km.l0_mm.values:
+        e = km.sel(l0_mm=l0)
+        if np.isfinite(float(e.k_single)):
+            out.append(_row([f"{l0:g}", f"{(4 / np.pi) ** 0.5 * l0:.3g}", f"{float(e.u_ref_single):.4f}",
+                             f"{float(e.k_single):.4g}"]))
     return out
 
 
@@ -99,7 +113,10 @@ def main(argv=None):
     if (tables / "size_reference.nc").exists():
         blocks.append(reference_rows(_open(tables / "size_reference.nc")))
     if (tables / "k_map.nc").exists():
-        blocks.append(map_rows(_open(tables / "k_map.nc")))
+        km = _open(tables / "k_map.nc")
+        blocks.append(map_rows(km))
+        if "k_single" in km:
+            blocks.append(single_rows(km))
     if (tables / "size_check.nc").exists():
         chk = _open(tables / "size_check.nc")
         blocks.append(check_rows(chk))

@@ -4,6 +4,7 @@
 SIZE = config["size_k"]
 SIZE_D = [study.diameter_str(d) for d in SIZE["diameters_mm"]]
 SIZE_HELD = [study.diameter_str(d) for d in SIZE["held_out_diameters_mm"]]
+SIZE_CURVE = [study.diameter_str(d) for d in SIZE.get("curve_diameters_mm", [])]
 SIZE_L0 = [study.l0_str(v) for v in SIZE["l0_mm"]]
 SIZE_SEEDS = list(range(SIZE["reference_seeds"]))
 

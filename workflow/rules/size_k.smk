@@ -58,7 +58,7 @@ rule size_k_search:
 rule table_size_k:
     """u_ref(D) and the calibration map k_opt(l0, D)."""
     input:
-        reference=[f for d in SIZE_D + SIZE_HELD for f in size_reference_files(d)],
+        reference=[f for d in SIZE_D + SIZE_CURVE + SIZE_HELD for f in size_reference_files(d)],
         searches=size_map_inputs,
     output:
         reference=table("size_reference"),

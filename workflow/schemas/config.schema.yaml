@@ -177,6 +177,8 @@ properties:
                      description: "calibrated droplet diameters"}
       held_out_diameters_mm: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
                               description: "sizes the map does not calibrate, checked at every l0"}
+      curve_diameters_mm: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
+                           description: "sizes with u_ref(D) at the reference only: the u_ref curve the size model interpolates along"}
       reference_seeds: {type: integer, minimum: 1, default: 3,
                         description: "starts per size at the reference: seed 0 exact, others perturbed"}
       perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}

@@ -24,13 +24,20 @@ def fig_reference(ref):
         ax.plot(d, ref.start_velocity.values[:, j], "o", ms=3, color="0.6",
                 label="each start" if j == 0 else None)
     held = ref.held_out.values.astype(bool)
-    ax.errorbar(d[~held], ref.u_ref.values[~held], yerr=ref.u_ref_std.values[~held], fmt="s-", color="k",
-                capsize=3, label="u_ref(D), calibrated")
+    curve = ref.curve_only.values.astype(bool) if "curve_only" in ref else np.zeros_like(held)
+    ax.plot(d[~held], ref.u_ref.values[~held], "-", color="k", lw=0.8,
+            label="the curve the size model follows (log-log)")
+    cal = ~held & ~curve
+    ax.errorbar(d[cal], ref.u_ref.values[cal], yerr=ref.u_ref_std.values[cal], fmt="s", color="k",
+                capsize=3, label="u_ref(D), calibrated (k searched)")
+    if curve.any():
+        ax.errorbar(d[curve], ref.u_ref.values[curve], yerr=ref.u_ref_std.values[curve], fmt="o", color="k",
+                    mfc="none", capsize=3, label="u_ref(D), curve only")
     ax.errorbar(d[held], ref.u_ref.values[held], yerr=ref.u_ref_std.values[held], fmt="D", color="tab:red",
                 mfc="none", capsize=3, label="u_ref(D), held out")
     ax.set_xscale("log")
     ax.set_xticks(d)
-    ax.set_xticklabels([f"{v:g}" for v in d])
+    ax.set_xticklabels([f"{v:g}" for v in d], rotation=60, fontsize=7)
     ax.minorticks_off()
     ax.set_xlabel("droplet diameter D (mm)")
     ax.set_ylabel("terminal velocity (m/s)")

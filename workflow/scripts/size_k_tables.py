@@ -24,7 +24,7 @@ with study.log_to(sm.log[0]):
     sec = config["size_k"]
     if sm.params.table == "k_map":
         runs = study.load_all(sm.input.reference)
-        ref = SK.size_reference_table(runs, sec["held_out_diameters_mm"])
+        ref = SK.size_reference_table(runs, sec["held_out_diameters_mm"], sec.get("curve_diameters_mm", []))
         write_table(finish(ref, len(runs)), sm.output.reference, ("diameter_mm",),
                     declared_csvs=[sm.output.reference_csv, sm.output.reference_seed_csv])
         u_by_d = {round(float(d), 3): (float(ref.u_ref.sel(diameter_mm=round(float(d), 3))),
@@ -41,7 +41,7 @@ with study.log_to(sm.log[0]):
                 key = (round(float(l0), 3), round(float(d), 3))
                 entries[key] = SK.map_entry(config, l0, d, u_by_d[key[1]][0], float(sm.params.k_ref),
                                             searches.get(key))
-        kmap = SK.k_map_table(config, entries, u_by_d)
+        kmap = SK.k_map_table(config, entries, u_by_d, curve=SK.reference_curve(ref))
         write_table(finish(kmap, len(runs) + len(searches)), sm.output.k_map, ("l0_mm", "diameter_mm"),
                     declared_csvs=[sm.output.k_map_csv])
         log.info("%s", ref[["u_ref", "u_ref_std", "n_particles"]].to_dataframe())
