@@ -66,6 +66,7 @@ rule table_size_k:
         reference_seed_csv=table("size_reference_seed", "csv"),
         k_map=table("k_map"),
         k_map_csv=table("k_map", "csv"),
+        k_map_curve_csv=table("k_map_curve_diameter_mm", "csv"),
     log:
         f"{LOGS}/tables/size_k.log",
     params:

@@ -43,7 +43,7 @@ with study.log_to(sm.log[0]):
                                             searches.get(key))
         kmap = SK.k_map_table(config, entries, u_by_d, curve=SK.reference_curve(ref))
         write_table(finish(kmap, len(runs) + len(searches)), sm.output.k_map, ("l0_mm", "diameter_mm"),
-                    declared_csvs=[sm.output.k_map_csv])
+                    declared_csvs=[sm.output.k_map_csv, sm.output.k_map_curve_csv])
         log.info("%s", ref[["u_ref", "u_ref_std", "n_particles"]].to_dataframe())
         log.info("%s", kmap.k_opt.to_pandas())
     elif sm.params.table == "size_check":
