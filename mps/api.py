@@ -70,37 +70,49 @@ def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_de
 
 def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigma_n_m=_PH.sigma_n_m,
               theta_deg=_PH.theta_deg, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
-              g_m_s2=_PH.g_m_s2, nu_m2_s=_PH.nu_m2_s):
+              g_m_s2=_PH.g_m_s2, nu_m2_s=_PH.nu_m2_s, dim=2):
     """The solver's own constants, and the Mode C coefficient of eq. 18-19.
 
     Keys: n0, n0_grad, lambda0_l0sq (lambda0 / l0^2), lattice_sum_S_l0cube (S / l0^3),
     c_ff_n_m3, c_fs_n_m3 (at l0_mm), resting_distance_l0, wall_z_rest (Z at the
     resting distance), wall_fwet_rest (wettability force at rest / (C_fs l0^2)),
     mode_c_coefficient (k / l0_mm^2 from eq. 18) and its inputs.
+
+    dim = 3 (SPEC 6.3): the same constants on the simple cubic lattice and a plane
+    wall, with a leading key "dim": 3; Kondo's coefficient is then per unit area,
+    C_ff = 2 sigma l0^2 / S in N/m^2 (keys c_ff_n_m2, c_fs_n_m2), and eq. 18 has
+    d = 3. dim = 2 (the default) returns exactly the 2D dict. Other dims raise
+    ParameterError.
     """
+    dim = kernels.check_dim(dim)
     l0 = l0_mm * 1e-3
-    n0 = kernels.lattice_n0(re)
-    lam = kernels.lattice_lambda0(re)
-    s = kernels.surface_tension_lattice_sum(re)
-    c_ff = 2.0 * sigma_n_m * l0 / (s * l0 ** 3)
-    z_rest = wall_z_direct(h_wall, re)
-    # eq. 18: k = g sin(alpha) n0 lambda0 / (4 d nu u_f Z(r_w)), lambda0 = lam l0^2
+    n0 = kernels.lattice_n0(re, dim)
+    lam = kernels.lattice_lambda0(re, dim)
+    s = kernels.surface_tension_lattice_sum(re, dim)
+    # Kondo: 2 sigma l0^(d-1) = C S over one lattice cell of the cut (kernels docstring)
+    c_ff = 2.0 * sigma_n_m * l0 ** (dim - 1) / (s * l0 ** 3)
+    unit = "n_m3" if dim == 2 else "n_m2"
+    z_rest = wall_z_direct(h_wall, re, dim)
+    # eq. 18: k = g sin(alpha) n0 lambda0 / (4 d nu u_f Z(r_w)), lambda0 = lam l0^2.
+    # Eq. 17 balances accelerations (eq. 16's wall term and g), so the particle
+    # mass (rho l0^d) cancels and only d changes between 2D and 3D.
     coef_si = g_m_s2 * math.sin(math.radians(angle_deg)) * n0 * lam / (
-        4 * kernels.DIM * nu_m2_s * u_f_m_s * z_rest)
+        4 * dim * nu_m2_s * u_f_m_s * z_rest)
     return {
+        **({} if dim == 2 else {"dim": dim}),
         "l0_mm": l0_mm,
         "re": re,
         "re_grad": re_grad,
         "n0": n0,
-        "n0_grad": kernels.lattice_n0(re_grad),
+        "n0_grad": kernels.lattice_n0(re_grad, dim),
         "lambda0_l0sq": lam,
-        "lambda0_grad_l0sq": kernels.lattice_lambda0(re_grad),
+        "lambda0_grad_l0sq": kernels.lattice_lambda0(re_grad, dim),
         "lattice_sum_S_l0cube": s,
-        "c_ff_n_m3": c_ff,
-        "c_fs_n_m3": c_ff * (1 + math.cos(math.radians(theta_deg))) / 2,
+        f"c_ff_{unit}": c_ff,
+        f"c_fs_{unit}": c_ff * (1 + math.cos(math.radians(theta_deg))) / 2,
         "resting_distance_l0": h_wall,
         "wall_z_rest": z_rest,
-        "wall_fwet_rest": wall_fwet_direct(h_wall, re),
+        "wall_fwet_rest": wall_fwet_direct(h_wall, re, dim),
         "mode_c_coefficient": coef_si * 1e-6,   # k / l0^2 with l0 in mm
         "mode_c_inputs": {"u_f_m_s": u_f_m_s, "angle_deg": angle_deg, "g_m_s2": g_m_s2,
                           "nu_m2_s": nu_m2_s},

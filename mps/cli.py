@@ -115,18 +115,24 @@ def _progress_flag(a):
 
 def cmd_constants(a):
     from .api import constants
-    c = constants(l0_mm=a.l0)
+    c = constants(l0_mm=a.l0, dim=a.dim)   # ParameterError (exit 2) for a dim other than 2, 3
     if a.json:
         print(json.dumps(c, indent=2))
         return 0
-    print(f"MPS constants at l0 = {a.l0:g} mm (re = {c['re']} l0, gradient re = {c['re_grad']} l0)")
+    if a.dim == 2:
+        head, unit, paper = "", "m^3", "paper 13.63"
+    else:
+        head, unit, paper = f"{a.dim}D ", "m^2", f"d = {a.dim} in eq. 18"
+    print(f"MPS {head}constants at l0 = {a.l0:g} mm (re = {c['re']} l0, gradient re = {c['re_grad']} l0)")
     print(f"  n0(re={c['re']:g})            = {c['n0']:.4f}")
     print(f"  n0(re={c['re_grad']:g})            = {c['n0_grad']:.4f}")
     print(f"  lambda0(re={c['re']:g})       = {c['lambda0_l0sq']:.4f} l0^2")
     print(f"  S (potential cut sum) = {c['lattice_sum_S_l0cube']:.4f} l0^3")
-    print(f"  C_ff                  = {c['c_ff_n_m3']:.6g} N/m^3   C_fs = {c['c_fs_n_m3']:.6g} N/m^3")
+    cu = unit.replace("^", "")
+    print(f"  C_ff                  = {c['c_ff_n_' + cu]:.6g} N/{unit}   "
+          f"C_fs = {c['c_fs_n_' + cu]:.6g} N/{unit}")
     print(f"  resting distance r_w  = {c['resting_distance_l0']:g} l0,  Z(r_w) = {c['wall_z_rest']:.4f}")
-    print(f"  Mode C, eq. 18-19     : k = {c['mode_c_coefficient']:.3f} l0^2 (l0 in mm; paper 13.63)")
+    print(f"  Mode C, eq. 18-19     : k = {c['mode_c_coefficient']:.3f} l0^2 (l0 in mm; {paper})")
     return 0
 
 
@@ -330,6 +336,9 @@ def build_parser():
                                    "see README 'mps constants'.")
     c.add_argument("--l0", type=float, default=1.0, help="particle spacing in mm (default 1)")
     c.add_argument("--json", action="store_true", help="print JSON")
+    c.add_argument("--dim", type=int, default=2,
+                   help="dimension: 2 (default, the paper) or 3 (simple cubic lattice, plane "
+                        "wall, SPEC 6.3); JSON keys in 3D: see README 'Three dimensions'")
     c.set_defaults(func=cmd_constants)
 
     d = sub.add_parser("droplet", help="simulate one droplet sliding down the wall",

@@ -12,6 +12,11 @@ particle closer than h back to h within one step, and at h the wettability
 force (theta = 90 deg) points into the wall, so a particle there stays there.
 That is also the first row of a lattice that fills the half-plane: Z(l0)
 plus the fluid half-lattice gives n0 exactly.
+
+In 3D (SPEC 6.3, issue 14; `dim=3` below) the wall is a plane and the virtual
+particles a simple cubic half-lattice: planes at depths r_iw + m l0, sites at
+(n1, n2) l0 along the wall. The resting distance is the same h = l0 (eq. 13 is
+the same in 3D), and Z(l0) plus the fluid half-lattice again gives the 3D n0.
 """
 
 import math
@@ -19,14 +24,21 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernels import lateral_offsets
+
 # The weight diverges at r -> 0; the table starts here (in units of l0).
 # Eq. 13 never lets a particle get this close to the wall for long.
 TABLE_R_MIN = 0.05
 TABLE_BINS_PER_L0 = 200
 
 
-def _half_lattice_sums(r_over_l0, re_over_l0):
-    """Z(r) and the normal wettability force factor at distance r (units of l0)."""
+def _half_lattice_sums(r_over_l0, re_over_l0, dim=2):
+    """Z(r) and the normal wettability force factor at distance r (units of l0).
+
+    The virtual wall particles sit in rows (2D) or planes (3D) at depth
+    r + m below the fluid particle, at the lateral offsets of
+    mps.kernels.lateral_offsets (n in 2D, (n1, n2) in 3D).
+    """
     re = re_over_l0
     m_max = int(math.ceil(re)) + 1
     z = 0.0
@@ -35,8 +47,8 @@ def _half_lattice_sums(r_over_l0, re_over_l0):
         dy = r_over_l0 + m
         if dy >= re:
             break
-        for n in range(-m_max, m_max + 1):
-            rho = math.hypot(n, dy)
+        for lateral in lateral_offsets(m_max, dim):
+            rho = math.hypot(*lateral, dy)
             if rho < re and rho > 0.0:
                 z += re / rho - 1.0
                 # Kondo pair force factor (rho-1)(rho-re) along (r_i - r_v)/rho;
@@ -45,29 +57,32 @@ def _half_lattice_sums(r_over_l0, re_over_l0):
     return z, f_normal
 
 
-def build_wall_tables(re_over_l0):
+def build_wall_tables(re_over_l0, dim=2):
     """Tables over r_iw / l0 from TABLE_R_MIN to re: Z and the wettability factor.
 
     Returns (r0, dr, z_table, fwet_table), all dimensionless. Physical values:
     Z as is; wettability normal force = C_fs * l0^2 * fwet (positive: away
-    from the wall).
+    from the wall), in N per unit depth in 2D and in N in 3D (C_fs in N/m^3
+    or N/m^2, mps.kernels.surface_tension_lattice_sum). dim = 3: a plane
+    wall and the simple cubic half-lattice.
     """
     n = int(math.ceil((re_over_l0 - TABLE_R_MIN) * TABLE_BINS_PER_L0)) + 1
     r = TABLE_R_MIN + np.arange(n) / TABLE_BINS_PER_L0
     z = np.empty(n)
     f = np.empty(n)
     for i, ri in enumerate(r):
-        z[i], f[i] = _half_lattice_sums(ri, re_over_l0)
+        z[i], f[i] = _half_lattice_sums(ri, re_over_l0, dim)
     return TABLE_R_MIN, 1.0 / TABLE_BINS_PER_L0, z, f
 
 
-def wall_z_direct(r_over_l0, re_over_l0):
+def wall_z_direct(r_over_l0, re_over_l0, dim=2):
     """Z(r) by direct summation (for tests and the constants report)."""
-    return _half_lattice_sums(r_over_l0, re_over_l0)[0]
+    return _half_lattice_sums(r_over_l0, re_over_l0, dim)[0]
 
 
-def wall_fwet_direct(r_over_l0, re_over_l0):
-    return _half_lattice_sums(r_over_l0, re_over_l0)[1]
+def wall_fwet_direct(r_over_l0, re_over_l0, dim=2):
+    """The wettability factor fwet(r) by direct summation (see build_wall_tables)."""
+    return _half_lattice_sums(r_over_l0, re_over_l0, dim)[1]
 
 
 @njit(cache=True)
