@@ -14,16 +14,18 @@ extrapolate=True (then the nearest node's value: clamped, never extrapolated).
 (mps.roughness).
 
 A map may also carry the reference velocity curve u_ref(D) (`u_ref_curve` on
-`curve_diameter_mm`, every calibrated D among its sizes) and the k of a lone particle
-per l0 (`k_single`, eq. 18 with u_ref at the particle's own equivalent diameter
-sqrt(4/pi) l0). Then the map interpolates along the curve: between two calibrated
-sizes it interpolates C = k u_ref (log-log) and divides by u_ref of the size itself,
-k = C / u_ref(D). That is the terminal-velocity law u ~ 1/k of a droplet sliding on
-its wall friction (exact for a lone particle, eq. 18; measured over the map's own
-searches: d ln u / d ln k = -0.76 to -1.0 from l0 = 0.3 to 4.254 mm), applied to
-u_ref(D), which changes sixfold between 1.2 and 2.4 mm where the calibrated k does
-not (docs/design.md "A size-aware k"). At the nodes it is exact; without a curve the
-map interpolates k itself, as before.
+`curve_diameter_mm`, every calibrated D among its sizes), the k of a lone particle per
+l0 (`k_single`, eq. 18 with u_ref at the particle's own equivalent diameter sqrt(4/pi)
+l0) and which calibrated droplets slide in Mode C (`mode_c`). Then, between two sizes
+that both slide in Mode C, the map interpolates C = k u_ref (log-log) and divides by
+u_ref of the size itself, k = C / u_ref(D): a Mode C droplet is a chain on the wall, whose
+terminal velocity is u ~ 1/k with a mobility C that does not depend on its size (exact
+for a lone particle, eq. 18; over the map's own regular searches d ln u / d ln k = -0.76
+to -1.0). Next to a Mode F droplet it interpolates k itself: Mode F's k hardly depends on
+the size (the paper's finding for one size; at l0 = 0.3 mm here 15.3-15.8 from 4.8 to
+9.6 mm). u_ref(D) between the curve's sizes is a monotone cubic in (log D, log u)
+(docs/design.md "A size-aware k"). At the nodes the map is exact; without a curve it
+interpolates k everywhere, as the first map did.
 """
 
 import math
@@ -69,9 +71,11 @@ def loglog(xs, ys, x):
 class KMap:
     """k_opt on a grid l0_mm x diameter_mm (mm). k: array (len(l0_mm), len(diameter_mm))."""
 
-    def __init__(self, l0_mm, diameter_mm, k, source="(in memory)", curve=None, k_single=None):
+    def __init__(self, l0_mm, diameter_mm, k, source="(in memory)", curve=None, k_single=None,
+                 mode_c=None):
         """curve: optional (diameters_mm, u_ref_m_s), the reference velocity curve;
-        k_single: optional k of a lone particle per l0 (NaN where none)."""
+        k_single: optional k of a lone particle per l0 (NaN where none); mode_c: optional
+        (l0, D) booleans, the calibrated droplet in Mode C (default: every node)."""
         self.l0_mm = _log_axis(l0_mm, "l0_mm")
         self.diameter_mm = _log_axis(diameter_mm, "diameter_mm")
         self.k_opt = np.asarray(k, float)
@@ -89,7 +93,9 @@ class KMap:
                         f"(a droplet of {n} particles) must be finite and > 0")
             if not np.any(np.isfinite(self.k_opt[i])):
                 raise ParameterError(f"k map {self.source}: no finite k_opt at l0 = {l0:g} mm")
-        self.curve_d_mm = self.curve_u = self.k_single = None
+        self.curve_d_mm = self.curve_u = self.k_single = self._curve = None
+        self.mode_c = (np.ones(self.k_opt.shape, bool) if mode_c is None
+                       else np.asarray(mode_c, bool).reshape(self.k_opt.shape))
         if curve is not None:
             self._set_curve(*curve, k_single)
 
@@ -108,6 +114,9 @@ class KMap:
         if ks.shape != self.l0_mm.shape or np.any(ks[np.isfinite(ks)] <= 0):
             raise ParameterError(f"k map {self.source}: k_single must be one k > 0 (or NaN) per l0")
         self.curve_d_mm, self.curve_u, self.k_single = d, u, ks
+        if d.size >= 2:
+            from scipy.interpolate import PchipInterpolator
+            self._curve = PchipInterpolator(np.log(d), np.log(u), extrapolate=False)
 
     @classmethod
     def from_file(cls, path=None):
@@ -126,8 +135,10 @@ class KMap:
                     curve = (ds.curve_diameter_mm.values, ds.u_ref_curve.values)
                     if "k_single" in ds:
                         k_single = ds.k_single.sel(l0_mm=k.l0_mm).values
+                mode_c = (ds.mode_c.transpose("l0_mm", "diameter_mm").values.astype(bool)
+                          if "mode_c" in ds else None)
                 return cls(k.l0_mm.values, k.diameter_mm.values, k.values, source=path,
-                           curve=curve, k_single=k_single)
+                           curve=curve, k_single=k_single, mode_c=mode_c)
         except (OSError, ValueError) as exc:
             if isinstance(exc, ParameterError):
                 raise
@@ -154,11 +165,16 @@ class KMap:
         return i, j, w
 
     def u_ref(self, diameter_mm):
-        """u_ref(D) on the map's curve: log-log between its sizes, the end value beyond them
+        """u_ref(D) on the map's curve: a monotone cubic (PCHIP) in (log D, log u) through
+        its sizes, which follows the curve's bends without overshoot (a straight log-log
+        line between two sizes cuts under a concave stretch), the end value beyond them
         (None without a curve)."""
         if self.curve_u is None:
             return None
-        return loglog(self.curve_d_mm, self.curve_u, diameter_mm)
+        d = float(diameter_mm)
+        if self._curve is None or d <= self.curve_d_mm[0] or d >= self.curve_d_mm[-1]:
+            return loglog(self.curve_d_mm, self.curve_u, d)
+        return float(np.exp(self._curve(math.log(d))))
 
     def _node_u(self, j):
         """u_ref of calibrated size j (its target)."""
@@ -171,7 +187,9 @@ class KMap:
         j0, j1, wd = self._bracket(self.diameter_mm, float(diameter_mm), "diameter", extrapolate)
         if wl == 0.0 and wd == 0.0:
             return float(self.k_opt[i0, j0])
-        along_curve = self.curve_u is not None
+        along_curve = self.curve_u is not None and all(
+            self.mode_c[i, j] for i, wi in ((i0, 1 - wl), (i1, wl)) for j, wj in ((j0, 1 - wd), (j1, wd))
+            if wi * wj > 0.0)
         acc = 0.0
         for i, wi in ((i0, 1 - wl), (i1, wl)):
             for j, wj in ((j0, 1 - wd), (j1, wd)):
@@ -199,8 +217,9 @@ class KMap:
         return math.exp((1 - wl) * math.log(a) + wl * math.log(b))
 
     def calibrated_nodes(self, l0_mm, extrapolate=False):
-        """[(N particles, k, j)] at spacing l0: the calibrated sizes j that hold a particle
-        there, N = round(pi D^2 / (4 l0^2)) and k interpolated in l0 only."""
+        """[(N particles, k, j, Mode C)] at spacing l0: the calibrated sizes j that hold a
+        particle there, N = round(pi D^2 / (4 l0^2)), k interpolated in l0 only, and whether
+        the droplet is in Mode C on both map rows."""
         i0, i1, wl = self._bracket(self.l0_mm, float(l0_mm), "l0", extrapolate)
         out = []
         for j, d in enumerate(self.diameter_mm):
@@ -208,7 +227,7 @@ class KMap:
             k = self._in_l0(self.k_opt[:, j], i0, i1, wl)
             if n < 1 or not np.isfinite(k):
                 continue
-            out.append((n, k, j))
+            out.append((n, k, j, bool(self.mode_c[i0, j] and self.mode_c[i1, j])))
         if not out:
             raise ParameterError(f"k map {self.source}: no calibrated droplet size holds a particle "
                                  f"at l0 = {l0_mm:g} mm")
@@ -217,28 +236,34 @@ class KMap:
     def nodes_at(self, l0_mm, extrapolate=False):
         """[(N particles, k)]: the solver's nodes at spacing l0.
 
-        Without a u_ref curve: the calibrated sizes (calibrated_nodes). With one: C = k u_ref
-        at the calibrated sizes and at a lone particle (k_single, eq. 18), interpolated
-        log-log in N on a fine grid of N up to the curve's largest size, k = C / u_ref(D_eq(N))
-        with D_eq(N) = sqrt(4 N / pi) l0 the cluster's equivalent diameter. Where every
-        calibrated size has the same k (the reference resolution) that k is every size's."""
+        Without a u_ref curve: the calibrated sizes (calibrated_nodes). With one, on a fine
+        grid of N up to the curve's largest droplet, between two nodes that both slide in
+        Mode C (and beyond the largest, if it does): C = k u_ref interpolated log-log in N,
+        k = C / u_ref(D_eq(N)), D_eq(N) = sqrt(4 N / pi) l0 the cluster's equivalent
+        diameter; next to a Mode F node k itself, log-log in N (Mode F's k hardly depends on
+        the size). A lone particle (k_single, eq. 18, Mode C) is a node at every l0 but the
+        reference's. Where every calibrated size has the same k (the reference resolution)
+        that k is every size's."""
         cal = self.calibrated_nodes(l0_mm, extrapolate)
         if self.curve_u is None:
-            return [(n, k) for n, k, _ in cal]
-        ks = [k for _, k, _ in cal]
+            return [(n, k) for n, k, _, _ in cal]
+        ks = [c[1] for c in cal]
         if max(ks) - min(ks) <= 1e-12 * max(ks):
             return [(1, ks[0])]
         l0 = float(l0_mm)
         d_eq = lambda n: math.sqrt(4.0 * n / math.pi) * l0   # noqa: E731
-        c_by_n = {}
-        for n, k, j in cal:
-            c_by_n.setdefault(n, []).append(math.log(k * self._node_u(j)))
+        by_n = {}
+        for n, k, j, c in cal:
+            by_n.setdefault(n, []).append((math.log(k), math.log(k * self._node_u(j)), c))
         i0, i1, wl = self._bracket(self.l0_mm, l0, "l0", extrapolate)
         k1 = self._in_l0(self.k_single, i0, i1, wl)
         if np.isfinite(k1):       # a lone particle: eq. 18 exactly (replaces a calibrated N = 1)
-            c_by_n[1] = [math.log(k1 * self.u_ref(d_eq(1)))]
-        n_nodes = np.array(sorted(c_by_n), float)
-        log_c = np.array([np.mean(c_by_n[int(n)]) for n in n_nodes])
+            u1 = self.u_ref(d_eq(1))
+            by_n[1] = [(math.log(k1), math.log(k1 * u1), True)]
+        n_nodes = np.array(sorted(by_n), float)
+        log_k = np.array([np.mean([e[0] for e in by_n[int(n)]]) for n in n_nodes])
+        log_c = np.array([np.mean([e[1] for e in by_n[int(n)]]) for n in n_nodes])
+        mode_c = np.array([all(e[2] for e in by_n[int(n)]) for n in n_nodes])
         n_top = max(n_nodes[-1], math.ceil(math.pi * self.curve_d_mm[-1] ** 2 / (4 * l0 ** 2)))
         grid = np.unique(np.concatenate([np.arange(1, min(n_top, FINE_GRID_ALL_N) + 1),
                                          np.round(np.geomspace(FINE_GRID_ALL_N, max(n_top, FINE_GRID_ALL_N),
@@ -247,8 +272,21 @@ class KMap:
         grid = grid[(grid >= 1) & (grid <= n_top)]
         out = []
         for n in grid:
-            c = loglog(n_nodes, np.exp(log_c), n)
-            out.append((int(n), c / self.u_ref(d_eq(n))))
+            b = int(np.searchsorted(n_nodes, n))            # n_nodes[b - 1] < n <= n_nodes[b]
+            if b < n_nodes.size and n_nodes[b] == n:
+                out.append((int(n), math.exp(log_k[b])))     # a node: its own k
+                continue
+            a = b - 1
+            if b == 0 or b == n_nodes.size:                  # beyond the smallest or largest node
+                e = 0 if b == 0 else a
+                k = (math.exp(log_c[e]) / self.u_ref(d_eq(n)) if mode_c[e] else math.exp(log_k[e]))
+            else:
+                w = (math.log(n) - math.log(n_nodes[a])) / (math.log(n_nodes[b]) - math.log(n_nodes[a]))
+                if mode_c[a] and mode_c[b]:
+                    k = math.exp((1 - w) * log_c[a] + w * log_c[b]) / self.u_ref(d_eq(n))
+                else:
+                    k = math.exp((1 - w) * log_k[a] + w * log_k[b])
+            out.append((int(n), k))
         return out
 
     def size_table(self, l0_mm, extrapolate=False):

@@ -300,6 +300,7 @@ CONTEXT["size_k"] = {
     "curve_diameter_mm": ("mm", "droplet diameter of the u_ref curve (calibrated and curve-only sizes)"),
     "u_ref_curve": ("m s-1", "u_ref(D) on the curve the size model interpolates along"),
     "u_ref_curve_std": ("m s-1", "scatter of the reference starts at each curve diameter"),
+    "mode_c": ("1", "Mode C at k_opt: one particle, or wall-contact fraction >= optimal_k.contact_mode_c"),
     "k_single": ("1", "eq. 18: the k of a lone particle, from u_ref at its equivalent diameter"),
     "u_ref_single": ("m s-1", "u_ref at a lone particle's equivalent diameter sqrt(4/pi) l0"),
     "mode_c_slope": ("1", "slope of log k_opt against log l0 over the Mode C points of D"),

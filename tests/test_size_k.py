@@ -118,10 +118,10 @@ def curve_map(with_single=True):
         for j, d in enumerate(DS):
             if droplet_particle_count(l0 * 1e-3, d * 1e-3) == 0:
                 k[i, j] = np.nan
-    single = None
-    if with_single:
-        from mps.k_map import loglog
-        single = [10.0 * l0 ** 2 / loglog(CURVE_D, CURVE_U, math.sqrt(4 / math.pi) * l0) for l0 in L0S]
+    km = KMap(L0S, DS, k, curve=(CURVE_D, CURVE_U))
+    if not with_single:
+        return km
+    single = [10.0 * l0 ** 2 / km.u_ref(math.sqrt(4 / math.pi) * l0) for l0 in L0S]
     return KMap(L0S, DS, k, curve=(CURVE_D, CURVE_U), k_single=single)
 
 
@@ -136,17 +136,44 @@ def test_map_along_the_u_ref_curve_is_exact_at_nodes_and_follows_the_curve():
         assert math.isclose(km.k(1.0, d), 10.0 / km.u_ref(d), rel_tol=1e-12)
     plain = KMap(L0S, DS, km.k_opt)
     assert abs(plain.k(1.0, 3.0) / km.k(1.0, 3.0) - 1) > 0.05   # the curve matters here
-    # the solver's nodes: k = C / u_ref(D_eq(N)) at every N, C = 10 l0^2 exactly
+    # the solver's nodes (every node Mode C here): a calibrated size's own k at its N, and
+    # k = C / u_ref(D_eq(N)) between, C = 10 l0^2 exactly
     for l0 in (1.0, 2.127):
         nodes = km.nodes_at(l0)
         ns = [n for n, _ in nodes]
         assert ns[0] == 1 and ns == sorted(set(ns))
+        calibrated = {n: k for n, k, _, _ in km.calibrated_nodes(l0)}
         for n, k in nodes:
             d_eq = math.sqrt(4 * n / math.pi) * l0
-            assert math.isclose(k, 10.0 * l0 ** 2 / km.u_ref(d_eq), rel_tol=1e-9)
+            if n == 1:
+                want = km.k_single[L0S.index(l0)]
+            else:
+                want = calibrated.get(n, 10.0 * l0 ** 2 / km.u_ref(d_eq))
+            assert math.isclose(k, want, rel_tol=1e-9)
         table = km.size_table(l0)
         for n, k in nodes:
             assert math.isclose(k_of_size(table, n), k, rel_tol=1e-12)
+
+
+def test_curve_is_a_monotone_cubic_through_its_points_and_mode_f_interpolates_k():
+    km = curve_map()
+    for d, u in zip(CURVE_D, CURVE_U, strict=True):
+        assert math.isclose(km.u_ref(d), u, rel_tol=1e-12)
+    us = [km.u_ref(d) for d in np.geomspace(0.6, 9.6, 200)]
+    assert np.all(np.diff(us) >= 0)                       # monotone data, monotone curve
+    assert km.u_ref(0.3) == CURVE_U[0] and km.u_ref(20.0) == CURVE_U[-1]
+    # the same map with every calibrated droplet in Mode F: k itself is interpolated
+    f = KMap(L0S, DS, km.k_opt, curve=(CURVE_D, CURVE_U), k_single=km.k_single,
+             mode_c=np.zeros(km.k_opt.shape, bool))
+    plain = KMap(L0S, DS, km.k_opt)
+    assert math.isclose(f.k(1.0, 3.0), plain.k(1.0, 3.0), rel_tol=1e-12)
+    nodes = dict(f.nodes_at(1.0))
+    cal = {n: k for n, k, _, _ in f.calibrated_nodes(1.0)}
+    n_a, n_b = sorted(cal)[1], sorted(cal)[2]
+    mid = int(round(math.sqrt(n_a * n_b)))
+    w = (math.log(mid) - math.log(n_a)) / (math.log(n_b) - math.log(n_a))
+    assert math.isclose(nodes[mid], math.exp((1 - w) * math.log(cal[n_a]) + w * math.log(cal[n_b])),
+                        rel_tol=1e-12)
 
 
 def test_lone_particle_node_is_eq18_and_the_reference_l0_one_k():

@@ -162,6 +162,8 @@ def k_map_table(config, entries, u_ref_by_d, curve=None):
                                               for b in ds_] for a in l0s]))
     slope, first_c = [], []
     contact_c = float(config["optimal_k"]["contact_mode_c"])
+    ds["mode_c"] = (dims, np.isfinite(ds.k_opt.values) & ((ds.method.values == "single_particle")
+                                                          | (ds.contact_fraction.values >= contact_c)))
     for j, _d in enumerate(ds_):
         k = ds.k_opt.values[:, j]
         cf = ds.contact_fraction.values[:, j]
