@@ -68,6 +68,27 @@ def loglog(xs, ys, x):
     return float(np.exp(np.interp(math.log(x), np.log(xs), np.log(ys))))
 
 
+def u_ref_interpolant(diameters_mm, u_ref_m_s):
+    """u_ref(D) through the points (D ascending): a monotone cubic (PCHIP) in (log D, log u),
+    which follows the curve's bends without overshoot (a straight log-log line between two
+    sizes cuts under a concave stretch); the end value beyond the ends."""
+    d = np.asarray(diameters_mm, float)
+    u = np.asarray(u_ref_m_s, float)
+    if d.size < 2:
+        return lambda x: float(u[0])
+    from scipy.interpolate import PchipInterpolator
+    cubic = PchipInterpolator(np.log(d), np.log(u), extrapolate=False)
+
+    def u_of(x):
+        x = float(x)
+        if x <= d[0]:
+            return float(u[0])
+        if x >= d[-1]:
+            return float(u[-1])
+        return float(np.exp(cubic(math.log(x))))
+    return u_of
+
+
 class KMap:
     """k_opt on a grid l0_mm x diameter_mm (mm). k: array (len(l0_mm), len(diameter_mm))."""
 
@@ -114,9 +135,7 @@ class KMap:
         if ks.shape != self.l0_mm.shape or np.any(ks[np.isfinite(ks)] <= 0):
             raise ParameterError(f"k map {self.source}: k_single must be one k > 0 (or NaN) per l0")
         self.curve_d_mm, self.curve_u, self.k_single = d, u, ks
-        if d.size >= 2:
-            from scipy.interpolate import PchipInterpolator
-            self._curve = PchipInterpolator(np.log(d), np.log(u), extrapolate=False)
+        self._curve = u_ref_interpolant(d, u)
 
     @classmethod
     def from_file(cls, path=None):
@@ -165,16 +184,10 @@ class KMap:
         return i, j, w
 
     def u_ref(self, diameter_mm):
-        """u_ref(D) on the map's curve: a monotone cubic (PCHIP) in (log D, log u) through
-        its sizes, which follows the curve's bends without overshoot (a straight log-log
-        line between two sizes cuts under a concave stretch), the end value beyond them
-        (None without a curve)."""
+        """u_ref(D) on the map's curve (u_ref_interpolant; None without a curve)."""
         if self.curve_u is None:
             return None
-        d = float(diameter_mm)
-        if self._curve is None or d <= self.curve_d_mm[0] or d >= self.curve_d_mm[-1]:
-            return loglog(self.curve_d_mm, self.curve_u, d)
-        return float(np.exp(self._curve(math.log(d))))
+        return self._curve(diameter_mm)
 
     def _node_u(self, j):
         """u_ref of calibrated size j (its target)."""

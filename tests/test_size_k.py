@@ -370,3 +370,12 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
                           "diameter_mm=6.8" / "l0_mm=2.127.nc")
     assert chk.attrs["k_model"] == "size" and int(chk.n_particles) == 8
     assert math.isclose(float(chk.k_main_cluster), k_of_size(kmap.size_table(2.127), 8), rel_tol=1e-12)
+    # the lone particle's node: eq. 18 with u_ref at its own equivalent diameter, on the
+    # curve the solver reads back (the reference l0 has none: every size is the reference k)
+    assert not np.isfinite(float(km.k_single.sel(l0_mm=1.0)))
+    for l0 in (2.127, 4.254):
+        d_eq = math.sqrt(4 / math.pi) * l0
+        k1 = float(km.k_single.sel(l0_mm=l0))
+        assert math.isclose(k1, SK.single_particle_k(l0, kmap.u_ref(d_eq), 50.0), rel_tol=1e-12)
+        n1, k_node = kmap.nodes_at(l0)[0]
+        assert n1 == 1 and math.isclose(k_node, k1, rel_tol=1e-12)

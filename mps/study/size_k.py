@@ -17,7 +17,7 @@ import math
 import numpy as np
 import xarray as xr
 
-from ..k_map import loglog
+from ..k_map import u_ref_interpolant
 from ..scenes.droplet import droplet_particle_count
 from ..variables import finish_dataset
 from .analysis import terminal_scalars
@@ -136,7 +136,8 @@ def lone_particle_k(config, l0_mm, curve_d_mm, curve_u):
     if l0_str(l0_mm) == l0_str(config["reference"]["l0_mm"]):
         return math.nan
     d_eq = math.sqrt(4.0 / math.pi) * float(l0_mm)
-    return single_particle_k(l0_mm, loglog(curve_d_mm, curve_u, d_eq), config["optimal_k"]["angle_deg"])
+    return single_particle_k(l0_mm, u_ref_interpolant(curve_d_mm, curve_u)(d_eq),
+                             config["optimal_k"]["angle_deg"])
 
 
 def k_map_table(config, entries, u_ref_by_d, curve=None):
@@ -179,7 +180,7 @@ def k_map_table(config, entries, u_ref_by_d, curve=None):
         ds["u_ref_curve"] = ("curve_diameter_mm", np.asarray(cu, float))
         ds["u_ref_curve_std"] = ("curve_diameter_mm", np.asarray(cs, float))
         ds["k_single"] = ("l0_mm", np.array([lone_particle_k(config, a, cd, cu) for a in l0s]))
-        ds["u_ref_single"] = ("l0_mm", np.array([loglog(cd, cu, math.sqrt(4.0 / math.pi) * a)
+        ds["u_ref_single"] = ("l0_mm", np.array([u_ref_interpolant(cd, cu)(math.sqrt(4.0 / math.pi) * a)
                                                  for a in l0s]))
         ds.attrs["interpolation"] = ("along the u_ref curve: C = k u_ref log-log between the calibrated "
                                      "sizes and the lone particle, k = C / u_ref(D) (mps.k_map)")
