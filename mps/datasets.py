@@ -5,7 +5,7 @@ run_flow; metadata from mps.variables)."""
 import numpy as np
 import xarray as xr
 
-from .simulation import SAMPLE_FIELDS
+from .scenes.droplet_observables import SAMPLE_FIELDS
 from .variables import describe, finish_dataset
 
 FLOW_SAMPLE_FIELDS = ("n_alive", "n_created", "n_crossed", "mean_vx")
@@ -80,7 +80,7 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
 def flow_dataset(sim, p, times, rows, l0_mm, inflow_mm2_s, seed, line_mm, t_end_s, dt_s, sample_dt_s,
                  k_table=None, k_attrs=None):
     """The Dataset of a finished flow run (sim: a mps.scenes.flow.FlowSimulation)."""
-    from .inflow import (
+    from .scenes.flow_compiled import (
         F_CREATED,
         F_DEFERRED,
         F_EJECTED,

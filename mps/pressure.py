@@ -17,11 +17,32 @@ space). Such particles are detected each step and treated as surface
 (P = 0), and counted.
 """
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
 
 from .clusters import _find, _link
 from .wall import table_lookup
+
+# The Poisson system of one step, A P = b with A = D + U + U^T over the rows (the
+# non-surface particles, in list order), and its solver's work; one line each. The
+# step makes it of views of its work arrays (timestep._poisson): u_col and u_val are
+# as long as the neighbour list, the others particle-sized; the sizes below are the
+# parts in use.
+PoissonSystem = namedtuple(
+    "PoissonSystem",
+    [
+        "u_start",      # (rows + 1) CSR row starts of U, the strict upper triangle
+        "u_col",        # (nnz) U's column of each entry
+        "u_val",        # (nnz) U's values, -w_ij
+        "a_diag",       # (rows) the diagonal D
+        "rhs",          # (rows) the right-hand side b
+        "particle_of",  # (rows) the particle of each row
+        "x",            # (rows) the solution, warm-started from the last step's pressure
+        "cg",           # (8, rows) the conjugate gradient's vectors (pcg)
+    ],
+)
 
 
 @njit(cache=True)
@@ -124,8 +145,7 @@ def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
 
 
 @njit(cache=True)
-def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, u_start, u_col, u_val, a_diag,
-             rhs, particle_of):
+def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
     """Diagonal and strict upper triangle (CSR) of sum_j w_ij (P_i - P_j) + c P_i = b_i.
 
     Multiplying eq. 6 by -lambda0 n0 rho / (2d) gives a symmetric positive
@@ -137,6 +157,8 @@ def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, u_start, 
     diagonal.
     Returns the number of upper entries.
     """
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
     dt2 = cfg.dt * cfg.dt
     diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
     src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * 2.0 * dt2)
@@ -305,7 +327,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
 
 @njit(cache=True)
 def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
-                      u_start, u_col, u_val, a_diag, rhs, particle_of):
+                      system):
     """classify + assemble in one sweep of the list, for the common case.
 
     Rows are numbered first as if every non-surface particle were anchored;
@@ -314,6 +336,8 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
     caller redoes it with classify and assemble (which give the same
     matrix when everything is anchored).
     """
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
     thresh = cfg.beta * cfg.n0
     dt2 = cfg.dt * cfg.dt
     diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
@@ -367,32 +391,33 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
 
 @njit(cache=True)
 def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
-                   u_start, u_col, u_val, a_diag, rhs, particle_of, counters):
-    """Classify and assemble; returns the number of rows (0: nothing to solve)."""
+                   system, counters):
+    """Classify and assemble into system (a PoissonSystem); returns the number of rows
+    (0: nothing to solve)."""
     n_rows, nnz, unanchored = classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair,
-                                                row_of, parent, anchored, u_start, u_col, u_val,
-                                                a_diag, rhs, particle_of)
+                                                row_of, parent, anchored, system)
     if unanchored > 0:  # rare: redo with the unanchored particles made surface
         n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
                                       anchored)
         nnz = 0
         if n_rows > 0:
-            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, u_start, u_col,
-                           u_val, a_diag, rhs, particle_of)
+            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system)
     counters[4] += unanchored
-    u_start[n_rows] = nnz
+    system.u_start[n_rows] = nnz
     return n_rows
 
 
 @njit(cache=True)
-def solve_pressure(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, particle_of, x, cg,
-                   press, press_raw, counters):
-    """Solve the assembled system; writes press[:n]. Returns False on a non-finite solve.
+def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
+    """Solve the assembled system (a PoissonSystem); writes press[:n]. Returns False on a
+    non-finite solve.
 
     n_rows == 0 (all surface: a lone particle, or a tiny cluster) does no
     solve. press_raw keeps the unclamped solution per particle: the warm
     start of the next step (the clamped field would be a worse start).
     """
+    particle_of = system.particle_of
+    x = system.x
     if n_rows == 0:
         for i in range(n):
             press[i] = 0.0
@@ -400,8 +425,8 @@ def solve_pressure(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, particle_
         return True
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
-              cfg.cg_max_iter, cg)
+    its = pcg(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, system.rhs, x,
+              cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg)
     if its == -2:
         return False
     if its < 0:

@@ -446,9 +446,13 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
 
 
 @njit(parallel=True, cache=True)
-def solve_pressure_par(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, particle_of, x, cg,
-                       press, press_raw, counters, parent, pw, xa, xk, split_min, n_tasks_target):
-    """pressure.solve_pressure with pcg_par; pw is the threaded step's work (timestep.ParWork)."""
+def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, parent, pw, xa, xk,
+                       split_min, n_tasks_target):
+    """pressure.solve_pressure with pcg_par; system is the step's pressure.PoissonSystem, pw
+    the threaded step's work (timestep.ParWork)."""
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    particle_of = system.particle_of
+    x = system.x
     if n_rows == 0:
         for i in prange(n):
             press[i] = 0.0
@@ -460,9 +464,9 @@ def solve_pressure_par(cfg, n, n_rows, u_start, u_col, u_val, a_diag, rhs, parti
                                               n_tasks_target, pw.lab, pw.comp_of, pw.comp_size,
                                               pw.comp_seen, pw.piece_of, pw.prow, pw.pstart,
                                               pw.task_start, xa, xk, pw.u_mid)
-    its = pcg_par(n_rows, u_start, pw.u_mid, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
-                  cfg.cg_max_iter, cg, pw.prow, pw.pstart, pw.task_start, n_tasks, xa, xk, n_cross,
-                  pw.terms[0], pw.terms[1])
+    its = pcg_par(n_rows, u_start, pw.u_mid, u_col, u_val, system.a_diag, system.rhs, x,
+                  cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg, pw.prow, pw.pstart,
+                  pw.task_start, n_tasks, xa, xk, n_cross, pw.terms[0], pw.terms[1])
     if its == -2:
         return False
     if its < 0:

@@ -42,7 +42,6 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
     `repeats`.
     """
 
-    from . import inflow as F
     from .api import make_params
     from .scenes.droplet import droplet_positions
     from .scenes.flow import FlowSimulation
@@ -60,12 +59,9 @@ def flow_machinery_overhead(l0_mm=0.5, k=19.0, n_steps=4000, repeats=3):
         best_d = min(best_d, (time.perf_counter() - t0) / n_steps)
         # the flow scene itself with an empty schedule, holding the droplet
         b = FlowSimulation(p, p.l0_m, 1e-12, 0, 1e-3, 10.0, initial_positions=pos0)
-        extra = (b.ids, b.sched_step, b.sched_port, b.port_start, b.sites, b.fpar, b.fstat,
-                 b.x_old, b.crossed, b.ejected, b.fast, b.cross, b.cluster_top_scratch)
-        head = (b.cfg, b.segments, b.z_tab, b.fwet_tab, b.pos, b.vel, b.press, b.n_arr, b.work)
-        b.growable = F.advance_flow(*head, *b.growable, 10, *extra)
+        b.advance(10)
         t0 = time.perf_counter()
-        b.growable = F.advance_flow(*head, *b.growable, n_steps, *extra)
+        b.advance(n_steps)
         best_f = min(best_f, (time.perf_counter() - t0) / n_steps)
     return 1e6 * best_d, 1e6 * best_f
 

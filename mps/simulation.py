@@ -2,7 +2,8 @@
 
 A Simulation holds particle arrays, the wall and its tables; `run` calls the
 compiled `advance` for one output interval at a time (the step loop itself is
-compiled) and samples the droplet observables between blocks.
+compiled) and samples the droplet observables (mps/scenes/droplet_observables.py)
+between blocks.
 """
 
 import time
@@ -11,6 +12,7 @@ import numpy as np
 
 from . import kernels
 from . import params as P
+from .scenes.droplet_observables import CONTACT_DISTANCE_L0, SAMPLE_FIELDS, sample
 from .timestep import (
     C_CG_FAILED,
     C_CG_ITERS,
@@ -29,12 +31,8 @@ from .timestep import (
     advance_par,
     make_par_work,
     make_work,
-    sample,
 )
 from .wall import build_wall_tables
-
-CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
-SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
 
 _TABLE_CACHE = {}
 
@@ -107,11 +105,12 @@ class Simulation:
             if velocities is not None:
                 self.vel[:n] = np.asarray(velocities, dtype=np.float64)
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
-        self.work, self.growable = make_work(cap, friction_per_z=self.cfg.friction_per_z,
-                                             k_table=k_table)
+        # work: particle-sized (timestep.Work); lists: list-sized, grown (timestep.Lists)
+        self.work, self.lists = make_work(cap, friction_per_z=self.cfg.friction_per_z,
+                                          k_table=k_table)
         self.threads = int(params.numerics.threads)
-        self.par_work = None   # the threaded step's work, made when first used
-        self.par_pairs = None
+        self.par_work = None   # the threaded step's work (timestep.ParWork), made when first used
+        self.par_pairs = None  # and its list-sized arrays (timestep.ParPairs)
         self.time_s = 0.0
 
     @property
@@ -127,21 +126,20 @@ class Simulation:
         return self.threads > 1 and self.n >= PAR_MIN_PARTICLES
 
     def call_step_loop(self, serial_loop, par_loop, head, tail):
-        """Run a compiled step loop, serial_loop(*head, *growable, *tail) or its
-        threaded twin par_loop(*head, par_work, split_min, n_tasks, *growable,
-        *par_pairs, *tail) when use_threads(); keeps the grown arrays."""
+        """Run a compiled step loop, serial_loop(*head, lists, *tail) or its threaded
+        twin par_loop(*head, par_work, split_min, n_tasks, lists, par_pairs, *tail)
+        when use_threads(); keeps the grown arrays they return."""
         if not self.use_threads():
-            self.growable = serial_loop(*head, *self.growable, *tail)
+            self.lists = serial_loop(*head, self.lists, *tail)
             return
         from .pressure_par import SPLIT_MIN_ROWS
         k = set_threads(getattr(self, "set_threads_to", self.threads))
         if self.par_work is None:
             self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
-                                                          self.growable[0].shape[0])
+                                                          self.lists.nbr.shape[0])
         split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
-        out = par_loop(*head, self.par_work, int(split_min), 4 * k, *self.growable,
-                       *self.par_pairs, *tail)
-        self.growable, self.par_pairs = tuple(out[:4]), tuple(out[4:])
+        self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), 4 * k,
+                                              self.lists, self.par_pairs, *tail)
 
     def advance(self, n_steps):
         self.call_step_loop(advance, advance_par,
@@ -152,8 +150,8 @@ class Simulation:
 
     def sample(self):
         out = np.zeros(len(SAMPLE_FIELDS))
-        self.growable = sample(self.cfg, self.segments, self.pos, self.vel, self.n, self.work,
-                               *self.growable, out)
+        self.lists = sample(self.cfg, self.segments, self.pos, self.vel, self.n, self.work,
+                            self.lists, out)
         return out
 
     def status(self):

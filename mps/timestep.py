@@ -17,7 +17,6 @@ import numpy as np
 from numba import njit
 
 from .clock import cycles
-from .clusters import label_clusters
 from .collision import collide, collide_par
 from .forces import (
     pair_forces,
@@ -29,7 +28,7 @@ from .forces import (
     wall_geometry_par,
 )
 from .neighbours import build_list, needs_rebuild, transpose_list
-from .pressure import correct, number_density, poisson_system, solve_pressure
+from .pressure import PoissonSystem, correct, number_density, poisson_system, solve_pressure
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
 from .roughness import assign_size_friction, constant_table
 
@@ -59,15 +58,54 @@ Config = namedtuple(
     ],
 )
 
-# Work arrays of fixed size (capacity = most particles a run can hold).
+# Work arrays of fixed size (capacity c = most particles a run can hold); one line each.
 Work = namedtuple(
     "Work",
     [
-        "ref_pos", "order", "cell_keys", "start", "cstart", "acc", "gamma", "dvel", "pair_sums",
-        "wall_d", "wall_nx", "wall_ny", "wall_on", "nd", "nd_fluid", "row_of", "anchored",
-        "a_start", "a_diag", "rhs", "particle_of", "x", "cg", "grad", "pmin",
-        "parent", "size", "counters", "press_raw", "timers",
-        "fric", "k_table",
+        "ref_pos",      # (c, 2) positions at the last list build (+inf: rebuild now)
+        "order",        # (c) particles in cell order: order[s] is the particle of rank s
+        "cell_keys",    # (c) cell key of each particle, the list build's sort keys
+        "start",        # (c + 1) row s of the half list is nbr[start[s]:start[s + 1]]
+        "cstart",       # (c + 1) row s of the compact list (pairs within re) in wpair, pair_idx[1]
+        "acc",          # (c, 2) explicit acceleration of step 1 (viscosity, gravity, tension, wall)
+        "gamma",        # (c) wall friction rate fric Z(r_iw) of step 1, 1/s
+        "dvel",         # (c, 2) velocity change of the collision model / the correction (scratch)
+        "pair_sums",    # (c, 4) step 1's pair sums: viscous Laplacian (x, y), surface force (x, y)
+        "wall_d",       # (c) signed distance to the wall (nearest segment)
+        "wall_nx",      # (c) wall normal at the nearest point, x
+        "wall_ny",      # (c) wall normal at the nearest point, y
+        "wall_on",      # (c) a nearest wall segment was found (wall_d, wall_n* are defined)
+        "nd",           # (c) number density n* (fluid + wall, eq. 12)
+        "nd_fluid",     # (c) the fluid part of n*
+        "row_of",       # (c) each particle's Poisson row, -1 on the free surface
+        "anchored",     # (c) anchor check: a body reaches a surface (Dirichlet) particle
+        "a_start",      # (c + 1) CSR row starts of the Poisson matrix's strict upper triangle
+        "a_diag",       # (c) the Poisson matrix's diagonal
+        "rhs",          # (c) the Poisson right-hand side
+        "particle_of",  # (c) the particle of each Poisson row
+        "x",            # (c) the CG solution by row (warm-started from press_raw)
+        "cg",           # (8, c) CG's vectors (pressure.pcg)
+        "grad",         # (c, 4) correction's sums S (x, y) and C (x, y) (pressure.correct)
+        "pmin",         # (c) each particle's minimum neighbour pressure (pressure.correct)
+        "parent",       # (c) union-find parents: bodies in the anchor check, clusters in labels
+        "size",         # (c) cluster size at each cluster's root (clusters.label_clusters)
+        "counters",     # (N_COUNTERS) int64 run counters, slots C_* below
+        "press_raw",    # (c) the unclamped pressure, the next CG's warm start
+        "timers",       # (len(PHASES)) CPU cycles per phase when profiling (T_* below)
+        "fric",         # (c) friction rate per unit Z, 4 d nu k_i / (lambda0 n0) (eq. 16), 1/s
+        "k_table",      # the size model's (log N, log k, k) nodes (mps/roughness.py)
+    ],
+)
+
+# Work arrays as long as the neighbour list (m entries): reallocated when a rebuild makes the
+# list longer, so the functions that may rebuild it return a new Lists (a tuple is immutable).
+Lists = namedtuple(
+    "Lists",
+    [
+        "nbr",       # (m) the half Verlet list in cell order (mps/neighbours.py), rows by `start`
+        "wpair",     # (m, 2) (w, 1/r) of the step's compact pairs, those within re
+        "pair_idx",  # (2, m) [0] the Poisson matrix's columns, [1] the compact pairs' partners
+        "a_val",     # (m) the Poisson matrix's strict upper-triangle values
     ],
 )
 
@@ -101,17 +139,11 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None):
         x=f(c), cg=f((8, c)), grad=f((c, 4)), pmin=f(c), parent=f(c, np.int64),
         size=f(c, np.int64),
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
-        # fric: each particle's friction rate per unit Z (1/s), 4 d nu k_i / (lambda0 n0)
-        # (eq. 16); k_table: the size model's (log N, log k, k) nodes (mps/roughness.py)
         fric=np.full(c, float(friction_per_z)),
         k_table=constant_table() if k_table is None else np.ascontiguousarray(k_table, float),
     )
     m = max(c * nbr_per_particle, 64)
-    # nbr (the half Verlet list); wpair, (w, 1/r) of the step's compact pairs (those within
-    # re); pair_idx[0] the Poisson matrix's columns, pair_idx[1] the compact pairs'
-    # partners; a_val the matrix's upper-triangle values
-    growable = (f(m, np.int64), f((m, 2)), f((2, m), np.int64), f(m))
-    return work, growable
+    return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m))
 
 
 @njit(cache=True)
@@ -132,30 +164,38 @@ def _tick(profile, timers, k, t_prev):
 
 
 @njit(cache=True)
-def _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val):
-    """Rebuild the Verlet list if needed; keep pair arrays as long as it."""
+def _ensure_list(cfg, pos, n, ws, lists):
+    """Rebuild the Verlet list if needed; keep the pair arrays as long as it. Returns the Lists."""
     skin = cfg.skin * cfg.l0
     if needs_rebuild(pos, n, ws.ref_pos, skin):
         nbr = build_list(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos,
-                         ws.order, ws.cell_keys, ws.start, nbr)
+                         ws.order, ws.cell_keys, ws.start, lists.nbr)
         ws.counters[C_REBUILDS] += 1
         if cfg.k_by_size:
             assign_size_friction(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent,
                                  ws.size, ws.k_table, cfg.friction_num, cfg.friction_den, ws.fric)
-        if wpair.shape[0] < nbr.shape[0]:
-            wpair = np.empty((nbr.shape[0], 2))
-            pair_idx = np.empty((2, nbr.shape[0]), dtype=np.int64)
-            a_val = np.empty(nbr.shape[0])
-    return nbr, wpair, pair_idx, a_val
+        if lists.wpair.shape[0] < nbr.shape[0]:
+            return Lists(nbr, np.empty((nbr.shape[0], 2)),
+                         np.empty((2, nbr.shape[0]), dtype=np.int64), np.empty(nbr.shape[0]))
+        return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val)
+    return lists
 
 
 @njit(cache=True)
-def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx, a_val):
-    """One MPS step in place. Returns (status, nbr, wpair, pair_idx, a_val)."""
+def _poisson(ws, lists):
+    """The step's Poisson system (pressure.PoissonSystem): views of ws and lists."""
+    return PoissonSystem(ws.a_start, lists.pair_idx[0], lists.a_val, ws.a_diag, ws.rhs,
+                         ws.particle_of, ws.x, ws.cg)
+
+
+@njit(cache=True)
+def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
+    """One MPS step in place. Returns (status, lists)."""
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
-    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
+    lists = _ensure_list(cfg, pos, n, ws, lists)
+    nbr = lists.nbr
     start = ws.start
     t = _tick(pf, tm, T_LIST, t)
     # 1. explicit terms at r^n
@@ -167,7 +207,9 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
                 ws.fric, ws.acc, ws.gamma)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
     t = _tick(pf, tm, T_WALL_TABLES, t)
-    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
+    lists = _ensure_list(cfg, pos, n, ws, lists)
+    nbr = lists.nbr
+    wpair = lists.wpair
     start = ws.start
     t = _tick(pf, tm, T_LIST, t)
     # 2. collisions at r*
@@ -177,19 +219,18 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
     # 3.-4. number density, surface, pressure at r*
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
-    cnbr = pair_idx[1]
+    cnbr = lists.pair_idx[1]
     number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                    ws.nd_fluid, wpair, ws.cstart, cnbr)
     t = _tick(pf, tm, T_DENSITY, t)
+    system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
-                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
-                            ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
+                            ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
-    ok = solve_pressure(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
-                        ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters)
+    ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
-        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val
+        return STATUS_NONFINITE, lists
     # 5. correction
     correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
             ws.wall_on, ws.dvel, ws.grad, ws.pmin)
@@ -205,83 +246,36 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pai
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
         if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
                 and np.isfinite(press[i])):
-            return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val
+            return STATUS_NONFINITE, lists
         if v2 > vmax2:
             near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
             if near_wall or ws.nd_fluid[i] > 0.0:
-                return STATUS_TOO_FAST, nbr, wpair, pair_idx, a_val
+                return STATUS_TOO_FAST, lists
     t = _tick(pf, tm, T_GUARD, t)
-    return STATUS_OK, nbr, wpair, pair_idx, a_val
+    return STATUS_OK, lists
 
 
 @njit(cache=True)
-def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx,
-                 a_val):
+def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     """step, counted in ws.counters, the status and step of a divergence kept there.
 
-    Returns (ok, nbr, wpair, pair_idx, a_val)."""
-    status, nbr, wpair, pair_idx, a_val = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n,
-                                            ws, nbr, wpair, pair_idx, a_val)
+    Returns (ok, lists)."""
+    status, lists = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
     ws.counters[C_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
         ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
-    return status == STATUS_OK, nbr, wpair, pair_idx, a_val
+    return status == STATUS_OK, lists
 
 
 @njit(cache=True)
-def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, nbr, wpair, pair_idx, a_val,
-            n_steps):
-    """Run n_steps steps; stops early on divergence (status in ws.counters)."""
+def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists, n_steps):
+    """Run n_steps steps; stops early on divergence (status in ws.counters). Returns the lists."""
     for _ in range(n_steps):
-        ok, nbr, wpair, pair_idx, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                    press, n, ws, nbr, wpair, pair_idx, a_val)
+        ok, lists = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
         if not ok:
             break
-    return nbr, wpair, pair_idx, a_val
-
-
-@njit(cache=True)
-def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, pair_idx, a_val, out):
-    """Droplet observables of the main cluster into out[:]:
-
-    0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
-    5 particles in the main cluster, 6 detached particles, 7 max speed (all).
-    """
-    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
-    main = label_clusters(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent, ws.size)
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
-    su = 0.0
-    sv = 0.0
-    sx = 0.0
-    sy = 0.0
-    contact = 0
-    m = 0
-    vmax = 0.0
-    cdist = cfg.contact_distance * cfg.l0
-    for i in range(n):
-        sp = (vel[i, 0] ** 2 + vel[i, 1] ** 2) ** 0.5
-        if sp > vmax:
-            vmax = sp
-        if ws.parent[i] != main:
-            continue
-        m += 1
-        su += vel[i, 0]
-        sv += vel[i, 1]
-        sx += pos[i, 0]
-        sy += pos[i, 1]
-        if ws.wall_on[i] and ws.wall_d[i] < cdist:
-            contact += 1
-    if m > 0:
-        out[0] = su / m
-        out[1] = sv / m
-        out[2] = sx / m
-        out[3] = sy / m
-        out[4] = contact / m
-    out[5] = m
-    out[6] = n - m
-    out[7] = vmax
-    return nbr, wpair, pair_idx, a_val
+    return lists
 
 
 # ---- The threaded step (used when a run asks for threads and is large enough; see
@@ -289,15 +283,38 @@ def sample(cfg, segments, pos, vel, n, ws, nbr, wpair, pair_idx, a_val, out):
 # threaded sweeps that give the serial numbers (mps/pressure_par.py says where the
 # conjugate gradient of a large body differs). Compiled only when first used.
 
-# Work of the threaded step, particle-sized (capacity c). pairs: the list-sized part
-# (grown with the list): pval (m, 4) pair terms by list position, pvt (m, 4) by
-# transposed slot, pinv (m) 1/r, flags (4, m) bool (interacting at r*, collision; by
-# position, then by slot), pint (3, m) int: slot of each pair (neighbours.transpose_list),
-# couplings between CG pieces (position, row).
+# Work of the threaded step, particle-sized (capacity c); one line each.
 ParWork = namedtuple(
     "ParWork",
-    ["rank", "tstart", "own", "row_count", "lab", "comp_of", "comp_size", "comp_seen",
-     "piece_of", "prow", "pstart", "task_start", "terms", "u_mid", "list_version"],
+    [
+        "rank",          # (c) each particle's rank in the list's cell order (inverse of order)
+        "tstart",        # (c + 1) slots of the transposed list per rank (neighbours.transpose_list)
+        "own",           # (c, 4) a particle's sums over its own list row, before its slots' terms
+        "row_count",     # (c + 1) per row: compact pairs (number density), or collisions
+        "lab",           # (c) body number at each union-find root, then rows seen per body
+        "comp_of",       # (c) the body of each Poisson row
+        "comp_size",     # (c) rows per body
+        "comp_seen",     # (c + 1) each body's first piece, then each piece's fill cursor
+        "piece_of",      # (c) the CG piece of each row
+        "prow",          # (c) rows by piece: piece p holds prow[pstart[p]:pstart[p + 1]]
+        "pstart",        # (c + 1) start of each piece in prow
+        "task_start",    # (c + 1) pieces per task (the threads' unit of work)
+        "terms",         # (2, c) per-task terms of the CG's dot products, summed in order
+        "u_mid",         # (c + 1) end of each row's entries within its own piece
+        "list_version",  # (1) the rebuild count the transposed list was made for
+    ],
+)
+
+# The threaded step's arrays as long as the list (m), grown with it (as Lists).
+ParPairs = namedtuple(
+    "ParPairs",
+    [
+        "pval",   # (m, 4) pair terms by list position
+        "pvt",    # (m, 4) pair terms by transposed slot
+        "pinv",   # (m) 1/r of each pair
+        "flags",  # (4, m) bool: interacting at r*, collision; by position, then by slot
+        "pint",   # (3, m) int: each pair's transposed slot; couplings between CG pieces (position, row)
+    ],
 )
 
 
@@ -312,30 +329,24 @@ def make_par_work(capacity, m):
         u_mid=f(c + 1, np.int64),
         list_version=f(1, np.int64) - 1,
     )
-    return pw, _par_pairs(m)
-
-
-def _par_pairs(m):
-    return (np.zeros((m, 4)), np.zeros((m, 4)), np.zeros(m), np.zeros((4, m), np.bool_),
-            np.zeros((3, m), np.int64))
+    return pw, ParPairs(pval=f((m, 4)), pvt=f((m, 4)), pinv=f(m), flags=f((4, m), np.bool_),
+                        pint=f((3, m), np.int64))
 
 
 @njit(cache=True)
-def _ensure_list_par(cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
+def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
     """_ensure_list, and the transposed list whenever the list is new (also after a
-    build elsewhere, e.g. in `sample`)."""
-    nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
+    build elsewhere, e.g. in the droplet's observables). Returns (lists, pairs)."""
+    lists = _ensure_list(cfg, pos, n, ws, lists)
     if pw.list_version[0] != ws.counters[C_REBUILDS]:
+        nbr = lists.nbr
         m = nbr.shape[0]
-        if pval.shape[0] < m:
-            pval = np.empty((m, 4))
-            pvt = np.empty((m, 4))
-            pinv = np.empty(m)
-            flags = np.empty((4, m), dtype=np.bool_)
-            pint = np.empty((3, m), dtype=np.int64)
-        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pint[0])
+        if pairs.pval.shape[0] < m:
+            pairs = ParPairs(np.empty((m, 4)), np.empty((m, 4)), np.empty(m),
+                             np.empty((4, m), dtype=np.bool_), np.empty((3, m), dtype=np.int64))
+        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0])
         pw.list_version[0] = ws.counters[C_REBUILDS]
-    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+    return lists, pairs
 
 
 @njit(cache=True)
@@ -356,26 +367,31 @@ def _guard(cfg, pos, vel, press, n, ws):
 
 
 @njit(cache=True)
-def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-             wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
-    """`step` on threads. Returns (status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags,
-    pint)."""
+def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, lists,
+             pairs):
+    """`step` on threads. Returns (status, lists, pairs)."""
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
-    nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
-        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
+    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
     t = _tick(pf, tm, T_LIST, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
-    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.pair_sums, pvt, pw.own, pw.tstart,
-                    pint[0])
+    pint = pairs.pint
+    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pairs.pvt, pw.own,
+                    pw.tstart, pint[0])
     t = _tick(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
                            fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
     t = _tick(pf, tm, T_WALL_TABLES, t)
-    nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = _ensure_list_par(
-        cfg, pos, n, ws, pw, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
+    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
+    nbr = lists.nbr
+    wpair = lists.wpair
+    pval = pairs.pval
+    pvt = pairs.pvt
+    pinv = pairs.pinv
+    flags = pairs.flags
+    pint = pairs.pint
     t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
@@ -384,52 +400,49 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_COLLISION, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
-    cnbr = pair_idx[1]
+    cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                        ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pvt, pinv, flags[0], flags[2],
                        pw.own, pw.row_count, pw.tstart, pint[0])
     t = _tick(pf, tm, T_DENSITY, t)
+    system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
-                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
-                            ws.a_diag, ws.rhs, ws.particle_of, ws.counters)
+                            ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
-    ok = solve_pressure_par(cfg, n, n_rows, ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs,
-                            ws.particle_of, ws.x, ws.cg, press, ws.press_raw, ws.counters,
-                            ws.parent, pw, pint[1], pint[2], split_min, n_tasks)
+    ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent, pw,
+                            pint[1], pint[2], split_min, n_tasks)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
-        return STATUS_NONFINITE, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+        return STATUS_NONFINITE, lists, pairs
     correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], flags[2], press, ws.wall_d,
                 ws.wall_nx, ws.wall_ny, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
-    return status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+    return status, lists, pairs
 
 
 @njit(cache=True)
 def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks,
-                     nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint):
-    """counted_step with step_par. Returns (ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)."""
-    status, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = step_par(
-        cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr, wpair,
-        pair_idx, a_val, pval, pvt, pinv, flags, pint)
+                     lists, pairs):
+    """counted_step with step_par. Returns (ok, lists, pairs)."""
+    status, lists, pairs = step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
+                                    split_min, n_tasks, lists, pairs)
     ws.counters[C_STEPS] += 1
     ws.counters[C_PAR_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
         ws.counters[C_DIVERGED_STEP] = ws.counters[C_STEPS]
-    return status == STATUS_OK, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+    return status == STATUS_OK, lists, pairs
 
 
 @njit(cache=True)
-def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-                wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint, n_steps):
-    """advance with step_par."""
+def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, lists,
+                pairs, n_steps):
+    """advance with step_par. Returns (lists, pairs)."""
     for _ in range(n_steps):
-        ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
-            cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-            wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
+        ok, lists, pairs = counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
+                                            split_min, n_tasks, lists, pairs)
         if not ok:
             break
-    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+    return lists, pairs

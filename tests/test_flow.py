@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mps import run_flow
-from mps.inflow import F_CROSSINGS, N_FPAR, N_FSTAT, P_X_LINE, record_crossings
 from mps.scenes.flow import creation_schedule
+from mps.scenes.flow_compiled import F_CROSSINGS, N_FPAR, N_FSTAT, P_X_LINE, record_crossings
 
 
 @pytest.mark.parametrize("l0_mm,q", [(0.5, 83.3), (1.0, 333.0), (4.254, 167.0)])

@@ -6,9 +6,9 @@ import pytest
 from mps import line_statistics as L
 from mps import run_flow
 from mps.api import make_params
-from mps.inflow import F_GROUPS
 from mps.params import INLETS, ParameterError
 from mps.scenes.flow import FlowSimulation, creation_schedule, inlet_ports, nusselt_film
+from mps.scenes.flow_compiled import F_GROUPS
 
 
 def test_wasserstein1_known_answers():

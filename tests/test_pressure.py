@@ -6,7 +6,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from mps.api import make_params
-from mps.pressure import assemble, classify, number_density, pcg
+from mps.pressure import PoissonSystem, assemble, classify, number_density, pcg
 from mps.scenes.droplet import droplet_positions
 from mps.simulation import Simulation
 from mps.wall import flat_wall
@@ -16,14 +16,15 @@ def _assembled_system(l0_mm, steps):
     p = make_params(l0_mm, 15.0)
     sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
     sim.advance(steps)
-    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
     a_col, cnbr = pair_idx[0], pair_idx[1]
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
                    ws.nd, ws.nd_fluid, wpair, ws.cstart, cnbr)
     n_rows, _ = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
                          ws.parent, ws.anchored)
+    system = PoissonSystem(ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.cg)
     nnz = assemble(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, ws.row_of,
-                   ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of)
+                   system)
     ws.a_start[n_rows] = nnz
     rows = np.repeat(np.arange(n_rows), np.diff(ws.a_start[:n_rows + 1]))
     assert (a_col[:nnz] > rows).all(), "the list must give the strict upper triangle"
@@ -41,7 +42,7 @@ def test_cg_equals_direct_solve(l0_mm):
     direct = spla.spsolve(a.tocsc(), b)
     for omega in (1.0, sim.cfg.ssor_omega, 1.8):
         x = np.zeros(sim.n)
-        its = pcg(n_rows, ws.a_start, sim.growable[2][0], sim.growable[3], ws.a_diag, b, x,
+        its = pcg(n_rows, ws.a_start, sim.lists[2][0], sim.lists[3], ws.a_diag, b, x,
                   omega, 1e-12, 2000, ws.cg)
         assert its > 0
         assert np.allclose(x[:n_rows], direct, rtol=1e-8, atol=1e-8 * np.abs(direct).max())
@@ -52,7 +53,7 @@ def test_unanchored_cluster_becomes_dirichlet():
     # a singular Laplacian. classify must turn them into surface particles.
     sim, n_rows, a, ws = _assembled_system(0.5, 10)
     cfg = sim.cfg
-    wpair, cnbr = sim.growable[1], sim.growable[2][1]
+    wpair, cnbr = sim.lists[1], sim.lists[2][1]
     ws.nd[:sim.n] = 2 * cfg.n0
     n_rows2, unanchored = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
                                    ws.parent, ws.anchored)
@@ -62,7 +63,7 @@ def test_unanchored_cluster_becomes_dirichlet():
 def _assemble_both_ways(sim):
     """The one-sweep classify_assemble and the reference classify + assemble."""
     from mps.pressure import classify_assemble
-    ws, (_nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    ws, (_nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
     n = sim.n
     cnbr = pair_idx[1]
     out = []
@@ -71,15 +72,16 @@ def _assemble_both_ways(sim):
         u_col = np.zeros(len(a_val), np.int64)
         u_val = np.zeros(len(a_val))
         diag, rhs, po, row_of = np.zeros(n), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64)
+        system = PoissonSystem(u_start, u_col, u_val, diag, rhs, po, np.zeros(n), np.zeros((8, n)))
         if fast:
             n_rows, nnz, unanchored = classify_assemble(
                 cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of, ws.parent,
-                ws.anchored, u_start, u_col, u_val, diag, rhs, po)
+                ws.anchored, system)
         else:
             n_rows, unanchored = classify(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, wpair, row_of,
                                           ws.parent, ws.anchored)
             nnz = assemble(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of,
-                           u_start, u_col, u_val, diag, rhs, po)
+                           system)
         out.append((n_rows, nnz, unanchored, row_of, u_start[:n_rows], u_col[:nnz], u_val[:nnz],
                     diag[:n_rows], rhs[:n_rows], po[:n_rows]))
     return out
@@ -105,7 +107,7 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     two = one + np.array([0.05, 0.0])
     sim = Simulation(p, np.vstack([one, two]), flat_wall(-0.1, 5.0))
     sim.advance(50)
-    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.growable, sim.cfg
+    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
                    ws.nd, ws.nd_fluid, wpair, ws.cstart, pair_idx[1])
     m = len(one)
@@ -114,9 +116,10 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     fast, ref = _assemble_both_ways(sim)
     assert fast[2] == m and ref[2] == m          # every particle of the second droplet
     counters = np.zeros_like(ws.counters)
+    system = PoissonSystem(ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x,
+                           ws.cg)
     n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, pair_idx[1], ws.nd, ws.nd_fluid, wpair,
-                            ws.row_of, ws.parent, ws.anchored, ws.a_start, pair_idx[0], a_val,
-                            ws.a_diag, ws.rhs, ws.particle_of, counters)
+                            ws.row_of, ws.parent, ws.anchored, system, counters)
     assert n_rows == ref[0] == rows_alone
     assert counters[4] == m
     assert (ws.row_of[m:sim.n] == -1).all()

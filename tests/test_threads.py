@@ -81,7 +81,7 @@ def _system_of_a_droplet():
 def test_pieces_cg_solves_the_system():
     sim, n_rows = _system_of_a_droplet()
     ws = sim.work
-    nbr, _, pidx, a_val = sim.growable
+    nbr, _, pidx, a_val = sim.lists
     us, uc, d, b = ws.a_start, pidx[0], ws.a_diag, ws.rhs
     nnz = us[n_rows]
     rows = np.repeat(np.arange(n_rows), np.diff(us[:n_rows + 1]))
@@ -91,7 +91,8 @@ def test_pieces_cg_solves_the_system():
     x_serial = np.zeros(cap)
     its = pressure.pcg(n_rows, us, uc, a_val, d, b, x_serial, 1.2, 1e-8, 500, np.zeros((8, cap)))
     assert its > 0
-    pw, (_, _, _, _, pint) = make_par_work(cap, nbr.shape[0])
+    pw, pairs = make_par_work(cap, nbr.shape[0])
+    pint = pairs.pint
     for split_min, identical in ((10 ** 9, True), (10, False)):
         x = np.zeros(cap)
         n_pieces, n_tasks, n_cross = pressure_par.build_pieces(

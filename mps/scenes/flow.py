@@ -32,10 +32,10 @@ import math
 
 import numpy as np
 
-from .. import inflow as F
 from ..params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 from ..simulation import Simulation
 from ..timestep import C_STATUS, C_STEPS, STATUS_OK
+from . import flow_compiled as F
 from .droplet import droplet_particle_count, droplet_positions
 
 U_REFERENCE_M_S = 0.47

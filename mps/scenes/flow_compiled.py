@@ -1,8 +1,12 @@
-"""Compiled pieces of the water-flow scene: inflow ports, measurement line, removal.
+"""The water-flow scene's compiled parts: inflow ports, measurement line, removal.
 
-They wrap `timestep.step` in `advance_flow`, so a droplet run never does any
-of this work. Particle ids are permanent (creation order); array slots are
-not: a removed particle's slot is refilled by the last particle.
+They sit beside the scene (mps/scenes/flow.py builds the ports, schedule and
+line; this holds what runs each step) and wrap `timestep.counted_step` in
+`advance_flow`, so the time step knows nothing of them and a droplet run never
+does any of this work (the droplet's own compiled part is
+mps/scenes/droplet_observables.py). Particle ids are permanent (creation
+order); array slots are not: a removed particle's slot is refilled by the last
+particle.
 
 fstat[] slots (int64): see F_* below. fpar[] (float64): see P_* below.
 """
@@ -12,8 +16,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .clusters import label_clusters
-from .timestep import C_STEPS, _ensure_list, counted_step, counted_step_par
+from ..clusters import label_clusters
+from ..timestep import C_STEPS, _ensure_list, counted_step, counted_step_par
 
 # What crosses the line, one entry per first crossing (capacity = particles a
 # run can create): time, particle id, velocity, height, and the size and top
@@ -255,58 +259,55 @@ def before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_st
 
 
 @njit(cache=True)
-def after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair, pair_idx, a_val, fpar, fstat,
-               x_old, crossed, ejected, fast, cr, top):
-    """Record the step's crossings (and what crosses), ejections, removals; returns the list
-    arrays (rebuilt here only when stale, as the next step would at the same positions)."""
+def after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old, crossed, ejected,
+               fast, cr, top):
+    """Record the step's crossings (and what crosses), ejections, removals; returns the lists
+    (timestep.Lists; rebuilt here only when stale, as the next step would at the same positions)."""
     dt = cfg.dt
     step_no = ws.counters[C_STEPS] - 1   # the step just counted
     c0 = fstat[F_CROSSINGS]
     record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
                      cr.pid, cr.vx, cr.vy, cr.h, fstat)
     if fstat[F_CROSSINGS] > c0:
-        nbr, wpair, pair_idx, a_val = _ensure_list(cfg, pos, n, ws, nbr, wpair, pair_idx, a_val)
-        label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0,
+        lists = _ensure_list(cfg, pos, n, ws, lists)
+        label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, lists.nbr, cr, c0,
                                 fstat[F_CROSSINGS], top)
     mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
     remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
-    return nbr, wpair, pair_idx, a_val
+    return lists
 
 
 @njit(cache=True)
-def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, nbr, wpair,
-                 pair_idx, a_val, n_steps, ids, sched_step, sched_port, port_start, sites, fpar,
-                 fstat, x_old, crossed, ejected, fast, cr, top):
-    """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove."""
+def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, lists, n_steps, ids,
+                 sched_step, sched_port, port_start, sites, fpar, fstat, x_old, crossed, ejected, fast,
+                 cr, top):
+    """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove.
+    Returns the lists (timestep.Lists)."""
     for _ in range(n_steps):
         n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
                         fpar, fstat, x_old)
-        ok, nbr, wpair, pair_idx, a_val = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel,
-                                                    press, n, ws, nbr, wpair, pair_idx, a_val)
+        ok, lists = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
         if not ok:
             break
-        nbr, wpair, pair_idx, a_val = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair,
-                                                 pair_idx, a_val, fpar, fstat, x_old, crossed,
-                                                 ejected, fast, cr, top)
-    return nbr, wpair, pair_idx, a_val
+        lists = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old,
+                           crossed, ejected, fast, cr, top)
+    return lists
 
 
 @njit(cache=True)
 def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
-                     n_tasks, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint, n_steps, ids,
-                     sched_step, sched_port, port_start, sites, fpar, fstat, x_old, crossed, ejected,
-                     fast, cr, top):
+                     n_tasks, lists, pairs, n_steps, ids, sched_step, sched_port, port_start, sites,
+                     fpar, fstat, x_old, crossed, ejected, fast, cr, top):
     """advance_flow with the threaded step (timestep.step_par): the same loop. A list
-    rebuilt for the crossings' clusters is transposed by the next step (list version)."""
+    rebuilt for the crossings' clusters is transposed by the next step (list version).
+    Returns (lists, pairs)."""
     for _ in range(n_steps):
         n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
                         fpar, fstat, x_old)
-        ok, nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint = counted_step_par(
-            cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, nbr,
-            wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint)
+        ok, lists, pairs = counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
+                                            pw, split_min, n_tasks, lists, pairs)
         if not ok:
             break
-        nbr, wpair, pair_idx, a_val = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, nbr, wpair,
-                                                 pair_idx, a_val, fpar, fstat, x_old, crossed,
-                                                 ejected, fast, cr, top)
-    return nbr, wpair, pair_idx, a_val, pval, pvt, pinv, flags, pint
+        lists = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old,
+                           crossed, ejected, fast, cr, top)
+    return lists, pairs

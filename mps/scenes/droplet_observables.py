@@ -1,0 +1,63 @@
+"""The droplet scene's observables, compiled: what a droplet run records between blocks.
+
+The time step (mps/timestep.py) knows nothing of what a scene measures; this is
+the droplet's part (the flow scene's is mps/scenes/flow_compiled.py). `sample`
+reduces the particles to the main cluster's (clusters within re, as
+mps/clusters.py) mean velocity, centroid and wall contact, once per output
+interval, in compiled code beside the step loop (Simulation.sample calls it).
+"""
+
+from numba import njit
+
+from ..clusters import label_clusters
+from ..forces import wall_geometry
+from ..timestep import _ensure_list
+
+CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
+# What `sample` writes, in its slots' order
+SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
+
+
+@njit(cache=True)
+def sample(cfg, segments, pos, vel, n, ws, lists, out):
+    """Droplet observables of the main cluster into out[:] (SAMPLE_FIELDS):
+
+    0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
+    5 particles in the main cluster, 6 detached particles, 7 max speed (all).
+    Returns the lists (timestep.Lists), rebuilt here when stale.
+    """
+    lists = _ensure_list(cfg, pos, n, ws, lists)
+    main = label_clusters(pos, n, ws.order, ws.start, lists.nbr, cfg.re * cfg.l0, ws.parent,
+                          ws.size)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    su = 0.0
+    sv = 0.0
+    sx = 0.0
+    sy = 0.0
+    contact = 0
+    m = 0
+    vmax = 0.0
+    cdist = cfg.contact_distance * cfg.l0
+    for i in range(n):
+        sp = (vel[i, 0] ** 2 + vel[i, 1] ** 2) ** 0.5
+        if sp > vmax:
+            vmax = sp
+        if ws.parent[i] != main:
+            continue
+        m += 1
+        su += vel[i, 0]
+        sv += vel[i, 1]
+        sx += pos[i, 0]
+        sy += pos[i, 1]
+        if ws.wall_on[i] and ws.wall_d[i] < cdist:
+            contact += 1
+    if m > 0:
+        out[0] = su / m
+        out[1] = sv / m
+        out[2] = sx / m
+        out[3] = sy / m
+        out[4] = contact / m
+    out[5] = m
+    out[6] = n - m
+    out[7] = vmax
+    return lists
