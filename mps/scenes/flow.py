@@ -156,6 +156,11 @@ class FlowSimulation(Simulation):
         self.fast = np.zeros(cap, dtype=np.bool_)
         self.cross = F.make_crossings(cap)
         self.cluster_top_scratch = np.zeros(cap)
+        self.flow = F.FlowArrays(ids=self.ids, sched_step=self.sched_step, sched_port=self.sched_port,
+                                 port_start=self.port_start, sites=self.sites, fpar=self.fpar,
+                                 fstat=self.fstat, x_old=self.x_old, crossed=self.crossed,
+                                 ejected=self.ejected, fast=self.fast, cross=self.cross,
+                                 top=self.cluster_top_scratch)
         self.layout = {"inlet": inlet, "inlet_description": description, "n_ports": n_groups,
                        "particles_per_creation": group, "clearance_l0": clearance_l0,
                        "inlet_velocity_m_s": u_in, "x_end_m": x_end,
@@ -171,9 +176,7 @@ class FlowSimulation(Simulation):
             F.advance_flow, F.advance_flow_par,
             (self.cfg, self.segments, self.z_tab, self.fwet_tab, self.pos, self.vel, self.press,
              self.n_arr, self.work),
-            (int(n_steps), self.ids, self.sched_step, self.sched_port, self.port_start, self.sites,
-             self.fpar, self.fstat, self.x_old, self.crossed, self.ejected, self.fast, self.cross,
-             self.cluster_top_scratch))
+            (int(n_steps), self.flow))
         self.time_s = self.counters[C_STEPS] * self.cfg.dt
         return self.counters[C_STATUS] == STATUS_OK
 

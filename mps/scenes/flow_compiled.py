@@ -25,6 +25,29 @@ from ..timestep import C_STEPS, _ensure_list, counted_step, counted_step_par
 Crossings = namedtuple("Crossings", ["t", "pid", "vx", "vy", "h", "cluster_size", "cluster_top"])
 
 
+# The flow scene's arrays of one run, bundled for the compiled loop (c: the capacity, every
+# particle the schedule can create, + 1); one line each. The scene's attributes of the same
+# names are these arrays.
+FlowArrays = namedtuple(
+    "FlowArrays",
+    [
+        "ids",         # (c) the permanent id (creation order) of the particle in each slot
+        "sched_step",  # (creations) the step at which each scheduled creation is due
+        "sched_port",  # (creations) its port (group of sites)
+        "port_start",  # (ports + 1) port p's sites are sites[port_start[p]:port_start[p + 1]]
+        "sites",       # (sites, 2) where particles are created, m
+        "fpar",        # (N_FPAR) float parameters, slots P_*
+        "fstat",       # (N_FSTAT) int64 counters and the schedule's cursor, slots F_*
+        "x_old",       # (c) each slot's x before the step, for the crossing test
+        "crossed",     # (c) by id: has crossed the line (a particle counts once)
+        "ejected",     # (c) by id: was ejected (mark_ejections)
+        "fast",        # (c) by id: was faster than the ejection speed
+        "cross",       # the Crossings so far, F_CROSSINGS of them
+        "top",         # (c) scratch: each cluster's top height, by root
+    ],
+)
+
+
 def make_crossings(capacity):
     c = int(capacity)
     f = np.zeros
@@ -247,67 +270,62 @@ def label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, nbr, cr, c0, c1, 
 
 
 @njit(cache=True)
-def before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites, fpar,
-                fstat, x_old):
+def before_step(pos, vel, press, n_arr, ws, fl):
     """Create the particles due, keep every x for the crossing test; returns n."""
-    create_particles(pos, vel, press, ws.press_raw, ids, n_arr, ws.counters[C_STEPS], sched_step,
-                     sched_port, port_start, sites, fpar, fstat, ws.ref_pos)
+    create_particles(pos, vel, press, ws.press_raw, fl.ids, n_arr, ws.counters[C_STEPS],
+                     fl.sched_step, fl.sched_port, fl.port_start, fl.sites, fl.fpar, fl.fstat,
+                     ws.ref_pos)
     n = n_arr[0]
+    x_old = fl.x_old
     for i in range(n):
         x_old[i] = pos[i, 0]
     return n
 
 
 @njit(cache=True)
-def after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old, crossed, ejected,
-               fast, cr, top):
+def after_step(cfg, pos, vel, press, n, n_arr, ws, lists, fl):
     """Record the step's crossings (and what crosses), ejections, removals; returns the lists
     (timestep.Lists; rebuilt here only when stale, as the next step would at the same positions)."""
     dt = cfg.dt
     step_no = ws.counters[C_STEPS] - 1   # the step just counted
+    fstat = fl.fstat
+    cr = fl.cross
     c0 = fstat[F_CROSSINGS]
-    record_crossings(pos, vel, n, ids, x_old, step_no * dt, dt, fpar, crossed, cr.t,
+    record_crossings(pos, vel, n, fl.ids, fl.x_old, step_no * dt, dt, fl.fpar, fl.crossed, cr.t,
                      cr.pid, cr.vx, cr.vy, cr.h, fstat)
     if fstat[F_CROSSINGS] > c0:
         lists = _ensure_list(cfg, pos, n, ws, lists)
-        label_crossing_clusters(cfg, pos, n, ids, x_old, fpar, ws, lists.nbr, cr, c0,
-                                fstat[F_CROSSINGS], top)
-    mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat)
-    remove_outside(pos, vel, press, ws.press_raw, ids, n_arr, fpar, fstat, ws.ref_pos)
+        label_crossing_clusters(cfg, pos, n, fl.ids, fl.x_old, fl.fpar, ws, lists.nbr, cr, c0,
+                                fstat[F_CROSSINGS], fl.top)
+    mark_ejections(cfg, pos, vel, n, fl.ids, fl.fpar, ws, fl.ejected, fl.fast, fstat)
+    remove_outside(pos, vel, press, ws.press_raw, fl.ids, n_arr, fl.fpar, fstat, ws.ref_pos)
     return lists
 
 
 @njit(cache=True)
-def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, lists, n_steps, ids,
-                 sched_step, sched_port, port_start, sites, fpar, fstat, x_old, crossed, ejected, fast,
-                 cr, top):
+def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, lists, n_steps, fl):
     """n_steps flow steps: create, step, record crossings (and what crosses), ejections, remove.
-    Returns the lists (timestep.Lists)."""
+    fl: the run's FlowArrays. Returns the lists (timestep.Lists)."""
     for _ in range(n_steps):
-        n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
-                        fpar, fstat, x_old)
+        n = before_step(pos, vel, press, n_arr, ws, fl)
         ok, lists = counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
         if not ok:
             break
-        lists = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old,
-                           crossed, ejected, fast, cr, top)
+        lists = after_step(cfg, pos, vel, press, n, n_arr, ws, lists, fl)
     return lists
 
 
 @njit(cache=True)
 def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
-                     n_tasks, lists, pairs, n_steps, ids, sched_step, sched_port, port_start, sites,
-                     fpar, fstat, x_old, crossed, ejected, fast, cr, top):
+                     n_tasks, lists, pairs, n_steps, fl):
     """advance_flow with the threaded step (timestep.step_par): the same loop. A list
     rebuilt for the crossings' clusters is transposed by the next step (list version).
     Returns (lists, pairs)."""
     for _ in range(n_steps):
-        n = before_step(pos, vel, press, ids, n_arr, ws, sched_step, sched_port, port_start, sites,
-                        fpar, fstat, x_old)
+        n = before_step(pos, vel, press, n_arr, ws, fl)
         ok, lists, pairs = counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
                                             pw, split_min, n_tasks, lists, pairs)
         if not ok:
             break
-        lists = after_step(cfg, pos, vel, press, n, ids, n_arr, ws, lists, fpar, fstat, x_old,
-                           crossed, ejected, fast, cr, top)
+        lists = after_step(cfg, pos, vel, press, n, n_arr, ws, lists, fl)
     return lists, pairs
