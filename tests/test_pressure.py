@@ -124,3 +124,23 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     assert counters[4] == m
     assert (ws.row_of[m:sim.n] == -1).all()
     assert np.array_equal(ws.particle_of[:n_rows], ref[9])
+
+
+def test_lists_that_must_grow_give_the_same_steps():
+    """timestep.Lists are reallocated when a rebuild needs more room (and returned, a
+    tuple being immutable): a run started with lists too short takes the same steps."""
+    from mps.timestep import Lists
+    p = make_params(0.5, 17.6)
+    runs = []
+    for short in (False, True):
+        sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
+        if short:
+            sim.lists = Lists(np.zeros(64, np.int64), np.zeros((64, 2)), np.zeros((2, 64), np.int64),
+                              np.zeros(64))
+        rows = [sim.sample()]
+        for _ in range(3):
+            sim.advance(100)
+            rows.append(sim.sample())
+        runs.append((np.array(rows), sim.pos[:sim.n].copy(), sim.lists.nbr.shape[0]))
+    assert runs[1][2] > 64
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
