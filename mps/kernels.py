@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import ParameterError
+from .errors import ParameterError
 
 DIM = 2  # the paper's simulations are two-dimensional (the time loop's dimension)
 DIMS = (2, 3)  # the dimensions the constants below are built for (SPEC 6.3, issue 14)

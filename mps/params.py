@@ -9,6 +9,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from .errors import ParameterError  # noqa: F401  (its home is mps.errors; imported from here too)
+
 CAPILLARY_SAFETY = 0.5
 
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
@@ -18,8 +20,6 @@ DROPLET_DIAMETER_MM = 4.8         # the droplet study's size (paper 3, Table 2)
 INLET_DROPLET_DIAMETER_MM = DROPLET_DIAMETER_MM
 
 
-class ParameterError(ValueError):
-    """A parameter outside its valid range; the message names both."""
 
 
 @dataclass(frozen=True)

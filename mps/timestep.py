@@ -235,24 +235,9 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
             ws.wall_on, ws.dvel, ws.grad, ws.pmin)
     t = _tick(pf, tm, T_CORRECT, t)
-    # Divergence guard: NaN anywhere, or an *interacting* particle (one with a
-    # fluid neighbour within re at r*, or within re of the wall) moving more than
-    # max_step_l0 * l0 in a step. A detached particle in free flight moves
-    # ballistically, which the step integrates exactly, so speed alone is no
-    # sign of trouble there.
-    vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
-    wall_reach = cfg.re * cfg.l0
-    for i in range(n):
-        v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-        if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
-                and np.isfinite(press[i])):
-            return STATUS_NONFINITE, lists
-        if v2 > vmax2:
-            near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
-            if near_wall or ws.nd_fluid[i] > 0.0:
-                return STATUS_TOO_FAST, lists
+    status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
-    return STATUS_OK, lists
+    return status, lists
 
 
 @njit(cache=True)
@@ -351,7 +336,10 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
 
 @njit(cache=True)
 def _guard(cfg, pos, vel, press, n, ws):
-    """The divergence guard of `step` (see there)."""
+    """The divergence guard of a step: NaN anywhere, or an *interacting* particle (one
+    with a fluid neighbour within re at r*, or within re of the wall) moving more than
+    max_step_l0 * l0 in a step. A detached particle in free flight moves ballistically,
+    which the step integrates exactly, so speed alone is no sign of trouble there."""
     vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
     wall_reach = cfg.re * cfg.l0
     for i in range(n):

@@ -10,6 +10,7 @@ degrees, inflow in mm^2/s, velocities in m/s.
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import partial
 
 from .. import params as P
 from .defaults import default, section_defaults
@@ -52,36 +53,36 @@ def dt_str(x):
     return f"{float(x):.2e}"
 
 
-def param_l0(x):
-    return f"l0_mm={l0_str(x)}"
-
-
-def param_k(x):
-    return f"k={k_str(x)}"
-
-
-def param_angle(x):
-    return f"angle_deg={angle_str(x)}"
-
-
-def param_inflow(x):
-    return f"inflow_mm2_s={inflow_str(x)}"
-
-
-def param_seed(s):
-    return f"seed={int(s)}"
-
-
-def param_diameter(x):
-    return f"diameter_mm={fmt_short(x, 3)}"
-
-
 def diameter_str(x):
     return fmt_short(x, 3)
 
 
-def param_perturb(x):
-    return f"perturb_l0={fmt_fixed(x, 3)}"
+def perturb_str(x):
+    return fmt_fixed(x, 3)
+
+
+def seed_str(s):
+    return str(int(s))
+
+
+# each path key with its formatter: `key=value` in every run file's path
+PATH_KEYS = {"l0_mm": l0_str, "k": k_str, "angle_deg": angle_str, "inflow_mm2_s": inflow_str,
+             "seed": seed_str, "diameter_mm": diameter_str, "perturb_l0": perturb_str}
+
+
+def param(key, x):
+    """'l0_mm=0.200': one path component, by the key's formatter."""
+    return f"{key}={PATH_KEYS[key](x)}"
+
+
+# the path components the rules and scenes name most ('l0_mm=0.200', 'seed=3', ...)
+param_l0 = partial(param, "l0_mm")
+param_k = partial(param, "k")
+param_angle = partial(param, "angle_deg")
+param_inflow = partial(param, "inflow_mm2_s")
+param_seed = partial(param, "seed")
+param_diameter = partial(param, "diameter_mm")
+param_perturb = partial(param, "perturb_l0")
 
 
 def round_k(k):
