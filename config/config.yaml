@@ -101,7 +101,7 @@ flow_reference:
   angle_deg: 50.0
   regime:                     # mean and spread against inflow per resolution
     inflow_mm2_s: [83.3, 167, 250, 333, 500, 700, 1000]
-    seeds: 2                  # where a flow case above has the same l0, k, Q its runs are used
+    seeds: 3                  # where a flow case above has the same l0, k, Q its runs are used
     cases:
       - {l0_mm: 0.500, k: 19}
       - {l0_mm: 1.000, k: 15}
