@@ -70,9 +70,14 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
     """Per-step time of the same droplet with the constant k and with the size model
     given a table whose every node is that k: the two runs take the very same steps
     (bit for bit), so the difference is what the size model's relabelling and lookup
-    cost. Alternated `repeats` times; returns (constant_us, size_us, rebuilds per step),
-    best of each."""
+    cost. The table has as many nodes as a map along its u_ref curve gives the solver
+    (every N up to k_map.FINE_GRID_ALL_N, then FINE_GRID_LOG_N log-spaced N: the lookup
+    scans them). Alternated `repeats` times; returns (constant_us, size_us, rebuilds per
+    step), best of each."""
+    import numpy as np
+
     from .api import make_params
+    from .k_map import FINE_GRID_ALL_N, FINE_GRID_LOG_N
     from .roughness import size_table
     from .scenes.droplet import droplet_positions
     from .simulation import Simulation
@@ -80,7 +85,10 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
 
     p = make_params(l0_mm, k)
     pos0 = droplet_positions(p.l0_m)
-    table = size_table([1, len(pos0)], [k, k])
+    top = max(FINE_GRID_ALL_N, 4 * len(pos0))
+    nodes = np.unique(np.concatenate([np.arange(1, FINE_GRID_ALL_N + 1),
+                                      np.round(np.geomspace(FINE_GRID_ALL_N, top, FINE_GRID_LOG_N))]))
+    table = size_table(nodes, np.full(nodes.size, float(k)))
     best = {"constant": float("inf"), "size": float("inf")}
     rebuilds = 0.0
     for _ in range(repeats):
