@@ -38,6 +38,7 @@ def _link(parent, ri, rj):
 def label_clusters(pos, n, order, start, nbr, link, parent, size):
     """parent[i] becomes the root of i's cluster. Returns the main root (-1 if n == 0)."""
     link2 = link * link
+    three = pos.shape[1] == 3  # positions (n, 2) or (n, 3)
     for i in range(n):
         parent[i] = i
     for s in range(n):
@@ -49,7 +50,11 @@ def label_clusters(pos, n, order, start, nbr, link, parent, size):
             j = nbr[a]
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
-            if dx * dx + dy * dy < link2:
+            r2 = dx * dx + dy * dy
+            if three:
+                dz = pos[j, 2] - pos[i, 2]
+                r2 += dz * dz
+            if r2 < link2:
                 rj = _find(parent, j)
                 if rj != ri:
                     ri = _link(parent, ri, rj)

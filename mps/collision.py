@@ -14,15 +14,18 @@ from numba import njit, prange
 def collide(cfg, pos, vel, n, order, start, nbr, dvel):
     """Apply the collision impulses in place; returns the number of pairs hit.
 
-    start/nbr is the half list (each pair once).
+    start/nbr is the half list (each pair once). In 3D (cfg.dim == 3) the line of
+    centres has a z component, added last to r^2 and to the approach speed.
     """
     dist = cfg.collision_distance * cfg.l0
     d2lim = dist * dist
     coef = 0.5 * (1.0 + cfg.restitution)
     hits = 0
+    dim = cfg.dim
+    three = dim == 3
     for i in range(n):
-        dvel[i, 0] = 0.0
-        dvel[i, 1] = 0.0
+        for c in range(dim):
+            dvel[i, c] = 0.0
     for s in range(n):
         i = order[s]
         for a in range(start[s], start[s + 1]):
@@ -30,12 +33,20 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             r2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = pos[j, 2] - pos[i, 2]
+                r2 += dz * dz
             if r2 >= d2lim or r2 == 0.0:
                 continue
             r = r2 ** 0.5
             ex = dx / r
             ey = dy / r
             approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+            ez = 0.0
+            if three:
+                ez = dz / r
+                approach += (vel[i, 2] - vel[j, 2]) * ez
             if approach > 0.0:
                 # equal and opposite: the half list holds each pair once
                 jx = coef * approach * ex
@@ -44,13 +55,17 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
                 dvel[i, 1] -= jy
                 dvel[j, 0] += jx
                 dvel[j, 1] += jy
+                if three:
+                    jz = coef * approach * ez
+                    dvel[i, 2] -= jz
+                    dvel[j, 2] += jz
                 hits += 1
     dt = cfg.dt
     for i in range(n):
-        vel[i, 0] += dvel[i, 0]
-        vel[i, 1] += dvel[i, 1]
-        pos[i, 0] += dt * dvel[i, 0]
-        pos[i, 1] += dt * dvel[i, 1]
+        for c in range(dim):
+            vel[i, c] += dvel[i, c]
+        for c in range(dim):
+            pos[i, c] += dt * dvel[i, c]
     return hits
 
 

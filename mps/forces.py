@@ -9,12 +9,23 @@ friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 import numpy as np
 from numba import njit, prange
 
-from .wall import nearest_wall, table_lookup
+from .wall import nearest_plane, nearest_wall, table_lookup
 
 
 @njit(cache=True)
-def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
-    """Signed wall distance and normal of every particle (nearest segment)."""
+def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
+    """Signed wall distance and normal of every particle: the nearest segment in 2D
+    (positions (n, 2)), the nearest plane in 3D (positions (n, 3), segments then the
+    planes of mps.wall.nearest_plane; wall_nz is written only in 3D)."""
+    if pos.shape[1] == 3:
+        for i in range(n):
+            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_nz[i] = nz
+            wall_on[i] = found
+        return
     for i in range(n):
         d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
         wall_d[i] = d
@@ -30,32 +41,41 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
     Both pair terms are antisymmetric, so each pair
     of the half list is evaluated once and added to i and subtracted from j;
     pair_sums is a work array (n, 4) for the viscous and the potential sums (one
-    cache line per particle for the scatter).
+    cache line per particle for the scatter). In 3D (cfg.dim == 3) pair_sums is
+    (n, 6): slots 4 and 5 hold the z components (viscous, potential), each sum
+    the 2D expression with its z term added last.
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     c_ff = cfg.c_ff
+    three = cfg.dim == 3
     for i in range(n):
-        pair_sums[i, 0] = 0.0
-        pair_sums[i, 1] = 0.0
-        pair_sums[i, 2] = 0.0
-        pair_sums[i, 3] = 0.0
+        for c in range(pair_sums.shape[1]):
+            pair_sums[i, c] = 0.0
     for s in range(n):
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
         uxi = vel[i, 0]
         uyi = vel[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        uzi = vel[i, 2] if three else 0.0
         lap_x = 0.0
         lap_y = 0.0
+        lap_z = 0.0
         fx = 0.0
         fy = 0.0
+        fz = 0.0
         for a in range(start[s], start[s + 1]):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
             r2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = zi - pos[j, 2]
+                r2 += dz * dz
             # Branch-free cut-off: a pair outside (0, re) is evaluated at r = re,
             # where the weight and the potential force both vanish. (A branch
             # here is mispredicted about a quarter of the time.)
@@ -75,26 +95,42 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
             fy += f * dy
             pair_sums[j, 2] -= f * dx
             pair_sums[j, 3] -= f * dy
+            if three:
+                vz = w * (vel[j, 2] - uzi)
+                lap_z += vz
+                pair_sums[j, 4] -= vz
+                fz += f * dz
+                pair_sums[j, 5] -= f * dz
         pair_sums[i, 0] += lap_x
         pair_sums[i, 1] += lap_y
         pair_sums[i, 2] += fx
         pair_sums[i, 3] += fy
+        if three:
+            pair_sums[i, 4] += lap_z
+            pair_sums[i, 5] += fz
 
 
 @njit(cache=True)
-def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, pair_sums, fric, acc, gamma):
+def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_nz, wall_on, z_tab, fwet_tab, pair_sums, fric,
+                acc, gamma):
     """Acceleration of every particle from the pair sums, gravity and the wall tables.
 
     Wall terms (eq. 12) come from the tables: wettability along the normal and
     gamma[i] = fric[i] Z(r_iw), the wall friction rate (1/s; fric[i] from mps/roughness.py),
-    which the caller applies explicitly or implicitly.
+    which the caller applies explicitly or implicitly. The viscous coefficient is
+    2 d nu / (lambda0 n0); in 3D the z components come from pair_sums' slots 4, 5,
+    gravity's gz and the wall normal's wall_nz.
     """
     l0 = cfg.l0
-    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
+    three = cfg.dim == 3
+    visc_coef = cfg.nu * 2.0 * float(cfg.dim) / (cfg.lambda0 * cfg.n0)
     inv_m = 1.0 / cfg.mass
     for i in range(n):
         ax = visc_coef * pair_sums[i, 0] + cfg.gx + pair_sums[i, 2] * inv_m
         ay = visc_coef * pair_sums[i, 1] + cfg.gy + pair_sums[i, 3] * inv_m
+        az = 0.0
+        if three:
+            az = visc_coef * pair_sums[i, 4] + cfg.gz + pair_sums[i, 5] * inv_m
         g_i = 0.0
         if wall_on[i]:
             d = wall_d[i] / l0
@@ -103,9 +139,13 @@ def wall_forces(cfg, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab, pair
                 fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
                 ax += fw * wall_nx[i] * inv_m
                 ay += fw * wall_ny[i] * inv_m
+                if three:
+                    az += fw * wall_nz[i] * inv_m
                 g_i = fric[i] * z
         acc[i, 0] = ax
         acc[i, 1] = ay
+        if three:
+            acc[i, 2] = az
         gamma[i] = g_i
 
 
@@ -118,16 +158,17 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
     for dt gamma < 2 (and without sign flips for dt gamma < 1).
     """
     dt = cfg.dt
+    dim = cfg.dim
     for i in range(n):
         if cfg.implicit_friction:
             s = 1.0 / (1.0 + dt * gamma[i])
-            vel[i, 0] = (vel[i, 0] + dt * acc[i, 0]) * s
-            vel[i, 1] = (vel[i, 1] + dt * acc[i, 1]) * s
+            for c in range(dim):
+                vel[i, c] = (vel[i, c] + dt * acc[i, c]) * s
         else:
-            vel[i, 0] += dt * (acc[i, 0] - gamma[i] * vel[i, 0])
-            vel[i, 1] += dt * (acc[i, 1] - gamma[i] * vel[i, 1])
-        pos[i, 0] += dt * vel[i, 0]
-        pos[i, 1] += dt * vel[i, 1]
+            for c in range(dim):
+                vel[i, c] += dt * (acc[i, c] - gamma[i] * vel[i, c])
+        for c in range(dim):
+            pos[i, c] += dt * vel[i, c]
 
 
 # ---- The threaded step's versions (timestep.step_par). Each gives bit for bit what

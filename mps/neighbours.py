@@ -16,6 +16,11 @@ of the own cell and in the four cells after it in key order (the one above,
 and the column to the right), half the 3 x 3 stencil, so a build tests half
 the candidates a full list would.
 
+In 3D (positions (n, 3)) the cells are cubes, keyed (cx, cy, cz) in that order, and the
+later ranks lie in the rest of the own cell, the one after it, and thirteen of the 26
+neighbour cells in four runs of three consecutive keys (build_list says which): the
+same half stencil, one dimension up.
+
 Loops over the list read: for s in range(n): i = order[s];
 for a in range(start[s], start[s + 1]): j = nbr[a].
 """
@@ -36,18 +41,27 @@ def needs_rebuild(pos, n, ref_pos, skin):
     """
     if n == 0:
         return False
+    three = pos.shape[1] == 3
     cx = 0.0
     cy = 0.0
+    cz = 0.0
     for i in range(n):
         cx += pos[i, 0] - ref_pos[i, 0]
         cy += pos[i, 1] - ref_pos[i, 1]
+        if three:
+            cz += pos[i, 2] - ref_pos[i, 2]
     cx /= n
     cy /= n
+    cz /= n
     lim2 = 0.25 * skin * skin
     for i in range(n):
         dx = pos[i, 0] - ref_pos[i, 0] - cx
         dy = pos[i, 1] - ref_pos[i, 1] - cy
-        if not dx * dx + dy * dy <= lim2:  # also true for NaN: rebuild and let the guard see it
+        d2 = dx * dx + dy * dy
+        if three:
+            dz = pos[i, 2] - ref_pos[i, 2] - cz
+            d2 += dz * dz
+        if not d2 <= lim2:  # also true for NaN: rebuild and let the guard see it
             return True
     return False
 
@@ -63,10 +77,13 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
     if n == 0:
         start[0] = 0
         return nbr
+    three = pos.shape[1] == 3
     inv = 1.0 / cutoff
     cxmin = np.int64(1) << 62
     cymin = np.int64(1) << 62
     cymax = -(np.int64(1) << 62)
+    czmin = np.int64(1) << 62
+    czmax = -(np.int64(1) << 62)
     for i in range(n):
         cx = np.int64(np.floor(pos[i, 0] * inv))
         cy = np.int64(np.floor(pos[i, 1] * inv))
@@ -76,12 +93,23 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
             cymin = cy
         if cy > cymax:
             cymax = cy
+        if three:
+            cz = np.int64(np.floor(pos[i, 2] * inv))
+            if cz < czmin:
+                czmin = cz
+            if cz > czmax:
+                czmax = cz
     ny = cymax - cymin + 3  # one spare row on each side for the 3x3 stencil
+    nz = czmax - czmin + 3 if three else np.int64(1)  # 3D: one spare layer each side too
     cap = np.int64(n)
     for i in range(n):
         cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
         cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
-        order[i] = (cx * ny + cy) * cap + i
+        if three:
+            cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
+            order[i] = ((cx * ny + cy) * nz + cz) * cap + i
+        else:
+            order[i] = (cx * ny + cy) * cap + i
     buf = order[:n]
     buf.sort()  # by cell, then by particle index: deterministic
     for s in range(n):
@@ -92,27 +120,64 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
     for i in range(n):
         ref_pos[i, 0] = pos[i, 0]
         ref_pos[i, 1] = pos[i, 1]
+        if three:
+            ref_pos[i, 2] = pos[i, 2]
+    # The later half of the stencil beyond the own range (own cell, then the next one in
+    # key order), as runs of three consecutive keys starting at key + off[r]:
+    # 2D: the right column (cx + 1, cy - 1..cy + 1);
+    # 3D: (cx, cy + 1, cz - 1..cz + 1), then (cx + 1, cy + dy, cz - 1..cz + 1), dy = -1, 0, 1:
+    # 1 + 3 + 9 of the 26 neighbour cells, half the 3 x 3 x 3 stencil.
+    n_runs = 4 if three else 1
+    offs = np.empty(4, np.int64)
+    lo = np.zeros(4, np.int64)
+    hi = np.zeros(4, np.int64)
+    if three:
+        offs[0] = nz - 1
+        offs[1] = ny * nz - nz - 1
+        offs[2] = ny * nz - 1
+        offs[3] = ny * nz + nz - 1
+    else:
+        offs[0] = ny - 1
     cursor = 0
     key = np.int64(-1)
     own_end = 0
-    right_lo = 0
-    right_hi = 0
     for s in range(n):
         start[s] = cursor
         i = buf[s]
         if keys[s] != key:
             # ranges shared by every particle of this cell
             key = keys[s]
-            own_end = np.searchsorted(keys, key + 2)      # own cell, then the one above
-            right_lo = np.searchsorted(keys, key + ny - 1)  # right column, three cells
-            right_hi = np.searchsorted(keys, key + ny + 2)
-        need = (own_end - s - 1) + (right_hi - right_lo)
+            own_end = np.searchsorted(keys, key + 2)      # own cell, then the next one
+            for r in range(n_runs):
+                lo[r] = np.searchsorted(keys, key + offs[r])
+                hi[r] = np.searchsorted(keys, key + offs[r] + 3)
+        need = own_end - s - 1
+        for r in range(n_runs):
+            need += hi[r] - lo[r]
         if cursor + need > nbr.shape[0]:
             grown = np.empty(2 * nbr.shape[0] + need, dtype=nbr.dtype)
             grown[:cursor] = nbr[:cursor]
             nbr = grown
         xi = pos[i, 0]
         yi = pos[i, 1]
+        if three:
+            zi = pos[i, 2]
+            for a in range(s + 1, own_end):
+                j = buf[a]
+                dx = pos[np.uint64(j), 0] - xi
+                dy = pos[np.uint64(j), 1] - yi
+                dz = pos[np.uint64(j), 2] - zi
+                nbr[cursor] = j
+                cursor += dx * dx + dy * dy + dz * dz < cut2
+            for r in range(n_runs):
+                for a in range(lo[r], hi[r]):
+                    j = buf[a]
+                    dx = pos[np.uint64(j), 0] - xi
+                    dy = pos[np.uint64(j), 1] - yi
+                    dz = pos[np.uint64(j), 2] - zi
+                    nbr[cursor] = j
+                    cursor += dx * dx + dy * dy + dz * dz < cut2
+            continue
         for a in range(s + 1, own_end):
             # branch-free append: write always, advance only for a pair
             j = buf[a]
@@ -120,7 +185,7 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
             dy = pos[np.uint64(j), 1] - yi
             nbr[cursor] = j
             cursor += dx * dx + dy * dy < cut2
-        for a in range(right_lo, right_hi):
+        for a in range(lo[0], hi[0]):
             j = buf[a]
             dx = pos[np.uint64(j), 0] - xi
             dy = pos[np.uint64(j), 1] - yi

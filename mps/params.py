@@ -65,6 +65,7 @@ class Params:
     l0_m: float
     physics: Physics = field(default_factory=Physics)
     numerics: Numerics = field(default_factory=Numerics)
+    dim: int = 2                     # 2: the paper; 3: SPEC 6.3 (docs/design.md §5)
 
     def replace(self, **changes):
         """A copy with fields changed by name, whichever group holds them."""
@@ -72,7 +73,7 @@ class Params:
         pf = {f.name for f in dataclasses.fields(Physics)}
         nf = {f.name for f in dataclasses.fields(Numerics)}
         for key, value in changes.items():
-            if key == "l0_m":
+            if key in ("l0_m", "dim"):
                 top[key] = value
             elif key in pf:
                 phys[key] = value
@@ -84,11 +85,14 @@ class Params:
             l0_m=top.get("l0_m", self.l0_m),
             physics=dataclasses.replace(self.physics, **phys),
             numerics=dataclasses.replace(self.numerics, **num),
+            dim=top.get("dim", self.dim),
         )
 
     def as_attrs(self):
         """Flat dict of every parameter, for netCDF attributes."""
         out = {"l0_mm": self.l0_m * 1e3}
+        if self.dim != 2:  # 2D attributes as they always were
+            out["dim"] = int(self.dim)
         for group in (self.physics, self.numerics):
             for f in dataclasses.fields(group):
                 v = getattr(group, f.name)
@@ -103,35 +107,40 @@ class Derived:
     n0_grad: float
     lambda0_m2: float
     lattice_sum_s_m3: float
-    c_ff: float                    # N/m^3 (per unit depth), eq. 7-9
+    c_ff: float                    # N/m^3 (per unit depth) in 2D, N/m^2 in 3D, eq. 7-9
     c_fs: float                    # eq. 10
-    mass_kg_m: float               # rho l0^2, eq. 11
+    mass_kg_m: float               # rho l0^2 (per unit depth), eq. 11; rho l0^3 (kg) in 3D
     friction_per_z_1_s: float      # 4 d nu k / (lambda0 n0): times Z gives 1/s (eq. 16)
     gx: float
-    gy: float
+    gy: float                      # 2D: -g cos(alpha); 3D: 0 (the slope's width)
+    gz: float = 0.0                # 3D: -g cos(alpha), the wall normal along z
 
 
 def derive(p: Params) -> Derived:
     from . import kernels  # numba: here, not at import (the Snakefile reads params)
     l0 = p.l0_m
     ph, num = p.physics, p.numerics
-    n0 = kernels.lattice_n0(num.re)
-    lam = kernels.lattice_lambda0(num.re) * l0 * l0
-    s = kernels.surface_tension_lattice_sum(num.re) * l0 ** 3
-    c_ff = 2.0 * ph.sigma_n_m * l0 / s
+    dim = kernels.check_dim(p.dim)
+    n0 = kernels.lattice_n0(num.re, dim)
+    lam = kernels.lattice_lambda0(num.re, dim) * l0 * l0
+    s = kernels.surface_tension_lattice_sum(num.re, dim) * l0 ** 3
+    # Kondo: |C_ff| S = 2 sigma l0 (2D, per unit depth) or 2 sigma l0^2 (3D, per unit area)
+    c_ff = 2.0 * ph.sigma_n_m * l0 / s if dim == 2 else 2.0 * ph.sigma_n_m * l0 * l0 / s
     c_fs = c_ff * (1.0 + math.cos(math.radians(ph.theta_deg))) / 2.0
     a = math.radians(ph.angle_deg)
+    g_normal = -ph.g_m_s2 * math.cos(a)   # along the wall normal: y in 2D, z in 3D
     return Derived(
         n0=n0,
-        n0_grad=kernels.lattice_n0(num.re_grad),
+        n0_grad=kernels.lattice_n0(num.re_grad, dim),
         lambda0_m2=lam,
         lattice_sum_s_m3=s,
         c_ff=c_ff,
         c_fs=c_fs,
-        mass_kg_m=ph.rho_kg_m3 * l0 * l0,
-        friction_per_z_1_s=4.0 * kernels.DIM * ph.nu_m2_s * ph.k / (lam * n0),
+        mass_kg_m=ph.rho_kg_m3 * l0 * l0 if dim == 2 else ph.rho_kg_m3 * l0 * l0 * l0,
+        friction_per_z_1_s=4.0 * dim * ph.nu_m2_s * ph.k / (lam * n0),
         gx=ph.g_m_s2 * math.sin(a),
-        gy=-ph.g_m_s2 * math.cos(a),
+        gy=g_normal if dim == 2 else 0.0,
+        gz=0.0 if dim == 2 else g_normal,
     )
 
 
@@ -153,7 +162,7 @@ def stability_limits(p: Params, z_max: float) -> dict:
     out = {
         "capillary": CAPILLARY_SAFETY * math.sqrt(
             ph.rho_kg_m3 * l0 ** 3 / (2.0 * math.pi * max(ph.sigma_n_m, 1e-300))),
-        "viscous": d.lambda0_m2 / (4.0 * kernels.DIM * ph.nu_m2_s),
+        "viscous": d.lambda0_m2 / (4.0 * kernels.check_dim(p.dim) * ph.nu_m2_s),
     }
     gamma = d.friction_per_z_1_s * z_max
     out["friction_explicit"] = math.inf if gamma == 0 else 1.0 / gamma
@@ -176,6 +185,8 @@ def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, un
 def validate(p: Params, z_max: float | None = None) -> None:
     """Raise ParameterError naming the first parameter outside its range."""
     ph, num = p.physics, p.numerics
+    from .kernels import check_dim
+    check_dim(p.dim)
     _check_range("l0", p.l0_m * 1e3, lo=0.0, lo_open=True, hi=100.0, unit=" mm")
     _check_range("k", ph.k, lo=0.0)
     _check_range("angle", ph.angle_deg, lo=0.0, hi=90.0, unit=" deg")
@@ -204,7 +215,7 @@ def validate(p: Params, z_max: float | None = None) -> None:
         if z_max is None:
             from .wall import wall_z_direct
             # particles sit at >= h after every step (eq. 13): Z(h) is the largest seen
-            z_max = wall_z_direct(num.h_wall, num.re)
+            z_max = wall_z_direct(num.h_wall, num.re, p.dim)
         lim = stability_limits(p, z_max)
         names = ["capillary", "viscous"] + ([] if num.implicit_friction else ["friction_explicit"])
         for name in names:

@@ -60,6 +60,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
+    three = pos.shape[1] == 3
     for i in range(n):
         nd_fluid[i] = 0.0
     m = 0
@@ -67,6 +68,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
         w_sum = 0.0
         cstart[s] = m
         for a in range(start[s], start[s + 1]):
@@ -74,6 +76,9 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             r2 = dx * dx + dy * dy
+            if three:
+                dz = pos[j, 2] - zi
+                r2 += dz * dz
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re  # outside: r = re, w = 0 exactly (see forces.py)
             inv_r = 1.0 / r
@@ -148,7 +153,7 @@ def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
 def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
     """Diagonal and strict upper triangle (CSR) of sum_j w_ij (P_i - P_j) + c P_i = b_i.
 
-    Multiplying eq. 6 by -lambda0 n0 rho / (2d) gives a symmetric positive
+    Multiplying eq. 6 by -lambda0 n0 rho / (2d) (d = cfg.dim) gives a symmetric positive
     definite matrix: diagonal sum_j w_ij over all fluid neighbours
     (nd_fluid) plus the compressibility term, off-diagonal -w_ij for
     non-surface neighbours; and b_i = relaxation * lambda0 rho / (2 d dt^2)
@@ -160,8 +165,8 @@ def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
     dt2 = cfg.dt * cfg.dt
-    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
-    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * 2.0 * dt2)
+    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
+    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
     nnz = 0
     for s in range(n):
         i = order[s]
@@ -340,8 +345,8 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
     thresh = cfg.beta * cfg.n0
     dt2 = cfg.dt * cfg.dt
-    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * 2.0 * dt2)
-    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * 2.0 * dt2)
+    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
+    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
     n_rows = 0
     for s in range(n):
         i = order[s]
@@ -447,8 +452,8 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
 
 
 @njit(cache=True)
-def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_on,
-            dvel, grad, pmin):
+def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_nz,
+            wall_on, dvel, grad, pmin):
     """Velocity and position correction from the pressure gradient.
 
     Fluid part: minimum-pressure gradient with re = 2.1 l0,
@@ -457,30 +462,34 @@ def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx
     and C_i = sum_j c_ij, so one sweep of the half list gathers S, C and
     Pmin for both particles of a pair. Wall part (eq. 13): a particle closer
     than h to the wall is moved back to h within the step. grad (n, 4) and
-    pmin (n) are work arrays.
+    pmin (n) are work arrays; in 3D (cfg.dim == 3) grad is (n, 6), slots 4 and
+    5 holding S_z and C_z, and eq. 13 pushes along (wall_nx, wall_ny, wall_nz).
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
     inv_re = 1.0 / re
-    coef = -cfg.dt / cfg.rho * 2.0 / cfg.n0_grad
+    dim = cfg.dim
+    three = dim == 3
+    coef = -cfg.dt / cfg.rho * float(dim) / cfg.n0_grad
     h = cfg.h_wall * l0
     dt = cfg.dt
     for i in range(n):
-        grad[i, 0] = 0.0
-        grad[i, 1] = 0.0
-        grad[i, 2] = 0.0
-        grad[i, 3] = 0.0
+        for c in range(grad.shape[1]):
+            grad[i, c] = 0.0
         pmin[i] = press[i]
     for s in range(n):
         i = order[s]
         pi = press[i]
         xi = pos[i, 0]
         yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
         pmin_i = pmin[i]
         sx = 0.0
         sy = 0.0
+        sz = 0.0
         cx = 0.0
         cy = 0.0
+        cz = 0.0
         for a in range(cstart[s], cstart[s + 1]):
             # branch-free: a pair at r >= re_grad counts with weight 0, and its
             # pressure as +inf in the minima (a select, not a branch)
@@ -500,25 +509,41 @@ def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx
             grad[j, 1] -= pi * ey
             grad[j, 2] -= ex
             grad[j, 3] -= ey
+            if three:
+                ez = f * (pos[j, 2] - zi)
+                sz += pj * ez
+                cz += ez
+                grad[j, 4] -= pi * ez
+                grad[j, 5] -= ez
             pmin_i = min(pmin_i, pj if inside else np.inf)
             pmin[j] = min(pmin[j], pi if inside else np.inf)
         grad[i, 0] += sx
         grad[i, 1] += sy
         grad[i, 2] += cx
         grad[i, 3] += cy
+        if three:
+            grad[i, 4] += sz
+            grad[i, 5] += cz
         pmin[i] = pmin_i
     for i in range(n):
         du = coef * (grad[i, 0] - pmin[i] * grad[i, 2])
         dv = coef * (grad[i, 1] - pmin[i] * grad[i, 3])
+        dw = 0.0
+        if three:
+            dw = coef * (grad[i, 4] - pmin[i] * grad[i, 5])
         if wall_on[i] and wall_d[i] < h:
             push = (h - wall_d[i]) / dt
             du += push * wall_nx[i]
             dv += push * wall_ny[i]
+            if three:
+                dw += push * wall_nz[i]
         dvel[i, 0] = du
         dvel[i, 1] = dv
+        if three:
+            dvel[i, 2] = dw
     # applied after the sweep, so every gradient sees the same positions
     for i in range(n):
-        vel[i, 0] += dvel[i, 0]
-        vel[i, 1] += dvel[i, 1]
-        pos[i, 0] += dt * dvel[i, 0]
-        pos[i, 1] += dt * dvel[i, 1]
+        for c in range(dim):
+            vel[i, c] += dvel[i, c]
+        for c in range(dim):
+            pos[i, c] += dt * dvel[i, c]

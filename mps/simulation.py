@@ -12,7 +12,8 @@ import numpy as np
 
 from . import kernels
 from . import params as P
-from .scenes.droplet_observables import CONTACT_DISTANCE_L0, SAMPLE_FIELDS, sample
+from .errors import ParameterError
+from .scenes.droplet_observables import CONTACT_DISTANCE_L0, SAMPLE_FIELDS, SAMPLE_FIELDS_3D, sample
 from .timestep import (
     C_CG_FAILED,
     C_CG_ITERS,
@@ -54,10 +55,11 @@ def set_threads(threads):
     return k
 
 
-def wall_tables(re_over_l0):
-    key = float(re_over_l0)
+def wall_tables(re_over_l0, dim=2):
+    """The wall tables (mps.wall.build_wall_tables) of re and the dimension, built once."""
+    key = (float(re_over_l0), int(dim))
     if key not in _TABLE_CACHE:
-        _TABLE_CACHE[key] = build_wall_tables(key)
+        _TABLE_CACHE[key] = build_wall_tables(key[0], key[1])
     return _TABLE_CACHE[key]
 
 
@@ -65,14 +67,16 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
     d = P.derive(p)
     num = p.numerics
     return Config(
+        dim=kernels.check_dim(p.dim),
         l0=p.l0_m, dt=num.dt_s, rho=p.physics.rho_kg_m3, nu=p.physics.nu_m2_s,
-        mass=d.mass_kg_m, gx=d.gx, gy=d.gy, n0=d.n0, n0_grad=d.n0_grad,
+        mass=d.mass_kg_m, gx=d.gx, gy=d.gy, gz=d.gz, n0=d.n0, n0_grad=d.n0_grad,
         lambda0=d.lambda0_m2, beta=num.beta, re=num.re, re_grad=num.re_grad,
         h_wall=num.h_wall, skin=num.skin, c_ff=d.c_ff, c_fs=d.c_fs,
         friction_per_z=d.friction_per_z_1_s, k_by_size=bool(k_by_size),
         # fric = num k / den in the order of params.derive's friction_per_z_1_s, so that a
         # size table giving every cluster the same k runs the constant model's numbers
-        friction_num=4.0 * kernels.DIM * p.physics.nu_m2_s, friction_den=d.lambda0_m2 * d.n0,
+        friction_num=4.0 * kernels.check_dim(p.dim) * p.physics.nu_m2_s,
+        friction_den=d.lambda0_m2 * d.n0,
         table_r0=table_r0, table_dr=table_dr,
         collision=bool(num.collision), collision_distance=num.collision_distance,
         restitution=num.restitution, clamp_negative_pressure=bool(num.clamp_negative_pressure),
@@ -86,19 +90,29 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
 
 class Simulation:
     """k_table: None for the paper's one k (params.physics.k), or a size table
-    (mps.roughness.size_table: k by the size of each particle's cluster)."""
+    (mps.roughness.size_table: k by the size of each particle's cluster).
+
+    params.dim = 3: positions (n, 3), segments the wall's planes (mps.wall.plane_wall:
+    rows of a point and the fluid-side normal); the serial step only (threads = 1)."""
 
     def __init__(self, params: P.Params, positions, segments, velocities=None, capacity=None,
                  k_table=None):
         P.validate(params)
         self.params = params
-        r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re)
+        dim = kernels.check_dim(params.dim)
+        if dim != 2 and params.numerics.threads > 1:
+            raise ParameterError(f"threads = {params.numerics.threads} is outside its valid range "
+                                 f"for dim = {dim}: the threaded step is 2D only (use threads = 1)")
+        r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re, dim)
         self.cfg = make_config(params, r0, dr, k_by_size=k_table is not None)
         self.segments = np.ascontiguousarray(segments, dtype=np.float64)
         n = len(positions)
+        if n and np.shape(positions)[1] != dim:
+            raise ParameterError(f"positions have {np.shape(positions)[1]} components; "
+                                 f"dim = {dim} needs {dim}")
         cap = max(n, 1) if capacity is None else max(int(capacity), n, 1)
-        self.pos = np.zeros((cap, 2))
-        self.vel = np.zeros((cap, 2))
+        self.pos = np.zeros((cap, dim))
+        self.vel = np.zeros((cap, dim))
         self.press = np.zeros(cap)
         if n:
             self.pos[:n] = np.asarray(positions, dtype=np.float64)
@@ -107,7 +121,7 @@ class Simulation:
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
         # work: particle-sized (timestep.Work); lists: list-sized, grown (timestep.Lists)
         self.work, self.lists = make_work(cap, friction_per_z=self.cfg.friction_per_z,
-                                          k_table=k_table)
+                                          k_table=k_table, dim=dim)
         self.threads = int(params.numerics.threads)
         self.par_work = None   # the threaded step's work (timestep.ParWork), made when first used
         self.par_pairs = None  # and its list-sized arrays (timestep.ParPairs)
@@ -149,7 +163,7 @@ class Simulation:
         return self.counters[C_STATUS] == STATUS_OK
 
     def sample(self):
-        out = np.zeros(len(SAMPLE_FIELDS))
+        out = np.zeros(len(SAMPLE_FIELDS if self.cfg.dim == 2 else SAMPLE_FIELDS_3D))
         self.lists = sample(self.cfg, self.segments, self.pos, self.vel, self.n, self.work,
                             self.lists, out)
         return out
@@ -187,8 +201,9 @@ class Simulation:
             snapshot_times_s=()):
         """Run to t_end; returns (times, samples, snapshots).
 
-        samples[k] holds SAMPLE_FIELDS at times[k]; snapshots is a list of
-        (time, (n, 4) array of x, y, vx, vy) at the steps nearest snapshot_times_s.
+        samples[k] holds SAMPLE_FIELDS (3D: SAMPLE_FIELDS_3D) at times[k]; snapshots is a list
+        of (time, (n, 4) array of x, y, vx, vy) (3D: (n, 6), x, y, z, vx, vy, vz) at the steps
+        nearest snapshot_times_s.
         """
         dt = self.cfg.dt
         n_total = int(round(t_end_s / dt))

@@ -44,7 +44,8 @@ os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 Config = namedtuple(
     "Config",
     [
-        "l0", "dt", "rho", "nu", "mass", "gx", "gy",
+        "dim",                                        # 2 or 3: positions are (n, dim)
+        "l0", "dt", "rho", "nu", "mass", "gx", "gy", "gz",
         "n0", "n0_grad", "lambda0", "beta",
         "re", "re_grad", "h_wall", "skin",            # in units of l0
         "c_ff", "c_fs", "friction_per_z",
@@ -62,18 +63,20 @@ Config = namedtuple(
 Work = namedtuple(
     "Work",
     [
-        "ref_pos",      # (c, 2) positions at the last list build (+inf: rebuild now)
+        "ref_pos",      # (c, d) positions at the last list build (+inf: rebuild now); d = dim
         "order",        # (c) particles in cell order: order[s] is the particle of rank s
         "cell_keys",    # (c) cell key of each particle, the list build's sort keys
         "start",        # (c + 1) row s of the half list is nbr[start[s]:start[s + 1]]
         "cstart",       # (c + 1) row s of the compact list (pairs within re) in wpair, pair_idx[1]
-        "acc",          # (c, 2) explicit acceleration of step 1 (viscosity, gravity, tension, wall)
+        "acc",          # (c, d) explicit acceleration of step 1 (viscosity, gravity, tension, wall)
         "gamma",        # (c) wall friction rate fric Z(r_iw) of step 1, 1/s
-        "dvel",         # (c, 2) velocity change of the collision model / the correction (scratch)
-        "pair_sums",    # (c, 4) step 1's pair sums: viscous Laplacian (x, y), surface force (x, y)
+        "dvel",         # (c, d) velocity change of the collision model / the correction (scratch)
+        "pair_sums",    # (c, 4) step 1's pair sums: viscous Laplacian (x, y), surface force (x, y);
+                        # (c, 6) in 3D, then viscous z, surface z
         "wall_d",       # (c) signed distance to the wall (nearest segment)
         "wall_nx",      # (c) wall normal at the nearest point, x
         "wall_ny",      # (c) wall normal at the nearest point, y
+        "wall_nz",      # (c) wall normal, z (3D only: the plane's normal)
         "wall_on",      # (c) a nearest wall segment was found (wall_d, wall_n* are defined)
         "nd",           # (c) number density n* (fluid + wall, eq. 12)
         "nd_fluid",     # (c) the fluid part of n*
@@ -85,7 +88,7 @@ Work = namedtuple(
         "particle_of",  # (c) the particle of each Poisson row
         "x",            # (c) the CG solution by row (warm-started from press_raw)
         "cg",           # (8, c) CG's vectors (pressure.pcg)
-        "grad",         # (c, 4) correction's sums S (x, y) and C (x, y) (pressure.correct)
+        "grad",         # (c, 4) correction's sums S (x, y) and C (x, y) (pressure.correct); 3D (c, 6)
         "pmin",         # (c) each particle's minimum neighbour pressure (pressure.correct)
         "parent",       # (c) union-find parents: bodies in the anchor check, clusters in labels
         "size",         # (c) cluster size at each cluster's root (clusters.label_clusters)
@@ -126,17 +129,18 @@ STATUS_TEXT = {
 }
 
 
-def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None):
+def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, dim=2):
     c = int(capacity)
+    d = int(dim)
     f = np.zeros
     work = Work(
-        ref_pos=f((c, 2)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
-        start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), acc=f((c, 2)), gamma=f(c),
-        dvel=f((c, 2)), pair_sums=f((c, 4)),
-        wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_on=f(c, np.bool_), nd=f(c),
+        ref_pos=f((c, d)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
+        start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), acc=f((c, d)), gamma=f(c),
+        dvel=f((c, d)), pair_sums=f((c, 2 * d)),
+        wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_nz=f(c), wall_on=f(c, np.bool_), nd=f(c),
         nd_fluid=f(c), row_of=f(c, np.int64), anchored=f(c, np.int64),
         a_start=f(c + 1, np.int64), a_diag=f(c), rhs=f(c), particle_of=f(c, np.int64),
-        x=f(c), cg=f((8, c)), grad=f((c, 4)), pmin=f(c), parent=f(c, np.int64),
+        x=f(c), cg=f((8, c)), grad=f((c, 2 * d)), pmin=f(c), parent=f(c, np.int64),
         size=f(c, np.int64),
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
         fric=np.full(c, float(friction_per_z)),
@@ -199,12 +203,12 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     start = ws.start
     t = _tick(pf, tm, T_LIST, t)
     # 1. explicit terms at r^n
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.pair_sums)
     t = _tick(pf, tm, T_PAIRS, t)
-    wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab, fwet_tab, ws.pair_sums,
-                ws.fric, ws.acc, ws.gamma)
+    wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on, z_tab, fwet_tab,
+                ws.pair_sums, ws.fric, ws.acc, ws.gamma)
     provisional_update(cfg, pos, vel, n, ws.acc, ws.gamma)
     t = _tick(pf, tm, T_WALL_TABLES, t)
     lists = _ensure_list(cfg, pos, n, ws, lists)
@@ -217,7 +221,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
         ws.counters[C_COLLISIONS] += collide(cfg, pos, vel, n, ws.order, start, nbr, ws.dvel)
     t = _tick(pf, tm, T_COLLISION, t)
     # 3.-4. number density, surface, pressure at r*
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
@@ -233,7 +237,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
         return STATUS_NONFINITE, lists
     # 5. correction
     correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
-            ws.wall_on, ws.dvel, ws.grad, ws.pmin)
+            ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin)
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
@@ -264,7 +268,8 @@ def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists, n_ste
 
 
 # ---- The threaded step (used when a run asks for threads and is large enough; see
-# simulation.PAR_MIN_PARTICLES). Same order of operations as `step`, each phase in
+# simulation.PAR_MIN_PARTICLES); 2D only for now: Simulation refuses a 3D run with threads > 1.
+# Same order of operations as `step`, each phase in
 # threaded sweeps that give the serial numbers (mps/pressure_par.py says where the
 # conjugate gradient of a large body differs). Compiled only when first used.
 
@@ -342,10 +347,14 @@ def _guard(cfg, pos, vel, press, n, ws):
     which the step integrates exactly, so speed alone is no sign of trouble there."""
     vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
     wall_reach = cfg.re * cfg.l0
+    three = cfg.dim == 3
     for i in range(n):
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
-        if not (np.isfinite(v2) and np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
-                and np.isfinite(press[i])):
+        fin = np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
+        if three:
+            v2 += vel[i, 2] * vel[i, 2]
+            fin = fin and np.isfinite(pos[i, 2])
+        if not (np.isfinite(v2) and fin and np.isfinite(press[i])):
             return STATUS_NONFINITE
         if v2 > vmax2:
             near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach

@@ -141,3 +141,40 @@ def nearest_wall(px, py, segments):
             bny = ny
             found = True
     return best, bnx, bny, found
+
+
+# ---- The 3D wall (SPEC 6.3): planes, the analogue of a flat segment. A plane is a row
+# (px, py, pz, nx, ny, nz) of an (S, 6) array: a point on it and the unit normal into the
+# fluid. A plane has no edges, so every particle sees it (found is always True when S > 0).
+
+
+def plane_wall():
+    """The plane z = 0, fluid on the +z side: the slope of a 3D run (x down the slope,
+    y across it, the tilt in gravity). The (1, 6) planes array of nearest_plane."""
+    return np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]])
+
+
+@njit(cache=True)
+def nearest_plane(px, py, pz, planes):
+    """Signed distance to the nearest plane and its fluid-side unit normal (3D).
+
+    Returns (distance, nx, ny, nz, found). For the plane z = 0 the distance is
+    (x * 0 + y * 0) + z * 1 = z exactly: the last coordinate.
+    """
+    best = 1e300
+    bnx = 0.0
+    bny = 0.0
+    bnz = 1.0
+    found = False
+    for s in range(planes.shape[0]):
+        nx = planes[s, 3]
+        ny = planes[s, 4]
+        nz = planes[s, 5]
+        d = (px - planes[s, 0]) * nx + (py - planes[s, 1]) * ny + (pz - planes[s, 2]) * nz
+        if abs(d) < abs(best):
+            best = d
+            bnx = nx
+            bny = ny
+            bnz = nz
+            found = True
+    return best, bnx, bny, bnz, found

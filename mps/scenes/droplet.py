@@ -67,3 +67,68 @@ def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     _, x, y = best
     order = np.lexsort((x, y))
     return np.column_stack([x[order], y[order]])
+
+
+# ---- The 3D droplet (SPEC 6.3, issue 14): a sphere of diameter d at rest on the plane z = 0.
+#
+# N = round(pi d^3 / (6 l0^3)) particles: the N sites of a simple cubic lattice of spacing l0
+# nearest the sphere's centre. The lattice layers sit at z = l0, 2 l0, ... (the first at the
+# resting distance h = l0), the centre at height l0/2 + d/2 (the sphere's lowest point where
+# the first layer's cells begin), horizontally at x = y = 0, with the lattice columns at
+# x = (i + ox) l0, y = (j + oy) l0 for an offset (ox, oy) of 0 or 1/2 each. Ties at equal
+# distance are broken by (x^2 + y^2, z, |x|, |y|, x, y): nearest the vertical axis, then
+# lowest, then the x - y order. Of the column offsets we keep the one whose chosen set is
+# symmetric under x -> -x and y -> -y, then under x <-> y, then the smallest sum of squared
+# distances, then the smaller offset.
+
+
+def droplet_particle_count_3d(l0_m, diameter_m=DIAMETER_M):
+    return int(round(math.pi * diameter_m ** 3 / (6.0 * l0_m ** 3)))
+
+
+def _nearest_sites_3d(l0, n, ox, oy, cz):
+    reach = int(math.ceil(n ** (1.0 / 3.0))) + 3
+    i = np.arange(-reach, reach + 1)
+    k = np.arange(0, 2 * reach + 1)
+    ii, jj, kk = np.meshgrid(i, i, k, indexing="ij")
+    x = (ii.ravel() + ox) * l0
+    y = (jj.ravel() + oy) * l0
+    z = (kk.ravel() + 1.0) * l0
+    d2 = (x ** 2 + y ** 2 + (z - cz) ** 2) / l0 ** 2
+    rnd = lambda v: np.round(v, 9)  # noqa: E731  exact ties compare equal whatever the float noise
+    order = np.lexsort((y, x, rnd(np.abs(y) / l0), rnd(np.abs(x) / l0), z,
+                        rnd((x ** 2 + y ** 2) / l0 ** 2), rnd(d2)))
+    pick = order[:n]
+    return x[pick], y[pick], z[pick], float(np.sum(d2[pick]))
+
+
+def _symmetries_3d(x, y, z, l0):
+    """(mirror-symmetric in x and in y, symmetric under x <-> y) of a set of sites."""
+    key = lambda a, b, c: {(round(p / l0, 6), round(q / l0, 6), round(r / l0, 6))  # noqa: E731
+                           for p, q, r in zip(a, b, c, strict=True)}
+    s = key(x, y, z)
+    mirror = s == key(-x, y, z) and s == key(x, -y, z)
+    return mirror, s == key(y, x, z)
+
+
+def droplet_positions_3d(l0_m, diameter_m=DIAMETER_M):
+    """Initial particle positions (N, 3) in metres of the 3D droplet, sorted by (z, y, x)."""
+    if not (isinstance(diameter_m, (int, float)) and math.isfinite(diameter_m) and diameter_m > 0):
+        raise ParameterError(f"diameter = {diameter_m!r} m is outside its valid range (0, inf)")
+    n = droplet_particle_count_3d(l0_m, diameter_m)
+    if n < 1:
+        l0_max = diameter_m * (math.pi / 3.0) ** (1.0 / 3.0)  # where round(N) drops to 0
+        raise ParameterError(
+            f"l0 = {l0_m * 1e3:g} mm is outside its valid range (0, {l0_max * 1e3:.4g}) mm: "
+            f"a {diameter_m * 1e3:g} mm droplet would hold no particle in 3D")
+    cz = 0.5 * l0_m + 0.5 * diameter_m
+    best = None
+    for ox, oy in ((0.0, 0.0), (0.5, 0.5), (0.0, 0.5), (0.5, 0.0)):
+        x, y, z, cost = _nearest_sites_3d(l0_m, n, ox, oy, cz)
+        mirror, swap = _symmetries_3d(x, y, z, l0_m)
+        key = (not mirror, not swap, round(cost, 9), ox + oy, ox)
+        if best is None or key < best[0]:
+            best = (key, x, y, z)
+    _, x, y, z = best
+    order = np.lexsort((x, y, z))
+    return np.column_stack([x[order], y[order], z[order]])

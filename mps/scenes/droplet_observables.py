@@ -16,6 +16,8 @@ from ..timestep import _ensure_list
 CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
 # What `sample` writes, in its slots' order
 SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
+# A 3D run has one more slot: the centroid's z (cy is then the centroid across the slope)
+SAMPLE_FIELDS_3D = SAMPLE_FIELDS + ["cz"]
 
 
 @njit(cache=True)
@@ -23,13 +25,15 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
     """Droplet observables of the main cluster into out[:] (SAMPLE_FIELDS):
 
     0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
-    5 particles in the main cluster, 6 detached particles, 7 max speed (all).
+    5 particles in the main cluster, 6 detached particles, 7 max speed (all); in 3D
+    (positions (n, 3), out of len(SAMPLE_FIELDS_3D)) 8 centroid z. vy is the mean
+    velocity along y in both: down the wall's normal in 2D, across the slope in 3D.
     Returns the lists (timestep.Lists), rebuilt here when stale.
     """
     lists = _ensure_list(cfg, pos, n, ws, lists)
     main = label_clusters(pos, n, ws.order, ws.start, lists.nbr, cfg.re * cfg.l0, ws.parent,
                           ws.size)
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     su = 0.0
     sv = 0.0
     sx = 0.0
@@ -38,8 +42,13 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
     m = 0
     vmax = 0.0
     cdist = cfg.contact_distance * cfg.l0
+    three = pos.shape[1] == 3
+    sz = 0.0
     for i in range(n):
-        sp = (vel[i, 0] ** 2 + vel[i, 1] ** 2) ** 0.5
+        v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2
+        if three:
+            v2 += vel[i, 2] ** 2
+        sp = v2 ** 0.5
         if sp > vmax:
             vmax = sp
         if ws.parent[i] != main:
@@ -49,6 +58,8 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
         sv += vel[i, 1]
         sx += pos[i, 0]
         sy += pos[i, 1]
+        if three:
+            sz += pos[i, 2]
         if ws.wall_on[i] and ws.wall_d[i] < cdist:
             contact += 1
     if m > 0:
@@ -57,6 +68,8 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
         out[2] = sx / m
         out[3] = sy / m
         out[4] = contact / m
+        if three:
+            out[8] = sz / m
     out[5] = m
     out[6] = n - m
     out[7] = vmax
