@@ -20,10 +20,10 @@ from .datasets import (  # noqa: F401  (FLOW_SAMPLE_FIELDS, terminal_velocity: p
     main_cluster_k,
     terminal_velocity,
 )
-from .scenes.droplet import droplet_positions
+from .scenes.droplet import droplet_positions, droplet_positions_3d
 from .simulation import Simulation
 from .variables import describe
-from .wall import flat_wall, wall_fwet_direct, wall_z_direct
+from .wall import flat_wall, plane_wall, wall_fwet_direct, wall_z_direct
 
 U_F_REFERENCE_M_S = P.U_F_REFERENCE_M_S      # paper: terminal velocity at l0 = 0.2 mm, alpha = 50 deg
 ALPHA_REFERENCE_DEG = P.ALPHA_REFERENCE_DEG
@@ -57,13 +57,17 @@ def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
     return float(table[2].max()), table, attrs
 
 
-def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, **numerics):
-    """Params from the paper's units; unknown keywords raise ParameterError."""
+def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, dim=2,
+                **numerics):
+    """Params from the paper's units; unknown keywords raise ParameterError. dim: 2 (the
+    paper) or 3 (SPEC 6.3); checked by params.validate."""
     for name, value in (("l0", l0_mm), ("k", k), ("angle", angle_deg), ("dt", dt_s),
                         ("theta", theta_deg)):
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise P.ParameterError(f"{name} must be a number, got {value!r}")
     p = P.Params(l0_m=float(l0_mm) * 1e-3)
+    if dim != 2:  # a 2D Params as it always was
+        p = p.replace(dim=dim)
     return p.replace(k=float(k), angle_deg=float(angle_deg), dt_s=float(dt_s),
                      theta_deg=float(theta_deg), **numerics)
 
@@ -169,8 +173,13 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
                 progress=False, vtk_dir=None,
                 vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
-                diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, **numerics):
+                diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, dim=2, **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
+
+    dim: 2 (the paper) or 3 (SPEC 6.3): a sphere of diameter_mm on the plane z = 0, the
+      slope along x (mps.scenes.droplet.droplet_positions_3d: N = round(pi D^3 / (6 l0^3))),
+      positions (N, 3), the time series' vy / cy across the slope and vz / cz normal to it,
+      snapshots with snapshot_z and snapshot_vz; threads = 1 only.
 
     diameter_mm: the droplet's diameter (default 4.8 mm, Table 2's counts); N, layout and
       tie rules as for 4.8 mm (mps.scenes.droplet).
@@ -186,8 +195,13 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     numerics: any Numerics field (collision=False, implicit_friction=False, ...).
     """
     k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
-    p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
+    p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, dim=dim, **numerics)
     P.validate(p)
+    three = p.dim == 3
+    if three and p.numerics.threads > 1:
+        raise P.ParameterError(f"threads = {p.numerics.threads} is outside its valid range for "
+                               "dim = 3: the threaded step is 2D only (use threads = 1)")
+    ctx = "droplet3d" if three else None
     if not (isinstance(t_end_s, (int, float)) and t_end_s > 0):
         raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range (0, inf) s")
     if not (isinstance(sample_dt_s, (int, float)) and 0 < sample_dt_s <= t_end_s):
@@ -200,15 +214,19 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     if not (isinstance(diameter_mm, (int, float)) and not isinstance(diameter_mm, bool)
             and math.isfinite(diameter_mm) and diameter_mm > 0):
         raise P.ParameterError(f"diameter = {diameter_mm!r} mm is outside its valid range (0, inf) mm")
-    pos0 = (droplet_positions(p.l0_m, diameter_mm * 1e-3) if positions is None
+    layout = droplet_positions_3d if three else droplet_positions
+    pos0 = (layout(p.l0_m, diameter_mm * 1e-3) if positions is None
             else np.asarray(positions, float))
     if perturb_l0 > 0.0:
         rng = np.random.default_rng(seed)
         pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
-        pos0[:, 1] = np.maximum(pos0[:, 1], p.l0_m)  # never start below the resting height
-    # One segment, long enough for the run: sliding at a free-fall bound.
-    reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
-    segments = flat_wall(-0.1, reach)
+        pos0[:, -1] = np.maximum(pos0[:, -1], p.l0_m)  # never start below the resting height
+    if three:
+        segments = plane_wall()   # the plane z = 0: no ends
+    else:
+        # One segment, long enough for the run: sliding at a free-fall bound.
+        reach = 0.5 * p.physics.g_m_s2 * t_end_s ** 2 + 0.1
+        segments = flat_wall(-0.1, reach)
     sim = Simulation(p, pos0, segments, k_table=k_table)
     times, rows, snapshots = _run_with_outputs(
         sim, f"droplet l0={l0_mm:g}mm k={'size' if k_table is not None else f'{k:g}'}", t_end_s,
@@ -219,14 +237,16 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     if k_table is not None:
         ds.attrs.update(k_attrs)
         ds["k_main_cluster"] = ((), main_cluster_k(sim))
-        describe(ds)
+        describe(ds, ctx)
     if snaps:
-        arr = np.array([s[1] for s in snapshots])  # (snapshot, particle, 4)
+        arr = np.array([s[1] for s in snapshots])  # (snapshot, particle, 2 dim)
         dims = ("snapshot", "particle")
         ds = ds.assign_coords(snapshot_time=("snapshot", [s[0] for s in snapshots]))
-        for idx, name in enumerate(("snapshot_x", "snapshot_y", "snapshot_vx", "snapshot_vy")):
+        names = (("snapshot_x", "snapshot_y", "snapshot_z", "snapshot_vx", "snapshot_vy", "snapshot_vz")
+                 if three else ("snapshot_x", "snapshot_y", "snapshot_vx", "snapshot_vy"))
+        for idx, name in enumerate(names):
             ds[name] = (dims, arr[:, :, idx])
-        describe(ds)
+        describe(ds, ctx)
     return ds
 
 

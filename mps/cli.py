@@ -149,7 +149,8 @@ def _check_k(a):
 
 def _default_out(a):
     size = "" if a.diameter_mm == P.DROPLET_DIAMETER_MM else f"_diameter_mm={a.diameter_mm:g}"
-    return f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}{size}.nc"
+    dim = "" if a.dim == 2 else f"_dim={a.dim}"
+    return f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}{size}{dim}.nc"
 
 
 def cmd_droplet(a):
@@ -163,12 +164,13 @@ def cmd_droplet(a):
                      sample_dt_s=a.sample_dt, terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
                      seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
-                     **numerics)
+                     dim=a.dim, **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
     k_text = (f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size"
               else f"{a.k:g}")
-    print(f"droplet D={a.diameter_mm:g}mm l0={a.l0:g}mm N={int(ds.n_particles)} k={k_text} "
+    print(f"droplet{'' if a.dim == 2 else f' {a.dim}D'} D={a.diameter_mm:g}mm l0={a.l0:g}mm "
+          f"N={int(ds.n_particles)} k={k_text} "
           f"angle={a.angle:g}deg: "
           f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
           f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
@@ -353,7 +355,11 @@ def build_parser():
     _add_run(d)
     d.add_argument("--diameter-mm", type=float, default=P.DROPLET_DIAMETER_MM, metavar="D",
                    help="droplet diameter in mm: N = round(pi D^2 / (4 l0^2)) lattice sites nearest "
-                        "its centre (default %(default)g, Table 2's counts)")
+                        "its centre (default %(default)g, Table 2's counts; 3D: a sphere, "
+                        "N = round(pi D^3 / (6 l0^3)))")
+    d.add_argument("--dim", type=int, default=2,
+                   help="dimension: 2 (default, the paper) or 3 (a sphere on the plane z = 0, "
+                        "SPEC 6.3; serial step only)")
     d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
                    help="sampling interval in s (default %(default)g)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,

@@ -5,7 +5,7 @@ run_flow; metadata from mps.variables)."""
 import numpy as np
 import xarray as xr
 
-from .scenes.droplet_observables import SAMPLE_FIELDS
+from .scenes.droplet_observables import SAMPLE_FIELDS, SAMPLE_FIELDS_3D
 from .variables import describe, finish_dataset
 
 FLOW_SAMPLE_FIELDS = ("n_alive", "n_created", "n_crossed", "mean_vx")
@@ -41,6 +41,8 @@ def main_cluster_k(sim):
 
 def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s):
     status, div_step = sim.status()
+    three = sim.cfg.dim == 3
+    fields = SAMPLE_FIELDS_3D if three else SAMPLE_FIELDS
     window = min(terminal_window_s, 0.5 * t_end_s)
     vx = rows[:, SAMPLE_FIELDS.index("vx")]
     if status == "ok":
@@ -51,7 +53,7 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     contact = rows[:, SAMPLE_FIELDS.index("contact_fraction")]
     sel = times > w_start + 1e-12
     stats = sim.stats()
-    data = {name: ("time", rows[:, idx]) for idx, name in enumerate(SAMPLE_FIELDS)}
+    data = {name: ("time", rows[:, idx]) for idx, name in enumerate(fields)}
     ds = xr.Dataset(data, coords={"time": ("time", times)})
     ds["terminal_velocity"] = ((), u_term, {
         "window_start_s": w_start, "window_end_s": float(times[-1]) if len(times) else 0.0})
@@ -59,7 +61,10 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan)
     ds["n_particles"] = ((), sim.n)
     ds["n_detached_max"] = ((), int(n_det.max()) if len(n_det) else 0)
-    ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2)
+    if three:
+        ds["volume_mm3"] = ((), sim.n * (p.l0_m * 1e3) ** 3)
+    else:
+        ds["volume_mm2"] = ((), sim.n * (p.l0_m * 1e3) ** 2)
     ds["steps"] = ((), stats["steps"])
     ds["wall_time_s"] = ((), sim.wall_time_s)
     ds["particle_steps_per_s"] = ((), sim.n * stats["steps"] / max(sim.wall_time_s, 1e-12))
@@ -74,6 +79,10 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
         "diverged_time_s": -1.0 if div_step is None else div_step * p.numerics.dt_s,
     })
     ds.attrs.update({f"stat_{k}": v for k, v in stats.items()})
+    if three:
+        ds.attrs["dim"] = 3
+        return finish_dataset(ds, "MPS droplet sliding on an inclined plane (3D)", params=p,
+                              writer="mps.api", context="droplet3d")
     return finish_dataset(ds, "MPS droplet sliding on an inclined wall", params=p, writer="mps.api")
 
 

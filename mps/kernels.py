@@ -13,7 +13,7 @@ from numba import njit
 
 from .errors import ParameterError
 
-DIM = 2  # the paper's simulations are two-dimensional (the time loop's dimension)
+DIM = 2  # the paper's dimension: the default of Params.dim (the time loop takes its d from Params)
 DIMS = (2, 3)  # the dimensions the constants below are built for (SPEC 6.3, issue 14)
 
 

@@ -44,6 +44,12 @@ VARIABLES = {
     "snapshot_y": ("m", "particle y (height above the wall)"),
     "snapshot_vx": ("m s-1", "particle x-velocity"),
     "snapshot_vy": ("m s-1", "particle y-velocity"),
+    # 3D droplet (SPEC 6.3): the wall normal is z, y runs across the slope (CONTEXT["droplet3d"])
+    "vz": ("m s-1", "mean z-velocity (normal to the wall) of the main cluster"),
+    "cz": ("m", "centroid z (height above the wall) of the main cluster"),
+    "snapshot_z": ("m", "particle z (height above the wall)"),
+    "snapshot_vz": ("m s-1", "particle z-velocity"),
+    "volume_mm3": ("mm3", "droplet volume N l0^3 (3D)"),
     # ---- droplet run: scalars
     "terminal_velocity": ("m s-1", "terminal velocity: mean of vx over the final window"),
     "terminal_drift": ("m s-2", "least-squares slope of vx over the terminal window"),
@@ -208,6 +214,13 @@ CONTEXT = {
     "optimal_k_runs": _TERMINAL,
     "search": {"contact_fraction": ("1", f"wall-contact fraction at k_opt, {TW}"),
                "run_contact_fraction": ("1", f"wall-contact fraction, {TW}")},
+}
+
+CONTEXT["droplet3d"] = {
+    "vy": ("m s-1", "mean y-velocity (across the slope) of the main cluster"),
+    "cy": ("m", "centroid y (across the slope) of the main cluster"),
+    "snapshot_y": ("m", "particle y (across the slope)"),
+    "snapshot_vy": ("m s-1", "particle y-velocity (across the slope)"),
 }
 
 CONTEXT["stability"] = {

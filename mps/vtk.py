@@ -9,11 +9,13 @@ from .provenance import atomic_path, write_text
 
 
 def frame_mesh(pos, vel, press):
-    """Particles as VTK vertices with velocity (m/s) and pressure (Pa) point data."""
+    """Particles as VTK vertices with velocity (m/s) and pressure (Pa) point data
+    (2D positions get z = 0; 3D ones are written as they are)."""
     n = len(pos)
-    points = np.column_stack([pos, np.zeros(n)])
+    pad = [np.zeros(n)] if np.shape(pos)[1] == 2 else []
+    points = np.column_stack([pos, *pad])
     return meshio.Mesh(points, [("vertex", np.arange(n, dtype=np.int64).reshape(-1, 1))],
-                       point_data={"velocity_m_s": np.column_stack([vel, np.zeros(n)]),
+                       point_data={"velocity_m_s": np.column_stack([vel, *pad]),
                                    "pressure_pa": np.asarray(press, float)})
 
 

@@ -116,3 +116,31 @@ def test_bad_dimension_and_threads_are_clear_errors():
         Simulation(_params(1.0, 20.0, 50.0, threads=2), [[0.0, 0.0, 1e-3]], plane_wall())
     with pytest.raises(ParameterError, match="components"):
         Simulation(_params(1.0, 20.0, 50.0), [[0.0, 1e-3]], plane_wall())
+
+
+def test_run_droplet_3d_writes_the_droplet_output(tmp_path):
+    """run_droplet(dim=3) / mps droplet --dim 3: the sphere scene, the same netCDF output
+    with the third components (vz, cz, snapshot_z, snapshot_vz, volume_mm3)."""
+    from mps.cli import main
+    ds = api.run_droplet(2.127, 60.0, t_end_s=0.05, sample_dt_s=0.01, dim=3,
+                         snapshot_times_s=(0.05,))
+    assert ds.attrs["status"] == "ok" and ds.attrs["param_dim"] == 3
+    assert int(ds.n_particles) == 6 and float(ds.volume_mm3) == pytest.approx(6 * 2.127 ** 3)
+    assert ds.snapshot_z.shape == (1, 6) and (ds.snapshot_z.values > 0).all()
+    assert float(ds.vx[-1]) > 0.0 and "across" in ds.vy.attrs["long_name"]
+    out = tmp_path / "d3.nc"
+    assert main(["droplet", "--dim", "3", "--l0", "4.254", "--k", "240", "--t-end", "0.02",
+                 "--no-progress", "--out", str(out)]) == 0
+    assert out.exists()
+
+
+def test_bad_dimension_on_the_command_line_writes_no_file(tmp_path, capsys):
+    from mps.cli import main
+    for argv in (["--dim", "4", "--l0", "1.0"], ["--dim", "3", "--l0", "5.0"],
+                 ["--dim", "3", "--l0", "1.0", "--threads", "2"]):
+        out = tmp_path / "bad.nc"
+        assert main(["droplet", *argv, "--k", "20", "--t-end", "0.01", "--no-progress",
+                     "--out", str(out)]) == 2
+        assert not out.exists()
+    err = capsys.readouterr().err
+    assert "dim = 4" in err and "no particle in 3D" in err and "threads = 2" in err

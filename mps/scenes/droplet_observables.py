@@ -16,8 +16,9 @@ from ..timestep import _ensure_list
 CONTACT_DISTANCE_L0 = 1.5  # a particle closer than this to the wall is "in contact"
 # What `sample` writes, in its slots' order
 SAMPLE_FIELDS = ["vx", "vy", "cx", "cy", "contact_fraction", "n_main", "n_detached", "max_speed"]
-# A 3D run has one more slot: the centroid's z (cy is then the centroid across the slope)
-SAMPLE_FIELDS_3D = SAMPLE_FIELDS + ["cz"]
+# A 3D run has two more slots: the mean z-velocity and the centroid's z (the wall normal is
+# z; vy and cy are then across the slope)
+SAMPLE_FIELDS_3D = SAMPLE_FIELDS + ["vz", "cz"]
 
 
 @njit(cache=True)
@@ -26,7 +27,7 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
 
     0 mean vx, 1 mean vy, 2 centroid x, 3 centroid y, 4 wall-contact fraction,
     5 particles in the main cluster, 6 detached particles, 7 max speed (all); in 3D
-    (positions (n, 3), out of len(SAMPLE_FIELDS_3D)) 8 centroid z. vy is the mean
+    (positions (n, 3), out of len(SAMPLE_FIELDS_3D)) 8 mean vz, 9 centroid z. vy is the mean
     velocity along y in both: down the wall's normal in 2D, across the slope in 3D.
     Returns the lists (timestep.Lists), rebuilt here when stale.
     """
@@ -43,6 +44,7 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
     vmax = 0.0
     cdist = cfg.contact_distance * cfg.l0
     three = pos.shape[1] == 3
+    sw = 0.0
     sz = 0.0
     for i in range(n):
         v2 = vel[i, 0] ** 2 + vel[i, 1] ** 2
@@ -59,6 +61,7 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
         sx += pos[i, 0]
         sy += pos[i, 1]
         if three:
+            sw += vel[i, 2]
             sz += pos[i, 2]
         if ws.wall_on[i] and ws.wall_d[i] < cdist:
             contact += 1
@@ -69,7 +72,8 @@ def sample(cfg, segments, pos, vel, n, ws, lists, out):
         out[3] = sy / m
         out[4] = contact / m
         if three:
-            out[8] = sz / m
+            out[8] = sw / m
+            out[9] = sz / m
     out[5] = m
     out[6] = n - m
     out[7] = vmax
