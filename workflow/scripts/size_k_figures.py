@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mps.figures import open_table, save_png_pdf  # noqa: E402
+from mps.k_map import u_ref_interpolant  # noqa: E402
 
 sm = snakemake  # noqa: F821
 
@@ -24,15 +25,17 @@ def fig_reference(ref):
         ax.plot(d, ref.start_velocity.values[:, j], "o", ms=3, color="0.6",
                 label="each start" if j == 0 else None)
     held = ref.held_out.values.astype(bool)
-    curve = ref.curve_only.values.astype(bool) if "curve_only" in ref else np.zeros_like(held)
-    ax.plot(d[~held], ref.u_ref.values[~held], "-", color="k", lw=0.8,
-            label="the curve the size model follows (log-log)")
-    cal = ~held & ~curve
+    curve_only = ref.curve_only.values.astype(bool) if "curve_only" in ref else np.zeros_like(held)
+    curve = u_ref_interpolant(d[~held], ref.u_ref.values[~held])
+    dd = np.geomspace(d[~held].min(), d[~held].max(), 200)
+    ax.plot(dd, [curve(x) for x in dd], "-", color="k", lw=0.8,
+            label="the curve the size model follows\n(monotone cubic in log-log)")
+    cal = ~held & ~curve_only
     ax.errorbar(d[cal], ref.u_ref.values[cal], yerr=ref.u_ref_std.values[cal], fmt="s", color="k",
                 capsize=3, label="u_ref(D), calibrated (k searched)")
-    if curve.any():
-        ax.errorbar(d[curve], ref.u_ref.values[curve], yerr=ref.u_ref_std.values[curve], fmt="o", color="k",
-                    mfc="none", capsize=3, label="u_ref(D), curve only")
+    if curve_only.any():
+        ax.errorbar(d[curve_only], ref.u_ref.values[curve_only], yerr=ref.u_ref_std.values[curve_only],
+                    fmt="o", color="k", mfc="none", capsize=3, label="u_ref(D), curve only")
     ax.errorbar(d[held], ref.u_ref.values[held], yerr=ref.u_ref_std.values[held], fmt="D", color="tab:red",
                 mfc="none", capsize=3, label="u_ref(D), held out")
     ax.set_xscale("log")
@@ -42,7 +45,7 @@ def fig_reference(ref):
     ax.set_xlabel("droplet diameter D (mm)")
     ax.set_ylabel("terminal velocity (m/s)")
     ax.set_title(f"reference: l0 = {ref.attrs['l0_mm']:g} mm, k = {ref.attrs['k']:.4g}", fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="center right")
     ax.grid(alpha=0.3)
     save_png_pdf(fig, sm.output.u_ref, sm.output.u_ref_pdf)
 
@@ -80,7 +83,7 @@ def fig_map(km):
 
 def fig_check(chk, flow):
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9.0, 3.6))
-    style = {"constant": ("o--", "constant k (4.8 mm's k_opt)"), "size": ("s-", "size-aware k")}
+    style = {"constant": ("o--", "constant k"), "size": ("s-", "size-aware k")}
     colours = {d: c for d, c in zip(chk.diameter_mm.values, ("tab:blue", "tab:orange", "tab:green"),
                                     strict=False)}
     for m in chk.k_model.values:
@@ -100,7 +103,10 @@ def fig_check(chk, flow):
     a1.minorticks_off()
     a1.set_xlabel("l0 (mm)")
     a1.set_ylabel("error of the terminal velocity against u_ref(D) (%)")
-    a1.legend(fontsize=6.5)
+    lo, hi = a1.get_ylim()
+    a1.set_ylim(lo, hi + 0.4 * (hi - lo))     # room above the lines for the legend
+    a1.legend(fontsize=6.5, loc="upper center", ncol=2, title="constant k: the 4.8 mm droplet's k_opt",
+              title_fontsize=6.5)
     a1.grid(alpha=0.3)
     l0_colour = {l0: c for l0, c in zip(sorted(set(np.round(flow.l0_mm.values, 3))),
                                          ("tab:blue", "tab:orange", "tab:red", "tab:green"), strict=False)}
@@ -118,7 +124,9 @@ def fig_check(chk, flow):
     a2.plot(qs[o], flow.reference_vx_mean.values[o], "k*-", ms=8, label="reference (l0 = 0.2 mm)")
     a2.set_xlabel("inflow Q (mm$^2$/s)")
     a2.set_ylabel("mean crossing velocity at the line (m/s)")
-    a2.legend(fontsize=6.5)
+    lo, hi = a2.get_ylim()
+    a2.set_ylim(lo, hi + 0.45 * (hi - lo))     # room above the lines for the legend
+    a2.legend(fontsize=6.5, loc="upper center", ncol=2)
     a2.grid(alpha=0.3)
     fig.tight_layout()
     save_png_pdf(fig, sm.output.check, sm.output.check_pdf)
