@@ -47,3 +47,41 @@ def test_too_few_particles_above_the_first_layer_is_nan():
     assert math.isnan(fit["theta_deg"])
     with pytest.raises(ValueError):
         CA.fit_sphere(film[:3])
+
+
+def test_coarse_sessile_drops_order_by_their_contact_angle():
+    """Real physics, coarse and short (issue 14's "a sessile drop's angle (coarse, short)", a
+    few seconds): the 4.8 mm sphere at l0 = 0.8 mm (113 particles) on the horizontal plane
+    for 0.1 s, the cap fitted every 10 ms from 60 ms. At this l0 a 60 deg cap would be 3.5 l0
+    high, within the wall's range re = 3.1 l0: the drop spreads into one layer (every
+    particle at z = l0 from 50 ms on; no cap, theta_fit NaN), the smallest angle there is;
+    90 deg fits 92 +- 6 deg, 120 deg 122 +- 8 (the 0.5 s runs: 91.7 and 119.6; README
+    "Three dimensions: sessile drops"). Checked: the 60 deg drop is a film, 90 deg within 70
+    to 115 deg, 120 deg above 100 deg and above 90 deg's fit."""
+    from mps.tools.sessile3d import sessile_run
+    fit = {th: sessile_run(0.8, th, t_end_s=0.1, sample_dt_s=0.01, window_s=0.045)
+           for th in (60.0, 90.0, 120.0)}
+    for r in fit.values():
+        assert r["status"] == "ok" and r["detached"] == 0
+    assert math.isnan(fit[60.0]["theta_fit_deg"])
+    assert fit[60.0]["cz_mm"] == pytest.approx(0.8, abs=0.01)
+    assert 70.0 < fit[90.0]["theta_fit_deg"] < 115.0
+    assert fit[120.0]["theta_fit_deg"] > max(100.0, fit[90.0]["theta_fit_deg"])
+    assert fit[60.0]["cz_mm"] < fit[90.0]["cz_mm"] < fit[120.0]["cz_mm"]
+
+
+@pytest.mark.slow
+def test_sessile_drops_order_by_their_contact_angle():
+    """Real physics, short (about 30 s): the 4.8 mm sphere at l0 = 0.5 mm (463 particles),
+    where a 60 deg cap (4.5 l0 high) forms, on the horizontal plane for 0.1 s at theta = 60,
+    90 and 120 deg, the cap fitted every 10 ms from 60 ms. The 0.5 s runs settle by 0.3 s to
+    57.6 / 95.3 / 111.4 deg; at 0.1 s they are 57 / 100 / 111 deg. Checked: 60 deg fits at
+    least 30 deg below 120 deg, and 90 deg within 75 to 115 deg."""
+    from mps.tools.sessile3d import sessile_run
+    fit = {th: sessile_run(0.5, th, t_end_s=0.1, sample_dt_s=0.01, window_s=0.045)
+           for th in (60.0, 90.0, 120.0)}
+    for r in fit.values():
+        assert r["status"] == "ok" and r["detached"] == 0
+    assert fit[60.0]["theta_fit_deg"] < fit[120.0]["theta_fit_deg"] - 30.0
+    assert 75.0 < fit[90.0]["theta_fit_deg"] < 115.0
+    assert fit[60.0]["cz_mm"] < fit[90.0]["cz_mm"] < fit[120.0]["cz_mm"]

@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from .. import params as P
-from ..contact_angle import cap_contact_angle
+from ..contact_angle import cap_contact_angle, lattice_cap
 from ..scenes.droplet import droplet_positions_3d
 from ..simulation import Simulation
 from ..wall import plane_wall
@@ -46,6 +46,19 @@ def main_cluster_points(sim):
     return sim.pos[:n][keep].copy(), int(n - keep.sum())
 
 
+def _nanmean(a):
+    """Mean of the finite values, NaN (no warning) when there are none (a film: no cap)."""
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if len(a) else math.nan
+
+
+def _nanstd(a):
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.std()) if len(a) else math.nan
+
+
 def settle_time(times, thetas, czs, th_mean, cz_mean, l0, block=SETTLE_BLOCK):
     """The start of the first block of `block` samples from which on every block's mean fitted
     angle is within SETTLE_DEG of th_mean and its mean centroid height within SETTLE_CZ_L0 l0
@@ -57,7 +70,7 @@ def settle_time(times, thetas, czs, th_mean, cz_mean, l0, block=SETTLE_BLOCK):
     ok = []
     for b in range(nb):
         s = slice(b * block, (b + 1) * block)
-        ok.append(abs(np.nanmean(thetas[s]) - th_mean) <= SETTLE_DEG
+        ok.append(abs(_nanmean(thetas[s]) - th_mean) <= SETTLE_DEG
                   and abs(np.mean(czs[s]) - cz_mean) <= SETTLE_CZ_L0 * l0)
     if not ok[-1]:
         return math.nan
@@ -68,12 +81,21 @@ def settle_time(times, thetas, czs, th_mean, cz_mean, l0, block=SETTLE_BLOCK):
 
 
 def sessile_run(l0_mm, theta_deg, t_end_s=0.5, sample_dt_s=0.01, window_s=0.2, diameter_mm=4.8,
-                g_m_s2=9.8, k=None):
-    """One sessile drop; returns a dict of the run's numbers and its time series."""
+                g_m_s2=9.8, k=None, start_cap_deg=None):
+    """One sessile drop; returns a dict of the run's numbers and its time series.
+
+    start_cap_deg: None for the sphere start (the 3D droplet scene), else the lattice cap of
+    the sphere's volume meeting the contact plane at this angle (mps.contact_angle.lattice_cap):
+    a drop that has to recede (start below theta) or spread (above it) to its angle."""
     l0 = l0_mm * 1e-3
     k = MODE_C_3D * l0_mm ** 2 if k is None else k
     p = P.Params(l0_m=l0, dim=3).replace(k=k, angle_deg=0.0, theta_deg=theta_deg, g_m_s2=g_m_s2)
     pos0 = droplet_positions_3d(l0, diameter_mm * 1e-3)
+    if start_cap_deg is not None:
+        c = math.cos(math.radians(start_cap_deg))
+        vol = math.pi * (diameter_mm * 1e-3) ** 3 / 6.0
+        radius = (3.0 * vol / (math.pi * (2.0 - 3.0 * c + c ** 3))) ** (1.0 / 3.0)
+        pos0 = lattice_cap(l0, radius, start_cap_deg)
     sim = Simulation(p, pos0, plane_wall())
     n_block = max(1, int(round(sample_dt_s / p.numerics.dt_s)))
     n_total = int(round(t_end_s / p.numerics.dt_s))
@@ -95,13 +117,13 @@ def sessile_run(l0_mm, theta_deg, t_end_s=0.5, sample_dt_s=0.01, window_s=0.2, d
     times, thetas, czs, vols = map(np.asarray, (times, thetas, czs, vols))
     _, detached = main_cluster_points(sim)
     win = times > times[-1] - window_s + 1e-12 if len(times) else np.zeros(0, bool)
-    th_mean = float(np.nanmean(thetas[win])) if win.any() else math.nan
+    th_mean = float(_nanmean(thetas[win])) if win.any() else math.nan
     cz_mean = float(np.mean(czs[win])) if win.any() else math.nan
     settle = settle_time(times, thetas, czs, th_mean, cz_mean, l0)
     return {"l0_mm": l0_mm, "theta_deg": theta_deg, "n": len(pos0), "status": sim.status()[0],
-            "theta_fit_deg": th_mean, "theta_fit_std_deg": float(np.nanstd(thetas[win])) if win.any()
+            "theta_fit_deg": th_mean, "theta_fit_std_deg": float(_nanstd(thetas[win])) if win.any()
             else math.nan, "cz_mm": cz_mean * 1e3, "settle_s": settle,
-            "volume_ratio": float(np.nanmean(vols[win])) if win.any() else math.nan,
+            "volume_ratio": float(_nanmean(vols[win])) if win.any() else math.nan,
             "detached": detached, "wall_s": wall, "steps": int(done),
             "times": times, "thetas": thetas, "cz": czs}
 
@@ -128,6 +150,9 @@ def main(argv=None):
     ap.add_argument("--window", type=float, default=0.2, help="s at the end averaged")
     ap.add_argument("--diameter", type=float, default=4.8, help="mm, the starting sphere")
     ap.add_argument("--g", type=float, default=9.8, help="m/s^2 (0: no gravity)")
+    ap.add_argument("--k", type=float, default=None, help="Hattori's k (default 13.270 l0^2)")
+    ap.add_argument("--start-cap", type=float, default=None,
+                    help="deg: start from a lattice cap of this angle (default: the sphere)")
     ap.add_argument("--series", action="store_true", help="print theta_fit and centroid z vs time")
     ap.add_argument("--csv", default=None, help="write the table's numbers here")
     a = ap.parse_args(argv)
@@ -135,7 +160,8 @@ def main(argv=None):
         runs = []
         for l0 in a.l0:
             for th in a.theta:
-                r = sessile_run(l0, th, a.t_end, a.sample, a.window, a.diameter, a.g)
+                r = sessile_run(l0, th, a.t_end, a.sample, a.window, a.diameter, a.g, a.k,
+                                 a.start_cap)
                 runs.append(r)
                 print(f"l0 = {l0:g} mm theta = {th:g}: theta_fit = {r['theta_fit_deg']:.1f} deg, "
                       f"{r['status']}, {r['wall_s']:.1f} s", file=sys.stderr, flush=True)
@@ -146,7 +172,9 @@ def main(argv=None):
     except P.ParameterError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"Sessile drops in 3D: D = {a.diameter:g} mm sphere start, alpha = 0, g = {a.g:g} m/s^2, "
+    start = "sphere" if a.start_cap is None else f"{a.start_cap:g} deg lattice cap"
+    print(f"Sessile drops in 3D: D = {a.diameter:g} mm, {start} start, alpha = 0, g = {a.g:g} m/s^2, "
+          f"k = {'13.270 l0^2' if a.k is None else a.k}, "
           f"{a.t_end:g} s, theta_fit the mean over the last {a.window:g} s")
     print("\n".join(table_rows(runs)))
     if a.csv:
