@@ -18,8 +18,10 @@ R and plane is returned with the angle: it should be near N l0^3, a check of the
 offsets taken together (a plane at z = l0 or a sphere through the centres lose a layer).
 
 The outer particles: from a first sphere fit to all particles above the first layer, the
-directions from its centre are binned on equal-area cells of about l0 / R_c each, and in each
-bin the particle farthest from the centre is taken (the 3D analogue of the 2D analysis' front-
+directions from its centre are binned on equal-area cells spanning about BIN_L0 = 1.5 l0 of the
+cap each, and in each bin the particle farthest from the centre is taken, of the bins whose
+direction meets the sphere above the cut z = 1.5 l0 (below it the farthest particle is the cut,
+not the cap) (the 3D analogue of the 2D analysis' front-
 and rear-most particle of each row, mps/study/analysis.py `contact_angles`); the sphere is
 fitted to those by linear least squares (x^2 + y^2 + z^2 = 2 a.x + c), then the outer set is
 taken again from the new centre, a few times over. Particles in the first layer (z < 1.5 l0)
