@@ -85,3 +85,15 @@ def test_sessile_drops_order_by_their_contact_angle():
     assert fit[60.0]["theta_fit_deg"] < fit[120.0]["theta_fit_deg"] - 30.0
     assert 75.0 < fit[90.0]["theta_fit_deg"] < 115.0
     assert fit[60.0]["cz_mm"] < fit[90.0]["cz_mm"] < fit[120.0]["cz_mm"]
+
+
+def test_sessile_tool_prints_the_table(tmp_path, capsys):
+    """python -m mps.tools.sessile3d: a Markdown row per run and the CSV; bad input exits 2."""
+    from mps.tools.sessile3d import main
+    out = tmp_path / "s.csv"
+    assert main(["--l0", "1.0", "--theta", "90", "--t-end", "0.03", "--window", "0.02",
+                 "--csv", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| 1 | 58 | 90 |" in text and out.exists()
+    assert main(["--l0", "6.0", "--theta", "90", "--t-end", "0.03"]) == 2
+    assert "no particle" in capsys.readouterr().err

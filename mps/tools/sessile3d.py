@@ -1,7 +1,7 @@
 """Sessile drops in 3D: the contact angle fitted to the cap against Young's theta (issue 14
 item 2; README "Three dimensions: sessile drops", docs/design.md §5.2).
 
-    python -m mps.tools.sessile3d [--l0 0.6 0.5] [--theta 60 90 120] [--t-end 0.5]
+    python -m mps.tools.sessile3d [--l0 0.5 0.4] [--theta 60 90 120] [--t-end 0.5]
                                   [--diameter 4.8] [--g 9.8] [--csv FILE]
 
 Each run: the 3D droplet scene (a sphere of D on the plane z = 0, mps.scenes.droplet) at
@@ -143,7 +143,7 @@ def table_rows(runs):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--l0", type=float, nargs="+", default=[0.6, 0.5], help="mm")
+    ap.add_argument("--l0", type=float, nargs="+", default=[0.5, 0.4], help="mm")
     ap.add_argument("--theta", type=float, nargs="+", default=[60.0, 90.0, 120.0], help="deg")
     ap.add_argument("--t-end", type=float, default=0.5, help="s")
     ap.add_argument("--sample", type=float, default=0.01, help="s between cap fits")
