@@ -1,0 +1,603 @@
+"""Aggregation multigrid preconditioner for the pressure Poisson equation (issue 13 item 3).
+
+The PPE matrix of a step (mps/pressure.py: A = D + U + U^T, its diagonal
+a_diag and strict upper triangle in CSR u_start, u_col, u_val, one row per
+non-surface particle) is solved by CG with the SSOR preconditioner; its
+iterations grow with the size of the connected body (13.9 / 24.5 / 33.1 / 44
+at 452 / 1,810 / 3,693 / 10^4 particles). This module is a preconditioner
+whose iterations do not grow with N, for large bodies.
+
+Design
+------
+* Unsmoothed (piecewise-constant) aggregation, built from the matrix alone:
+  greedy aggregates of at most ``agg_size`` rows (4 in 2D: about a 2 x 2
+  patch of particles; the stencil of re = 3.1 l0 is wide, so aggregating a
+  row with all its neighbours, as classical aggregation does, would coarsen
+  by ~25 and ruin the convergence). A seed (the first free row in the
+  matrix's row order, which is the neighbour list's cell order) takes the
+  free row most strongly coupled to the aggregate (largest sum of -a_ij to
+  its members) until it is full; a row left alone joins the neighbouring
+  aggregate it is most strongly coupled to. No random numbers, no
+  floating-point ties broken by anything but the row index: the hierarchy
+  and hence the solution are deterministic.
+* Galerkin coarse matrix Ac = P^T A P (sums of the fine entries between two
+  aggregates), stored in the same upper-CSR + diagonal form, so one set of
+  kernels serves every level. Piecewise-constant P keeps Ac an M-matrix
+  (negative off-diagonal, non-negative row sums), SPD like A.
+* Recursion until a level has at most ``max_coarse`` rows (or stops
+  coarsening); the coarsest level is solved by a dense Cholesky factor
+  (at most DENSE_MAX rows; a larger coarsest level, which only an
+  uncoarsenable matrix gives, gets two symmetric Gauss-Seidel sweeps).
+* Smoother: one forward Gauss-Seidel sweep before the coarse correction and
+  one backward sweep after it (the adjoint), so every cycle is a symmetric
+  positive definite preconditioner for CG. Pre-smoothing from a zero start
+  costs one sweep and its residual b - A x = -U x one more (the lower part
+  is exactly cancelled); post-smoothing is b - L x then a backward sweep.
+  That is 4 passes over the upper entries of a level per visit.
+* W-cycle by default (``gamma`` = 2 coarse corrections per level): with
+  unsmoothed aggregation a V-cycle's convergence decays with the number of
+  levels, the W-cycle's does not; with a coarsening ratio of about 4 its
+  coarse levels cost about as much again as the finest (sum of (2/4)^l).
+  ``gamma = 1`` gives the V-cycle (measured in mps/tools/preconditioner_scaling).
+
+Stopping rule of pcg_multilevel
+-------------------------------
+``rule = 0`` (the default, the semantics of mps.pressure.pcg): stop when the
+preconditioned residual norm ||r||_{M^-1} = sqrt(r^T M^-1 r) <= tol ||b||_{M^-1}.
+pcg's test ||rhat||_Dt <= tol ||bhat||_Dt is exactly this with M = SSOR
+(rhat^T Dt rhat = r^T (Dt+U)^-1 Dt (Dt+L)^-1 r = r^T M_SSOR^-1 r); here M is
+the multigrid cycle, and ||b||_{M^-1} costs one extra cycle per solve.
+With M ~ A, ||r||_{M^-1} ~ ||x - x*||_A: the test is a relative energy-norm
+error, and the true relative residual ||b - Ax|| / ||b|` it gives is
+measured by the scaling tool, next to pcg's.
+``rule = 1``: stop when the true relative residual ||r||_2 <= tol ||b||_2
+(the recursively updated r; no extra cycle).
+Both return the iteration count, -1 when not converged in max_iter, -2 on
+a non-finite residual, as pcg does.
+
+How to plug it in (not done here: mps/pressure.py and mps/timestep.py are
+being refactored)
+-------------------------------------------------------------------------
+In solve_pressure, after poisson_system has returned n_rows (and
+u_start[n_rows] = nnz):
+
+    if n_rows >= ML_MIN_ROWS:
+        nl = ml_setup(n_rows, u_start, u_col, u_val, a_diag, AGG_SIZE, MAX_COARSE,
+                      lev, c_start, c_col, c_val, c_diag, agg, chol, iscr, fscr)
+        its = pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.cg_tol,
+                             cfg.cg_max_iter, 0, GAMMA, lev, c_start, c_col, c_val, c_diag,
+                             agg, chol, vec, cgw) if nl > 0 else pcg(...)   # nl < 0: work too small
+    else:
+        its = pcg(... the SSOR solve as today ...)
+
+The threshold is on n_rows of the whole system (one connected body dominates
+a droplet; for many bodies the multigrid is still correct, the aggregates
+never cross bodies since they follow couplings). ML_MIN_ROWS is measured by
+``python -m mps.tools.preconditioner_scaling`` (see its output; the module
+constant below is that measurement). Work arrays, from make_ml_work(n_cap,
+nnz_cap) for at most n_cap rows and nnz_cap upper entries (the Work's
+capacity c and the growable list's length m):
+
+    lev     int64 (MAX_LEVELS, 4)         per level: rows, row offset, start offset, unused
+    c_start int64 (2 n_cap + MAX_LEVELS)  coarse levels' CSR starts (absolute into c_col)
+    c_col   int64 (nnz_cap + 64)          coarse levels' upper columns (level-local)
+    c_val   float (nnz_cap + 64)
+    c_diag  float (2 n_cap + 64)
+    agg     int64 (2 n_cap + 64)          aggregate of each row of each level but the last
+    chol    float (DENSE_MAX^2)           the coarsest level's Cholesky factor
+    iscr    int64 (5 n_cap + 2 nnz_cap + 8), fscr float (2 nnz_cap + n_cap)  setup scratch
+    vec     float (3, 2 n_cap + 64)       x, b, r of every level (level 0 included)
+    cgw     float (4, n_cap)              r, z, p, q of the outer CG
+
+About 2 n_cap ints and floats per level-sum plus (3 ints + 3 floats) per
+upper entry: a few times the matrix itself. ml_setup returns the number of
+levels, or -1 when c_col/c_val are too short (grow them; measured total
+coarse nnz is ~0.2-0.3 nnz) -- the caller then falls back to pcg. The
+matrix changes every step, so ml_setup runs every solve; its cost is
+measured separately by the scaling tool.
+"""
+
+import numpy as np
+from numba import njit
+
+MAX_LEVELS = 16
+DENSE_MAX = 400      # largest coarsest level solved by a dense Cholesky factor
+AGG_SIZE = 4         # rows per aggregate (2D; 8 would be the 3D analogue)
+MAX_COARSE = 80      # stop coarsening at this many rows
+GAMMA = 2            # coarse corrections per level: 1 V-cycle, 2 W-cycle
+ML_MIN_ROWS = 3000   # size switch (rows), from mps.tools.preconditioner_scaling
+
+
+def make_ml_work(n_cap, nnz_cap):
+    """Work arrays for ml_setup / pcg_multilevel: (lev, c_start, c_col, c_val, c_diag, agg, chol,
+    iscr, fscr, vec, cgw), sized for n_cap rows and nnz_cap upper entries."""
+    n = int(n_cap)
+    m = int(nnz_cap)
+    rows = 2 * n + 64
+    return (np.zeros((MAX_LEVELS, 4), np.int64), np.zeros(rows + MAX_LEVELS, np.int64),
+            np.zeros(m + 64, np.int64), np.zeros(m + 64), np.zeros(rows), np.zeros(rows, np.int64),
+            np.zeros(DENSE_MAX * DENSE_MAX), np.zeros(5 * n + 2 * m + 8, np.int64),
+            np.zeros(2 * m + n), np.zeros((3, rows)), np.zeros((4, max(n, 1))))
+
+
+# ---------------------------------------------------------------- setup
+
+
+@njit(cache=True)
+def _full_csr(n, us, uc, uv, fstart, fcol, fval, cur):
+    """Both triangles of the strict off-diagonal part, in CSR (fstart, fcol, fval)."""
+    for k in range(n + 1):
+        fstart[k] = 0
+    for k in range(n):
+        fstart[k + 1] += us[k + 1] - us[k]
+        for a in range(us[k], us[k + 1]):
+            fstart[uc[a] + 1] += 1
+    for k in range(n):
+        fstart[k + 1] += fstart[k]
+    for k in range(n):
+        cur[k] = fstart[k]
+    for k in range(n):
+        for a in range(us[k], us[k + 1]):
+            j = uc[a]
+            v = uv[a]
+            fcol[cur[k]] = j
+            fval[cur[k]] = v
+            cur[k] += 1
+            fcol[cur[j]] = k
+            fval[cur[j]] = v
+            cur[j] += 1
+
+
+@njit(cache=True)
+def _aggregate(n, fstart, fcol, fval, size_cap, agg, mark, cand, memb, acc):
+    """Greedy aggregates of at most size_cap rows by strength -a_ij; returns their count.
+
+    agg[i] receives the aggregate of row i. mark, cand, memb (int, n) and acc
+    (float, n) are scratch.
+    """
+    for i in range(n):
+        agg[i] = -1
+        mark[i] = -1
+    nc = 0
+    for i in range(n):
+        if agg[i] >= 0:
+            continue
+        agg[i] = nc
+        memb[0] = i
+        n_m = 1
+        n_cand = 0
+        new = i
+        while n_m < size_cap:
+            # add the free neighbours of the newest member to the candidates
+            for a in range(fstart[new], fstart[new + 1]):
+                j = fcol[a]
+                if agg[j] >= 0:
+                    continue
+                if mark[j] != i:
+                    mark[j] = i
+                    acc[j] = 0.0
+                    cand[n_cand] = j
+                    n_cand += 1
+                acc[j] -= fval[a]
+            best = -1
+            best_s = 0.0
+            for c in range(n_cand):
+                j = cand[c]
+                if agg[j] < 0 and (acc[j] > best_s or (acc[j] == best_s and best >= 0 and j < best)):
+                    best = j
+                    best_s = acc[j]
+            if best < 0:
+                break
+            agg[best] = nc
+            memb[n_m] = best
+            n_m += 1
+            new = best
+        if n_m == 1:
+            # alone: join the neighbouring aggregate it is most strongly coupled to
+            best = -1
+            best_s = 0.0
+            for a in range(fstart[i], fstart[i + 1]):
+                s = -fval[a]
+                if s > best_s:
+                    best_s = s
+                    best = fcol[a]
+            if best >= 0:
+                agg[i] = agg[best]
+                continue
+        nc += 1
+    return nc
+
+
+@njit(cache=True)
+def _galerkin(n, diag, fstart, fcol, fval, agg, nc, mstart, mlist, mark, slot, cs, cc, cv, cd, nnz0,
+              cap):
+    """Ac = P^T A P for piecewise-constant P: upper CSR (cs, cc, cv; absolute
+    indices from nnz0) and diagonal cd. Returns the end of the entries, or -1
+    past cap."""
+    for c in range(nc + 1):
+        mstart[c] = 0
+    for i in range(n):
+        mstart[agg[i] + 1] += 1
+    for c in range(nc):
+        mstart[c + 1] += mstart[c]
+    for c in range(nc):
+        slot[c] = mstart[c]
+    for i in range(n):
+        mlist[slot[agg[i]]] = i
+        slot[agg[i]] += 1
+    for c in range(nc):
+        mark[c] = -1
+    m = nnz0
+    for c in range(nc):
+        cs[c] = m
+        d = 0.0
+        for t in range(mstart[c], mstart[c + 1]):
+            i = mlist[t]
+            d += diag[i]
+            for a in range(fstart[i], fstart[i + 1]):
+                cj = agg[fcol[a]]
+                v = fval[a]
+                if cj == c:
+                    d += v
+                elif cj > c:
+                    if mark[cj] != c:
+                        if m >= cap:
+                            return -1
+                        mark[cj] = c
+                        slot[cj] = m
+                        cc[m] = cj
+                        cv[m] = v
+                        m += 1
+                    else:
+                        cv[slot[cj]] += v
+        cd[c] = d
+    cs[nc] = m
+    return m
+
+
+@njit(cache=True)
+def _cholesky(n, us, uc, uv, d, chol):
+    """Dense lower Cholesky factor of the level's matrix into chol (n x n, row major)."""
+    for k in range(n * n):
+        chol[k] = 0.0
+    for k in range(n):
+        chol[k * n + k] = d[k]
+        for a in range(us[k], us[k + 1]):
+            j = uc[a]
+            chol[j * n + k] = uv[a]    # lower triangle: row j > k, column k
+    for j in range(n):
+        s = chol[j * n + j]
+        for k in range(j):
+            s -= chol[j * n + k] * chol[j * n + k]
+        ljj = np.sqrt(s)
+        chol[j * n + j] = ljj
+        for i in range(j + 1, n):
+            s = chol[i * n + j]
+            for k in range(j):
+                s -= chol[i * n + k] * chol[j * n + k]
+            chol[i * n + j] = s / ljj
+
+
+@njit(cache=True)
+def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c_start, c_col, c_val,
+             c_diag, agg, chol, iscr, fscr):
+    """Build the aggregation hierarchy of A = D + U + U^T. Returns the number of levels (>= 1),
+    or -1 when c_col / c_val are too short.
+
+    Level 0 is the given matrix (not copied); levels >= 1 go into c_* (and
+    -1 is returned when they are too short) with
+    lev[l] = (rows, row offset into c_diag / agg / vec, offset into c_start, 0).
+    The coarsest level's Cholesky factor goes into chol when it has at most
+    DENSE_MAX rows.
+    """
+    cap = c_col.shape[0]
+    lev[0, 0] = n_rows
+    lev[0, 1] = 0
+    lev[0, 2] = 0
+    n_lev = 1
+    ro = n_rows          # row offset of the next level
+    so = 0               # offset of the next level's starts in c_start
+    m = 0                # coarse entries used
+    n = n_rows
+    while n > max_coarse and n_lev < MAX_LEVELS:
+        l = n_lev - 1
+        if l == 0:
+            us = u_start
+            uc = u_col
+            uv = u_val
+            d = a_diag
+        else:
+            us = c_start[lev[l, 2]:lev[l, 2] + n + 1]
+            uc = c_col
+            uv = c_val
+            d = c_diag[lev[l, 1]:lev[l, 1] + n]
+        nnz = us[n] - us[0]
+        # scratch: full CSR of the level, then aggregation / Galerkin arrays
+        fstart = iscr[0:n + 1]
+        i1 = n + 1
+        fcol = iscr[i1:i1 + 2 * nnz]
+        i2 = i1 + 2 * nnz
+        cur = iscr[i2:i2 + n]
+        mark = iscr[i2 + n:i2 + 2 * n]
+        cand = iscr[i2 + 2 * n:i2 + 3 * n]
+        memb = iscr[i2 + 3 * n:i2 + 4 * n]
+        fval = fscr[0:2 * nnz]
+        acc = fscr[2 * nnz:2 * nnz + n]
+        _full_csr(n, us, uc, uv, fstart, fcol, fval, cur)   # starts may be absolute offsets
+        ag = agg[lev[l, 1]:lev[l, 1] + n]
+        nc = _aggregate(n, fstart, fcol, fval, agg_size, ag, mark, cand, memb, acc)
+        if nc >= n or nc < 1:
+            break
+        if ro + nc > c_diag.shape[0] or so + nc + 1 > c_start.shape[0]:
+            return -1
+        lev[n_lev, 0] = nc
+        lev[n_lev, 1] = ro
+        lev[n_lev, 2] = so
+        m = _galerkin(n, d, fstart, fcol, fval, ag, nc, cur, cand, mark, memb,
+                      c_start[so:so + nc + 1], c_col, c_val, c_diag[ro:ro + nc], m, cap)
+        if m < 0:
+            return -1
+        ro += nc
+        so += nc + 1
+        n_lev += 1
+        n = nc
+        if 5 * nc > 4 * lev[n_lev - 2, 0]:   # coarsening stalls: stop here
+            break
+    if n_lev > 1 and n <= DENSE_MAX:
+        l = n_lev - 1
+        _cholesky(n, c_start[lev[l, 2]:lev[l, 2] + n + 1], c_col, c_val,
+                  c_diag[lev[l, 1]:lev[l, 1] + n], chol)
+    return n_lev
+
+
+
+# ---------------------------------------------------------------- cycle
+
+
+@njit(cache=True)
+def _fwd_gs_zero(n, us, uc, uv, d, b, x, t):
+    """x = (D + L)^-1 b (a forward Gauss-Seidel sweep from x = 0), column form; t is scratch."""
+    for k in range(n):
+        t[k] = b[k]
+    for k in range(n):
+        xk = t[k] / d[k]
+        x[k] = xk
+        for a in range(us[k], us[k + 1]):
+            t[uc[a]] -= uv[a] * xk
+
+
+@njit(cache=True)
+def _resid_after_fwd(n, us, uc, uv, x, r):
+    """r = b - A x = -U x when (D + L) x = b."""
+    for k in range(n):
+        s = 0.0
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * x[uc[a]]
+        r[k] = s
+
+
+@njit(cache=True)
+def _resid(n, us, uc, uv, d, b, x, r):
+    """r = b - A x, the symmetric product from the upper storage."""
+    for k in range(n):
+        r[k] = b[k] - d[k] * x[k]
+    for k in range(n):
+        s = 0.0
+        xk = x[k]
+        for a in range(us[k], us[k + 1]):
+            j = uc[a]
+            s += uv[a] * x[j]
+            r[j] -= uv[a] * xk
+        r[k] -= s
+
+
+@njit(cache=True)
+def _bwd_gs(n, us, uc, uv, d, b, x, t):
+    """One backward Gauss-Seidel sweep on A x = b in place: x = (D + U)^-1 (b - L x)."""
+    for k in range(n):
+        t[k] = b[k]
+    for k in range(n):
+        xk = x[k]
+        for a in range(us[k], us[k + 1]):
+            t[uc[a]] -= uv[a] * xk
+    for k in range(n - 1, -1, -1):
+        s = t[k]
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * x[uc[a]]
+        x[k] = s / d[k]
+
+
+@njit(cache=True)
+def _fwd_gs(n, us, uc, uv, d, b, x, t):
+    """One forward Gauss-Seidel sweep on A x = b in place: x = (D + L)^-1 (b - U x)."""
+    for k in range(n):
+        s = b[k]
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * x[uc[a]]
+        t[k] = s
+    for k in range(n):
+        xk = t[k] / d[k]
+        x[k] = xk
+        for a in range(us[k], us[k + 1]):
+            t[uc[a]] -= uv[a] * xk
+
+
+@njit(cache=True)
+def _chol_solve(n, chol, b, x):
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= chol[i * n + k] * x[k]
+        x[i] = s / chol[i * n + i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= chol[k * n + i] * x[k]
+        x[i] = s / chol[i * n + i]
+
+
+@njit(cache=True)
+def _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag):
+    n = lev[l, 0]
+    if l == 0:
+        return n, u_start, u_col, u_val, a_diag
+    so = lev[l, 2]
+    ro = lev[l, 1]
+    return n, c_start[so:so + n + 1], c_col, c_val, c_diag[ro:ro + n]
+
+
+@njit(cache=True)
+def _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, chol, vec):
+    n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag)
+    ro = lev[l, 1]
+    x = vec[0, ro:ro + n]
+    b = vec[1, ro:ro + n]
+    t = vec[2, ro:ro + n]
+    if l > 0 and n <= DENSE_MAX:
+        _chol_solve(n, chol, b, x)
+    else:   # symmetric Gauss-Seidel, twice
+        _fwd_gs_zero(n, us, uc, uv, d, b, x, t)
+        _bwd_gs(n, us, uc, uv, d, b, x, t)
+        _fwd_gs(n, us, uc, uv, d, b, x, t)
+        _bwd_gs(n, us, uc, uv, d, b, x, t)
+
+
+@njit(cache=True)
+def ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg, chol,
+             vec):
+    """One multigrid cycle from zero: vec[0, :n_rows] = M^-1 vec[1, :n_rows].
+
+    gamma coarse corrections per level (1: V-cycle, 2: W-cycle), forward
+    Gauss-Seidel before, backward after: M^-1 is symmetric positive
+    definite. lev[:, 3] counts the corrections. vec[1] of level 0 is kept.
+    """
+    last = n_lev - 1
+    l = 0
+    while True:
+        while l < last:   # down: pre-smooth from zero, restrict the residual
+            n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
+                                      c_diag)
+            ro = lev[l, 1]
+            x = vec[0, ro:ro + n]
+            b = vec[1, ro:ro + n]
+            r = vec[2, ro:ro + n]
+            _fwd_gs_zero(n, us, uc, uv, d, b, x, r)
+            _resid_after_fwd(n, us, uc, uv, x, r)
+            rc = lev[l + 1, 1]
+            nc = lev[l + 1, 0]
+            for c in range(rc, rc + nc):
+                vec[1, c] = 0.0
+            for k in range(n):
+                vec[1, rc + agg[ro + k]] += r[k]
+            lev[l, 3] = 1
+            l += 1
+        _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, chol, vec)
+        down = False
+        while l > 0:      # up: prolong, another coarse correction or post-smooth
+            l -= 1
+            n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
+                                      c_diag)
+            ro = lev[l, 1]
+            rc = lev[l + 1, 1]
+            x = vec[0, ro:ro + n]
+            b = vec[1, ro:ro + n]
+            r = vec[2, ro:ro + n]
+            for k in range(n):
+                x[k] += vec[0, rc + agg[ro + k]]
+            if lev[l, 3] < gamma:
+                _resid(n, us, uc, uv, d, b, x, r)
+                nc = lev[l + 1, 0]
+                for c in range(rc, rc + nc):
+                    vec[1, c] = 0.0
+                for k in range(n):
+                    vec[1, rc + agg[ro + k]] += r[k]
+                lev[l, 3] += 1
+                l += 1
+                down = True
+                break
+            _bwd_gs(n, us, uc, uv, d, b, x, r)
+        if not down:
+            return
+
+
+@njit(cache=True)
+def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, rule, gamma, n_lev, lev,
+                   c_start, c_col, c_val, c_diag, agg, chol, vec, cgw):
+    """CG on A = D + U + U^T preconditioned by the multigrid cycle of ml_setup (n_lev levels).
+
+    x holds the start and receives the answer. rule 0: stop when
+    r^T M^-1 r <= tol^2 b^T M^-1 b (pcg's semantics with M the cycle; one
+    extra cycle for b); rule 1: when r^T r <= tol^2 b^T b. cgw is a work
+    array (4, >= n_rows) (rows 0, 2, 3: r, p, q). Returns the iteration
+    count, -1 when not converged in max_iter, -2 on a non-finite residual.
+    """
+    r = cgw[0]
+    p = cgw[2]
+    q = cgw[3]
+    _resid(n_rows, u_start, u_col, u_val, a_diag, b, x, r)
+    if rule == 0:
+        for k in range(n_rows):
+            vec[1, k] = b[k]
+        ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg,
+                 chol, vec)
+        bnorm2 = 0.0
+        for k in range(n_rows):
+            bnorm2 += b[k] * vec[0, k]
+    else:
+        bnorm2 = 0.0
+        for k in range(n_rows):
+            bnorm2 += b[k] * b[k]
+    lim2 = tol * tol * bnorm2
+    for k in range(n_rows):
+        vec[1, k] = r[k]
+    ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg, chol,
+             vec)
+    rz = 0.0
+    rr = 0.0
+    for k in range(n_rows):
+        zk = vec[0, k]
+        p[k] = zk
+        rz += r[k] * zk
+        rr += r[k] * r[k]
+    crit = rz if rule == 0 else rr
+    if not (crit > lim2 and bnorm2 > 0.0):
+        return 0
+    for it in range(1, max_iter + 1):
+        # q = A p
+        for k in range(n_rows):
+            q[k] = a_diag[k] * p[k]
+        for k in range(n_rows):
+            s = 0.0
+            pk = p[k]
+            for a in range(u_start[k], u_start[k + 1]):
+                j = u_col[a]
+                s += u_val[a] * p[j]
+                q[j] += u_val[a] * pk
+            q[k] += s
+        pq = 0.0
+        for k in range(n_rows):
+            pq += p[k] * q[k]
+        alpha = rz / pq
+        rr = 0.0
+        for k in range(n_rows):
+            x[k] += alpha * p[k]
+            rk = r[k] - alpha * q[k]
+            r[k] = rk
+            vec[1, k] = rk
+            rr += rk * rk
+        if rule == 1 and rr <= lim2:
+            return it
+        ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg,
+                 chol, vec)
+        rz_new = 0.0
+        for k in range(n_rows):
+            rz_new += r[k] * vec[0, k]
+        if not np.isfinite(rz_new):
+            return -2
+        if rule == 0 and rz_new <= lim2:
+            return it
+        beta = rz_new / rz
+        rz = rz_new
+        for k in range(n_rows):
+            p[k] = vec[0, k] + beta * p[k]
+    return -1
