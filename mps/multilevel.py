@@ -109,98 +109,58 @@ ML_MIN_ROWS = 3000   # size switch (rows), from mps.tools.preconditioner_scaling
 
 
 def make_ml_work(n_cap, nnz_cap):
-    """Work arrays for ml_setup / pcg_multilevel: (lev, c_start, c_col, c_val, c_diag, agg, chol,
-    iscr, fscr, vec, cgw), sized for n_cap rows and nnz_cap upper entries."""
+    """The work tuple ml of ml_setup / ml_apply / pcg_multilevel: (lev, c_start, c_col, c_val,
+    c_diag, agg, chol, vec, iscr, fscr, cgw), sized for n_cap rows and nnz_cap upper entries."""
     n = int(n_cap)
     m = int(nnz_cap)
     rows = 2 * n + 64
     return (np.zeros((MAX_LEVELS, 4), np.int64), np.zeros(rows + MAX_LEVELS, np.int64),
             np.zeros(m + 64, np.int64), np.zeros(m + 64), np.zeros(rows), np.zeros(rows, np.int64),
-            np.zeros(DENSE_MAX * DENSE_MAX), np.zeros(5 * n + 2 * m + 8, np.int64),
-            np.zeros(2 * m + n), np.zeros((3, rows)), np.zeros((4, max(n, 1))))
+            np.zeros(DENSE_MAX * DENSE_MAX), np.zeros((3, rows)), np.zeros(6 * n + 2 * m + 8, np.int64),
+            np.zeros(2 * m + 8), np.zeros((4, max(n, 1))))
 
 
 # ---------------------------------------------------------------- setup
 
 
 @njit(cache=True)
-def _full_csr(n, us, uc, uv, fstart, fcol, fval, cur):
-    """Both triangles of the strict off-diagonal part, in CSR (fstart, fcol, fval)."""
-    for k in range(n + 1):
-        fstart[k] = 0
-    for k in range(n):
-        fstart[k + 1] += us[k + 1] - us[k]
-        for a in range(us[k], us[k + 1]):
-            fstart[uc[a] + 1] += 1
-    for k in range(n):
-        fstart[k + 1] += fstart[k]
-    for k in range(n):
-        cur[k] = fstart[k]
-    for k in range(n):
-        for a in range(us[k], us[k + 1]):
-            j = uc[a]
-            v = uv[a]
-            fcol[cur[k]] = j
-            fval[cur[k]] = v
-            cur[k] += 1
-            fcol[cur[j]] = k
-            fval[cur[j]] = v
-            cur[j] += 1
+def _aggregate(n, us, uc, uv, size_cap, agg):
+    """Greedy aggregates of at most size_cap rows from the upper storage alone; returns their count.
 
-
-@njit(cache=True)
-def _aggregate(n, fstart, fcol, fval, size_cap, agg, mark, cand, memb, acc):
-    """Greedy aggregates of at most size_cap rows by strength -a_ij; returns their count.
-
-    agg[i] receives the aggregate of row i. mark, cand, memb (int, n) and acc
-    (float, n) are scratch.
+    Rows are taken in order; every row before a free row i is already in an
+    aggregate, so i's free neighbours are all in its upper row: i seeds an
+    aggregate with its size_cap - 1 most strongly coupled (largest -a_ij)
+    free neighbours. A seed with no free neighbour joins the aggregate of
+    its most strongly coupled upper neighbour (if it has one). Ties go to the
+    first in storage order: deterministic. agg[i] receives i's aggregate.
     """
     for i in range(n):
         agg[i] = -1
-        mark[i] = -1
     nc = 0
     for i in range(n):
         if agg[i] >= 0:
             continue
         agg[i] = nc
-        memb[0] = i
         n_m = 1
-        n_cand = 0
-        new = i
         while n_m < size_cap:
-            # add the free neighbours of the newest member to the candidates
-            for a in range(fstart[new], fstart[new + 1]):
-                j = fcol[a]
-                if agg[j] >= 0:
-                    continue
-                if mark[j] != i:
-                    mark[j] = i
-                    acc[j] = 0.0
-                    cand[n_cand] = j
-                    n_cand += 1
-                acc[j] -= fval[a]
             best = -1
             best_s = 0.0
-            for c in range(n_cand):
-                j = cand[c]
-                if agg[j] < 0 and (acc[j] > best_s or (acc[j] == best_s and best >= 0 and j < best)):
+            for a in range(us[i], us[i + 1]):
+                j = uc[a]
+                if agg[j] < 0 and -uv[a] > best_s:
+                    best_s = -uv[a]
                     best = j
-                    best_s = acc[j]
             if best < 0:
                 break
             agg[best] = nc
-            memb[n_m] = best
             n_m += 1
-            new = best
         if n_m == 1:
-            # alone: join the neighbouring aggregate it is most strongly coupled to
             best = -1
             best_s = 0.0
-            for a in range(fstart[i], fstart[i + 1]):
-                s = -fval[a]
-                if s > best_s:
-                    best_s = s
-                    best = fcol[a]
+            for a in range(us[i], us[i + 1]):
+                if -uv[a] > best_s:
+                    best_s = -uv[a]
+                    best = uc[a]
             if best >= 0:
                 agg[i] = agg[best]
                 continue
@@ -209,11 +169,30 @@ def _aggregate(n, fstart, fcol, fval, size_cap, agg, mark, cand, memb, acc):
 
 
 @njit(cache=True)
-def _galerkin(n, diag, fstart, fcol, fval, agg, nc, mstart, mlist, mark, slot, cs, cc, cv, cd, nnz0,
-              cap):
-    """Ac = P^T A P for piecewise-constant P: upper CSR (cs, cc, cv; absolute
-    indices from nnz0) and diagonal cd. Returns the end of the entries, or -1
-    past cap."""
+def _galerkin(n, us, uc, uv, d, agg, nc, iw, fw, cs, cc, cv, cd, nnz0, cap):
+    """Ac = P^T A P for piecewise-constant P, from the upper storage alone.
+
+    Upper CSR (cs, cc, cv; absolute indices from nnz0) and diagonal cd.
+    The fine upper entries of each aggregate's members, summed per coarse
+    column (a marker array), give a list T of (row, column) pairs in either
+    orientation; T is then bucketed by the smaller index and summed again.
+    iw (int, >= 5 nc + n + 3 + 2 nnz) and fw (float, >= 2 nnz) are scratch.
+    Returns the end of the entries, or -1 past cap.
+    """
+    nnz = us[n] - us[0]
+    mstart = iw[0:nc + 1]
+    mlist = iw[nc + 1:nc + 1 + n]
+    o = nc + 1 + n
+    mark = iw[o:o + nc]
+    slot = iw[o + nc:o + 2 * nc]
+    tstart = iw[o + 2 * nc:o + 3 * nc + 1]
+    bstart = iw[o + 3 * nc + 1:o + 4 * nc + 2]
+    o2 = o + 4 * nc + 2
+    tcol = iw[o2:o2 + nnz]
+    bcol = iw[o2 + nnz:o2 + 2 * nnz]
+    tval = fw[0:nnz]
+    bval = fw[nnz:2 * nnz]
+    # members of each aggregate (counting sort)
     for c in range(nc + 1):
         mstart[c] = 0
     for i in range(n):
@@ -227,32 +206,64 @@ def _galerkin(n, diag, fstart, fcol, fval, agg, nc, mstart, mlist, mark, slot, c
         slot[agg[i]] += 1
     for c in range(nc):
         mark[c] = -1
-    m = nnz0
+        bstart[c] = 0
+    bstart[nc] = 0
+    # T: per aggregate, its members' upper entries summed by coarse column
+    m = 0
     for c in range(nc):
-        cs[c] = m
-        d = 0.0
+        tstart[c] = m
+        dc = 0.0
         for t in range(mstart[c], mstart[c + 1]):
             i = mlist[t]
-            d += diag[i]
-            for a in range(fstart[i], fstart[i + 1]):
-                cj = agg[fcol[a]]
-                v = fval[a]
+            dc += d[i]
+            for a in range(us[i], us[i + 1]):
+                cj = agg[uc[a]]
+                v = uv[a]
                 if cj == c:
-                    d += v
-                elif cj > c:
-                    if mark[cj] != c:
-                        if m >= cap:
-                            return -1
-                        mark[cj] = c
-                        slot[cj] = m
-                        cc[m] = cj
-                        cv[m] = v
-                        m += 1
-                    else:
-                        cv[slot[cj]] += v
-        cd[c] = d
-    cs[nc] = m
-    return m
+                    dc += 2.0 * v
+                elif mark[cj] != c:
+                    mark[cj] = c
+                    slot[cj] = m
+                    tcol[m] = cj
+                    tval[m] = v
+                    m += 1
+                    bstart[min(c, cj) + 1] += 1
+                else:
+                    tval[slot[cj]] += v
+        cd[c] = dc
+    tstart[nc] = m
+    # bucket T by the smaller index (the coarse upper row)
+    for c in range(nc):
+        bstart[c + 1] += bstart[c]
+    for c in range(nc):
+        slot[c] = bstart[c]
+    for c in range(nc):
+        for t in range(tstart[c], tstart[c + 1]):
+            cj = tcol[t]
+            r = min(c, cj)
+            bcol[slot[r]] = max(c, cj)
+            bval[slot[r]] = tval[t]
+            slot[r] += 1
+    # sum duplicates row by row into the coarse upper CSR
+    for c in range(nc):
+        mark[c] = -1
+    e = nnz0
+    for r in range(nc):
+        cs[r] = e
+        for t in range(bstart[r], bstart[r + 1]):
+            cj = bcol[t]
+            if mark[cj] != r:
+                if e >= cap:
+                    return -1
+                mark[cj] = r
+                slot[cj] = e
+                cc[e] = cj
+                cv[e] = bval[t]
+                e += 1
+            else:
+                cv[slot[cj]] += bval[t]
+    cs[nc] = e
+    return e
 
 
 @njit(cache=True)
@@ -279,8 +290,7 @@ def _cholesky(n, us, uc, uv, d, chol):
 
 
 @njit(cache=True)
-def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c_start, c_col, c_val,
-             c_diag, agg, chol, iscr, fscr):
+def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, ml):
     """Build the aggregation hierarchy of A = D + U + U^T. Returns the number of levels (>= 1),
     or -1 when c_col / c_val are too short.
 
@@ -290,6 +300,7 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c
     The coarsest level's Cholesky factor goes into chol when it has at most
     DENSE_MAX rows.
     """
+    lev, c_start, c_col, c_val, c_diag, agg, chol, vec, iscr, fscr, cgw = ml
     cap = c_col.shape[0]
     lev[0, 0] = n_rows
     lev[0, 1] = 0
@@ -311,21 +322,8 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c
             uc = c_col
             uv = c_val
             d = c_diag[lev[l, 1]:lev[l, 1] + n]
-        nnz = us[n] - us[0]
-        # scratch: full CSR of the level, then aggregation / Galerkin arrays
-        fstart = iscr[0:n + 1]
-        i1 = n + 1
-        fcol = iscr[i1:i1 + 2 * nnz]
-        i2 = i1 + 2 * nnz
-        cur = iscr[i2:i2 + n]
-        mark = iscr[i2 + n:i2 + 2 * n]
-        cand = iscr[i2 + 2 * n:i2 + 3 * n]
-        memb = iscr[i2 + 3 * n:i2 + 4 * n]
-        fval = fscr[0:2 * nnz]
-        acc = fscr[2 * nnz:2 * nnz + n]
-        _full_csr(n, us, uc, uv, fstart, fcol, fval, cur)   # starts may be absolute offsets
         ag = agg[lev[l, 1]:lev[l, 1] + n]
-        nc = _aggregate(n, fstart, fcol, fval, agg_size, ag, mark, cand, memb, acc)
+        nc = _aggregate(n, us, uc, uv, agg_size, ag)
         if nc >= n or nc < 1:
             break
         if ro + nc > c_diag.shape[0] or so + nc + 1 > c_start.shape[0]:
@@ -333,8 +331,8 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c
         lev[n_lev, 0] = nc
         lev[n_lev, 1] = ro
         lev[n_lev, 2] = so
-        m = _galerkin(n, d, fstart, fcol, fval, ag, nc, cur, cand, mark, memb,
-                      c_start[so:so + nc + 1], c_col, c_val, c_diag[ro:ro + nc], m, cap)
+        m = _galerkin(n, us, uc, uv, d, ag, nc, iscr, fscr, c_start[so:so + nc + 1], c_col, c_val,
+                      c_diag[ro:ro + nc], m, cap)
         if m < 0:
             return -1
         ro += nc
@@ -354,26 +352,56 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, lev, c
 # ---------------------------------------------------------------- cycle
 
 
+# Hot loops index with np.uint64 (no negative-index wraparound test per access), as
+# mps.pressure.pcg does. (A gather with two partial sums in a while loop, as in pcg's
+# main loop, measured 3x slower here than the plain for loop.)
+
+
 @njit(cache=True)
-def _fwd_gs_zero(n, us, uc, uv, d, b, x, t):
-    """x = (D + L)^-1 b (a forward Gauss-Seidel sweep from x = 0), column form; t is scratch."""
+def _pre_restrict(n, us, uc, uv, d, b, x, t, ag, bc, nc):
+    """Pre-smoothing and restriction: x = (D + L)^-1 b (a forward Gauss-Seidel sweep
+    from x = 0, column form), then bc = P^T (b - A x) = P^T (-U x). t is scratch."""
     for k in range(n):
         t[k] = b[k]
     for k in range(n):
         xk = t[k] / d[k]
         x[k] = xk
         for a in range(us[k], us[k + 1]):
-            t[uc[a]] -= uv[a] * xk
-
-
-@njit(cache=True)
-def _resid_after_fwd(n, us, uc, uv, x, r):
-    """r = b - A x = -U x when (D + L) x = b."""
+            t[np.uint64(uc[a])] -= uv[a] * xk
+    for c in range(nc):
+        bc[c] = 0.0
     for k in range(n):
         s = 0.0
         for a in range(us[k], us[k + 1]):
-            s -= uv[a] * x[uc[a]]
-        r[k] = s
+            s += uv[a] * x[np.uint64(uc[a])]
+        bc[np.uint64(ag[k])] -= s
+
+
+@njit(cache=True)
+def _resid_restrict(n, us, uc, uv, d, b, x, r, ag, bc, nc):
+    """bc = P^T (b - A x); r is scratch."""
+    _resid(n, us, uc, uv, d, b, x, r)
+    for c in range(nc):
+        bc[c] = 0.0
+    for k in range(n):
+        bc[np.uint64(ag[k])] += r[k]
+
+
+@njit(cache=True)
+def _prolong_post(n, us, uc, uv, d, b, x, t, ag, xc):
+    """x += P xc, then one backward Gauss-Seidel sweep: x = (D + U)^-1 (b - L x)."""
+    for k in range(n):
+        t[k] = b[k]
+    for k in range(n):
+        xk = x[k] + xc[np.uint64(ag[k])]
+        x[k] = xk
+        for a in range(us[k], us[k + 1]):
+            t[np.uint64(uc[a])] -= uv[a] * xk
+    for k in range(n - 1, -1, -1):
+        s = t[k]
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * x[np.uint64(uc[a])]
+        x[k] = s / d[k]
 
 
 @njit(cache=True)
@@ -385,41 +413,45 @@ def _resid(n, us, uc, uv, d, b, x, r):
         s = 0.0
         xk = x[k]
         for a in range(us[k], us[k + 1]):
-            j = uc[a]
+            j = np.uint64(uc[a])
             s += uv[a] * x[j]
             r[j] -= uv[a] * xk
         r[k] -= s
 
 
 @njit(cache=True)
-def _bwd_gs(n, us, uc, uv, d, b, x, t):
-    """One backward Gauss-Seidel sweep on A x = b in place: x = (D + U)^-1 (b - L x)."""
+def _prolong(n, x, ag, xc):
     for k in range(n):
-        t[k] = b[k]
-    for k in range(n):
-        xk = x[k]
-        for a in range(us[k], us[k + 1]):
-            t[uc[a]] -= uv[a] * xk
-    for k in range(n - 1, -1, -1):
-        s = t[k]
-        for a in range(us[k], us[k + 1]):
-            s -= uv[a] * x[uc[a]]
-        x[k] = s / d[k]
+        x[k] += xc[np.uint64(ag[k])]
 
 
 @njit(cache=True)
-def _fwd_gs(n, us, uc, uv, d, b, x, t):
-    """One forward Gauss-Seidel sweep on A x = b in place: x = (D + L)^-1 (b - U x)."""
+def _sym_gs(n, us, uc, uv, d, b, x, t, sweeps):
+    """sweeps symmetric Gauss-Seidel sweeps (forward then backward) from x = 0."""
     for k in range(n):
-        s = b[k]
-        for a in range(us[k], us[k + 1]):
-            s -= uv[a] * x[uc[a]]
-        t[k] = s
-    for k in range(n):
-        xk = t[k] / d[k]
-        x[k] = xk
-        for a in range(us[k], us[k + 1]):
-            t[uc[a]] -= uv[a] * xk
+        x[k] = 0.0
+    for _ in range(sweeps):
+        for k in range(n):
+            s = b[k]
+            for a in range(us[k], us[k + 1]):
+                s -= uv[a] * x[np.uint64(uc[a])]
+            t[k] = s
+        for k in range(n):
+            xk = t[k] / d[k]
+            x[k] = xk
+            for a in range(us[k], us[k + 1]):
+                t[np.uint64(uc[a])] -= uv[a] * xk
+        for k in range(n):
+            t[k] = b[k]
+        for k in range(n):
+            xk = x[k]
+            for a in range(us[k], us[k + 1]):
+                t[np.uint64(uc[a])] -= uv[a] * xk
+        for k in range(n - 1, -1, -1):
+            s = t[k]
+            for a in range(us[k], us[k + 1]):
+                s -= uv[a] * x[np.uint64(uc[a])]
+            x[k] = s / d[k]
 
 
 @njit(cache=True)
@@ -455,22 +487,19 @@ def _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_di
     t = vec[2, ro:ro + n]
     if l > 0 and n <= DENSE_MAX:
         _chol_solve(n, chol, b, x)
-    else:   # symmetric Gauss-Seidel, twice
-        _fwd_gs_zero(n, us, uc, uv, d, b, x, t)
-        _bwd_gs(n, us, uc, uv, d, b, x, t)
-        _fwd_gs(n, us, uc, uv, d, b, x, t)
-        _bwd_gs(n, us, uc, uv, d, b, x, t)
+    else:
+        _sym_gs(n, us, uc, uv, d, b, x, t, 2)
 
 
 @njit(cache=True)
-def ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg, chol,
-             vec):
+def ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml):
     """One multigrid cycle from zero: vec[0, :n_rows] = M^-1 vec[1, :n_rows].
 
     gamma coarse corrections per level (1: V-cycle, 2: W-cycle), forward
     Gauss-Seidel before, backward after: M^-1 is symmetric positive
     definite. lev[:, 3] counts the corrections. vec[1] of level 0 is kept.
     """
+    lev, c_start, c_col, c_val, c_diag, agg, chol, vec, iscr, fscr, cgw = ml
     last = n_lev - 1
     l = 0
     while True:
@@ -478,51 +507,40 @@ def ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c
             n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
                                       c_diag)
             ro = lev[l, 1]
-            x = vec[0, ro:ro + n]
-            b = vec[1, ro:ro + n]
-            r = vec[2, ro:ro + n]
-            _fwd_gs_zero(n, us, uc, uv, d, b, x, r)
-            _resid_after_fwd(n, us, uc, uv, x, r)
             rc = lev[l + 1, 1]
             nc = lev[l + 1, 0]
-            for c in range(rc, rc + nc):
-                vec[1, c] = 0.0
-            for k in range(n):
-                vec[1, rc + agg[ro + k]] += r[k]
+            _pre_restrict(n, us, uc, uv, d, vec[1, ro:ro + n], vec[0, ro:ro + n], vec[2, ro:ro + n],
+                          agg[ro:ro + n], vec[1, rc:rc + nc], nc)
             lev[l, 3] = 1
             l += 1
         _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, chol, vec)
         down = False
-        while l > 0:      # up: prolong, another coarse correction or post-smooth
+        while l > 0:      # up: prolong, then another coarse correction or post-smooth
             l -= 1
             n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
                                       c_diag)
             ro = lev[l, 1]
             rc = lev[l + 1, 1]
+            nc = lev[l + 1, 0]
             x = vec[0, ro:ro + n]
             b = vec[1, ro:ro + n]
             r = vec[2, ro:ro + n]
-            for k in range(n):
-                x[k] += vec[0, rc + agg[ro + k]]
-            if lev[l, 3] < gamma:
-                _resid(n, us, uc, uv, d, b, x, r)
-                nc = lev[l + 1, 0]
-                for c in range(rc, rc + nc):
-                    vec[1, c] = 0.0
-                for k in range(n):
-                    vec[1, rc + agg[ro + k]] += r[k]
+            ag = agg[ro:ro + n]
+            if lev[l, 3] < (gamma if l < w_levels else 1):
+                _prolong(n, x, ag, vec[0, rc:rc + nc])
+                _resid_restrict(n, us, uc, uv, d, b, x, r, ag, vec[1, rc:rc + nc], nc)
                 lev[l, 3] += 1
                 l += 1
                 down = True
                 break
-            _bwd_gs(n, us, uc, uv, d, b, x, r)
+            _prolong_post(n, us, uc, uv, d, b, x, r, ag, vec[0, rc:rc + nc])
         if not down:
             return
 
 
 @njit(cache=True)
-def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, rule, gamma, n_lev, lev,
-                   c_start, c_col, c_val, c_diag, agg, chol, vec, cgw):
+def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, rule, gamma, w_levels, n_lev,
+                   ml):
     """CG on A = D + U + U^T preconditioned by the multigrid cycle of ml_setup (n_lev levels).
 
     x holds the start and receives the answer. rule 0: stop when
@@ -531,6 +549,8 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
     array (4, >= n_rows) (rows 0, 2, 3: r, p, q). Returns the iteration
     count, -1 when not converged in max_iter, -2 on a non-finite residual.
     """
+    vec = ml[7]
+    cgw = ml[10]
     r = cgw[0]
     p = cgw[2]
     q = cgw[3]
@@ -538,8 +558,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
     if rule == 0:
         for k in range(n_rows):
             vec[1, k] = b[k]
-        ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg,
-                 chol, vec)
+        ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
         bnorm2 = 0.0
         for k in range(n_rows):
             bnorm2 += b[k] * vec[0, k]
@@ -550,8 +569,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
     lim2 = tol * tol * bnorm2
     for k in range(n_rows):
         vec[1, k] = r[k]
-    ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg, chol,
-             vec)
+    ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
     rz = 0.0
     rr = 0.0
     for k in range(n_rows):
@@ -587,8 +605,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
             rr += rk * rk
         if rule == 1 and rr <= lim2:
             return it
-        ml_apply(n_lev, gamma, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, agg,
-                 chol, vec)
+        ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
         rz_new = 0.0
         for k in range(n_rows):
             rz_new += r[k] * vec[0, k]
