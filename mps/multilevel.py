@@ -290,7 +290,7 @@ def _cholesky(n, us, uc, uv, d, chol):
 
 
 @njit(cache=True)
-def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, ml):
+def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, agg_coarse, max_coarse, ml):
     """Build the aggregation hierarchy of A = D + U + U^T. Returns the number of levels (>= 1),
     or -1 when c_col / c_val are too short.
 
@@ -323,7 +323,7 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, ml):
             uv = c_val
             d = c_diag[lev[l, 1]:lev[l, 1] + n]
         ag = agg[lev[l, 1]:lev[l, 1] + n]
-        nc = _aggregate(n, us, uc, uv, agg_size, ag)
+        nc = _aggregate(n, us, uc, uv, agg_size if l == 0 else agg_coarse, ag)
         if nc >= n or nc < 1:
             break
         if ro + nc > c_diag.shape[0] or so + nc + 1 > c_start.shape[0]:
@@ -358,23 +358,27 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, max_coarse, ml):
 
 
 @njit(cache=True)
-def _pre_restrict(n, us, uc, uv, d, b, x, t, ag, bc, nc):
-    """Pre-smoothing and restriction: x = (D + L)^-1 b (a forward Gauss-Seidel sweep
-    from x = 0, column form), then bc = P^T (b - A x) = P^T (-U x). t is scratch."""
+def _pre_restrict(n, us, uc, uv, d, b, x, r, ag, bc, nc):
+    """Pre-smoothing and restriction in one pass over the upper entries.
+
+    x = (D + U)^-1 b, a backward Gauss-Seidel sweep from x = 0 (row k reads
+    the final x_j, j > k); its residual b - A x = -L x is scattered from
+    each row as soon as x_k is known. Then bc = P^T r.
+    """
     for k in range(n):
-        t[k] = b[k]
-    for k in range(n):
-        xk = t[k] / d[k]
+        r[k] = 0.0
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * x[np.uint64(uc[a])]
+        xk = s / d[k]
         x[k] = xk
         for a in range(us[k], us[k + 1]):
-            t[np.uint64(uc[a])] -= uv[a] * xk
+            r[np.uint64(uc[a])] -= uv[a] * xk
     for c in range(nc):
         bc[c] = 0.0
     for k in range(n):
-        s = 0.0
-        for a in range(us[k], us[k + 1]):
-            s += uv[a] * x[np.uint64(uc[a])]
-        bc[np.uint64(ag[k])] -= s
+        bc[np.uint64(ag[k])] += r[k]
 
 
 @njit(cache=True)
@@ -389,19 +393,20 @@ def _resid_restrict(n, us, uc, uv, d, b, x, r, ag, bc, nc):
 
 @njit(cache=True)
 def _prolong_post(n, us, uc, uv, d, b, x, t, ag, xc):
-    """x += P xc, then one backward Gauss-Seidel sweep: x = (D + U)^-1 (b - L x)."""
+    """x += P xc, then one forward Gauss-Seidel sweep (the adjoint of the pre-smoother)
+    in one pass: (D + L) x_new = b - U x, row k reading the old x_j (j > k) and
+    the scattered sum t_k = sum_{j<k} a_kj x_new_j."""
     for k in range(n):
-        t[k] = b[k]
+        x[k] += xc[np.uint64(ag[k])]
+        t[k] = 0.0
     for k in range(n):
-        xk = x[k] + xc[np.uint64(ag[k])]
-        x[k] = xk
-        for a in range(us[k], us[k + 1]):
-            t[np.uint64(uc[a])] -= uv[a] * xk
-    for k in range(n - 1, -1, -1):
-        s = t[k]
+        s = b[k] - t[k]
         for a in range(us[k], us[k + 1]):
             s -= uv[a] * x[np.uint64(uc[a])]
-        x[k] = s / d[k]
+        xk = s / d[k]
+        x[k] = xk
+        for a in range(us[k], us[k + 1]):
+            t[np.uint64(uc[a])] += uv[a] * xk
 
 
 @njit(cache=True)
@@ -492,10 +497,10 @@ def _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_di
 
 
 @njit(cache=True)
-def ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml):
+def ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml):
     """One multigrid cycle from zero: vec[0, :n_rows] = M^-1 vec[1, :n_rows].
 
-    gamma coarse corrections per level (1: V-cycle, 2: W-cycle), forward
+    cycle[l] coarse corrections at level l (all 1: V-cycle, all 2: W-cycle), forward
     Gauss-Seidel before, backward after: M^-1 is symmetric positive
     definite. lev[:, 3] counts the corrections. vec[1] of level 0 is kept.
     """
@@ -526,7 +531,7 @@ def ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml):
             b = vec[1, ro:ro + n]
             r = vec[2, ro:ro + n]
             ag = agg[ro:ro + n]
-            if lev[l, 3] < (gamma if l < w_levels else 1):
+            if lev[l, 3] < cycle[l]:
                 _prolong(n, x, ag, vec[0, rc:rc + nc])
                 _resid_restrict(n, us, uc, uv, d, b, x, r, ag, vec[1, rc:rc + nc], nc)
                 lev[l, 3] += 1
@@ -539,8 +544,7 @@ def ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml):
 
 
 @njit(cache=True)
-def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, rule, gamma, w_levels, n_lev,
-                   ml):
+def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, rule, cycle, n_lev, ml):
     """CG on A = D + U + U^T preconditioned by the multigrid cycle of ml_setup (n_lev levels).
 
     x holds the start and receives the answer. rule 0: stop when
@@ -558,7 +562,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
     if rule == 0:
         for k in range(n_rows):
             vec[1, k] = b[k]
-        ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
+        ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
         bnorm2 = 0.0
         for k in range(n_rows):
             bnorm2 += b[k] * vec[0, k]
@@ -569,7 +573,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
     lim2 = tol * tol * bnorm2
     for k in range(n_rows):
         vec[1, k] = r[k]
-    ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
+    ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
     rz = 0.0
     rr = 0.0
     for k in range(n_rows):
@@ -605,7 +609,7 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
             rr += rk * rk
         if rule == 1 and rr <= lim2:
             return it
-        ml_apply(n_lev, gamma, w_levels, u_start, u_col, u_val, a_diag, ml)
+        ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
         rz_new = 0.0
         for k in range(n_rows):
             rz_new += r[k] * vec[0, k]

@@ -1,0 +1,178 @@
+"""SSOR CG against the multilevel CG (mps/multilevel.py) on real droplet PPE systems.
+
+    python -m mps.tools.preconditioner_scaling [--l0 0.2 0.1 0.07 0.0425] [--systems 3]
+        [--repeats 3] [--warmup 50] [--gap 10] [--cycle W]
+
+For each l0 a droplet (mps.scenes.droplet, on the flat wall of mps bench) is
+advanced `warmup` steps at the largest time step of 5e-5, 2e-5, 1e-5, 5e-6,
+2e-6, 1e-6 s that the stability check accepts, then `systems` Poisson
+systems are taken `gap` steps apart: the assembled matrix, source and the
+warm start of that step (the previous step's unclamped pressure), exactly
+what mps.pressure.solve_pressure hands pcg. Each system is solved
+`repeats` times by mps.pressure.pcg (SSOR, the run's omega, tol and
+max_iter) and by ml_setup + pcg_multilevel, back to back, alternating, both
+from the warm start; times are medians, the ratio is the median of the
+pair-by-pair ratios (the host's speed drifts). The true relative residual
+||b - Ax|| / ||b|| of both answers is computed afterwards with scipy.
+
+The multilevel CG runs with rule 1 (true relative residual <= tol, the
+default of mps.multilevel) and, for the iteration count only, rule 0
+(pcg's own semantics: preconditioned residual norm relative to b's).
+"""
+
+import argparse
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from .. import multilevel as ML
+from .. import params as P
+from ..api import make_params
+from ..pressure import pcg
+from ..scenes.droplet import droplet_positions
+from ..simulation import Simulation
+from ..wall import flat_wall
+
+DT_CHOICES_S = (5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6)
+K_DEFAULT = 14.208   # the reference droplet's k; the matrix does not depend on it
+
+
+def stable_params(l0_mm, k=K_DEFAULT):
+    """Params at l0_mm with the largest time step of DT_CHOICES_S that validates."""
+    for dt in DT_CHOICES_S:
+        p = make_params(l0_mm, k, dt_s=dt)
+        try:
+            P.validate(p)
+            return p
+        except P.ParameterError:
+            continue
+    raise P.ParameterError(f"no time step of {DT_CHOICES_S} is stable at l0 = {l0_mm} mm")
+
+
+def droplet_systems(l0_mm, systems=3, warmup=50, gap=10):
+    """(n_particles, [system]) with system = dict(us, uc, uv, d, b, x0, cfg) copied out
+    of the droplet's work arrays after the step that assembled it."""
+    p = stable_params(l0_mm)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    sim.advance(warmup - 1)
+    out = []
+    for s in range(systems):
+        if s:
+            sim.advance(gap - 1)
+        w = sim.work
+        prev = w.press_raw.copy()     # the warm start solve_pressure uses
+        sim.advance(1)
+        n = sim.n
+        n_rows = int((w.row_of[:n] >= 0).sum())
+        nnz = int(w.a_start[n_rows])
+        out.append(dict(us=w.a_start[:n_rows + 1].copy(), uc=sim.growable[2][0][:nnz].copy(),
+                        uv=sim.growable[3][:nnz].copy(), d=w.a_diag[:n_rows].copy(),
+                        b=w.rhs[:n_rows].copy(), x0=prev[w.particle_of[:n_rows]].copy(),
+                        cfg=sim.cfg))
+    return sim.n, out
+
+
+def true_residual(s, x):
+    n = len(s["d"])
+    rows = np.repeat(np.arange(n), np.diff(s["us"]))
+    u = sp.csr_matrix((s["uv"], (rows, s["uc"])), shape=(n, n))
+    a = u + u.T + sp.diags(s["d"])
+    return float(np.linalg.norm(s["b"] - a @ x) / np.linalg.norm(s["b"]))
+
+
+def cycle_array(name):
+    g = {"V": 1, "W": 2}[name]
+    return np.full(ML.MAX_LEVELS, g, np.int64)
+
+
+def compare(sys_list, repeats=3, cycle="W"):
+    """Per-N measurements over the systems: dict of medians (times in s)."""
+    cyc = cycle_array(cycle)
+    rec = {k: [] for k in ("ssor_it", "ssor_t", "ml_it", "ml_it_rule0", "setup_t", "solve_t", "ratio",
+                           "res_ssor", "res_ml", "levels", "coarse_rows")}
+    for s in sys_list:
+        n = len(s["d"])
+        cfg = s["cfg"]
+        cg = np.zeros((8, n))
+        wk = ML.make_ml_work(n, len(s["uv"]))
+        args = (n, s["us"], s["uc"], s["uv"], s["d"])
+        for rep in range(repeats + 1):   # the first round loads caches (and compiles): untimed
+            x = s["x0"].copy()
+            t0 = time.perf_counter()
+            its = pcg(*args, s["b"], x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
+            t_ssor = time.perf_counter() - t0
+            y = s["x0"].copy()
+            t0 = time.perf_counter()
+            nl = ML.ml_setup(*args, ML.AGG_SIZE, ML.AGG_SIZE, ML.MAX_COARSE, wk)
+            t1 = time.perf_counter()
+            itm = ML.pcg_multilevel(*args, s["b"], y, cfg.cg_tol, cfg.cg_max_iter, 1, cyc, nl, wk)
+            t2 = time.perf_counter()
+            if rep == 0:
+                z = s["x0"].copy()
+                rec["ml_it_rule0"].append(
+                    ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 0, cyc, nl, wk))
+                rec["res_ssor"].append(true_residual(s, x))
+                rec["res_ml"].append(true_residual(s, y))
+                rec["levels"].append(nl)
+                rec["coarse_rows"].append(int(wk[0][nl - 1, 0]))
+                continue
+            rec["ssor_it"].append(its)
+            rec["ml_it"].append(itm)
+            rec["ssor_t"].append(t_ssor)
+            rec["setup_t"].append(t1 - t0)
+            rec["solve_t"].append(t2 - t1)
+            rec["ratio"].append((t2 - t0) / t_ssor)
+    return {k: float(np.median(v)) for k, v in rec.items()}
+
+
+def crossover(ns, ratios):
+    """The N where the ratio ML/SSOR crosses 1, log-log between measured points (None if it
+    does not within them)."""
+    for k in range(len(ns) - 1):
+        r0, r1 = ratios[k], ratios[k + 1]
+        if r0 >= 1.0 > r1:
+            f = np.log(r0) / (np.log(r0) - np.log(r1))
+            return float(np.exp(np.log(ns[k]) + f * (np.log(ns[k + 1]) - np.log(ns[k]))))
+    if ratios and ratios[0] < 1.0:
+        return float(ns[0])
+    return None
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425], help="mm")
+    ap.add_argument("--systems", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=50)
+    ap.add_argument("--gap", type=int, default=10)
+    ap.add_argument("--cycle", choices=["V", "W"], default="W")
+    a = ap.parse_args(argv)
+    head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r0", "SSOR ms", "setup ms",
+            "solve ms", "ML ms", "ML/SSOR", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
+    print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "
+          f"{a.systems} systems x {a.repeats} alternating pairs per N")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    ns, ratios = [], []
+    for l0 in a.l0:
+        n, systems = droplet_systems(l0, a.systems, a.warmup, a.gap)
+        m = compare(systems, a.repeats, a.cycle)
+        rows = float(np.median([len(s["d"]) for s in systems]))
+        nnz = float(np.median([len(s["uv"]) for s in systems]))
+        ml_t = m["setup_t"] + m["solve_t"]
+        ns.append(n)
+        ratios.append(m["ratio"])
+        print(f"| {n} | {rows:.0f} | {2 * nnz / rows:.1f} | {m['levels']:.0f} ({m['coarse_rows']:.0f}) | "
+              f"{m['ssor_it']:.0f} | {m['ml_it']:.0f} | {m['ml_it_rule0']:.0f} | {1e3 * m['ssor_t']:.2f} | "
+              f"{1e3 * m['setup_t']:.2f} | {1e3 * m['solve_t']:.2f} | {1e3 * ml_t:.2f} | {m['ratio']:.2f} | "
+              f"{1e9 * m['ssor_t'] / rows:.0f} | {1e9 * ml_t / rows:.0f} | {m['res_ssor']:.1e} | "
+              f"{m['res_ml']:.1e} |", flush=True)
+    x = crossover(ns, ratios)
+    print("crossover (ML/SSOR = 1, log-log between points): "
+          + (f"N ~ {x:.0f}" if x is not None else "not within the measured N"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
