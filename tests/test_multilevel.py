@@ -1,0 +1,148 @@
+"""The aggregation multigrid CG (mps/multilevel.py): direct-solve answers, a symmetric
+positive definite preconditioner, deterministic."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from mps import multilevel as ML
+
+W = np.full(ML.MAX_LEVELS, 2, np.int64)
+V = np.ones(ML.MAX_LEVELS, np.int64)
+
+
+def _particle_system(n_side=40, seed=3, re=3.1):
+    """A Poisson-like PPE of a jittered lattice disc: w = re/r - 1 within re (the MPS
+    kernel), particles near the rim Dirichlet (their couplings stay on the diagonal),
+    rows in a cell order; plus a small compressibility on the diagonal."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(n_side) - (n_side - 1) / 2
+    pts = np.array([(x, y) for x in g for y in g], float)
+    pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < n_side / 2]
+    pts += rng.uniform(-0.2, 0.2, pts.shape)
+    cell = np.floor(pts / 3.5).astype(int)
+    order = np.lexsort((np.arange(len(pts)), cell[:, 1], cell[:, 0]))
+    pts = pts[order]
+    inner = np.hypot(pts[:, 0], pts[:, 1]) < n_side / 2 - 2.0
+    row_of = np.full(len(pts), -1)
+    row_of[inner] = np.arange(inner.sum())
+    n = int(inner.sum())
+    diag = np.full(n, 1e-3)
+    us = [0]
+    uc, uv = [], []
+    for i in range(len(pts)):
+        d = np.hypot(*(pts[i + 1:] - pts[i]).T)
+        for jj in np.nonzero(d < re)[0]:
+            j = i + 1 + jj
+            w = re / d[jj] - 1.0
+            if row_of[i] >= 0:
+                diag[row_of[i]] += w
+            if row_of[j] >= 0:
+                diag[row_of[j]] += w
+            if row_of[i] >= 0 and row_of[j] >= 0:
+                uc.append(row_of[j])
+                uv.append(-w)
+        if row_of[i] >= 0:
+            us.append(len(uc))
+    us = np.array(us, np.int64)
+    uc = np.array(uc, np.int64)
+    uv = np.array(uv, float)
+    rows = np.repeat(np.arange(n), np.diff(us))
+    u = sp.csr_matrix((uv, (rows, uc)), shape=(n, n))
+    a = (u + u.T + sp.diags(diag)).toarray()
+    return n, us, uc, uv, diag, a
+
+
+@pytest.fixture(scope="module")
+def system():
+    return _particle_system()
+
+
+def _setup(n, us, uc, uv, d, max_coarse=ML.MAX_COARSE):
+    wk = ML.make_ml_work(n, len(uv))
+    nl = ML.ml_setup(n, us, uc, uv, d, ML.AGG_SIZE, ML.AGG_SIZE, max_coarse, wk)
+    return nl, wk
+
+
+def _apply(nl, cyc, n, us, uc, uv, d, wk, r):
+    wk[7][1, :n] = r
+    ML.ml_apply(nl, cyc, us, uc, uv, d, wk)
+    return wk[7][0, :n].copy()
+
+
+@pytest.mark.parametrize("cyc", [W, V])
+@pytest.mark.parametrize("rule", [0, 1])
+def test_solution_equals_direct_solve(system, cyc, rule):
+    n, us, uc, uv, d, a = system
+    nl, wk = _setup(n, us, uc, uv, d)
+    assert nl >= 3, "the test system must have a real hierarchy"
+    b = np.random.default_rng(1).standard_normal(n)
+    x = np.zeros(n)
+    its = ML.pcg_multilevel(n, us, uc, uv, d, b, x, 1e-10, 200, rule, cyc, nl, wk)
+    assert 0 < its < 40
+    ref = np.linalg.solve(a, b)
+    assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+
+
+def test_rule1_stops_on_the_true_residual(system):
+    n, us, uc, uv, d, a = system
+    nl, wk = _setup(n, us, uc, uv, d)
+    b = np.random.default_rng(2).standard_normal(n)
+    x = np.random.default_rng(5).standard_normal(n)     # a warm start
+    its = ML.pcg_multilevel(n, us, uc, uv, d, b, x, 1e-6, 200, 1, W, nl, wk)
+    assert its > 0
+    assert np.linalg.norm(b - a @ x) <= 1.0001e-6 * np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("cyc", [W, V])
+def test_preconditioner_is_symmetric_positive_definite(cyc):
+    n, us, uc, uv, d, a = _particle_system(n_side=22, seed=7)
+    nl, wk = _setup(n, us, uc, uv, d, max_coarse=20)
+    assert nl >= 3
+    minv = np.column_stack([_apply(nl, cyc, n, us, uc, uv, d, wk, e) for e in np.eye(n)])
+    scale = np.abs(minv).max()
+    assert np.abs(minv - minv.T).max() <= 1e-12 * scale
+    assert np.linalg.eigvalsh(0.5 * (minv + minv.T)).min() > 0.0
+    rng = np.random.default_rng(4)
+    u, v = rng.standard_normal(n), rng.standard_normal(n)
+    mu = _apply(nl, cyc, n, us, uc, uv, d, wk, u)
+    mv = _apply(nl, cyc, n, us, uc, uv, d, wk, v)
+    assert abs(mu @ v - u @ mv) <= 1e-12 * np.linalg.norm(mu) * np.linalg.norm(v)
+    assert mu @ u > 0.0
+
+
+def test_deterministic(system):
+    n, us, uc, uv, d, a = system
+    b = np.random.default_rng(9).standard_normal(n)
+    out = []
+    for _ in range(2):
+        nl, wk = _setup(n, us, uc, uv, d)
+        x = np.zeros(n)
+        its = ML.pcg_multilevel(n, us, uc, uv, d, b, x, 1e-8, 200, 0, W, nl, wk)
+        out.append((nl, its, x, wk[5].copy()))
+    assert out[0][0] == out[1][0] and out[0][1] == out[1][1]
+    assert np.array_equal(out[0][2], out[1][2]) and np.array_equal(out[0][3], out[1][3])
+
+
+def test_small_work_arrays_report_it(system):
+    n, us, uc, uv, d, a = system
+    wk = list(ML.make_ml_work(n, len(uv)))
+    wk[2] = wk[2][:10]     # c_col, c_val too short for the coarse levels
+    wk[3] = wk[3][:10]
+    assert ML.ml_setup(n, us, uc, uv, d, ML.AGG_SIZE, ML.AGG_SIZE, ML.MAX_COARSE, tuple(wk)) == -1
+
+
+def test_real_droplet_system():
+    from mps.tools.preconditioner_scaling import droplet_systems, true_residual
+    n, systems = droplet_systems(0.5, systems=1, warmup=30)
+    s = systems[0]
+    rows = len(s["d"])
+    nl, wk = _setup(rows, s["us"], s["uc"], s["uv"], s["d"], max_coarse=10)
+    x = s["x0"].copy()
+    its = ML.pcg_multilevel(rows, s["us"], s["uc"], s["uv"], s["d"], s["b"], x, 1e-10, 200, 1, W, nl, wk)
+    assert its > 0
+    r = np.repeat(np.arange(rows), np.diff(s["us"]))
+    u = sp.csr_matrix((s["uv"], (r, s["uc"])), shape=(rows, rows))
+    ref = np.linalg.solve((u + u.T + sp.diags(s["d"])).toarray(), s["b"])
+    assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+    assert true_residual(s, x) <= 1e-10
