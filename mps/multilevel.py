@@ -9,103 +9,124 @@ whose iterations do not grow with N, for large bodies.
 
 Design
 ------
-* Unsmoothed (piecewise-constant) aggregation, built from the matrix alone:
-  greedy aggregates of at most ``agg_size`` rows (4 in 2D: about a 2 x 2
-  patch of particles; the stencil of re = 3.1 l0 is wide, so aggregating a
-  row with all its neighbours, as classical aggregation does, would coarsen
-  by ~25 and ruin the convergence). A seed (the first free row in the
-  matrix's row order, which is the neighbour list's cell order) takes the
-  free row most strongly coupled to the aggregate (largest sum of -a_ij to
-  its members) until it is full; a row left alone joins the neighbouring
-  aggregate it is most strongly coupled to. No random numbers, no
-  floating-point ties broken by anything but the row index: the hierarchy
-  and hence the solution are deterministic.
+* Unsmoothed (piecewise-constant) aggregation, built from the matrix alone
+  and from its upper storage alone (no transpose): rows are taken in order
+  (the neighbour list's cell order, so spatially coherent); every row before
+  the first free row i is already aggregated, hence i's free neighbours are
+  all in its upper row, and i seeds an aggregate with its agg_size - 1 most
+  strongly coupled (largest -a_ij) free neighbours. A seed left with no free
+  neighbour joins the aggregate of its most strongly coupled upper neighbour.
+  agg_size = 4 (about a 2 x 2 patch of particles): the stencil of re = 3.1 l0
+  is wide (27 neighbours), so aggregating a row with all its neighbours, as
+  classical aggregation does, would coarsen ~25-fold and ruin the
+  convergence of an unsmoothed hierarchy. Ties go to the first entry in
+  storage order, nothing is random: the hierarchy, hence the solution, is
+  deterministic (bit for bit, tests/test_multilevel.py).
 * Galerkin coarse matrix Ac = P^T A P (sums of the fine entries between two
-  aggregates), stored in the same upper-CSR + diagonal form, so one set of
+  aggregates), again from the upper storage alone: each aggregate's members'
+  upper entries, summed per coarse column, then bucketed by the smaller
+  coarse index. Stored in the same upper-CSR + diagonal form, so one set of
   kernels serves every level. Piecewise-constant P keeps Ac an M-matrix
-  (negative off-diagonal, non-negative row sums), SPD like A.
-* Recursion until a level has at most ``max_coarse`` rows (or stops
-  coarsening); the coarsest level is solved by a dense Cholesky factor
-  (at most DENSE_MAX rows; a larger coarsest level, which only an
-  uncoarsenable matrix gives, gets two symmetric Gauss-Seidel sweeps).
-* Smoother: one forward Gauss-Seidel sweep before the coarse correction and
-  one backward sweep after it (the adjoint), so every cycle is a symmetric
-  positive definite preconditioner for CG. Pre-smoothing from a zero start
-  costs one sweep and its residual b - A x = -U x one more (the lower part
-  is exactly cancelled); post-smoothing is b - L x then a backward sweep.
-  That is 4 passes over the upper entries of a level per visit.
-* W-cycle by default (``gamma`` = 2 coarse corrections per level): with
-  unsmoothed aggregation a V-cycle's convergence decays with the number of
-  levels, the W-cycle's does not; with a coarsening ratio of about 4 its
-  coarse levels cost about as much again as the finest (sum of (2/4)^l).
-  ``gamma = 1`` gives the V-cycle (measured in mps/tools/preconditioner_scaling).
+  (negative off-diagonal, non-negative row sums), SPD like A. Aggregates
+  follow couplings, so they never join two bodies; an isolated body ends as
+  one coarse row.
+* Recursion until a level has at most max_coarse = 80 rows (about 4-fold
+  per level: 5 levels at 10^4 rows; it also stops when a level shrinks by
+  less than 1/5); the coarsest level (<= DENSE_MAX rows) is solved by a
+  dense Cholesky factor, a larger one (a matrix that will not coarsen, e.g.
+  hundreds of separate small bodies) by two symmetric Gauss-Seidel sweeps.
+* Smoother: one backward Gauss-Seidel sweep before the coarse correction
+  and its adjoint, one forward sweep, after: every cycle is a symmetric
+  positive definite M^-1, a valid CG preconditioner. Each is ONE pass over
+  the upper entries: the backward sweep from zero reads the final x_j
+  (j > k) of its row and scatters the row's share of the residual
+  b - A x = -L x as soon as x_k is known; the forward sweep reads the old
+  x_j (j > k) and a scattered sum of the new x_j (j < k). A visit of a level
+  costs 2 passes (3 with the W-cycle's second correction and its residual).
+* W-cycle (cycle[l] = 2 coarse corrections at every level): with unsmoothed
+  aggregation the V-cycle's convergence decays with the number of levels
+  (17 iterations at 10^4 rows against the W-cycle's 9-10); with a coarsening
+  ratio of 4 the W-cycle's coarse levels cost about as much again as the
+  finest. Measured (mps.tools.preconditioner_scaling): about as fast as the
+  V-cycle and "V on top, W below" (cycle = 1, 2, 2, ...) at 10^4 rows, within
+  the host's scatter, and with the fewest iterations.
+* Hot loops index with np.uint64 as mps.pressure.pcg does. (A gather with two
+  partial sums, in a while loop or an inlined helper, measured 2-3x slower
+  here than the plain for loop.)
 
 Stopping rule of pcg_multilevel
 -------------------------------
-``rule = 0`` (the default, the semantics of mps.pressure.pcg): stop when the
-preconditioned residual norm ||r||_{M^-1} = sqrt(r^T M^-1 r) <= tol ||b||_{M^-1}.
-pcg's test ||rhat||_Dt <= tol ||bhat||_Dt is exactly this with M = SSOR
-(rhat^T Dt rhat = r^T (Dt+U)^-1 Dt (Dt+L)^-1 r = r^T M_SSOR^-1 r); here M is
-the multigrid cycle, and ||b||_{M^-1} costs one extra cycle per solve.
-With M ~ A, ||r||_{M^-1} ~ ||x - x*||_A: the test is a relative energy-norm
-error, and the true relative residual ||b - Ax|| / ||b|` it gives is
-measured by the scaling tool, next to pcg's.
-``rule = 1``: stop when the true relative residual ||r||_2 <= tol ||b||_2
-(the recursively updated r; no extra cycle).
+rule = 1 (recommended): stop when the true relative residual
+||b - A x||_2 <= tol ||b||_2 (the recursively updated r, which equals the
+true residual to rounding; no extra cost). pcg's own test with tol = 1e-6
+leaves true relative residuals of 3-9e-7 on the droplet systems (measured by
+the scaling tool), so rule 1 at the same tol is at least as accurate.
+rule = 0: pcg's semantics transposed: ||r||_{M^-1} <= tol ||b||_{M^-1},
+||r||_{M^-1} = sqrt(r^T M^-1 r). pcg's test ||rhat||_Dt <= tol ||bhat||_Dt is
+exactly this with M = M_SSOR (rhat^T Dt rhat = r^T (Dt+U)^-1 Dt (Dt+L)^-1 r =
+r^T M_SSOR^-1 r); here M is the cycle (M ~ A: a relative energy-norm error
+test), and ||b||_{M^-1} costs one extra cycle per solve. It takes the same
+iteration counts as rule 1 on the droplet systems.
 Both return the iteration count, -1 when not converged in max_iter, -2 on
 a non-finite residual, as pcg does.
 
 How to plug it in (not done here: mps/pressure.py and mps/timestep.py are
 being refactored)
 -------------------------------------------------------------------------
-In solve_pressure, after poisson_system has returned n_rows (and
-u_start[n_rows] = nnz):
+Work: ml = make_ml_work(c, m) once per run (c = the Work's capacity, m = the
+growable pair arrays' length, which bounds nnz), kept beside the Work and
+regrown with the pair arrays; CYCLE = np.full(MAX_LEVELS, 2, np.int64) (W).
+In solve_pressure, after poisson_system has returned n_rows (u_start[n_rows]
+= nnz):
 
-    if n_rows >= ML_MIN_ROWS:
-        nl = ml_setup(n_rows, u_start, u_col, u_val, a_diag, AGG_SIZE, MAX_COARSE,
-                      lev, c_start, c_col, c_val, c_diag, agg, chol, iscr, fscr)
+    nl = -1
+    if largest_body_rows >= ML_MIN_ROWS:
+        nl = ml_setup(n_rows, u_start, u_col, u_val, a_diag, AGG_SIZE, AGG_SIZE, MAX_COARSE, ml)
+    if nl > 0:
         its = pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.cg_tol,
-                             cfg.cg_max_iter, 0, GAMMA, lev, c_start, c_col, c_val, c_diag,
-                             agg, chol, vec, cgw) if nl > 0 else pcg(...)   # nl < 0: work too small
-    else:
-        its = pcg(... the SSOR solve as today ...)
+                             cfg.cg_max_iter, 1, CYCLE, nl, ml)
+    else:    # small bodies, or ml's coarse arrays too short (nl == -1: regrow them)
+        its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
+                  cfg.cg_max_iter, cg)
 
-The threshold is on n_rows of the whole system (one connected body dominates
-a droplet; for many bodies the multigrid is still correct, the aggregates
-never cross bodies since they follow couplings). ML_MIN_ROWS is measured by
-``python -m mps.tools.preconditioner_scaling`` (see its output; the module
-constant below is that measurement). Work arrays, from make_ml_work(n_cap,
-nnz_cap) for at most n_cap rows and nnz_cap upper entries (the Work's
-capacity c and the growable list's length m):
+The switch belongs on the largest connected body (SSOR's iterations follow
+the largest body, not the sum of many small ones): its rows can be counted
+from the union-find roots classify_assemble already has (parent[], O(n)).
+n_rows is an acceptable stand-in for droplet runs (one body). ML_MIN_ROWS is
+the crossover measured by python -m mps.tools.preconditioner_scaling (below).
 
-    lev     int64 (MAX_LEVELS, 4)         per level: rows, row offset, start offset, unused
-    c_start int64 (2 n_cap + MAX_LEVELS)  coarse levels' CSR starts (absolute into c_col)
-    c_col   int64 (nnz_cap + 64)          coarse levels' upper columns (level-local)
+Work arrays of make_ml_work(n_cap, nnz_cap), a tuple ml in this order:
+
+    lev     int64 (MAX_LEVELS, 4)           per level: rows, row offset, start offset, counter
+    c_start int64 (2 n_cap + 64 + MAX_LEVELS) coarse levels' CSR starts (absolute into c_col)
+    c_col   int64 (nnz_cap + 64)            coarse levels' upper columns (level-local)
     c_val   float (nnz_cap + 64)
-    c_diag  float (2 n_cap + 64)
-    agg     int64 (2 n_cap + 64)          aggregate of each row of each level but the last
-    chol    float (DENSE_MAX^2)           the coarsest level's Cholesky factor
-    iscr    int64 (5 n_cap + 2 nnz_cap + 8), fscr float (2 nnz_cap + n_cap)  setup scratch
-    vec     float (3, 2 n_cap + 64)       x, b, r of every level (level 0 included)
-    cgw     float (4, n_cap)              r, z, p, q of the outer CG
+    c_diag  float (2 n_cap + 64)            coarse diagonals (at each level's row offset)
+    agg     int64 (2 n_cap + 64)            aggregate of each row of every level but the last
+    chol    float (DENSE_MAX^2)             the coarsest level's Cholesky factor
+    vec     float (3, 2 n_cap + 64)         x, b, r of every level (level 0 included)
+    iscr    int64 (6 n_cap + 2 nnz_cap + 8) setup scratch
+    fscr    float (2 nnz_cap + 8)           setup scratch
+    cgw     float (4, n_cap)                r, -, p, q of the outer CG
 
-About 2 n_cap ints and floats per level-sum plus (3 ints + 3 floats) per
-upper entry: a few times the matrix itself. ml_setup returns the number of
-levels, or -1 when c_col/c_val are too short (grow them; measured total
-coarse nnz is ~0.2-0.3 nnz) -- the caller then falls back to pcg. The
-matrix changes every step, so ml_setup runs every solve; its cost is
-measured separately by the scaling tool.
+That is about 3 nnz + 10 n ints and 3 nnz + 12 n floats (+ DENSE_MAX^2):
+8 MB at 10^4 rows, a few times the matrix. The coarse levels hold about
+0.16 nnz entries in all (measured), so nnz_cap-long c_col / c_val never
+overflow in practice; ml_setup returns -1 if they would (the caller then
+solves with pcg and regrows them). The matrix changes every step, so
+ml_setup runs every solve; its cost is part of the measured total. The
+threaded step (pressure_par) would keep its block SSOR below the switch;
+the multigrid here is serial.
 """
 
 import numpy as np
 from numba import njit
 
 MAX_LEVELS = 16
-DENSE_MAX = 400      # largest coarsest level solved by a dense Cholesky factor
-AGG_SIZE = 4         # rows per aggregate (2D; 8 would be the 3D analogue)
+DENSE_MAX = 256      # largest coarsest level solved by a dense Cholesky factor
+AGG_SIZE = 4         # rows per aggregate, every level (2D; 8 would be the 3D analogue)
 MAX_COARSE = 80      # stop coarsening at this many rows
-GAMMA = 2            # coarse corrections per level: 1 V-cycle, 2 W-cycle
-ML_MIN_ROWS = 3000   # size switch (rows), from mps.tools.preconditioner_scaling
+ML_MIN_ROWS = 15000  # size switch (rows of the largest body), from mps.tools.preconditioner_scaling
 
 
 def make_ml_work(n_cap, nnz_cap):
@@ -341,10 +362,10 @@ def ml_setup(n_rows, u_start, u_col, u_val, a_diag, agg_size, agg_coarse, max_co
         n = nc
         if 5 * nc > 4 * lev[n_lev - 2, 0]:   # coarsening stalls: stop here
             break
-    if n_lev > 1 and n <= DENSE_MAX:
-        l = n_lev - 1
-        _cholesky(n, c_start[lev[l, 2]:lev[l, 2] + n + 1], c_col, c_val,
-                  c_diag[lev[l, 1]:lev[l, 1] + n], chol)
+    if n <= DENSE_MAX:
+        n, us, uc, uv, d = _level(n_lev - 1, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
+                                  c_diag)
+        _cholesky(n, us, uc, uv, d, chol)
     return n_lev
 
 
@@ -490,7 +511,7 @@ def _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_di
     x = vec[0, ro:ro + n]
     b = vec[1, ro:ro + n]
     t = vec[2, ro:ro + n]
-    if l > 0 and n <= DENSE_MAX:
+    if n <= DENSE_MAX:
         _chol_solve(n, chol, b, x)
     else:
         _sym_gs(n, us, uc, uv, d, b, x, t, 2)

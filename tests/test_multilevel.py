@@ -146,3 +146,34 @@ def test_real_droplet_system():
     ref = np.linalg.solve((u + u.T + sp.diags(s["d"])).toarray(), s["b"])
     assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
     assert true_residual(s, x) <= 1e-10
+
+
+def _block_diag(*systems):
+    """Separate bodies in one system: the matrices side by side."""
+    us, uc, uv, d = [np.zeros(1, np.int64)], [], [], []
+    off = 0
+    for n, s_us, s_uc, s_uv, s_d, _ in systems:
+        us.append(s_us[1:] + us[-1][-1] - s_us[0])
+        uc.append(s_uc + off)
+        uv.append(s_uv)
+        d.append(s_d)
+        off += n
+    us, uc, uv, d = (np.concatenate(v) for v in (us, uc, uv, d))
+    rows = np.repeat(np.arange(off), np.diff(us))
+    u = sp.csr_matrix((uv, (rows, uc)), shape=(off, off))
+    return off, us, uc.astype(np.int64), uv, d, (u + u.T + sp.diags(d)).toarray()
+
+
+@pytest.mark.parametrize("bodies", [[(30, 1), (8, 2)], [(6, 3)], [(8, k) for k in range(40)]])
+def test_separate_bodies_and_tiny_systems(bodies):
+    """Two bodies of different sizes; one body below max_coarse (a single level, solved by its
+    Cholesky factor); many small bodies (coarsening stops with one row per body)."""
+    n, us, uc, uv, d, a = _block_diag(*[_particle_system(n_side=s, seed=k) for s, k in bodies])
+    nl, wk = _setup(n, us, uc, uv, d)
+    assert nl >= 1
+    b = np.random.default_rng(6).standard_normal(n)
+    x = np.zeros(n)
+    its = ML.pcg_multilevel(n, us, uc, uv, d, b, x, 1e-10, 300, 1, W, nl, wk)
+    assert its > 0
+    ref = np.linalg.solve(a, b)
+    assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
