@@ -43,13 +43,13 @@ Design
   b - A x = -L x as soon as x_k is known; the forward sweep reads the old
   x_j (j > k) and a scattered sum of the new x_j (j < k). A visit of a level
   costs 2 passes (3 with the W-cycle's second correction and its residual).
-* W-cycle (cycle[l] = 2 coarse corrections at every level): with unsmoothed
-  aggregation the V-cycle's convergence decays with the number of levels
-  (17 iterations at 10^4 rows against the W-cycle's 9-10); with a coarsening
-  ratio of 4 the W-cycle's coarse levels cost about as much again as the
-  finest. Measured (mps.tools.preconditioner_scaling): about as fast as the
-  V-cycle and "V on top, W below" (cycle = 1, 2, 2, ...) at 10^4 rows, within
-  the host's scatter, and with the fewest iterations.
+* Cycle: cycle[l] coarse corrections at level l. The default CYCLE is a
+  V-cycle step at the finest level over W-cycles below (1, 2, 2, ...): with
+  unsmoothed aggregation the V-cycle's convergence decays with the number of
+  levels (17 iterations at 10^4 rows), the W-cycle's does not (9-10), but a
+  full W-cycle pays a second fine-level correction and residual per cycle.
+  V on top / W below takes 11-13 iterations and measured 5-10 % faster than
+  the W-cycle at 3.5 x 10^3 - 2 x 10^4 rows (minima of 9 alternating rounds).
 * Hot loops index with np.uint64 as mps.pressure.pcg does. (A gather with two
   partial sums, in a while loop or an inlined helper, measured 2-3x slower
   here than the plain for loop.)
@@ -75,7 +75,7 @@ being refactored)
 -------------------------------------------------------------------------
 Work: ml = make_ml_work(c, m) once per run (c = the Work's capacity, m = the
 growable pair arrays' length, which bounds nnz), kept beside the Work and
-regrown with the pair arrays; CYCLE = np.full(MAX_LEVELS, 2, np.int64) (W).
+regrown with the pair arrays.
 In solve_pressure, after poisson_system has returned n_rows (u_start[n_rows]
 = nnz):
 
@@ -126,6 +126,8 @@ MAX_LEVELS = 16
 DENSE_MAX = 256      # largest coarsest level solved by a dense Cholesky factor
 AGG_SIZE = 4         # rows per aggregate, every level (2D; 8 would be the 3D analogue)
 MAX_COARSE = 80      # stop coarsening at this many rows
+# coarse corrections per level: a V-cycle step at the finest level, W-cycles below
+CYCLE = np.array([1] + [2] * (MAX_LEVELS - 1), np.int64)
 ML_MIN_ROWS = 15000  # size switch (rows of the largest body), from mps.tools.preconditioner_scaling
 
 

@@ -70,7 +70,7 @@ def _apply(nl, cyc, n, us, uc, uv, d, wk, r):
     return wk[7][0, :n].copy()
 
 
-@pytest.mark.parametrize("cyc", [W, V])
+@pytest.mark.parametrize("cyc", [ML.CYCLE, W, V])
 @pytest.mark.parametrize("rule", [0, 1])
 def test_solution_equals_direct_solve(system, cyc, rule):
     n, us, uc, uv, d, a = system
@@ -94,7 +94,7 @@ def test_rule1_stops_on_the_true_residual(system):
     assert np.linalg.norm(b - a @ x) <= 1.0001e-6 * np.linalg.norm(b)
 
 
-@pytest.mark.parametrize("cyc", [W, V])
+@pytest.mark.parametrize("cyc", [ML.CYCLE, W, V])
 def test_preconditioner_is_symmetric_positive_definite(cyc):
     n, us, uc, uv, d, a = _particle_system(n_side=22, seed=7)
     nl, wk = _setup(n, us, uc, uv, d, max_coarse=20)

@@ -1,7 +1,7 @@
 """SSOR CG against the multilevel CG (mps/multilevel.py) on real droplet PPE systems.
 
     python -m mps.tools.preconditioner_scaling [--l0 0.2 0.1 0.07 0.0425] [--systems 3]
-        [--repeats 3] [--warmup 50] [--gap 10] [--cycle W]
+        [--repeats 3] [--warmup 50] [--gap 10] [--cycle VW]
 
 For each l0 a droplet (mps.scenes.droplet, on the flat wall of mps bench) is
 advanced `warmup` steps at the largest time step of 5e-5, 2e-5, 1e-5, 5e-6,
@@ -82,11 +82,13 @@ def true_residual(s, x):
 
 
 def cycle_array(name):
-    g = {"V": 1, "W": 2}[name]
-    return np.full(ML.MAX_LEVELS, g, np.int64)
+    """"VW" (mps.multilevel.CYCLE: V at the finest level, W below), "V" or "W"."""
+    if name == "VW":
+        return ML.CYCLE.copy()
+    return np.full(ML.MAX_LEVELS, {"V": 1, "W": 2}[name], np.int64)
 
 
-def compare(sys_list, repeats=3, cycle="W"):
+def compare(sys_list, repeats=3, cycle="VW"):
     """Per-N measurements over the systems: dict of medians (times in s)."""
     cyc = cycle_array(cycle)
     rec = {k: [] for k in ("ssor_it", "ssor_t", "ml_it", "ml_it_rule0", "setup_t", "solve_t", "ratio",
@@ -146,12 +148,12 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--gap", type=int, default=10)
-    ap.add_argument("--cycle", choices=["V", "W"], default="W")
+    ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW")
     a = ap.parse_args(argv)
     head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r0", "SSOR ms", "setup ms",
             "solve ms", "ML ms", "ML/SSOR", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
     print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "
-          f"{a.systems} systems x {a.repeats} alternating pairs per N")
+          f"{a.systems} systems x {a.repeats} alternating pairs per N; rule 1 timed, rule 0 its (r0)")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     ns, ratios = [], []
