@@ -54,21 +54,23 @@ Design
   partial sums, in a while loop or an inlined helper, measured 2-3x slower
   here than the plain for loop.)
 
-Stopping rule of pcg_multilevel
--------------------------------
-rule = 1 (recommended): stop when the true relative residual
-||b - A x||_2 <= tol ||b||_2 (the recursively updated r, which equals the
-true residual to rounding; no extra cost). pcg's own test with tol = 1e-6
-leaves true relative residuals of 3-9e-7 on the droplet systems (measured by
-the scaling tool), so rule 1 at the same tol is at least as accurate.
-rule = 0: pcg's semantics transposed: ||r||_{M^-1} <= tol ||b||_{M^-1},
-||r||_{M^-1} = sqrt(r^T M^-1 r). pcg's test ||rhat||_Dt <= tol ||bhat||_Dt is
-exactly this with M = M_SSOR (rhat^T Dt rhat = r^T (Dt+U)^-1 Dt (Dt+L)^-1 r =
-r^T M_SSOR^-1 r); here M is the cycle (M ~ A: a relative energy-norm error
-test), and ||b||_{M^-1} costs one extra cycle per solve. It takes the same
-iteration counts as rule 1 on the droplet systems.
-Both return the iteration count, -1 when not converged in max_iter, -2 on
-a non-finite residual, as pcg does.
+Solvers and their stopping rules
+--------------------------------
+pcg_multilevel_split (the one to use): pcg's semantics exactly. PCG with
+M = the cycle, stopped when ||r||_{M^-1} = sqrt(r^T M^-1 r) <= tol ||b||_{M^-1}.
+pcg's test ||rhat||_Dt <= tol ||bhat||_Dt is this very test with M = M_SSOR
+(rhat^T Dt rhat = r^T (Dt+U)^-1 Dt (Dt+L)^-1 r = r^T M_SSOR^-1 r); here M ~ A,
+so it is a relative energy-norm error test. It runs in Eisenstat's form like
+pcg (see its docstring): 3 passes over the fine level's upper entries per
+iteration, plus the coarse cycle; ||b||_{M^-1} costs one coarse cycle per solve.
+On the droplet systems with tol = 1e-6 it leaves true relative residuals
+||b - Ax|| / ||b|| of 3-9e-7, as pcg does (both printed by the scaling tool).
+pcg_multilevel: the plain PCG form (any cycle, reference implementation):
+rule = 0 the same test (one extra full cycle for ||b||_{M^-1}); rule = 1 the
+true relative residual ||b - A x||_2 <= tol ||b||_2 (the recursively updated
+r). Rule 1 takes the same iteration counts on the droplet systems.
+All return the iteration count, -1 when not converged in max_iter, -2 on a
+non-finite residual, as pcg does.
 
 How to plug it in (not done here: mps/pressure.py and mps/timestep.py are
 being refactored)
@@ -83,8 +85,8 @@ In solve_pressure, after poisson_system has returned n_rows (u_start[n_rows]
     if largest_body_rows >= ML_MIN_ROWS:
         nl = ml_setup(n_rows, u_start, u_col, u_val, a_diag, AGG_SIZE, AGG_SIZE, MAX_COARSE, ml)
     if nl > 0:
-        its = pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.cg_tol,
-                             cfg.cg_max_iter, 1, CYCLE, nl, ml)
+        its = pcg_multilevel_split(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.cg_tol,
+                                   cfg.cg_max_iter, CYCLE, nl, ml)
     else:    # small bodies, or ml's coarse arrays too short (nl == -1: regrow them)
         its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
                   cfg.cg_max_iter, cg)
@@ -107,7 +109,7 @@ Work arrays of make_ml_work(n_cap, nnz_cap), a tuple ml in this order:
     vec     float (3, 2 n_cap + 64)         x, b, r of every level (level 0 included)
     iscr    int64 (6 n_cap + 2 nnz_cap + 8) setup scratch
     fscr    float (2 nnz_cap + 8)           setup scratch
-    cgw     float (4, n_cap)                r, -, p, q of the outer CG
+    cgw     float (8, n_cap)                the outer CG's vectors
 
 That is about 3 nnz + 10 n ints and 3 nnz + 12 n floats (+ DENSE_MAX^2):
 8 MB at 10^4 rows, a few times the matrix. The coarse levels hold about
@@ -140,7 +142,7 @@ def make_ml_work(n_cap, nnz_cap):
     return (np.zeros((MAX_LEVELS, 4), np.int64), np.zeros(rows + MAX_LEVELS, np.int64),
             np.zeros(m + 64, np.int64), np.zeros(m + 64), np.zeros(rows), np.zeros(rows, np.int64),
             np.zeros(DENSE_MAX * DENSE_MAX), np.zeros((3, rows)), np.zeros(6 * n + 2 * m + 8, np.int64),
-            np.zeros(2 * m + 8), np.zeros((4, max(n, 1))))
+            np.zeros(2 * m + 8), np.zeros((8, max(n, 1))))
 
 
 # ---------------------------------------------------------------- setup
@@ -523,13 +525,19 @@ def _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_di
 def ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml):
     """One multigrid cycle from zero: vec[0, :n_rows] = M^-1 vec[1, :n_rows].
 
-    cycle[l] coarse corrections at level l (all 1: V-cycle, all 2: W-cycle), forward
-    Gauss-Seidel before, backward after: M^-1 is symmetric positive
+    cycle[l] coarse corrections at level l (all 1: V-cycle, all 2: W-cycle),
+    backward Gauss-Seidel before, forward after: M^-1 is symmetric positive
     definite. lev[:, 3] counts the corrections. vec[1] of level 0 is kept.
     """
+    _cycle_from(0, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
+
+
+@njit(cache=True)
+def _cycle_from(top, n_lev, cycle, u_start, u_col, u_val, a_diag, ml):
+    """The cycle of ml_apply from level top (vec[0] = B vec[1] at level top's row offset)."""
     lev, c_start, c_col, c_val, c_diag, agg, chol, vec, iscr, fscr, cgw = ml
     last = n_lev - 1
-    l = 0
+    l = top
     while True:
         while l < last:   # down: pre-smooth from zero, restrict the residual
             n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
@@ -543,7 +551,7 @@ def ml_apply(n_lev, cycle, u_start, u_col, u_val, a_diag, ml):
             l += 1
         _coarsest(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val, c_diag, chol, vec)
         down = False
-        while l > 0:      # up: prolong, then another coarse correction or post-smooth
+        while l > top:    # up: prolong, then another coarse correction or post-smooth
             l -= 1
             n, us, uc, uv, d = _level(l, u_start, u_col, u_val, a_diag, lev, c_start, c_col, c_val,
                                       c_diag)
@@ -645,3 +653,189 @@ def pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, r
         for k in range(n_rows):
             p[k] = vec[0, k] + beta * p[k]
     return -1
+
+
+# ---------------------------------------------------------------- Eisenstat form
+
+
+@njit(cache=True)
+def _fwd_fused(n, us, uc, uv, d, rh, e, p, t, q, beta, first):
+    for k in range(n):
+        q[k] = 0.0
+    for k in range(n):
+        ue = 0.0
+        for a in range(us[k], us[k + 1]):
+            ue += uv[a] * e[np.uint64(uc[a])]
+        zk = d[k] * rh[k] + ue
+        pk = zk if first else zk + beta * p[k]
+        p[k] = pk
+        tk = (pk - q[k]) / d[k]
+        t[k] = tk
+        for a in range(us[k], us[k + 1]):
+            q[np.uint64(uc[a])] += uv[a] * tk
+
+
+@njit(cache=True)
+def _bwd_q(n, us, uc, uv, d, p, t, w, q):
+    """w = (D + U)^-1 (p - D t), q = Ahat p = w + t: one backward pass; returns p . q."""
+    pq = 0.0
+    for k in range(n - 1, -1, -1):
+        s = p[k] - d[k] * t[k]
+        for a in range(us[k], us[k + 1]):
+            s -= uv[a] * w[np.uint64(uc[a])]
+        wk = s / d[k]
+        w[k] = wk
+        qk = wk + t[k]
+        q[k] = qk
+        pq += p[k] * qk
+    return pq
+
+
+@njit(cache=True)
+def _fwd_lr(n, us, uc, uv, d, v, lr, ag, bc, nc):
+    """lr = L v, bc = P^T lr (each lr_k is final at row k); returns sum d v^2."""
+    for k in range(n):
+        lr[k] = 0.0
+    for c in range(nc):
+        bc[c] = 0.0
+    dsum = 0.0
+    for k in range(n):
+        vk = v[k]
+        dsum += d[k] * vk * vk
+        bc[np.uint64(ag[k])] += lr[k]
+        for a in range(us[k], us[k + 1]):
+            lr[np.uint64(uc[a])] += uv[a] * vk
+    return dsum
+
+
+@njit(cache=True)
+def _update_lr(n, us, uc, uv, d, xh, p, rh, q, alpha, lr, ag, bc, nc):
+    """xhat += alpha p, rhat -= alpha q, then as _fwd_lr on the new rhat, in one forward pass."""
+    for k in range(n):
+        lr[k] = 0.0
+    for c in range(nc):
+        bc[c] = 0.0
+    dsum = 0.0
+    for k in range(n):
+        xh[k] += alpha * p[k]
+        rk = rh[k] - alpha * q[k]
+        rh[k] = rk
+        dsum += d[k] * rk * rk
+        bc[np.uint64(ag[k])] += lr[k]
+        for a in range(us[k], us[k + 1]):
+            lr[np.uint64(uc[a])] += uv[a] * rk
+    return dsum
+
+
+@njit(cache=True)
+def _prolong_dot(n, ec, ag, e, lr):
+    """e = P ec; returns e . lr."""
+    es = 0.0
+    for k in range(n):
+        ek = ec[np.uint64(ag[k])]
+        e[k] = ek
+        es += ek * lr[k]
+    return es
+
+
+@njit(cache=True)
+def pcg_multilevel_split(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, cycle, n_lev, ml):
+    """pcg_multilevel with rule 0 (pcg's stopping semantics) and cycle[0] = 1 (a V-cycle step at
+    the finest level, as CYCLE), in Eisenstat's form: the same iterates (to rounding) with
+    3 passes over the fine level's upper entries per iteration instead of 4.
+
+    With S = (D + U)^-1 (the backward pre-smoother) and C = P Bc P^T (Bc the
+    cycle of the levels below, cycle[1:]), the preconditioner of
+    pcg_multilevel is M^-1 = S^T G S, G = D + U C L (L = U^T): the
+    smoothers' cross terms cancel, S^-1 + S^-T - A = D and
+    (I - S^T A) = -S^T U. CG runs on Ahat = S A S^T with G as its
+    preconditioner (a multiplication), xhat = (D + L) x, rhat = S r, as
+    mps.pressure.pcg does for SSOR:
+      Ahat p = t + (D + U)^-1 (p - D t), t = (D + L)^-1 p: a forward pass, which
+        also forms p = z + beta p with z = G rhat = D rhat + U e, and a backward one;
+      G rhat: L rhat in a forward pass that also updates xhat, rhat and restricts
+        L rhat (each entry is final when its row is reached), the coarse cycle,
+        e = P ec; rhat . G rhat = sum d rhat^2 + e . L rhat needs no U e.
+    Stops when rhat . G rhat = r^T M^-1 r <= tol^2 b^T M^-1 b, exactly pcg's
+    test with M the multigrid preconditioner (b^T M^-1 b costs one coarse cycle
+    and two passes per solve). ml's cgw is a work array (8, >= n_rows). A
+    one-level hierarchy (n_rows <= MAX_COARSE: its Cholesky factor is exact)
+    goes to pcg_multilevel. Returns the iteration count, -1 when not
+    converged in max_iter, -2 on a non-finite residual.
+    """
+    if n_lev < 2:
+        return pcg_multilevel(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_iter, 0, cycle,
+                              n_lev, ml)
+    lev, c_start, c_col, c_val, c_diag, agg, chol, vec, iscr, fscr, cgw = ml
+    us = u_start
+    uc = u_col
+    uv = u_val
+    d = a_diag
+    n = n_rows
+    rh = cgw[0]
+    xh = cgw[1]
+    p = cgw[2]
+    q = cgw[3]
+    t = cgw[4]
+    w = cgw[5]
+    lr = cgw[6]
+    e = cgw[7]
+    rc = lev[1, 1]
+    nc = lev[1, 0]
+    bc = vec[1, rc:rc + nc]
+    ec = vec[0, rc:rc + nc]
+    ag = agg[0:n]
+    for k in range(n):
+        q[k] = b[k] - d[k] * x[k]
+        xh[k] = d[k] * x[k]
+    for k in range(n):
+        s = 0.0
+        xk = x[k]
+        for a in range(us[k], us[k + 1]):
+            j = np.uint64(uc[a])
+            s += uv[a] * x[j]
+            q[j] -= uv[a] * xk
+            xh[j] += uv[a] * xk
+        q[k] -= s
+    for k in range(n - 1, -1, -1):
+        s = q[k]
+        sb = b[k]
+        for a in range(us[k], us[k + 1]):
+            j = np.uint64(uc[a])
+            s -= uv[a] * rh[j]
+            sb -= uv[a] * t[j]
+        rh[k] = s / d[k]
+        t[k] = sb / d[k]
+    dsum = _fwd_lr(n, us, uc, uv, d, t, lr, ag, bc, nc)
+    _cycle_from(1, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
+    bnorm2 = dsum + _prolong_dot(n, ec, ag, e, lr)
+    dsum = _fwd_lr(n, us, uc, uv, d, rh, lr, ag, bc, nc)
+    _cycle_from(1, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
+    rz = dsum + _prolong_dot(n, ec, ag, e, lr)
+    lim2 = tol * tol * bnorm2
+    its = 0
+    if rz > lim2 and bnorm2 > 0.0:
+        its = -1
+        beta = 0.0
+        for it in range(1, max_iter + 1):
+            _fwd_fused(n, us, uc, uv, d, rh, e, p, t, q, beta, it == 1)
+            pq = _bwd_q(n, us, uc, uv, d, p, t, w, q)
+            alpha = rz / pq
+            dsum = _update_lr(n, us, uc, uv, d, xh, p, rh, q, alpha, lr, ag, bc, nc)
+            _cycle_from(1, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
+            rz_new = dsum + _prolong_dot(n, ec, ag, e, lr)
+            if not np.isfinite(rz_new):
+                return -2
+            if rz_new <= lim2:
+                its = it
+                break
+            beta = rz_new / rz
+            rz = rz_new
+    for k in range(n):
+        q[k] = xh[k]
+    for k in range(n):
+        xk = q[k] / d[k]
+        x[k] = xk
+        for a in range(us[k], us[k + 1]):
+            q[np.uint64(uc[a])] -= uv[a] * xk
+    return its

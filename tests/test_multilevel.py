@@ -84,6 +84,27 @@ def test_solution_equals_direct_solve(system, cyc, rule):
     assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
 
 
+@pytest.mark.parametrize("cyc", [ML.CYCLE, V])
+def test_split_form_equals_direct_solve_and_plain_form(system, cyc):
+    """pcg_multilevel_split (Eisenstat's form) is pcg_multilevel's rule 0 with cycle[0] = 1: the
+    same iterates to rounding, and the direct solve's answer."""
+    n, us, uc, uv, d, a = system
+    nl, wk = _setup(n, us, uc, uv, d)
+    b = np.random.default_rng(8).standard_normal(n)
+    x0 = np.random.default_rng(10).standard_normal(n)
+    x1, x2 = x0.copy(), x0.copy()
+    i1 = ML.pcg_multilevel(n, us, uc, uv, d, b, x1, 1e-10, 200, 0, cyc, nl, wk)
+    i2 = ML.pcg_multilevel_split(n, us, uc, uv, d, b, x2, 1e-10, 200, cyc, nl, wk)
+    assert i1 == i2 > 0
+    assert np.linalg.norm(x1 - x2) <= 1e-12 * np.linalg.norm(x1)
+    ref = np.linalg.solve(a, b)
+    assert np.linalg.norm(x2 - ref) <= 1e-6 * np.linalg.norm(ref)
+    x3 = x0.copy()
+    i3 = ML.pcg_multilevel_split(n, us, uc, uv, d, b, x3, 1e-6, 200, cyc, nl, wk)
+    x4 = x0.copy()
+    assert i3 == ML.pcg_multilevel(n, us, uc, uv, d, b, x4, 1e-6, 200, 0, cyc, nl, wk)
+
+
 def test_rule1_stops_on_the_true_residual(system):
     n, us, uc, uv, d, a = system
     nl, wk = _setup(n, us, uc, uv, d)
@@ -139,7 +160,8 @@ def test_real_droplet_system():
     rows = len(s["d"])
     nl, wk = _setup(rows, s["us"], s["uc"], s["uv"], s["d"], max_coarse=10)
     x = s["x0"].copy()
-    its = ML.pcg_multilevel(rows, s["us"], s["uc"], s["uv"], s["d"], s["b"], x, 1e-10, 200, 1, W, nl, wk)
+    its = ML.pcg_multilevel_split(rows, s["us"], s["uc"], s["uv"], s["d"], s["b"], x, 1e-10, 200,
+                                  ML.CYCLE, nl, wk)
     assert its > 0
     r = np.repeat(np.arange(rows), np.diff(s["us"]))
     u = sp.csr_matrix((s["uv"], (r, s["uc"])), shape=(rows, rows))
@@ -177,3 +199,6 @@ def test_separate_bodies_and_tiny_systems(bodies):
     assert its > 0
     ref = np.linalg.solve(a, b)
     assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+    y = np.zeros(n)
+    assert ML.pcg_multilevel_split(n, us, uc, uv, d, b, y, 1e-10, 300, ML.CYCLE, nl, wk) >= 0
+    assert np.linalg.norm(y - ref) <= 1e-6 * np.linalg.norm(ref)

@@ -15,9 +15,10 @@ from the warm start; times are medians, the ratio is the median of the
 pair-by-pair ratios (the host's speed drifts). The true relative residual
 ||b - Ax|| / ||b|| of both answers is computed afterwards with scipy.
 
-The multilevel CG runs with rule 1 (true relative residual <= tol, the
-default of mps.multilevel) and, for the iteration count only, rule 0
-(pcg's own semantics: preconditioned residual norm relative to b's).
+The multilevel CG timed is pcg_multilevel_split (pcg's own stopping test,
+with M the multigrid cycle, in Eisenstat's form); the iteration count of
+pcg_multilevel with rule 1 (stop on the true relative residual <= tol) is
+printed beside it (column "ML it r1").
 """
 
 import argparse
@@ -89,9 +90,10 @@ def cycle_array(name):
 
 
 def compare(sys_list, repeats=3, cycle="VW"):
+    # pcg_multilevel_split takes cycle[0] as 1 (V at the finest level): "W" means W below it
     """Per-N measurements over the systems: dict of medians (times in s)."""
     cyc = cycle_array(cycle)
-    rec = {k: [] for k in ("ssor_it", "ssor_t", "ml_it", "ml_it_rule0", "setup_t", "solve_t", "ratio",
+    rec = {k: [] for k in ("ssor_it", "ssor_t", "ml_it", "ml_it_rule1", "setup_t", "solve_t", "ratio",
                            "res_ssor", "res_ml", "levels", "coarse_rows")}
     for s in sys_list:
         n = len(s["d"])
@@ -108,12 +110,12 @@ def compare(sys_list, repeats=3, cycle="VW"):
             t0 = time.perf_counter()
             nl = ML.ml_setup(*args, ML.AGG_SIZE, ML.AGG_SIZE, ML.MAX_COARSE, wk)
             t1 = time.perf_counter()
-            itm = ML.pcg_multilevel(*args, s["b"], y, cfg.cg_tol, cfg.cg_max_iter, 1, cyc, nl, wk)
+            itm = ML.pcg_multilevel_split(*args, s["b"], y, cfg.cg_tol, cfg.cg_max_iter, cyc, nl, wk)
             t2 = time.perf_counter()
             if rep == 0:
                 z = s["x0"].copy()
-                rec["ml_it_rule0"].append(
-                    ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 0, cyc, nl, wk))
+                rec["ml_it_rule1"].append(
+                    ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 1, cyc, nl, wk))
                 rec["res_ssor"].append(true_residual(s, x))
                 rec["res_ml"].append(true_residual(s, y))
                 rec["levels"].append(nl)
@@ -150,10 +152,10 @@ def main(argv=None):
     ap.add_argument("--gap", type=int, default=10)
     ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW")
     a = ap.parse_args(argv)
-    head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r0", "SSOR ms", "setup ms",
+    head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r1", "SSOR ms", "setup ms",
             "solve ms", "ML ms", "ML/SSOR", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
     print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "
-          f"{a.systems} systems x {a.repeats} alternating pairs per N; rule 1 timed, rule 0 its (r0)")
+          f"{a.systems} systems x {a.repeats} alternating pairs per N")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     ns, ratios = [], []
@@ -166,7 +168,7 @@ def main(argv=None):
         ns.append(n)
         ratios.append(m["ratio"])
         print(f"| {n} | {rows:.0f} | {2 * nnz / rows:.1f} | {m['levels']:.0f} ({m['coarse_rows']:.0f}) | "
-              f"{m['ssor_it']:.0f} | {m['ml_it']:.0f} | {m['ml_it_rule0']:.0f} | {1e3 * m['ssor_t']:.2f} | "
+              f"{m['ssor_it']:.0f} | {m['ml_it']:.0f} | {m['ml_it_rule1']:.0f} | {1e3 * m['ssor_t']:.2f} | "
               f"{1e3 * m['setup_t']:.2f} | {1e3 * m['solve_t']:.2f} | {1e3 * ml_t:.2f} | {m['ratio']:.2f} | "
               f"{1e9 * m['ssor_t'] / rows:.0f} | {1e9 * ml_t / rows:.0f} | {m['res_ssor']:.1e} | "
               f"{m['res_ml']:.1e} |", flush=True)
