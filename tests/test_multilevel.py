@@ -202,3 +202,12 @@ def test_separate_bodies_and_tiny_systems(bodies):
     y = np.zeros(n)
     assert ML.pcg_multilevel_split(n, us, uc, uv, d, b, y, 1e-10, 300, ML.CYCLE, nl, wk) >= 0
     assert np.linalg.norm(y - ref) <= 1e-6 * np.linalg.norm(ref)
+
+
+def test_crossover_is_where_the_ratio_stays_below_one():
+    from mps.tools.preconditioner_scaling import crossover
+    ns = [452, 1810, 3693, 10018]
+    assert crossover(ns, [1.9, 0.75, 1.2, 0.9]) == pytest.approx(np.exp(np.log(3693) + np.log(1.2) / (
+        np.log(1.2) - np.log(0.9)) * (np.log(10018) - np.log(3693))))
+    assert crossover(ns, [1.9, 1.5, 1.2, 1.1]) is None
+    assert crossover(ns, [0.9, 0.8, 0.7, 0.6]) == 452

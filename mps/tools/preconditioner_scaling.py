@@ -12,7 +12,9 @@ what mps.pressure.solve_pressure hands pcg. Each system is solved
 `repeats` times by mps.pressure.pcg (SSOR, the run's omega, tol and
 max_iter) and by ml_setup + pcg_multilevel, back to back, alternating, both
 from the warm start; times are medians, the ratio is the median of the
-pair-by-pair ratios (the host's speed drifts). The true relative residual
+pair-by-pair ratios (the host's speed drifts); "min/min" is the ratio of
+the fastest of the repeats of each (median over the systems), robust to
+preemption, and gives the crossover. The true relative residual
 ||b - Ax|| / ||b|| of both answers is computed afterwards with scipy.
 
 The multilevel CG timed is pcg_multilevel_split (pcg's own stopping test,
@@ -94,7 +96,7 @@ def compare(sys_list, repeats=3, cycle="VW"):
     """Per-N measurements over the systems: dict of medians (times in s)."""
     cyc = cycle_array(cycle)
     rec = {k: [] for k in ("ssor_it", "ssor_t", "ml_it", "ml_it_rule1", "setup_t", "solve_t", "ratio",
-                           "res_ssor", "res_ml", "levels", "coarse_rows")}
+                           "res_ssor", "res_ml", "levels", "coarse_rows", "ml_t")}
     for s in sys_list:
         n = len(s["d"])
         cfg = s["cfg"]
@@ -127,18 +129,26 @@ def compare(sys_list, repeats=3, cycle="VW"):
             rec["setup_t"].append(t1 - t0)
             rec["solve_t"].append(t2 - t1)
             rec["ratio"].append((t2 - t0) / t_ssor)
-    return {k: float(np.median(v)) for k, v in rec.items()}
+            rec["ml_t"].append(t2 - t0)
+    out = {k: float(np.median(v)) for k, v in rec.items()}
+    # preemption only ever adds time: the ratio of the fastest runs is the robust one
+    per = np.array(rec["ml_t"]).reshape(len(sys_list), repeats).min(axis=1)
+    base = np.array(rec["ssor_t"]).reshape(len(sys_list), repeats).min(axis=1)
+    out["ratio_min"] = float(np.median(per / base))
+    return out
 
 
 def crossover(ns, ratios):
-    """The N where the ratio ML/SSOR crosses 1, log-log between measured points (None if it
-    does not within them)."""
-    for k in range(len(ns) - 1):
+    """The N where the ratio ML/SSOR last crosses 1 (it stays below 1 from there on), log-log
+    between measured points (None if it does not within them)."""
+    for k in range(len(ns) - 2, -1, -1):
+        if any(r >= 1.0 for r in ratios[k + 1:]):
+            break
         r0, r1 = ratios[k], ratios[k + 1]
         if r0 >= 1.0 > r1:
             f = np.log(r0) / (np.log(r0) - np.log(r1))
             return float(np.exp(np.log(ns[k]) + f * (np.log(ns[k + 1]) - np.log(ns[k]))))
-    if ratios and ratios[0] < 1.0:
+    if ratios and all(r < 1.0 for r in ratios):
         return float(ns[0])
     return None
 
@@ -153,7 +163,7 @@ def main(argv=None):
     ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW")
     a = ap.parse_args(argv)
     head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r1", "SSOR ms", "setup ms",
-            "solve ms", "ML ms", "ML/SSOR", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
+            "solve ms", "ML ms", "ML/SSOR", "min/min", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
     print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "
           f"{a.systems} systems x {a.repeats} alternating pairs per N")
     print("| " + " | ".join(head) + " |")
@@ -166,14 +176,15 @@ def main(argv=None):
         nnz = float(np.median([len(s["uv"]) for s in systems]))
         ml_t = m["setup_t"] + m["solve_t"]
         ns.append(n)
-        ratios.append(m["ratio"])
+        ratios.append(m["ratio_min"])
         print(f"| {n} | {rows:.0f} | {2 * nnz / rows:.1f} | {m['levels']:.0f} ({m['coarse_rows']:.0f}) | "
               f"{m['ssor_it']:.0f} | {m['ml_it']:.0f} | {m['ml_it_rule1']:.0f} | {1e3 * m['ssor_t']:.2f} | "
               f"{1e3 * m['setup_t']:.2f} | {1e3 * m['solve_t']:.2f} | {1e3 * ml_t:.2f} | {m['ratio']:.2f} | "
+              f"{m['ratio_min']:.2f} | "
               f"{1e9 * m['ssor_t'] / rows:.0f} | {1e9 * ml_t / rows:.0f} | {m['res_ssor']:.1e} | "
               f"{m['res_ml']:.1e} |", flush=True)
     x = crossover(ns, ratios)
-    print("crossover (ML/SSOR = 1, log-log between points): "
+    print("crossover (min/min ratio = 1 for good, log-log between points): "
           + (f"N ~ {x:.0f}" if x is not None else "not within the measured N"))
     return 0
 
