@@ -7,14 +7,19 @@ iterations grow with the size of the connected body (13.9 / 24.5 / 33.1 / 44
 at 452 / 1,810 / 3,693 / 10^4 particles). This module is a preconditioner
 whose iterations barely grow with N, for large bodies.
 
-Measured (python -m mps.tools.preconditioner_scaling, droplet PPE systems,
-medians of 3 systems x 3 alternating pairs, one core of a loaded 2-core
-host): iterations 7 / 10 / 11 / 13 / 12 / 16 at 452 / 1,810 / 3,693 / 10^4 /
-2 x 10^4 / 4.5 x 10^4 particles (SSOR: 13 / 22 / 29 / 46 / 55 / 91); setup +
-solve against the SSOR solve 1.8 / 1.3 / 1.3 / 0.90 / 0.75 / 0.51: it pays
-from about 7,500 particles (log-log between the measured points; the host's
-scatter moves it by a few thousand). Its cost per row grows little with N
-(2.5-6 us, cache effects at 4.5 x 10^4), SSOR's as its iterations.
+Measured (python -m mps.tools.preconditioner_scaling --l0 0.2 0.1 0.07 0.0425
+0.03 0.02: droplet PPE systems, 3 systems x 3 alternating pairs, one core of
+the shared 2-core host; commit of this text):
+
+    particles              452    1,810  3,693  10,018  20,106  45,239
+    SSOR CG iterations     13     22     29     46      55      91
+    multilevel iterations  7      10     11     13      12      16
+    (setup + solve) / SSOR 1.9    1.5    1.3    0.97    0.85    0.57
+    multilevel ns per row  2,143  2,937  3,132  3,299   3,149   4,065
+    SSOR ns per row        1,127  1,978  2,300  3,564   3,859   7,039
+
+It pays from about 9,300 particles (log-log between the measured points; the
+host's scatter moves it by a few thousand); setup is 10 % of its time.
 
 Design
 ------
@@ -139,7 +144,7 @@ AGG_SIZE = 4         # rows per aggregate, every level (2D; 8 would be the 3D an
 MAX_COARSE = 80      # stop coarsening at this many rows
 # coarse corrections per level: a V-cycle step at the finest level, W-cycles below
 CYCLE = np.array([1] + [2] * (MAX_LEVELS - 1), np.int64)
-ML_MIN_ROWS = 8000   # size switch (rows of the largest body): the measured crossover
+ML_MIN_ROWS = 10000  # size switch (rows of the largest body): just above the measured crossover
 
 
 def make_ml_work(n_cap, nnz_cap):

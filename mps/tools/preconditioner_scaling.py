@@ -115,13 +115,6 @@ def compare(sys_list, repeats=3, cycle="VW"):
             itm = ML.pcg_multilevel_split(*args, s["b"], y, cfg.cg_tol, cfg.cg_max_iter, cyc, nl, wk)
             t2 = time.perf_counter()
             if rep == 0:
-                z = s["x0"].copy()
-                rec["ml_it_rule1"].append(
-                    ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 1, cyc, nl, wk))
-                rec["res_ssor"].append(true_residual(s, x))
-                rec["res_ml"].append(true_residual(s, y))
-                rec["levels"].append(nl)
-                rec["coarse_rows"].append(int(wk[0][nl - 1, 0]))
                 continue
             rec["ssor_it"].append(its)
             rec["ml_it"].append(itm)
@@ -130,6 +123,14 @@ def compare(sys_list, repeats=3, cycle="VW"):
             rec["solve_t"].append(t2 - t1)
             rec["ratio"].append((t2 - t0) / t_ssor)
             rec["ml_t"].append(t2 - t0)
+        # after the timing: numpy / scipy work (BLAS threads) next to a timed run perturbs it
+        z = s["x0"].copy()
+        rec["ml_it_rule1"].append(ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 1, cyc,
+                                                    nl, wk))
+        rec["res_ssor"].append(true_residual(s, x))
+        rec["res_ml"].append(true_residual(s, y))
+        rec["levels"].append(nl)
+        rec["coarse_rows"].append(int(wk[0][nl - 1, 0]))
     out = {k: float(np.median(v)) for k, v in rec.items()}
     # preemption only ever adds time: the ratio of the fastest runs is the robust one
     per = np.array(rec["ml_t"]).reshape(len(sys_list), repeats).min(axis=1)
