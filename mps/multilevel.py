@@ -706,25 +706,9 @@ def _bwd_q(n, us, uc, uv, d, p, t, w, q):
 
 
 @njit(cache=True)
-def _fwd_lr(n, us, uc, uv, d, v, lr, ag, bc, nc):
-    """lr = L v, bc = P^T lr (each lr_k is final at row k); returns sum d v^2."""
-    for k in range(n):
-        lr[k] = 0.0
-    for c in range(nc):
-        bc[c] = 0.0
-    dsum = 0.0
-    for k in range(n):
-        vk = v[k]
-        dsum += d[k] * vk * vk
-        bc[np.uint64(ag[k])] += lr[k]
-        for a in range(us[k], us[k + 1]):
-            lr[np.uint64(uc[a])] += uv[a] * vk
-    return dsum
-
-
-@njit(cache=True)
 def _update_lr(n, us, uc, uv, d, xh, p, rh, q, alpha, lr, ag, bc, nc):
-    """xhat += alpha p, rhat -= alpha q, then as _fwd_lr on the new rhat, in one forward pass."""
+    """xhat += alpha p, rhat -= alpha q, lr = L rhat, bc = P^T lr (each lr_k is final when row k
+    is reached), in one forward pass; returns sum d rhat^2. (p = q = 0, alpha = 0: L of rhat.)"""
     for k in range(n):
         lr[k] = 0.0
     for c in range(nc):
@@ -799,18 +783,13 @@ def pcg_multilevel_split(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_i
     bc = vec[1, rc:rc + nc]
     ec = vec[0, rc:rc + nc]
     ag = agg[0:n]
-    for k in range(n):
-        q[k] = b[k] - d[k] * x[k]
+    _resid(n, us, uc, uv, d, b, x, q)    # r = b - A x, in q
+    for k in range(n):                   # xhat = (D + L) x
         xh[k] = d[k] * x[k]
     for k in range(n):
-        s = 0.0
         xk = x[k]
         for a in range(us[k], us[k + 1]):
-            j = np.uint64(uc[a])
-            s += uv[a] * x[j]
-            q[j] -= uv[a] * xk
-            xh[j] += uv[a] * xk
-        q[k] -= s
+            xh[np.uint64(uc[a])] += uv[a] * xk
     for k in range(n - 1, -1, -1):
         s = q[k]
         sb = b[k]
@@ -820,10 +799,13 @@ def pcg_multilevel_split(n_rows, u_start, u_col, u_val, a_diag, b, x, tol, max_i
             sb -= uv[a] * t[j]
         rh[k] = s / d[k]
         t[k] = sb / d[k]
-    dsum = _fwd_lr(n, us, uc, uv, d, t, lr, ag, bc, nc)
+    for k in range(n):
+        w[k] = 0.0
+    # b^T M^-1 b = bhat . G bhat, then rhat . G rhat (leaving e, lr of rhat)
+    dsum = _update_lr(n, us, uc, uv, d, xh, w, t, w, 0.0, lr, ag, bc, nc)
     _cycle_from(1, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
     bnorm2 = dsum + _prolong_dot(n, ec, ag, e, lr)
-    dsum = _fwd_lr(n, us, uc, uv, d, rh, lr, ag, bc, nc)
+    dsum = _update_lr(n, us, uc, uv, d, xh, w, rh, w, 0.0, lr, ag, bc, nc)
     _cycle_from(1, n_lev, cycle, u_start, u_col, u_val, a_diag, ml)
     rz = dsum + _prolong_dot(n, ec, ag, e, lr)
     lim2 = tol * tol * bnorm2
