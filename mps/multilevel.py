@@ -18,8 +18,9 @@ the shared 2-core host; commit of this text):
     multilevel ns per row  2,143  2,937  3,132  3,299   3,149   4,065
     SSOR ns per row        1,127  1,978  2,300  3,564   3,859   7,039
 
-It pays from about 9,300 particles (log-log between the measured points; the
-host's scatter moves it by a few thousand); setup is 10 % of its time.
+It pays from about 9,000 particles (9,300 and 8,900 in two runs, log-log
+between the measured points; the host's scatter moves it by a few thousand);
+setup is about 10 % of its time.
 
 Design
 ------
