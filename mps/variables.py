@@ -44,6 +44,12 @@ VARIABLES = {
     "snapshot_y": ("m", "particle y (height above the wall)"),
     "snapshot_vx": ("m s-1", "particle x-velocity"),
     "snapshot_vy": ("m s-1", "particle y-velocity"),
+    # 3D droplet (SPEC 6.3): the wall normal is z, y runs across the slope (CONTEXT["droplet3d"])
+    "vz": ("m s-1", "mean z-velocity (normal to the wall) of the main cluster"),
+    "cz": ("m", "centroid z (height above the wall) of the main cluster"),
+    "snapshot_z": ("m", "particle z (height above the wall)"),
+    "snapshot_vz": ("m s-1", "particle z-velocity"),
+    "volume_mm3": ("mm3", "droplet volume N l0^3 (3D)"),
     # ---- droplet run: scalars
     "terminal_velocity": ("m s-1", "terminal velocity: mean of vx over the final window"),
     "terminal_drift": ("m s-2", "least-squares slope of vx over the terminal window"),
@@ -210,6 +216,13 @@ CONTEXT = {
                "run_contact_fraction": ("1", f"wall-contact fraction, {TW}")},
 }
 
+CONTEXT["droplet3d"] = {
+    "vy": ("m s-1", "mean y-velocity (across the slope) of the main cluster"),
+    "cy": ("m", "centroid y (across the slope) of the main cluster"),
+    "snapshot_y": ("m", "particle y (across the slope)"),
+    "snapshot_vy": ("m s-1", "particle y-velocity (across the slope)"),
+}
+
 CONTEXT["stability"] = {
     "case": (NONE, "case of the stability suite"),
     "name": (NONE, "what the case tries"),
@@ -300,6 +313,7 @@ CONTEXT["size_k"] = {
     "curve_diameter_mm": ("mm", "droplet diameter of the u_ref curve (calibrated and curve-only sizes)"),
     "u_ref_curve": ("m s-1", "u_ref(D) on the curve the size model interpolates along"),
     "u_ref_curve_std": ("m s-1", "scatter of the reference starts at each curve diameter"),
+    "mode_c": ("1", "Mode C at k_opt: one particle, or wall-contact fraction >= optimal_k.contact_mode_c"),
     "k_single": ("1", "eq. 18: the k of a lone particle, from u_ref at its equivalent diameter"),
     "u_ref_single": ("m s-1", "u_ref at a lone particle's equivalent diameter sqrt(4/pi) l0"),
     "mode_c_slope": ("1", "slope of log k_opt against log l0 over the Mode C points of D"),
