@@ -87,30 +87,24 @@ r). Rule 1 takes the same iteration counts on the droplet systems.
 All return the iteration count, -1 when not converged in max_iter, -2 on a
 non-finite residual, as pcg does.
 
-How to plug it in (not done here: mps/pressure.py and mps/timestep.py are
-being refactored)
--------------------------------------------------------------------------
-Work: ml = make_ml_work(c, m) once per run (c = the Work's capacity, m = the
-growable pair arrays' length, which bounds nnz), kept beside the Work and
-regrown with the pair arrays.
-In solve_pressure, after poisson_system has returned n_rows (u_start[n_rows]
-= nnz):
+In the step
+-----------
+pressure.solve_pressure uses it for a system of cfg.multilevel_min_rows
+(Numerics.multilevel_min_rows, default ML_MIN_ROWS; 0: never) rows or more:
+ml_setup, then pcg_multilevel_split from the warm start; not converged in
+cg_max_iter (counted) or broken down, pcg (SSOR) solves again from the warm
+start; below the threshold pcg alone, bit for bit as before. The work tuple
+is timestep.Lists.ml: make_ml_work(0, 0) until a system first reaches the
+threshold, then timestep._ensure_ml makes it for the capacity's rows and the
+neighbour list's length (which bounds nnz), and again when the list has
+outgrown it (ml_fits). The threaded step (pressure_par) keeps its block SSOR.
 
-    nl = -1
-    if largest_body_rows >= ML_MIN_ROWS:
-        nl = ml_setup(n_rows, u_start, u_col, u_val, a_diag, AGG_SIZE, AGG_SIZE, MAX_COARSE, ml)
-    if nl > 0:
-        its = pcg_multilevel_split(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.cg_tol,
-                                   cfg.cg_max_iter, CYCLE, nl, ml)
-    else:    # small bodies, or ml's coarse arrays too short (nl == -1: regrow them)
-        its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
-                  cfg.cg_max_iter, cg)
-
-The switch belongs on the largest connected body (SSOR's iterations follow
-the largest body, not the sum of many small ones): its rows can be counted
-from the union-find roots classify_assemble already has (parent[], O(n)).
-n_rows is an acceptable stand-in for droplet runs (one body). ML_MIN_ROWS is
-the crossover measured by python -m mps.tools.preconditioner_scaling (below).
+The switch is on n_rows, all bodies together; it belongs on the largest
+connected body (SSOR's iterations follow the largest body, not the sum of
+many small ones): its rows can be counted from the union-find roots
+classify_assemble already has (parent[], O(n)). n_rows is exact for droplet
+runs (one body). ML_MIN_ROWS is the crossover measured by
+python -m mps.tools.preconditioner_scaling (below).
 
 Work arrays of make_ml_work(n_cap, nnz_cap), a tuple ml in this order:
 
@@ -148,16 +142,25 @@ CYCLE = np.array([1] + [2] * (MAX_LEVELS - 1), np.int64)
 ML_MIN_ROWS = 10000  # size switch (rows of the largest body): just above the measured crossover
 
 
+@njit(cache=True)
 def make_ml_work(n_cap, nnz_cap):
     """The work tuple ml of ml_setup / ml_apply / pcg_multilevel: (lev, c_start, c_col, c_val,
-    c_diag, agg, chol, vec, iscr, fscr, cgw), sized for n_cap rows and nnz_cap upper entries."""
-    n = int(n_cap)
-    m = int(nnz_cap)
+    c_diag, agg, chol, vec, iscr, fscr, cgw), sized for n_cap rows and nnz_cap upper entries
+    (compiled: the step allocates it, timestep._ensure_ml)."""
+    n = max(n_cap, 0)
+    m = max(nnz_cap, 0)
     rows = 2 * n + 64
     return (np.zeros((MAX_LEVELS, 4), np.int64), np.zeros(rows + MAX_LEVELS, np.int64),
             np.zeros(m + 64, np.int64), np.zeros(m + 64), np.zeros(rows), np.zeros(rows, np.int64),
             np.zeros(DENSE_MAX * DENSE_MAX), np.zeros((3, rows)), np.zeros(6 * n + 2 * m + 8, np.int64),
             np.zeros(2 * m + 8), np.zeros((8, max(n, 1))))
+
+
+@njit(cache=True)
+def ml_fits(ml, n_rows, nnz):
+    """ml (make_ml_work(n_cap, nnz_cap)) is large enough for n_rows rows and nnz upper entries."""
+    return ml[10].shape[1] >= max(n_rows, 1) and ml[2].shape[0] - 64 >= nnz and \
+        ml[8].shape[0] >= 6 * n_rows + 2 * nnz + 8
 
 
 # ---------------------------------------------------------------- setup

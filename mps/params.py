@@ -52,6 +52,9 @@ class Numerics:
     cg_tol: float = 1.0e-6           # on the SSOR-preconditioned residual; README "CG tolerance"
     cg_max_iter: int = 500
     ssor_omega: float = 1.2          # SSOR preconditioner's relaxation, 0 < omega < 2
+    # Poisson rows from which the serial step's CG takes the aggregation multigrid preconditioner
+    # (mps/multilevel.py) instead of SSOR: the measured crossover, multilevel.ML_MIN_ROWS; 0: never
+    multilevel_min_rows: int = 10000
     skin: float = 0.5                # Verlet skin, in units of l0
     # Runtime divergence guard: a particle moving more than this many l0 in a step
     max_step_l0: float = 1.0
@@ -207,6 +210,10 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("cg_tol", num.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     _check_range("cg_max_iter", num.cg_max_iter, lo=1)
     _check_range("ssor_omega", num.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
+    if (not isinstance(num.multilevel_min_rows, int) or isinstance(num.multilevel_min_rows, bool)
+            or num.multilevel_min_rows < 0):
+        raise ParameterError(f"multilevel_min_rows = {num.multilevel_min_rows!r} is outside its valid "
+                             "range: an integer >= 0 (0: never)")
     _check_range("skin", num.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", num.max_step_l0, lo=0.0, lo_open=True)
     if not isinstance(num.threads, int) or isinstance(num.threads, bool) or num.threads < 1:

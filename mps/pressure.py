@@ -6,7 +6,10 @@ diagonal, and its strict upper triangle in CSR, which is exactly the half
 neighbour list's pairs between two non-surface particles. It is solved by
 a conjugate gradient with the symmetric SOR preconditioner in Eisenstat's
 form (one sweep down and one up per iteration, no separate matrix product),
-started from the previous step's pressure. Two optional textbook
+started from the previous step's pressure; a system of cfg.multilevel_min_rows
+rows or more takes the aggregation multigrid preconditioner of mps/multilevel.py
+instead (same stopping test, in its own norm), whose iterations barely grow with
+the size of the body. Two optional textbook
 regularisations: a small compressibility on the diagonal and a relaxation
 factor on the source.
 
@@ -23,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from .clusters import _find, _link
+from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
 from .wall import table_lookup
 
 # The Poisson system of one step, A P = b with A = D + U + U^T over the rows (the
@@ -41,6 +45,7 @@ PoissonSystem = namedtuple(
         "particle_of",  # (rows) the particle of each row
         "x",            # (rows) the solution, warm-started from the last step's pressure
         "cg",           # (8, rows) the conjugate gradient's vectors (pcg)
+        "ml",           # the multigrid's work (multilevel.make_ml_work), used when it fits (ml_fits)
     ],
 )
 
@@ -413,6 +418,19 @@ def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, par
 
 
 @njit(cache=True)
+def _solve_multilevel(cfg, n_rows, system):
+    """CG with the multigrid preconditioner on system (x holds the start); pcg's returns, and
+    -3 when the hierarchy does not fit system.ml (the caller then runs pcg)."""
+    n_lev = ml_setup(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, AGG_SIZE,
+                     AGG_SIZE, MAX_COARSE, system.ml)
+    if n_lev < 1:
+        return -3
+    return pcg_multilevel_split(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag,
+                                system.rhs, system.x, cfg.cg_tol, cfg.cg_max_iter, CYCLE, n_lev,
+                                system.ml)
+
+
+@njit(cache=True)
 def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
     """Solve the assembled system (a PoissonSystem); writes press[:n]. Returns False on a
     non-finite solve.
@@ -420,6 +438,13 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
     n_rows == 0 (all surface: a lone particle, or a tiny cluster) does no
     solve. press_raw keeps the unclamped solution per particle: the warm
     start of the next step (the clamped field would be a worse start).
+    From cfg.multilevel_min_rows rows on (0: never), when system.ml fits the
+    system (the step allocates it, timestep._ensure_ml), CG takes the
+    multigrid preconditioner (multilevel.pcg_multilevel_split: pcg's test
+    ||r||_{M^-1} <= cg_tol ||b||_{M^-1} with M the multigrid cycle instead of
+    SSOR); should it not converge in cg_max_iter iterations (counted) or
+    break down, pcg solves again from the warm start. Below, pcg alone, as
+    before the multigrid was added.
     """
     particle_of = system.particle_of
     x = system.x
@@ -430,8 +455,18 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
         return True
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = pcg(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, system.rhs, x,
-              cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg)
+    its = -3  # -3: SSOR's pcg still to run
+    if 0 < cfg.multilevel_min_rows <= n_rows and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
+        its = _solve_multilevel(cfg, n_rows, system)
+        if its < 0:  # not converged (or broke down): SSOR from the warm start
+            if its == -1:
+                counters[1] += cfg.cg_max_iter
+            for k in range(n_rows):
+                x[k] = press_raw[particle_of[k]]
+            its = -3
+    if its == -3:
+        its = pcg(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, system.rhs, x,
+                  cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg)
     if its == -2:
         return False
     if its < 0:

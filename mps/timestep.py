@@ -27,6 +27,7 @@ from .forces import (
     wall_geometry,
     wall_geometry_par,
 )
+from .multilevel import make_ml_work, ml_fits
 from .neighbours import build_list, needs_rebuild, transpose_list
 from .pressure import PoissonSystem, correct, number_density, poisson_system, solve_pressure
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
@@ -54,6 +55,7 @@ Config = namedtuple(
         "collision", "collision_distance", "restitution",
         "clamp_negative_pressure", "compressibility", "relaxation",
         "implicit_friction", "cg_tol", "cg_max_iter", "ssor_omega", "max_step_l0",
+        "multilevel_min_rows",                        # rows from which CG uses mps/multilevel.py
         "contact_distance",                           # units of l0
         "profile",                                    # time the phases (mps profile)
     ],
@@ -109,6 +111,8 @@ Lists = namedtuple(
         "wpair",     # (m, 2) (w, 1/r) of the step's compact pairs, those within re
         "pair_idx",  # (2, m) [0] the Poisson matrix's columns, [1] the compact pairs' partners
         "a_val",     # (m) the Poisson matrix's strict upper-triangle values
+        "ml",        # the multigrid preconditioner's work (multilevel.make_ml_work), allocated when
+                     # a Poisson system first reaches cfg.multilevel_min_rows rows (_ensure_ml)
     ],
 )
 
@@ -147,7 +151,8 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
         k_table=constant_table() if k_table is None else np.ascontiguousarray(k_table, float),
     )
     m = max(c * nbr_per_particle, 64)
-    return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m))
+    return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m),
+                       ml=make_ml_work(0, 0))
 
 
 @njit(cache=True)
@@ -180,8 +185,8 @@ def _ensure_list(cfg, pos, n, ws, lists):
                                  ws.size, ws.k_table, cfg.friction_num, cfg.friction_den, ws.fric)
         if lists.wpair.shape[0] < nbr.shape[0]:
             return Lists(nbr, np.empty((nbr.shape[0], 2)),
-                         np.empty((2, nbr.shape[0]), dtype=np.int64), np.empty(nbr.shape[0]))
-        return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val)
+                         np.empty((2, nbr.shape[0]), dtype=np.int64), np.empty(nbr.shape[0]), lists.ml)
+        return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val, lists.ml)
     return lists
 
 
@@ -189,7 +194,21 @@ def _ensure_list(cfg, pos, n, ws, lists):
 def _poisson(ws, lists):
     """The step's Poisson system (pressure.PoissonSystem): views of ws and lists."""
     return PoissonSystem(ws.a_start, lists.pair_idx[0], lists.a_val, ws.a_diag, ws.rhs,
-                         ws.particle_of, ws.x, ws.cg)
+                         ws.particle_of, ws.x, ws.cg, lists.ml)
+
+
+@njit(cache=True)
+def _ensure_ml(cfg, n_rows, ws, lists):
+    """Lists whose multigrid work fits the step's assembled Poisson system of n_rows rows
+    when pressure.solve_pressure will use it (n_rows >= cfg.multilevel_min_rows > 0): made
+    for the capacity's rows and the list's length (which bounds the matrix's entries) when a
+    system first needs it and again when the list has outgrown it. Returns the Lists."""
+    if cfg.multilevel_min_rows == 0 or n_rows < cfg.multilevel_min_rows:
+        return lists
+    if ml_fits(lists.ml, n_rows, ws.a_start[n_rows]):
+        return lists
+    return Lists(lists.nbr, lists.wpair, lists.pair_idx, lists.a_val,
+                 make_ml_work(ws.x.shape[0], lists.nbr.shape[0]))
 
 
 @njit(cache=True)
@@ -231,6 +250,8 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
+    lists = _ensure_ml(cfg, n_rows, ws, lists)
+    system = _poisson(ws, lists)
     ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters)
     t = _tick(pf, tm, T_CG, t)
     if not ok:

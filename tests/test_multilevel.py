@@ -211,3 +211,68 @@ def test_crossover_is_where_the_ratio_stays_below_one():
         np.log(1.2) - np.log(0.9)) * (np.log(10018) - np.log(3693))))
     assert crossover(ns, [1.9, 1.5, 1.2, 1.1]) is None
     assert crossover(ns, [0.9, 0.8, 0.7, 0.6]) == 452
+
+
+# ---- the multigrid in the step (pressure.solve_pressure, timestep._ensure_ml)
+
+
+def _droplet(min_rows, l0_mm=0.2, steps=30):
+    from mps.api import make_params
+    from mps.scenes.droplet import droplet_positions
+    from mps.simulation import Simulation
+    from mps.wall import flat_wall
+    p = make_params(l0_mm, 14.208, multilevel_min_rows=min_rows)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
+    sim.advance(steps)
+    return sim
+
+
+def test_default_threshold_is_the_measured_crossover_and_in_the_attributes():
+    from mps import params as P
+    assert P.Numerics().multilevel_min_rows == ML.ML_MIN_ROWS
+    assert P.Params(2e-4).as_attrs()["multilevel_min_rows"] == ML.ML_MIN_ROWS
+    with pytest.raises(P.ParameterError):
+        P.validate(P.Params(2e-4).replace(multilevel_min_rows=-1))
+
+
+def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
+    """A droplet's Poisson system of a step, solved through solve_pressure with the threshold
+    below its rows (the multigrid's hierarchy is built: lev[0, 0] = rows), equals a dense solve."""
+    from mps import timestep as T
+    from mps.pressure import number_density, poisson_system, solve_pressure
+    sim = _droplet(100)
+    ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-9)
+    number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
+                   sim.z_tab, ws.nd, ws.nd_fluid, lists.wpair, ws.cstart, lists.pair_idx[1])
+    counters = np.zeros_like(ws.counters)
+    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
+                            lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
+                            counters)
+    assert n_rows > 200
+    lists = T._ensure_ml(cfg, n_rows, ws, lists)
+    assert ML.ml_fits(lists.ml, n_rows, ws.a_start[n_rows])
+    lists.ml[0][0, 0] = -1
+    press, raw = np.zeros(sim.n), np.zeros(sim.n)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters)
+    assert lists.ml[0][0, 0] == n_rows and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 0
+    us = ws.a_start[:n_rows + 1]
+    nnz = us[-1]
+    r = np.repeat(np.arange(n_rows), np.diff(us))
+    u = sp.csr_matrix((lists.a_val[:nnz], (r, lists.pair_idx[0][:nnz])), shape=(n_rows, n_rows))
+    ref = np.linalg.solve((u + u.T + sp.diags(ws.a_diag[:n_rows])).toarray(), ws.rhs[:n_rows])
+    x = raw[ws.particle_of[:n_rows]]
+    assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+
+
+def test_droplet_with_the_multigrid_steps_as_with_ssor():
+    """The same droplet with the multigrid (threshold 100 rows) and with SSOR: fewer CG
+    iterations, the same flow to the tolerance's level after a few steps."""
+    from mps import timestep as T
+    ssor, mg = _droplet(0, steps=20), _droplet(100, steps=20)
+    assert mg.lists.ml[2].shape[0] > 64 and ssor.lists.ml[2].shape[0] == 64   # allocated when used
+    its = [s.work.counters[T.C_CG_ITERS] / s.work.counters[T.C_CG_SOLVES] for s in (ssor, mg)]
+    assert its[1] < 0.8 * its[0]
+    assert ssor.n == mg.n
+    v0, v1 = ssor.vel[:ssor.n], mg.vel[:mg.n]
+    assert np.abs(v1 - v0).max() <= 1e-5 * np.abs(v0).max()
+    assert np.abs(mg.pos[:mg.n] - ssor.pos[:ssor.n]).max() <= 1e-9

@@ -16,13 +16,14 @@ def _assembled_system(l0_mm, steps):
     p = make_params(l0_mm, 15.0)
     sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
     sim.advance(steps)
-    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
+    ws, (nbr, wpair, pair_idx, a_val, _ml), cfg = sim.work, sim.lists, sim.cfg
     a_col, cnbr = pair_idx[0], pair_idx[1]
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
                    ws.nd, ws.nd_fluid, wpair, ws.cstart, cnbr)
     n_rows, _ = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
                          ws.parent, ws.anchored)
-    system = PoissonSystem(ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.cg)
+    system = PoissonSystem(ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.cg,
+                           sim.lists.ml)
     nnz = assemble(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, ws.row_of,
                    system)
     ws.a_start[n_rows] = nnz
@@ -63,7 +64,7 @@ def test_unanchored_cluster_becomes_dirichlet():
 def _assemble_both_ways(sim):
     """The one-sweep classify_assemble and the reference classify + assemble."""
     from mps.pressure import classify_assemble
-    ws, (_nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
+    ws, (_nbr, wpair, pair_idx, a_val, _ml), cfg = sim.work, sim.lists, sim.cfg
     n = sim.n
     cnbr = pair_idx[1]
     out = []
@@ -72,7 +73,8 @@ def _assemble_both_ways(sim):
         u_col = np.zeros(len(a_val), np.int64)
         u_val = np.zeros(len(a_val))
         diag, rhs, po, row_of = np.zeros(n), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64)
-        system = PoissonSystem(u_start, u_col, u_val, diag, rhs, po, np.zeros(n), np.zeros((8, n)))
+        system = PoissonSystem(u_start, u_col, u_val, diag, rhs, po, np.zeros(n), np.zeros((8, n)),
+                               sim.lists.ml)
         if fast:
             n_rows, nnz, unanchored = classify_assemble(
                 cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of, ws.parent,
@@ -107,7 +109,7 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     two = one + np.array([0.05, 0.0])
     sim = Simulation(p, np.vstack([one, two]), flat_wall(-0.1, 5.0))
     sim.advance(50)
-    ws, (nbr, wpair, pair_idx, a_val), cfg = sim.work, sim.lists, sim.cfg
+    ws, (nbr, wpair, pair_idx, a_val, _ml), cfg = sim.work, sim.lists, sim.cfg
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
                    ws.nd, ws.nd_fluid, wpair, ws.cstart, pair_idx[1])
     m = len(one)
@@ -117,7 +119,7 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     assert fast[2] == m and ref[2] == m          # every particle of the second droplet
     counters = np.zeros_like(ws.counters)
     system = PoissonSystem(ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x,
-                           ws.cg)
+                           ws.cg, sim.lists.ml)
     n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, pair_idx[1], ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, counters)
     assert n_rows == ref[0] == rows_alone
@@ -136,7 +138,7 @@ def test_lists_that_must_grow_give_the_same_steps():
         sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 5.0))
         if short:
             sim.lists = Lists(np.zeros(64, np.int64), np.zeros((64, 2)), np.zeros((2, 64), np.int64),
-                              np.zeros(64))
+                              np.zeros(64), sim.lists.ml)
         rows = [sim.sample()]
         for _ in range(3):
             sim.advance(100)

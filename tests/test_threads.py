@@ -81,7 +81,7 @@ def _system_of_a_droplet():
 def test_pieces_cg_solves_the_system():
     sim, n_rows = _system_of_a_droplet()
     ws = sim.work
-    nbr, _, pidx, a_val = sim.lists
+    nbr, _, pidx, a_val, _ml = sim.lists
     us, uc, d, b = ws.a_start, pidx[0], ws.a_diag, ws.rhs
     nnz = us[n_rows]
     rows = np.repeat(np.arange(n_rows), np.diff(us[:n_rows + 1]))

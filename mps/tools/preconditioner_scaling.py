@@ -42,9 +42,10 @@ K_DEFAULT = 14.208   # the reference droplet's k; the matrix does not depend on 
 
 
 def stable_params(l0_mm, k=K_DEFAULT):
-    """Params at l0_mm with the largest time step of DT_CHOICES_S that validates."""
+    """Params at l0_mm with the largest time step of DT_CHOICES_S that validates; the step's CG
+    with SSOR at every size (multilevel_min_rows = 0), so the systems are those of SSOR runs."""
     for dt in DT_CHOICES_S:
-        p = make_params(l0_mm, k, dt_s=dt)
+        p = make_params(l0_mm, k, dt_s=dt, multilevel_min_rows=0)
         try:
             P.validate(p)
             return p
@@ -69,8 +70,8 @@ def droplet_systems(l0_mm, systems=3, warmup=50, gap=10):
         n = sim.n
         n_rows = int((w.row_of[:n] >= 0).sum())
         nnz = int(w.a_start[n_rows])
-        out.append(dict(us=w.a_start[:n_rows + 1].copy(), uc=sim.growable[2][0][:nnz].copy(),
-                        uv=sim.growable[3][:nnz].copy(), d=w.a_diag[:n_rows].copy(),
+        out.append(dict(us=w.a_start[:n_rows + 1].copy(), uc=sim.lists.pair_idx[0][:nnz].copy(),
+                        uv=sim.lists.a_val[:nnz].copy(), d=w.a_diag[:n_rows].copy(),
                         b=w.rhs[:n_rows].copy(), x0=prev[w.particle_of[:n_rows]].copy(),
                         cfg=sim.cfg))
     return sim.n, out
