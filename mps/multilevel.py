@@ -106,6 +106,19 @@ classify_assemble already has (parent[], O(n)). n_rows is exact for droplet
 runs (one body). ML_MIN_ROWS is the crossover measured by
 python -m mps.tools.preconditioner_scaling (below).
 
+The whole serial step, multigrid against SSOR (python -m mps.tools.multilevel_step:
+droplets, blocks of steps alternated back to back, medians of 4-8 pairs on the
+shared, loaded 2-core host; ratios of pairs):
+
+    particles (rows)          999 (910)   10,018 (9,700)   20,106 (19,650)
+    SSOR CG iterations        15.9        45.6             55.7-57.3
+    multilevel iterations     7.8         12.9             12.0-12.1
+    step time ml / SSOR       1.62-1.71   0.94-0.97        0.79-0.83
+    (pair spread)             1.48-2.08   0.77-1.48        0.69-0.99
+
+so the switch pays from about 10^4 rows; the default threshold keeps the
+10^4-particle droplet (9,700 rows) on SSOR, the difference being in the noise there.
+
 Work arrays of make_ml_work(n_cap, nnz_cap), a tuple ml in this order:
 
     lev     int64 (MAX_LEVELS, 4)           per level: rows, row offset, start offset, counter
