@@ -276,3 +276,21 @@ def test_droplet_with_the_multigrid_steps_as_with_ssor():
     v0, v1 = ssor.vel[:ssor.n], mg.vel[:mg.n]
     assert np.abs(v1 - v0).max() <= 1e-5 * np.abs(v0).max()
     assert np.abs(mg.pos[:mg.n] - ssor.pos[:ssor.n]).max() <= 1e-9
+
+
+def test_multigrid_not_converged_falls_back_to_ssor_and_is_counted():
+    from mps import timestep as T
+    from mps.pressure import number_density, poisson_system, solve_pressure
+    sim = _droplet(100, steps=10)
+    ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-12, cg_max_iter=3)
+    number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
+                   sim.z_tab, ws.nd, ws.nd_fluid, lists.wpair, ws.cstart, lists.pair_idx[1])
+    counters = np.zeros_like(ws.counters)
+    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
+                            lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
+                            counters)
+    lists = T._ensure_ml(cfg, n_rows, ws, lists)
+    press, raw = np.zeros(sim.n), np.zeros(sim.n)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters)
+    # 3 multigrid iterations, then SSOR's 3 (not converged either: counted as failed once)
+    assert counters[T.C_CG_ITERS] == 6 and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 1
