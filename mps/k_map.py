@@ -56,16 +56,13 @@ def _log_axis(values, name):
     return v
 
 
-def loglog(xs, ys, x):
-    """y(x) log-log linear between the points (xs ascending), the end value beyond them."""
-    xs = np.asarray(xs, float)
-    ys = np.asarray(ys, float)
-    x = float(x)
-    if x <= xs[0]:
-        return float(ys[0])
-    if x >= xs[-1]:
-        return float(ys[-1])
-    return float(np.exp(np.interp(math.log(x), np.log(xs), np.log(ys))))
+def fine_grid(n_top):
+    """The solver's N nodes up to n_top: every N up to FINE_GRID_ALL_N, then
+    FINE_GRID_LOG_N log-spaced N (rounded, unique, ascending)."""
+    grid = np.unique(np.concatenate([np.arange(1, min(n_top, FINE_GRID_ALL_N) + 1),
+                                     np.round(np.geomspace(FINE_GRID_ALL_N, max(n_top, FINE_GRID_ALL_N),
+                                                           FINE_GRID_LOG_N))]))
+    return grid[(grid >= 1) & (grid <= n_top)]
 
 
 def u_ref_interpolant(diameters_mm, u_ref_m_s):
@@ -278,11 +275,7 @@ class KMap:
         log_c = np.array([np.mean([e[1] for e in by_n[int(n)]]) for n in n_nodes])
         mode_c = np.array([all(e[2] for e in by_n[int(n)]) for n in n_nodes])
         n_top = max(n_nodes[-1], math.ceil(math.pi * self.curve_d_mm[-1] ** 2 / (4 * l0 ** 2)))
-        grid = np.unique(np.concatenate([np.arange(1, min(n_top, FINE_GRID_ALL_N) + 1),
-                                         np.round(np.geomspace(FINE_GRID_ALL_N, max(n_top, FINE_GRID_ALL_N),
-                                                               FINE_GRID_LOG_N)),
-                                         n_nodes]))
-        grid = grid[(grid >= 1) & (grid <= n_top)]
+        grid = np.unique(np.concatenate([fine_grid(n_top), n_nodes]))
         out = []
         for n in grid:
             b = int(np.searchsorted(n_nodes, n))            # n_nodes[b - 1] < n <= n_nodes[b]

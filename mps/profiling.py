@@ -77,7 +77,7 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
     import numpy as np
 
     from .api import make_params
-    from .k_map import FINE_GRID_ALL_N, FINE_GRID_LOG_N
+    from .k_map import FINE_GRID_ALL_N, fine_grid
     from .roughness import size_table
     from .scenes.droplet import droplet_positions
     from .simulation import Simulation
@@ -85,9 +85,7 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
 
     p = make_params(l0_mm, k)
     pos0 = droplet_positions(p.l0_m)
-    top = max(FINE_GRID_ALL_N, 4 * len(pos0))
-    nodes = np.unique(np.concatenate([np.arange(1, FINE_GRID_ALL_N + 1),
-                                      np.round(np.geomspace(FINE_GRID_ALL_N, top, FINE_GRID_LOG_N))]))
+    nodes = fine_grid(max(FINE_GRID_ALL_N, 4 * len(pos0)))
     table = size_table(nodes, np.full(nodes.size, float(k)))
     best = {"constant": float("inf"), "size": float("inf")}
     rebuilds = 0.0
