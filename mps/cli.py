@@ -198,7 +198,8 @@ def cmd_flow(a):
           f"N_m={int(ds.line_count)} crossings; created {int(ds.created)} "
           f"(delivered {float(ds.delivered_inflow_mm2_s):.1f} mm2/s), alive {int(ds.alive)}, "
           f"removed {int(ds.removed_end) + int(ds.removed_out)}, ejections {int(ds.ejections)}, "
-          f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s -> {out}")
+          f"status {ds.attrs['status']}, inlet {ds.attrs.get('inlet_state', 'ok')}, "
+          f"{float(ds.wall_time_s):.1f} s -> {out}")
     return 0 if ds.attrs["status"] == "ok" else 3
 
 
@@ -382,7 +383,10 @@ def build_parser():
     f.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
                    help="distance of the measurement line down the slope, mm (default %(default)g)")
     f.add_argument("--ports", type=int, default=P.FLOW_PORTS,
-                   help="inflow ports in the inlet column (default %(default)d)")
+                   help="inflow ports in the inlet column, drawn at random (default "
+                   "%(default)d); the column inlet adds overflow ports above them, used only "
+                   "when every drawn port is blocked, until the column carries twice Q at the "
+                   "creation speed")
     f.add_argument("--clearance", type=float, default=P.FLOW_CLEARANCE_L0,
                    help="no creation closer than this to a particle, in l0 (default %(default)g)")
     f.add_argument("--inlet", choices=INLETS, default=DEFAULT_INLET,

@@ -41,6 +41,24 @@ from .droplet import droplet_particle_count, droplet_positions
 U_REFERENCE_M_S = 0.47
 
 
+# The overflow ports of the default (column) inlet: the column is extended upward until
+# its capacity on an empty slope, (ports) l0 u_in (one creation per port each time the
+# last one has moved l0 on), is OVERFLOW_FACTOR times the inflow; the measured pile at
+# the inlet costs up to a third of it (docs/design.md, "Ejections and clogging").
+OVERFLOW_FACTOR = 2.0
+# A run is reported clogged when more than this fraction of what was due still waits.
+CLOG_TOLERANCE = 0.01
+
+
+def overflow_ports(inlet, l0_m, n_ports, inflow_m2_s, u_in_m_s):
+    """Overflow ports above the column (default inlet only): none while n_ports already
+    carry OVERFLOW_FACTOR Q at the creation speed, so that low inflows keep the plain column."""
+    if inlet != "column" or not u_in_m_s > 0.0:
+        return 0
+    need = int(math.ceil(OVERFLOW_FACTOR * inflow_m2_s / (l0_m * u_in_m_s) - 1e-9))
+    return max(0, need - int(n_ports))
+
+
 def port_positions(l0_m, n_ports):
     return np.column_stack([np.zeros(n_ports), l0_m * (1.0 + np.arange(n_ports))])
 
@@ -124,8 +142,13 @@ class FlowSimulation(Simulation):
         segments = flat_wall(x_min - re_m, x_end + re_m)
         self.port_start, self.sites, group, u_default, description = inlet_ports(
             inlet, l0_m, n_ports, inflow_m2_s, params, inlet_droplet_diameter_mm * 1e-3)
-        n_groups = len(self.port_start) - 1
         u_in = u_default if inlet_velocity_m_s is None else float(inlet_velocity_m_s)
+        n_groups = len(self.port_start) - 1    # the ports the schedule draws from
+        n_over = overflow_ports(inlet, l0_m, n_groups, inflow_m2_s, u_in)
+        if n_over:
+            self.sites = port_positions(l0_m, n_groups + n_over)
+            self.port_start = np.arange(n_groups + n_over + 1, dtype=np.int64)
+        eject_top = float(self.sites[:self.port_start[n_groups], 1].max())
         self.sched_step, self.sched_port, self.dt_in_s = creation_schedule(
             l0_m, inflow_m2_s, t_end_s, params.numerics.dt_s, n_groups, seed, group_size=group,
             random_intervals=inlet in ("film", "droplet"))
@@ -142,9 +165,10 @@ class FlowSimulation(Simulation):
         self.fpar[F.P_Y_MAX] = 0.2
         self.fpar[F.P_CLEAR] = clearance_l0 * l0_m
         self.fpar[F.P_EJECT_SPEED] = eject_speed_m_s
-        self.fpar[F.P_EJECT_HEIGHT] = float(self.sites[:, 1].max()) + eject_band_m
+        self.fpar[F.P_EJECT_HEIGHT] = eject_top + eject_band_m
         self.fpar[F.P_U_IN_X] = u_in
         self.fpar[F.P_U_IN_Y] = 0.0
+        self.fpar[F.P_N_DRAWN] = n_groups
         self.fstat = np.zeros(F.N_FSTAT, dtype=np.int64)
         self.fstat[F.F_CREATED] = len(start)
         cap = m + 1
@@ -161,15 +185,48 @@ class FlowSimulation(Simulation):
                                  fstat=self.fstat, x_old=self.x_old, crossed=self.crossed,
                                  ejected=self.ejected, fast=self.fast, cross=self.cross,
                                  top=self.cluster_top_scratch)
-        self.layout = {"inlet": inlet, "inlet_description": description, "n_ports": n_groups,
-                       "particles_per_creation": group, "clearance_l0": clearance_l0,
-                       "inlet_velocity_m_s": u_in, "x_end_m": x_end,
-                       "x_min_m": x_min, "margin_m": margin, "eject_speed_m_s": eject_speed_m_s,
-                       "eject_height_m": float(self.fpar[F.P_EJECT_HEIGHT]),
-                       "dt_in_s": self.dt_in_s, "scheduled": m,
-                       "random_intervals": int(inlet in ("film", "droplet"))}
+        self.inflow_m2_s = float(inflow_m2_s)
+        self.l0_m = float(l0_m)
+        if inlet in ("column", "rest"):
+            capacity = (n_groups + n_over) * l0_m * u_in * 1e6
+        else:
+            capacity = np.nan
+        self._layout = {"inlet": inlet, "inlet_description": description, "n_ports": n_groups,
+                        "overflow_ports": n_over,
+                        "capacity_mm2_s": capacity,
+                        "particles_per_creation": group, "clearance_l0": clearance_l0,
+                        "inlet_velocity_m_s": u_in, "x_end_m": x_end,
+                        "x_min_m": x_min, "margin_m": margin, "eject_speed_m_s": eject_speed_m_s,
+                        "eject_height_m": float(self.fpar[F.P_EJECT_HEIGHT]),
+                        "dt_in_s": self.dt_in_s, "scheduled": m,
+                        "random_intervals": int(inlet in ("film", "droplet"))}
         if inlet == "droplet":
-            self.layout["droplet_diameter_mm"] = float(inlet_droplet_diameter_mm)
+            self._layout["droplet_diameter_mm"] = float(inlet_droplet_diameter_mm)
+
+    @property
+    def layout(self):
+        """The inlet's layout and, as of now, its state (`inlet_state`): "ok", or what went
+        wrong: "clogged" (what was due is not all created), "ejects" (particles were ejected),
+        both joined by ", "; with the overflow creations and the delivered fraction."""
+        out = dict(self._layout)
+        out.update(self.inlet_state())
+        return out
+
+    def inlet_state(self):
+        fs = self.fstat
+        group = int(self._layout["particles_per_creation"])
+        due = int(fs[F.F_PTR]) * group + (int(fs[F.F_CREATED]) - int(fs[F.F_GROUPS]) * group)
+        created = int(fs[F.F_CREATED])
+        waiting = int(fs[F.F_QUEUE]) * group
+        problems = []
+        if waiting > max(group, CLOG_TOLERANCE * due):
+            problems.append("clogged")
+        if int(fs[F.F_EJECTED]) > 0:
+            problems.append("ejects")
+        return {"state": ", ".join(problems) if problems else "ok",
+                "delivered_fraction": created / due if due else 1.0,
+                "overflow_creations": int(fs[F.F_OVERFLOW]),
+                "ejected": int(fs[F.F_EJECTED])}
 
     def advance(self, n_steps):
         self.call_step_loop(

@@ -55,11 +55,14 @@ def make_crossings(capacity):
                      cluster_size=f(c, np.int64), cluster_top=f(c))
 
 F_PTR, F_QUEUE, F_CREATED, F_REMOVED_END, F_REMOVED_OUT, F_CROSSINGS, F_DEFERRED, \
-    F_MAX_QUEUE, F_EJECTED, F_GROUPS, F_FAST = range(11)
-N_FSTAT = 11
+    F_MAX_QUEUE, F_EJECTED, F_GROUPS, F_FAST, F_OVERFLOW = range(12)
+N_FSTAT = 12
+# P_N_DRAWN: the ports the schedule draws from (0 .. P_N_DRAWN - 1); ports from P_N_DRAWN
+# on are overflow ports, used (lowest first) only when every drawn port is blocked.
+# 0 means every port is drawn (no overflow ports).
 P_X_LINE, P_X_END, P_X_MIN, P_Y_MAX, P_CLEAR, P_EJECT_SPEED, P_EJECT_HEIGHT, \
-    P_U_IN_X, P_U_IN_Y = range(9)
-N_FPAR = 9
+    P_U_IN_X, P_U_IN_Y, P_N_DRAWN = range(10)
+N_FPAR = 10
 
 
 @njit(cache=True)
@@ -104,8 +107,11 @@ def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step
     one site for the column inlet, a whole film column or droplet for the others;
     a creation fills every site of its port at once. It goes to its scheduled
     port, or, when a particle is closer than the clearance to one of that port's
-    sites, to the next clear port in cyclic order; if all are blocked it waits
-    (deferred) and is retried next step. Returns the number of particles created.
+    sites, to the next clear port in cyclic order (among the drawn ports); if all are
+    blocked, to the lowest clear overflow port (ports P_N_DRAWN.., counted in
+    F_OVERFLOW); if those are blocked too it waits (deferred) and is retried next step.
+    Returns the number of particles created. Without overflow ports, or while a drawn
+    port is clear, this is exactly the column of drawn ports alone.
     """
     while fstat[F_PTR] < sched_step.shape[0] and sched_step[fstat[F_PTR]] <= step_no:
         fstat[F_PTR] += 1
@@ -113,7 +119,10 @@ def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step
     if fstat[F_QUEUE] > fstat[F_MAX_QUEUE]:
         fstat[F_MAX_QUEUE] = fstat[F_QUEUE]
     clear2 = fpar[P_CLEAR] * fpar[P_CLEAR]
-    n_ports = port_start.shape[0] - 1
+    n_all = port_start.shape[0] - 1
+    n_ports = int(fpar[P_N_DRAWN])
+    if n_ports <= 0 or n_ports > n_all:
+        n_ports = n_all
     made = 0
     # the creation at the head of the queue is the oldest due one
     while fstat[F_QUEUE] > 0:
@@ -126,6 +135,12 @@ def create_particles(pos, vel, press, press_raw, ids, n_arr, step_no, sched_step
             if _port_is_clear(pos, n, sites, port_start[p], port_start[p + 1], clear2):
                 chosen = p
                 break
+        if chosen < 0:
+            for p in range(n_ports, n_all):
+                if _port_is_clear(pos, n, sites, port_start[p], port_start[p + 1], clear2):
+                    chosen = p
+                    fstat[F_OVERFLOW] += 1
+                    break
         if chosen < 0:
             fstat[F_DEFERRED] += 1
             break
