@@ -93,3 +93,13 @@ def test_one_port_column_delivers_the_rate_through_overflow():
     for name in ("crossing_vx", "created", "deferred", "n_alive"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
     assert a.attrs["inlet_overflow_creations"] == b.attrs["inlet_overflow_creations"]
+
+
+def test_a_clogged_inlet_says_so():
+    # created at rest, a column cannot clear its ports at 333 mm^2/s (l0 = 1 mm): the run
+    # says it is clogged and how much was delivered; the rest inlet has no overflow ports
+    ds = run_flow(1.0, 15.0, 333.0, 3, t_end_s=0.3, line_mm=60.0, inlet="rest")
+    assert ds.attrs["status"] == "ok" and ds.attrs["inlet_overflow_ports"] == 0
+    assert "clogged" in ds.attrs["inlet_state"].split(", ")
+    frac = float(ds.attrs["inlet_delivered_fraction"])
+    assert frac < 0.99 and frac == pytest.approx(int(ds.created) / int(ds.scheduled))

@@ -16,6 +16,16 @@ Inlet design (docs/design.md §2; each choice answers one failure seen at inlets
   port is blocked takes the next clear port (cyclic order); when all are
   blocked it waits and is retried every step (counted as deferred), so the
   delivered count stays on schedule whenever the inlet can drain.
+- Overflow ports (column inlet): a column of n ports carries at most n l0 u_in
+  on an empty slope (one creation per port each time the last one has moved l0
+  on), 940 mm^2/s for 4 ports at l0 = 0.5 mm, and less behind the droplet that
+  grows at the inlet (measured: 855 of 1000 mm^2/s). The column is extended
+  upward until it carries OVERFLOW_FACTOR (2) Q; the extra sites are used only
+  when every drawn port is blocked (lowest clear first), so a run whose drawn
+  ports never all block is exactly the plain column's (Table 3's cases have no
+  overflow sites at all). The ejection band stays over the drawn ports.
+- State: `inlet_state` says "ok", or "clogged" (more than 1 % of what was due
+  still waits) and/or "ejects" (particles ejected anywhere on the slope).
 - Schedule: one creation every dt_in = l0^2 / Q seconds (the mean rate Q/l0^2
   particles per second; creation k is due at the step containing (k+1) dt_in),
   each at a port drawn uniformly from numpy default_rng(seed), all drawn up
