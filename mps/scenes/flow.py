@@ -53,8 +53,10 @@ U_REFERENCE_M_S = 0.47
 
 # The overflow ports of the default (column) inlet: the column is extended upward until
 # its capacity on an empty slope, (ports) l0 u_in (one creation per port each time the
-# last one has moved l0 on), is OVERFLOW_FACTOR times the inflow; the measured pile at
-# the inlet costs up to a third of it (docs/design.md, "Ejections and clogging").
+# last one has moved l0 on), is OVERFLOW_FACTOR times the inflow: the droplet growing at
+# the inlet blocks part of a column (4 ports at l0 = 0.5 mm: 940 mm^2/s on an empty slope,
+# 855 of 1000 delivered; with the margin of 2, 999.9; docs/design.md, "Ejections and
+# clogging").
 OVERFLOW_FACTOR = 2.0
 # A run is reported clogged when more than this fraction of what was due still waits.
 CLOG_TOLERANCE = 0.01
