@@ -38,6 +38,7 @@ include: "workflow/rules/speed_error.smk"
 include: "workflow/rules/flow_animation.smk"
 include: "workflow/rules/flow_reference.smk"
 include: "workflow/rules/size_k.smk"
+include: "workflow/rules/dims.smk"
 
 
 # Tables and figures: seconds of work each, in the main Snakemake process (on a
@@ -61,6 +62,7 @@ localrules:
     table_flow_regime,
     table_flow_inlets,
     fig_flow_reference,
+    table_dims_compare,
 
 
 rule all:

@@ -165,8 +165,8 @@ def _optimal_k_axes(ax, opt, fits, with_theory=False):
     if with_theory:
         coef = float(fits.theory_coefficient)
         x = np.geomspace(l0.min() / 1.2, l0.max() * 1.2, 50)
-        ax.plot(x, coef * x ** 2, "k--", lw=1.2,
-                label=f"theory (eq. 18): k = {coef:.2f} l0² (paper {PAPER_COEF})")
+        beside = f"paper {PAPER_COEF}" if _dim(opt) == 2 else f"3D, d = 3; the paper's 2D: {PAPER_COEF}"
+        ax.plot(x, coef * x ** 2, "k--", lw=1.2, label=f"theory (eq. 18): k = {coef:.2f} l0² ({beside})")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("initial particle distance l0 [mm]")
@@ -177,12 +177,21 @@ def _optimal_k_axes(ax, opt, fits, with_theory=False):
     ax.legend(loc="upper left")
 
 
+def _dim(ds):
+    """2, or 3 for a table of the 3D study (its attribute dim)."""
+    return int(ds.attrs.get("dim", 2))
+
+
+def _dim_tag(ds):
+    return "" if _dim(ds) == 2 else "3D: "
+
+
 def fig3(tables, stem):
     opt, fits = _open(tables["optimal_k"]), _open(tables["mode_fits"])
     fig, ax = _figure()
     _optimal_k_axes(ax, opt, fits)
     agree = "agrees" if int(fits.split_agrees_with_paper) else "does not agree"
-    ax.set_title(f"Optimal k against l0 (target {opt.attrs['target_velocity_m_s']:.3g} m/s); "
+    ax.set_title(f"{_dim_tag(opt)}Optimal k against l0 (target {opt.attrs['target_velocity_m_s']:.3g} m/s); "
                  f"best split: {int(fits.split_n_small)} smallest l0 ({agree} with the paper)")
     _footer(fig, opt)
     _save(fig, stem)
@@ -192,7 +201,7 @@ def fig5(tables, stem):
     opt, fits = _open(tables["optimal_k"]), _open(tables["mode_fits"])
     fig, ax = _figure()
     _optimal_k_axes(ax, opt, fits, with_theory=True)
-    ax.set_title("Optimal k and the Mode C theory line (eq. 18-19, solver constants)")
+    ax.set_title(f"{_dim_tag(opt)}Optimal k and the Mode C theory line (eq. 18-19, solver constants)")
     _footer(fig, opt)
     _save(fig, stem)
 
@@ -502,13 +511,57 @@ def fig_speed_error(tables, stem):
     _save(fig, stem)
 
 
+DIM_STYLE = {2: dict(marker="o", color="tab:blue"), 3: dict(marker="^", color="tab:green")}
+
+
+def fig_dims(tables, stem):
+    """The optimal k in 2D beside 3D, each with its own eq. 18 line; right: k_opt over
+    that line (1 where Mode C follows its eq. 18)."""
+    ds = _open(tables["dims_compare"])
+    fig, (a1, a2) = _figure("double", 0.75, ncols=2)
+    l0 = ds.l0_mm.values
+    x = np.geomspace(np.nanmin(l0) / 1.2, np.nanmax(l0) * 1.2, 50)
+    for d in ds.dim.values:
+        sub = ds.sel(dim=d)
+        st = DIM_STYLE[int(d)]
+        k = sub.k_opt.values
+        a1.errorbar(l0, k, yerr=np.nan_to_num(sub.k_opt_std.values, nan=0.0), ls="none", capsize=3,
+                    label=f"{int(d)}D k_opt", **st)
+        coef = float(sub.theory_coefficient)
+        a1.plot(x, coef * x ** 2, ls="--", color=st["color"], lw=1.0,
+                label=f"{int(d)}D eq. 18: k = {coef:.2f} l0²")
+        for m, ls in (("F", ":"), ("C", "-")):
+            f = sub.sel(mode=m)
+            if int(f.fit_n) >= 2 and np.isfinite(float(f.fit_slope)):
+                a1.plot(x, float(f.fit_prefactor) * x ** float(f.fit_slope), ls=ls, color=st["color"], lw=0.8,
+                        alpha=0.7, label=f"{int(d)}D fit {m}: slope {float(f.fit_slope):.2f}, "
+                                         f"R² {float(f.fit_r_squared):.3f}")
+        a2.plot(l0, sub.theory_ratio.values, ls="-", label=f"{int(d)}D", **st)
+    a2.axhline(1.0, color="k", lw=0.8)
+    for a in (a1, a2):
+        a.set_xscale("log")
+        a.set_yscale("log")
+        a.set_xlabel("initial particle distance l0 [mm]")
+        decimal_log_ticks(a, "x")
+        decimal_log_ticks(a, "y")
+    a1.set_ylabel("optimal roughness parameter k")
+    a2.set_ylabel("k_opt / (eq. 18 coefficient l0²)")
+    a1.legend(fontsize=6)
+    a2.legend()
+    a1.set_title("Optimal k: 2D (the paper's study) beside 3D")
+    a2.set_title("Mode C follows its own eq. 18 where the ratio is 1")
+    fig.tight_layout()
+    _footer(fig, ds)
+    _save(fig, stem)
+
+
 @dataclass(frozen=True)
 class Figure:
     make: object                 # function (tables: {name: path}, stem)
     tables: tuple                # the tables (results/tables/<name>.nc) it reads
     category: str                # its place in the Snakemake report
     subcategory: str | None = None
-    needs: str | None = None     # "shapes" / "flow": made only when the config has them
+    needs: str | None = None     # "shapes" / "flow" / "dims": made only when the config has them
     target: str = "all"          # the Snakemake target it belongs to
 
 
@@ -521,6 +574,7 @@ FIGURES = {
     "fig7": Figure(fig7, ("flow_stats",), "Flow", "flow", needs="flow"),
     "fig8": Figure(fig8, ("flow_stats",), "Flow", "flow", needs="flow"),
     "fig_drift": Figure(fig_drift, ("drift",), "Droplet", "terminal velocity"),
+    "fig_dims": Figure(fig_dims, ("dims_compare",), "Droplet", "2D beside 3D", needs="dims"),
     # Figs. 7 and 8 with the fine-resolution reference flow beside them (target reference_flow:
     # the default study does not run the reference, so fig7 / fig8 do not read its table)
     "fig7_reference": Figure(fig7, ("flow_stats", "reference_flow"), "Flow", "flow against the reference",

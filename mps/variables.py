@@ -223,6 +223,18 @@ CONTEXT["droplet3d"] = {
     "snapshot_vy": ("m s-1", "particle y-velocity (across the slope)"),
 }
 
+CONTEXT["dims_compare"] = {
+    "dim": ("1", "dimension of the study (2: the paper's, 3: config/config3d.yaml)"),
+    "contact_fraction": ("1", f"wall-contact fraction at k_opt, {TW}"),
+    "theory_coefficient": ("1", "eq. 18 k / l0^2 (l0 in mm) from that dimension's constants"),
+    "theory_ratio": ("1", "k_opt / (eq. 18 coefficient l0^2): 1 where Mode C follows eq. 18"),
+    "fit_slope": ("1", "slope of log10 k_opt against log10 l0, per mode"),
+    "fit_prefactor": ("1", "10^intercept of the mode's fit: k = prefactor * l0_mm^slope"),
+    "fit_r_squared": ("1", "R^2 of the mode's log-log fit"),
+    "fit_residual_std": ("1", "std of the mode's log10 k residuals"),
+    "fit_n": ("1", "points in the mode's fit"),
+}
+
 CONTEXT["stability"] = {
     "case": (NONE, "case of the stability suite"),
     "name": (NONE, "what the case tries"),

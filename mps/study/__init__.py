@@ -20,6 +20,7 @@ One job per module:
   runs         one droplet / flow run, the search's run cache, the compile warm-up, logs
   search       the optimal-k search: bracket, classify, refine, ensemble
   tables       the study's tables from the per-run Datasets
+  dims         the 2D and the 3D study side by side
   fits         Mode F / Mode C log-log fits (paper Figs. 3, 5) and the eq. 18 coefficient
   speed_error  wall time against error
   parallel     joblib over a list of cases
@@ -48,6 +49,9 @@ _MODULES = {
         "param_k", "param_l0", "param_perturb", "param_seed", "reference_case", "round_k",
         "run_file", "run_kwargs", "run_stem", "search_case", "search_cases", "search_settings",
         "shape_case", "study_cases",
+    ),
+    "dims": (
+        "dims_compare_table",
     ),
     "fits": (
         "mode_fits", "mode_fits_table", "theory_coefficient",

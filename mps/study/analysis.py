@@ -74,6 +74,23 @@ def contact_angles(x, y, l0_m, direction=1.0, link_l0=RE_L0, fit_fraction=0.3, m
     return adv, rec, len(use)
 
 
+def side_view(ds, l0_m, snapshot=-1):
+    """(x, height) of a snapshot's particles as seen from the side: in 2D all of them
+    (x, y); in 3D (docs/design.md §5) the slice through the main cluster's middle
+    across the slope, |y - y_mid| < l0 / 2 (one lattice row), with z as the height,
+    so that contact_angles measures the angles in the plane of the motion."""
+    x = ds.snapshot_x.values[snapshot]
+    if "snapshot_z" not in ds:
+        return x, ds.snapshot_y.values[snapshot]
+    y, z = ds.snapshot_y.values[snapshot], ds.snapshot_z.values[snapshot]
+    ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    if not ok.any():
+        return x[:0], z[:0]
+    y_mid = float(np.median(y[ok]))
+    keep = ok & (np.abs(y - y_mid) < 0.5 * l0_m)
+    return x[keep], z[keep]
+
+
 def drop_snapshots(ds):
     names = [v for v in ds.data_vars if v.startswith("snapshot_")]
     return ds.drop_vars(names + [c for c in ("snapshot_time",) if c in ds.coords])

@@ -23,6 +23,7 @@ TABLE_DIMS = {
     "flow_stats": ("case",),
     "drift": ("l0_mm", "time"),
     "speed_error": ("droplet",),
+    "dims_compare": ("dim", "l0_mm"),
 }
 _PROVENANCE = ("title", "mps_version", "git_commit", "created_utc", "history")
 

@@ -152,6 +152,7 @@ class DropletCase:
     numerics: dict = field(default_factory=dict)
     label: str = "angle_k"            # which table it belongs to: angle_k, shape, reference
     diameter_mm: float = P.DROPLET_DIAMETER_MM
+    dim: int = 2                      # 2: the paper; 3: a sphere on a plane (docs/design.md §5)
 
     def path_parts(self):
         parts = [param_l0(self.l0_mm), param_angle(self.angle_deg), param_k(self.k)]
@@ -194,6 +195,7 @@ class SearchCase:
     numerics: dict = field(default_factory=dict)
     settings: SearchSettings = field(default_factory=SearchSettings)
     diameter_mm: float = P.DROPLET_DIAMETER_MM
+    dim: int = 2
 
 
 @dataclass
@@ -237,6 +239,7 @@ def run_kwargs(config, section=None):
         "sample_dt_s": float(_get(config, "sample_dt_s")),
         "terminal_window_s": float(_get(config, "terminal_window_s")),
         "numerics": numerics,
+        "dim": int(_get(config, "dim")),
     }
 
 

@@ -61,10 +61,12 @@ def best_breakpoint(l0, k, min_size=2):
     return m, sse, tried
 
 
-def theory_coefficient(target_velocity_m_s=P.U_F_REFERENCE_M_S, angle_deg=P.ALPHA_REFERENCE_DEG):
-    """eq. 18: k / l0^2 (l0 in mm) from mps.api.constants."""
+def theory_coefficient(target_velocity_m_s=P.U_F_REFERENCE_M_S, angle_deg=P.ALPHA_REFERENCE_DEG, dim=2):
+    """eq. 18: k / l0^2 (l0 in mm) from mps.api.constants, in 2D or (dim 3) with the
+    cubic lattice's constants and d = 3."""
     from ..api import constants
-    return float(constants(1.0, u_f_m_s=target_velocity_m_s, angle_deg=angle_deg)["mode_c_coefficient"])
+    return float(constants(1.0, u_f_m_s=target_velocity_m_s, angle_deg=angle_deg,
+                           dim=dim)["mode_c_coefficient"])
 
 
 def mode_fits(l0, k, n_f=4, min_size=2):
@@ -111,8 +113,10 @@ def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=P.A
     ds["n"] = ds["n"].astype(int)
     for name in ("members", "excluded"):
         ds[name] = ("mode", np.array([",".join(f"{v:.3f}" for v in fits[m][name]) for m in modes]))
-    coef = theory_coefficient(target_velocity_m_s, angle_deg)
-    ds["theory_coefficient"] = ((), coef, {"paper_value": 13.63,
+    dim = int(optimal_k.attrs.get("dim", 2))
+    coef = theory_coefficient(target_velocity_m_s, angle_deg, dim)
+    # the paper's 13.63 is the 2D value; in 3D there is no paper value to set beside it
+    ds["theory_coefficient"] = ((), coef, {**({"paper_value": 13.63} if dim == 2 else {"dim": dim}),
                                            "target_velocity_m_s": float(target_velocity_m_s),
                                            "angle_deg": angle_deg})
     c_members = np.array(fits["C"]["members"])
@@ -135,6 +139,8 @@ def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=P.A
         ds["contact_split_agrees_with_paper"] = ((), int(
             list(by_contact) == ["F"] * n_f + ["C"] * (len(by_contact) - n_f)))
     ds.attrs["mode_f_count"] = int(n_f)
+    if dim != 2:
+        ds.attrs["dim"] = dim
     ds.attrs["fits"] = json.dumps({m: {k: v for k, v in fits[m].items()} for m in modes})
     return finish_dataset(ds, "log-log fits of k_opt against l0: Mode F and Mode C", config,
                           context="mode_fits")

@@ -15,7 +15,7 @@ import xarray as xr
 from .. import api
 from ..provenance import provenance_attrs, write_netcdf, write_text
 from ..variables import describe
-from .analysis import contact_angles, drop_snapshots
+from .analysis import contact_angles, drop_snapshots, side_view
 from .cases import DropletCase, FlowCase
 
 logger = logging.getLogger("mps.study")
@@ -85,13 +85,12 @@ def run_droplet_case(case: DropletCase, progress=False):
     ds = api.run_droplet(case.l0_mm, case.k, case.angle_deg, t_end_s=case.t_end_s, dt_s=case.dt_s,
                          sample_dt_s=case.sample_dt_s, terminal_window_s=case.terminal_window_s,
                          progress=progress, snapshot_times_s=snaps, perturb_l0=case.perturb_l0,
-                         seed=case.seed, diameter_mm=case.diameter_mm, **case.numerics)
+                         seed=case.seed, diameter_mm=case.diameter_mm, dim=case.dim, **case.numerics)
     adv = rec = math.nan
     rows = 0
     if snaps and "snapshot_x" in ds:
         direction = 1.0 if not np.isfinite(float(ds.vx[-1])) or float(ds.vx[-1]) >= 0 else -1.0
-        adv, rec, rows = contact_angles(ds.snapshot_x.values[-1], ds.snapshot_y.values[-1],
-                                        case.l0_mm * 1e-3, direction)
+        adv, rec, rows = contact_angles(*side_view(ds, case.l0_mm * 1e-3), case.l0_mm * 1e-3, direction)
     ds["advancing_angle"] = ((), adv, {"method": "line through the front-most particle of the lowest rows"})
     ds["receding_angle"] = ((), rec, {"method": "line through the rear-most particle of the lowest rows"})
     ds["contact_angle_rows"] = ((), rows)
@@ -103,7 +102,10 @@ def run_droplet_case(case: DropletCase, progress=False):
 
 
 def _cached_matches(ds, case):
-    want = api.make_params(case.l0_mm, case.k, case.angle_deg, case.dt_s, **case.numerics).as_attrs()
+    if int(ds.attrs.get("param_dim", 2)) != int(case.dim):
+        return False
+    want = api.make_params(case.l0_mm, case.k, case.angle_deg, case.dt_s, dim=case.dim,
+                           **case.numerics).as_attrs()
     for key, v in want.items():
         got = ds.attrs.get(f"param_{key}")
         if got is None or not np.isclose(float(got), float(v), rtol=1e-9, atol=0.0):

@@ -48,9 +48,14 @@ from .fits import theory_coefficient
 from .runs import run_droplet_cached, say
 
 
-def first_guess_k(l0_mm, target_velocity_m_s, angle_deg, mode_f_k):
+def volume_key(dim):
+    """The droplet's volume variable: volume_mm2 (2D, per unit depth) or volume_mm3 (3D)."""
+    return "volume_mm2" if dim == 2 else "volume_mm3"
+
+
+def first_guess_k(l0_mm, target_velocity_m_s, angle_deg, mode_f_k, dim=2):
     """Mode C theory (eq. 18) where it exceeds the Mode F value, else the Mode F value."""
-    return max(theory_coefficient(target_velocity_m_s, angle_deg) * l0_mm ** 2, float(mode_f_k))
+    return max(theory_coefficient(target_velocity_m_s, angle_deg, dim) * l0_mm ** 2, float(mode_f_k))
 
 
 def crossings(k, u, target):
@@ -112,7 +117,7 @@ class SearchState:
     status: str = "ok"
     n_crossings: int = 0
     n_particles: int = -1
-    volume_mm2: float = math.nan
+    volume: float = math.nan      # mm^2 in 2D, mm^3 in 3D (volume_key)
     k0: float = math.nan
     t_start: float = field(default_factory=time.perf_counter)
     result: dict = field(default_factory=lambda: {
@@ -137,12 +142,12 @@ def run_one(st, k, seed=0, perturb=0.0, stage="bracket"):
         return st.by_key[key]
     dc = DropletCase(c.l0_mm, k, c.angle_deg, c.t_end_s, c.dt_s, c.sample_dt_s, c.terminal_window_s,
                      None, float(perturb), int(seed), dict(c.numerics), label="search",
-                     diameter_mm=c.diameter_mm)
+                     diameter_mm=c.diameter_mm, dim=c.dim)
     ds = run_droplet_cached(dc, st.cache_dir, st.log)
     rec = {"k": k, "seed": int(seed), "perturb_l0": float(perturb), "stage": stage, **terminal_scalars(ds)}
     if not st.records:
         st.n_particles = int(ds.n_particles)
-        st.volume_mm2 = float(ds.volume_mm2)
+        st.volume = float(ds[volume_key(c.dim)])
     st.records.append(rec)
     st.by_key[key] = rec
     say(st.log, f"  l0={l0_str(c.l0_mm)} {stage:9s} k={k:10.4f} seed={seed} "
@@ -160,7 +165,7 @@ def base_curve(st):
 def bracket(st):
     """Step 1: the log-spaced sweep around the first guess, extended until it brackets the target."""
     s, target = st.s, st.target
-    st.k0 = first_guess_k(st.case.l0_mm, target, st.case.angle_deg, s.mode_f_k)
+    st.k0 = first_guess_k(st.case.l0_mm, target, st.case.angle_deg, s.mode_f_k, st.case.dim)
     say(st.log, f"search l0={l0_str(st.case.l0_mm)} mm: target {target:.4f} m/s, first guess k={st.k0:.3f}")
     n = max(2, int(s.bracket_points))
     for i in range(n):
@@ -332,9 +337,9 @@ def summary_values(st):
         "k_cross_min": min(roots) if roots else math.nan, "k_cross_max": max(roots) if roots else math.nan,
         "spread_k": (max(roots) - min(roots)) if roots else math.nan, "velocity_spread": spread,
         "contact_fraction_min": c_min, "contact_fraction_max": c_max, "k_first_guess": st.k0,
-        "k_theory": theory_coefficient(target, st.case.angle_deg) * st.case.l0_mm ** 2,
+        "k_theory": theory_coefficient(target, st.case.angle_deg, st.case.dim) * st.case.l0_mm ** 2,
         "n_runs": len(st.records), "n_seeds": res["n_seeds"], "n_particles": st.n_particles,
-        "volume_mm2": st.volume_mm2, "target_velocity": target,
+        volume_key(st.case.dim): st.volume, "target_velocity": target,
         "search_wall_time_s": time.perf_counter() - st.t_start,
     }
 
@@ -361,6 +366,7 @@ def search_dataset(st):
         "notes": "; ".join(st.reasons) if st.reasons else "single crossing, monotonic",
         "settings": json.dumps(dataclasses.asdict(st.s), sort_keys=True),
         "numerics": json.dumps(case.numerics, sort_keys=True),
+        **({} if case.dim == 2 else {"dim": int(case.dim)}),
     })
     return finish_dataset(ds, f"optimal-k search at l0 = {l0_str(case.l0_mm)} mm", context="search",
                           history=False)

@@ -50,7 +50,9 @@ def optimal_k_table(searches, mode_f_count=4, config=None):
     searches = sorted(searches, key=lambda d: float(d.attrs["l0_mm"]))
     l0 = np.array([float(d.attrs["l0_mm"]) for d in searches])
     out = xr.Dataset(coords={"l0_mm": ("l0_mm", l0)})
+    dim = int(searches[0].attrs.get("dim", 2))
     for name in OPTIMAL_K_VARS:
+        name = "volume_mm3" if name == "volume_mm2" and dim == 3 else name
         out[name] = ("l0_mm", np.array([d[name].values.item() for d in searches]))
     out["n_particles"] = out["n_particles"].astype(int)
     out["mode"] = ("l0_mm", np.array(["F" if i < mode_f_count else "C" for i in range(len(l0))]),
@@ -61,6 +63,8 @@ def optimal_k_table(searches, mode_f_count=4, config=None):
     target = float(searches[0].target_velocity)
     out.attrs["target_velocity_m_s"] = target
     out.attrs["mode_f_count"] = int(mode_f_count)
+    if dim != 2:
+        out.attrs["dim"] = dim
     finish_dataset(out, "optimal roughness k per initial particle distance", config, searches,
                    context="optimal_k")
     runs = []

@@ -8,7 +8,7 @@ from snakemake.utils import validate
 
 from mps import study
 from mps.figures import FIGURES as FIGURE_REGISTRY
-from mps.scenes.droplet import droplet_particle_count
+from mps.scenes.droplet import droplet_particle_count, droplet_particle_count_3d
 
 
 validate(config, "../schemas/config.schema.yaml", set_default=True)
@@ -36,6 +36,9 @@ FLOW_RUNS = [
     for seed in study.flow_seeds(config, hard)
 ]
 HAS_FLOW = bool(FLOW_RUNS)
+DIM = int(config["dim"])
+# the 3D study (config/config3d.yaml) sets beside it the 2D study of compare_2d_dir
+COMPARE_2D = config["compare_2d_dir"].rstrip("/") if DIM == 3 and config["compare_2d_dir"] else None
 
 
 def _check_config():
@@ -54,6 +57,12 @@ def _check_config():
     keys = [(study.l0_str(l0), study.inflow_str(q)) for _n, l0, _k, q, _h in FLOW_SPECS]
     if len(set(keys)) != len(keys):
         problems.append("two flow cases share l0 and inflow")
+    if DIM == 3 and FLOW_SPECS:
+        problems.append("dim = 3: the flow scene is 2D only (set flow.cases and flow.hard_cases to [])")
+    if DIM == 3 and SHAPE_L0:
+        problems.append("dim = 3: the Fig. 4 shapes table is 2D only (set shapes.l0_mm to [])")
+    if config["compare_2d_dir"] and DIM != 3:
+        problems.append("compare_2d_dir is for a 3D study (dim = 3)")
     if problems:
         raise ValueError("config: " + "; ".join(problems))
 
@@ -105,6 +114,7 @@ def figure(name, ext="png"):
 
 TABLE_CSVS = {
     "mode_fits": ["split"],
+    "dims_compare": ["mode"],
     "flow_stats": ["seed"],
     "speed_error": ["dt_case"] + (["flow_case"] if HAS_FLOW else []),
 }
@@ -126,10 +136,12 @@ def table_targets():
     if HAS_FLOW:
         names.append("flow_stats")
     names.append("drift")
+    if COMPARE_2D:
+        names.append("dims_compare")
     return [f for n in names for f in table_outputs(n).values()]
 
 
-HAVE = {None: True, "shapes": bool(SHAPE_L0), "flow": HAS_FLOW}
+HAVE = {None: True, "shapes": bool(SHAPE_L0), "flow": HAS_FLOW, "dims": bool(COMPARE_2D)}
 FIGURE_NAMES = [n for n, f in FIGURE_REGISTRY.items() if f.target == "all" and HAVE[f.needs]]
 
 
@@ -160,6 +172,15 @@ def archived_k(l0_mm):
     return reference_k(path if path.exists() else None, float(l0_mm))
 
 
+def dims_compare_inputs(wildcards):
+    """The 2D study's tables (compare_2d_dir) and this 3D study's."""
+    if not COMPARE_2D:
+        raise ValueError("config: dims_compare needs dim = 3 and compare_2d_dir (a finished 2D study)")
+    return {"optimal_k_2d": f"{COMPARE_2D}/tables/optimal_k.nc",
+            "mode_fits_2d": f"{COMPARE_2D}/tables/mode_fits.nc",
+            "optimal_k_3d": table("optimal_k"), "mode_fits_3d": table("mode_fits")}
+
+
 def reference_inputs(wildcards):
     return [search_file(study.l0_str(REF["l0_mm"]))] if REF["k"] is None else []
 
@@ -169,10 +190,13 @@ def flow_inputs(wildcards):
 
 
 # ------------------------------------------------------------------ resources
-# Measured: a 2 s droplet costs about 0.07 s per particle (31 s at 452
-# particles); runtime is in minutes, doubled on each retry.
+# Measured: a 2 s droplet costs about 0.07 s per particle in 2D (31 s at 452
+# particles) and 0.21 s in 3D (188 s at 905, l0 = 0.4 mm); runtime is in
+# minutes, doubled on each retry.
 
 def droplet_seconds(l0_mm, t_end_s):
+    if DIM == 3:
+        return (0.21 * droplet_particle_count_3d(float(l0_mm) * 1e-3) + 1.0) * float(t_end_s) / 2.0
     return (0.07 * droplet_particle_count(float(l0_mm) * 1e-3) + 1.0) * float(t_end_s) / 2.0
 
 

@@ -19,6 +19,10 @@ $defs:
     additionalProperties: false
 properties:
   results_dir: {type: string, minLength: 1, default: results}
+  dim: {enum: [2, 3], default: 2,
+        description: "2: the paper's study; 3: the same droplet study in 3D (config/config3d.yaml, docs/design.md §5.3)"}
+  compare_2d_dir: {type: ["string", "null"], default: null,
+                   description: "dim 3 only: the results_dir of a finished 2D study, for the 2D-beside-3D table (dims_compare)"}
   t_end_s: {$ref: "#/$defs/positive", default: 2.0}
   dt_s: {$ref: "#/$defs/positive", default: 5.0e-5}
   sample_dt_s: {$ref: "#/$defs/positive", default: 0.005}

@@ -19,7 +19,8 @@ with study.log_to(sm.log[0]):
     if sm.input.search:
         with xr.open_dataset(sm.input.search[0]) as s:
             k_search = study.best_k(s.load())
-    coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"])
+    coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"],
+                                   config["dim"])
     k = droplet_k(kind, l0, k_search, k_search, coef)
     kw = study.run_kwargs(config)
     kw["dt_s"] = dt

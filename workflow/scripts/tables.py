@@ -48,5 +48,11 @@ with study.log_to(sm.log[0]):
         ds = study.drift_table([study.drop_snapshots(d) for d in load(sm.input)], config)
         write(ds, name)
         log.info(ds[["k", "terminal_velocity", "terminal_drift", "relative_change"]].to_dataframe())
+    elif name == "dims_compare":
+        opt2, fits2, opt3, fits3 = load([sm.input.optimal_k_2d, sm.input.mode_fits_2d,
+                                         sm.input.optimal_k_3d, sm.input.mode_fits_3d])
+        ds = study.dims_compare_table(opt2, fits2, opt3, fits3, config)
+        write(ds, name)
+        log.info(ds[["k_opt", "theory_ratio"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")
