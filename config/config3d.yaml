@@ -2,9 +2,11 @@
 # "Three dimensions"): the same rules, a sphere 4.8 mm across on the plane z = 0.
 #   snakemake --workflow-profile workflow/profiles/default --configfile config/config3d.yaml
 # Merged over config/config.yaml (a list replaces the whole list). What differs:
-# - the reference is the finest l0 the budget allows, 0.4 mm (905 particles, about
-#   3 min per 2 s run on one core); its k is the one giving the paper's 0.47 m/s,
-#   as in 2D;
+# - the reference is the finest l0 the budget allows, 0.4 mm (905 particles); its k
+#   is the one giving the paper's 0.47 m/s, as in 2D;
+# - 1 s of sliding, the terminal velocity the mean over the last 0.3 s: a 3D droplet
+#   is terminal by about 0.7 s (the drift table and fig_drift show it per l0), and a
+#   3D particle-step costs 3-4 times a 2D one (README "Three dimensions");
 # - the optimal k at Table 2's l0 from 0.4 mm up (N = 905, 463, 113, 79, 58, 24, 6,
 #   2, 1: `mps droplet --dim 3` prints N);
 # - no flow (the flow scene is 2D) and no Fig. 4 shapes table (2D positions);
@@ -13,15 +15,18 @@
 results_dir: results/study3d
 dim: 3
 compare_2d_dir: results
+t_end_s: 1.0
+terminal_window_s: 0.3
 
 reference:
   l0_mm: 0.400
 
-# terminal velocity against slope angle and k at the 3D reference spacing
+# terminal velocity against slope angle and k, at 0.5 mm (half the cost of 0.4 mm; the
+# search's sweep at 0.4 mm is the velocity against k at the reference, fig_search)
 angle_k:
-  l0_mm: 0.400
+  l0_mm: 0.500
   angles_deg: [30, 50, 70]
-  k: [20, 40, 80]
+  k: [10, 20]
   snapshot_time_s: 1.0
 
 optimal_k:

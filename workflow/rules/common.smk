@@ -38,7 +38,9 @@ FLOW_RUNS = [
 HAS_FLOW = bool(FLOW_RUNS)
 DIM = int(config["dim"])
 # the 3D study (config/config3d.yaml) sets beside it the 2D study of compare_2d_dir
-COMPARE_2D = config["compare_2d_dir"].rstrip("/") if DIM == 3 and config["compare_2d_dir"] else None
+COMPARE_2D = None
+if DIM == 3 and config["compare_2d_dir"]:
+    COMPARE_2D = str(Path(config["compare_2d_dir"]))
 
 
 def _check_config():
