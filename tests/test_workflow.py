@@ -125,6 +125,36 @@ def test_dry_run_job_counts(tmp_path, config_file, total):
         assert any(p.endswith("runs/warmup.txt") for p in inputs[rule]), (rule, inputs[rule][:3])
 
 
+CONFIG3D = ROOT / "config" / "config3d.yaml"
+
+
+def test_dry_run_of_the_3d_study(tmp_path):
+    """config/config3d.yaml: the droplet rules only, every run in 3D, the 2D archive's tables
+    (compare_2d_dir) read by dims_compare and nothing of the 2D study re-run."""
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(CONFIG3D), "--config", "results_dir=r3",
+                        f"compare_2d_dir={ROOT / 'results'}")
+    assert rc == 0, out[-3000:]
+    config = load_config(CONFIG3D)
+    assert config["dim"] == 3
+    counts = job_counts(out)
+    n_l0 = len(config["optimal_k"]["l0_mm"])
+    assert counts == {"warmup": 1, "angle_k_run": 6, "optimal_k_search": n_l0, "reference": 1,
+                      "speed_error_run": n_l0, "table_angle_k": 1, "table_optimal_k": 1,
+                      "table_mode_fits": 1, "table_reference": 1, "table_drift": 1,
+                      "table_dims_compare": 1, "figure": 6, "all": 1, "total": 21 + 2 * n_l0}
+    inputs = rule_inputs(out)
+    assert str(ROOT / "results" / "tables" / "optimal_k.nc") in inputs["table_dims_compare"]
+
+
+def test_3d_config_with_a_flow_is_refused(tmp_path):
+    bad = load_config(CONFIG3D)
+    bad["flow"]["cases"] = [{"case": 1, "l0_mm": 1.0, "k": 15, "inflow_mm2_s": 83.3}]
+    path = tmp_path / "bad3d.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0 and "the flow scene is 2D only" in out
+
+
 def test_full_config_is_the_paper_study():
     c = yaml.safe_load(FULL.read_text())
     assert c["t_end_s"] == 2.0 and c["flow"]["seeds"] == 10
