@@ -530,10 +530,12 @@ def fig_dims(tables, stem):
         coef = float(sub.theory_coefficient)
         a1.plot(x, coef * x ** 2, ls="--", color=st["color"], lw=1.0,
                 label=f"{int(d)}D eq. 18: k = {coef:.2f} l0²")
+        split = float(sub.split_l0_boundary)   # each fit drawn on its side of the data-driven split
         for m, ls in (("F", ":"), ("C", "-")):
             f = sub.sel(mode=m)
+            xm = x if not np.isfinite(split) else (x[x <= 1.5 * split] if m == "F" else x[x >= split / 1.5])
             if int(f.fit_n) >= 2 and np.isfinite(float(f.fit_slope)):
-                a1.plot(x, float(f.fit_prefactor) * x ** float(f.fit_slope), ls=ls, color=st["color"], lw=0.8,
+                a1.plot(xm, float(f.fit_prefactor) * xm ** float(f.fit_slope), ls=ls, color=st["color"], lw=0.8,
                         alpha=0.7, label=f"{int(d)}D fit {m}: slope {float(f.fit_slope):.2f}, "
                                          f"R² {float(f.fit_r_squared):.3f}")
         a2.plot(l0, sub.theory_ratio.values, ls="-", label=f"{int(d)}D", **st)
