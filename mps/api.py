@@ -198,9 +198,6 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, dim=dim, **numerics)
     P.validate(p)
     three = p.dim == 3
-    if three and p.numerics.threads > 1:
-        raise P.ParameterError(f"threads = {p.numerics.threads} is outside its valid range for "
-                               "dim = 3: the threaded step is 2D only (use threads = 1)")
     ctx = "droplet3d" if three else None
     if not (isinstance(t_end_s, (int, float)) and t_end_s > 0):
         raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range (0, inf) s")

@@ -79,10 +79,12 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t
     (particles): a particle's velocity change gathers, in the serial order,
     the impulses it receives as the later particle of a pair (+), then those
     of its own row (-). Pairs without an impulse are skipped, as in collide.
+    In 3D (cfg.dim == 3) slot 2 of pval and pvt holds the impulse's z component.
     """
     dist = cfg.collision_distance * cfg.l0
     d2lim = dist * dist
     coef = 0.5 * (1.0 + cfg.restitution)
+    three = cfg.dim == 3
     for s in prange(n):
         i = order[s]
         h = 0
@@ -93,12 +95,20 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             r2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = pos[j, 2] - pos[i, 2]
+                r2 += dz * dz
             if r2 >= d2lim or r2 == 0.0:
                 continue
             r = r2 ** 0.5
             ex = dx / r
             ey = dy / r
             approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+            ez = 0.0
+            if three:
+                ez = dz / r
+                approach += (vel[i, 2] - vel[j, 2]) * ez
             if approach > 0.0:
                 jx = coef * approach * ex
                 jy = coef * approach * ey
@@ -107,6 +117,10 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t
                 pval[a, 1] = jy
                 pvt[b, 0] = jx
                 pvt[b, 1] = jy
+                if three:
+                    jz = coef * approach * ez
+                    pval[a, 2] = jz
+                    pvt[b, 2] = jz
                 hit[a] = True
                 hit_t[b] = True
                 h += 1
@@ -115,16 +129,23 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t
         i = order[t]
         gx = 0.0
         gy = 0.0
+        gz = 0.0
         for b in range(tstart[t], tstart[t + 1]):
             if hit_t[b]:
                 gx += pvt[b, 0]
                 gy += pvt[b, 1]
+                if three:
+                    gz += pvt[b, 2]
         for a in range(start[t], start[t + 1]):
             if hit[a]:
                 gx -= pval[a, 0]
                 gy -= pval[a, 1]
+                if three:
+                    gz -= pval[a, 2]
         dvel[i, 0] = gx
         dvel[i, 1] = gy
+        if three:
+            dvel[i, 2] = gz
     hits = 0
     for s in range(n):
         hits += row_hits[s]
@@ -132,6 +153,10 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t
     for i in prange(n):
         vel[i, 0] += dvel[i, 0]
         vel[i, 1] += dvel[i, 1]
+        if three:
+            vel[i, 2] += dvel[i, 2]
         pos[i, 0] += dt * dvel[i, 0]
         pos[i, 1] += dt * dvel[i, 1]
+        if three:
+            pos[i, 2] += dt * dvel[i, 2]
     return hits

@@ -172,11 +172,23 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
 
 
 # ---- The threaded step's versions (timestep.step_par). Each gives bit for bit what
-# the serial function above gives: a particle's sums are added in the serial order.
+# the serial function above gives: a particle's sums are added in the serial order. In 3D
+# (cfg.dim == 3, or pos.shape[1] == 3 where no Config is passed) the z terms come beside the
+# 2D ones, as in the serial functions; the pair arrays are then 6 wide (timestep.make_par_work).
 
 
 @njit(parallel=True, cache=True)
-def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_on):
+def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
+    """wall_geometry, each particle on its own."""
+    if pos.shape[1] == 3:
+        for i in prange(n):
+            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_nz[i] = nz
+            wall_on[i] = found
+        return
     for i in prange(n):
         d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
         wall_d[i] = d
@@ -193,27 +205,37 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, pvt, own, ts
     each row's own sums into own[i]. Sweep 2 (particles): the terms a
     particle receives as the later particle of its pairs, in the serial
     order, then its own sum: (0 - t_1 - t_2 ...) + own, as the serial
-    scatter adds them.
+    scatter adds them. In 3D slots 4 and 5 (of pvt, own and pair_sums) hold
+    the z terms (viscous, potential).
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     c_ff = cfg.c_ff
+    three = cfg.dim == 3
     for s in prange(n):
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
         uxi = vel[i, 0]
         uyi = vel[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        uzi = vel[i, 2] if three else 0.0
         lap_x = 0.0
         lap_y = 0.0
+        lap_z = 0.0
         fx = 0.0
         fy = 0.0
+        fz = 0.0
         for a in range(start[s], start[s + 1]):
             j = np.uint64(nbr[a])
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
             r2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = zi - pos[j, 2]
+                r2 += dz * dz
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re
             inv_r = 1.0 / r
@@ -232,38 +254,60 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, pvt, own, ts
             pvt[b, 1] = vy
             pvt[b, 2] = fdx
             pvt[b, 3] = fdy
+            if three:
+                vz = w * (vel[j, 2] - uzi)
+                fdz = f * dz
+                lap_z += vz
+                fz += fdz
+                pvt[b, 4] = vz
+                pvt[b, 5] = fdz
         own[i, 0] = lap_x
         own[i, 1] = lap_y
         own[i, 2] = fx
         own[i, 3] = fy
+        if three:
+            own[i, 4] = lap_z
+            own[i, 5] = fz
     for t in prange(n):
         i = order[t]
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0
         g3 = 0.0
+        g4 = 0.0
+        g5 = 0.0
         for b in range(tstart[t], tstart[t + 1]):
             g0 -= pvt[b, 0]
             g1 -= pvt[b, 1]
             g2 -= pvt[b, 2]
             g3 -= pvt[b, 3]
+            if three:
+                g4 -= pvt[b, 4]
+                g5 -= pvt[b, 5]
         pair_sums[i, 0] = g0 + own[i, 0]
         pair_sums[i, 1] = g1 + own[i, 1]
         pair_sums[i, 2] = g2 + own[i, 2]
         pair_sums[i, 3] = g3 + own[i, 3]
+        if three:
+            pair_sums[i, 4] = g4 + own[i, 4]
+            pair_sums[i, 5] = g5 + own[i, 5]
 
 
 @njit(parallel=True, cache=True)
-def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, z_tab, fwet_tab,
-                           pair_sums, fric, acc, gamma):
+def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_nz, wall_on, z_tab,
+                           fwet_tab, pair_sums, fric, acc, gamma):
     """wall_forces then provisional_update, one threaded sweep (each particle alone)."""
     l0 = cfg.l0
-    visc_coef = cfg.nu * 2.0 * 2.0 / (cfg.lambda0 * cfg.n0)
+    three = cfg.dim == 3
+    visc_coef = cfg.nu * 2.0 * float(cfg.dim) / (cfg.lambda0 * cfg.n0)
     inv_m = 1.0 / cfg.mass
     dt = cfg.dt
     for i in prange(n):
         ax = visc_coef * pair_sums[i, 0] + cfg.gx + pair_sums[i, 2] * inv_m
         ay = visc_coef * pair_sums[i, 1] + cfg.gy + pair_sums[i, 3] * inv_m
+        az = 0.0
+        if three:
+            az = visc_coef * pair_sums[i, 4] + cfg.gz + pair_sums[i, 5] * inv_m
         g_i = 0.0
         if wall_on[i]:
             d = wall_d[i] / l0
@@ -272,16 +316,26 @@ def wall_forces_update_par(cfg, pos, vel, n, wall_d, wall_nx, wall_ny, wall_on, 
                 fw = cfg.c_fs * l0 * l0 * table_lookup(fwet_tab, cfg.table_r0, cfg.table_dr, d)
                 ax += fw * wall_nx[i] * inv_m
                 ay += fw * wall_ny[i] * inv_m
+                if three:
+                    az += fw * wall_nz[i] * inv_m
                 g_i = fric[i] * z
         acc[i, 0] = ax
         acc[i, 1] = ay
+        if three:
+            acc[i, 2] = az
         gamma[i] = g_i
         if cfg.implicit_friction:
             sc = 1.0 / (1.0 + dt * g_i)
             vel[i, 0] = (vel[i, 0] + dt * ax) * sc
             vel[i, 1] = (vel[i, 1] + dt * ay) * sc
+            if three:
+                vel[i, 2] = (vel[i, 2] + dt * az) * sc
         else:
             vel[i, 0] += dt * (ax - g_i * vel[i, 0])
             vel[i, 1] += dt * (ay - g_i * vel[i, 1])
+            if three:
+                vel[i, 2] += dt * (az - g_i * vel[i, 2])
         pos[i, 0] += dt * vel[i, 0]
         pos[i, 1] += dt * vel[i, 1]
+        if three:
+            pos[i, 2] += dt * vel[i, 2]

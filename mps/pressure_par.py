@@ -42,10 +42,12 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
+    three = cfg.dim == 3
     for s in prange(n):
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
         w_sum = 0.0
         c = 0
         for a in range(start[s], start[s + 1]):
@@ -53,6 +55,9 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             r2 = dx * dx + dy * dy
+            if three:
+                dz = pos[j, 2] - zi
+                r2 += dz * dz
             inside = r2 < re2 and r2 > 0.0
             r = r2 ** 0.5 if inside else re
             inv_r = 1.0 / r
@@ -357,7 +362,7 @@ def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_
 
 @njit(parallel=True, cache=True)
 def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, press, wall_d,
-                wall_nx, wall_ny, wall_on, pvt, own, tstart, tpos):
+                wall_nx, wall_ny, wall_nz, wall_on, pvt, own, tstart, tpos):
     """pressure.correct in threaded sweeps, the same numbers.
 
     Sweep 1 (rows): each interacting pair's c_ij = (r_j - r_i) w / r^2, P_i
@@ -367,22 +372,27 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
     (-P_i c_ij, -c_ij, the minimum with P_i), then its own row, in the
     serial order; then its velocity and position. The list's pairs that do
     not interact at r* (not inside_re) are exactly those the compact list
-    leaves out.
+    leaves out. In 3D (cfg.dim == 3) pvt's slot 4 holds c_ij's z component
+    and own's slots 4 and 5 the row's S_z and C_z.
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
     inv_re = 1.0 / re
-    coef = -cfg.dt / cfg.rho * 2.0 / cfg.n0_grad
+    three = cfg.dim == 3
+    coef = -cfg.dt / cfg.rho * float(cfg.dim) / cfg.n0_grad
     h = cfg.h_wall * l0
     dt = cfg.dt
     for s in prange(n):
         i = order[s]
         xi = pos[i, 0]
         yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
         sx = 0.0
         sy = 0.0
+        sz = 0.0
         cx = 0.0
         cy = 0.0
+        cz = 0.0
         for a in range(start[s], start[s + 1]):
             if not inside_re[a]:
                 continue
@@ -403,16 +413,26 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
             pvt[b, 1] = ey
             pvt[b, 2] = press[i]
             pvt[b, 3] = press[i] if inside else np.inf
+            if three:
+                ez = f * (pos[j, 2] - zi)
+                sz += pj * ez
+                cz += ez
+                pvt[b, 4] = ez
         own[i, 0] = sx
         own[i, 1] = sy
         own[i, 2] = cx
         own[i, 3] = cy
+        if three:
+            own[i, 4] = sz
+            own[i, 5] = cz
     for t in prange(n):
         i = order[t]
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0
         g3 = 0.0
+        g4 = 0.0
+        g5 = 0.0
         pm = press[i]
         for b in range(tstart[t], tstart[t + 1]):
             if not inside_t[b]:
@@ -424,6 +444,10 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
             g1 -= pi * ey
             g2 -= ex
             g3 -= ey
+            if three:
+                ez = pvt[b, 4]
+                g4 -= pi * ez
+                g5 -= ez
             pm = min(pm, pvt[b, 3])
         for a in range(start[t], start[t + 1]):
             if not inside_re[a]:
@@ -435,14 +459,24 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
         g3 = g3 + own[i, 3]
         du = coef * (g0 - pm * g2)
         dv = coef * (g1 - pm * g3)
+        dw = 0.0
+        if three:
+            g4 = g4 + own[i, 4]
+            g5 = g5 + own[i, 5]
+            dw = coef * (g4 - pm * g5)
         if wall_on[i] and wall_d[i] < h:
             push = (h - wall_d[i]) / dt
             du += push * wall_nx[i]
             dv += push * wall_ny[i]
+            if three:
+                dw += push * wall_nz[i]
         vel[i, 0] += du
         vel[i, 1] += dv
         pos[i, 0] += dt * du
         pos[i, 1] += dt * dv
+        if three:
+            vel[i, 2] += dw
+            pos[i, 2] += dt * dw
 
 
 @njit(parallel=True, cache=True)

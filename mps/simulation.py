@@ -94,16 +94,13 @@ class Simulation:
     (mps.roughness.size_table: k by the size of each particle's cluster).
 
     params.dim = 3: positions (n, 3), segments the wall's planes (mps.wall.plane_wall:
-    rows of a point and the fluid-side normal); the serial step only (threads = 1)."""
+    rows of a point and the fluid-side normal); the serial or the threaded step, as in 2D."""
 
     def __init__(self, params: P.Params, positions, segments, velocities=None, capacity=None,
                  k_table=None):
         P.validate(params)
         self.params = params
         dim = kernels.check_dim(params.dim)
-        if dim != 2 and params.numerics.threads > 1:
-            raise ParameterError(f"threads = {params.numerics.threads} is outside its valid range "
-                                 f"for dim = {dim}: the threaded step is 2D only (use threads = 1)")
         r0, dr, self.z_tab, self.fwet_tab = wall_tables(params.numerics.re, dim)
         self.cfg = make_config(params, r0, dr, k_by_size=k_table is not None)
         self.segments = np.ascontiguousarray(segments, dtype=np.float64)
@@ -151,7 +148,7 @@ class Simulation:
         k = set_threads(getattr(self, "set_threads_to", self.threads))
         if self.par_work is None:
             self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
-                                                          self.lists.nbr.shape[0])
+                                                          self.lists.nbr.shape[0], self.cfg.dim)
         split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
         self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), 4 * k,
                                               self.lists, self.par_pairs, *tail)

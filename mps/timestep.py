@@ -289,8 +289,8 @@ def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists, n_ste
 
 
 # ---- The threaded step (used when a run asks for threads and is large enough; see
-# simulation.PAR_MIN_PARTICLES); 2D only for now: Simulation refuses a 3D run with threads > 1.
-# Same order of operations as `step`, each phase in
+# simulation.par_min_particles), in 2D and 3D: the same kernels, the z terms beside the 2D
+# ones under cfg.dim == 3 as in `step`. Same order of operations as `step`, each phase in
 # threaded sweeps that give the serial numbers (mps/pressure_par.py says where the
 # conjugate gradient of a large body differs). Compiled only when first used.
 
@@ -300,7 +300,7 @@ ParWork = namedtuple(
     [
         "rank",          # (c) each particle's rank in the list's cell order (inverse of order)
         "tstart",        # (c + 1) slots of the transposed list per rank (neighbours.transpose_list)
-        "own",           # (c, 4) a particle's sums over its own list row, before its slots' terms
+        "own",           # (c, 2 d) a particle's sums over its own list row, before its slots' terms
         "row_count",     # (c + 1) per row: compact pairs (number density), or collisions
         "lab",           # (c) body number at each union-find root, then rows seen per body
         "comp_of",       # (c) the body of each Poisson row
@@ -320,8 +320,8 @@ ParWork = namedtuple(
 ParPairs = namedtuple(
     "ParPairs",
     [
-        "pval",   # (m, 4) pair terms by list position
-        "pvt",    # (m, 4) pair terms by transposed slot
+        "pval",   # (m, 2 d) pair terms by list position (d = dim: 4 wide in 2D, 6 in 3D)
+        "pvt",    # (m, 2 d) pair terms by transposed slot
         "pinv",   # (m) 1/r of each pair
         "flags",  # (4, m) bool: interacting at r*, collision; by position, then by slot
         "pint",   # (3, m) int: each pair's transposed slot; couplings between CG pieces (position, row)
@@ -329,18 +329,19 @@ ParPairs = namedtuple(
 )
 
 
-def make_par_work(capacity, m):
+def make_par_work(capacity, m, dim=2):
     c = int(capacity)
+    w = 2 * int(dim)  # the pair terms' width: the z slots 4, 5 after the 2D layout in 3D
     f = np.zeros
     pw = ParWork(
-        rank=f(c, np.int64), tstart=f(c + 1, np.int64), own=f((c, 4)), row_count=f(c + 1, np.int64),
+        rank=f(c, np.int64), tstart=f(c + 1, np.int64), own=f((c, w)), row_count=f(c + 1, np.int64),
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
         comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), prow=f(c, np.int64),
         pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64), terms=f((2, c)),
         u_mid=f(c + 1, np.int64),
         list_version=f(1, np.int64) - 1,
     )
-    return pw, ParPairs(pval=f((m, 4)), pvt=f((m, 4)), pinv=f(m), flags=f((4, m), np.bool_),
+    return pw, ParPairs(pval=f((m, w)), pvt=f((m, w)), pinv=f(m), flags=f((4, m), np.bool_),
                         pint=f((3, m), np.int64))
 
 
@@ -353,7 +354,8 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
         nbr = lists.nbr
         m = nbr.shape[0]
         if pairs.pval.shape[0] < m:
-            pairs = ParPairs(np.empty((m, 4)), np.empty((m, 4)), np.empty(m),
+            w = pairs.pval.shape[1]
+            pairs = ParPairs(np.empty((m, w)), np.empty((m, w)), np.empty(m),
                              np.empty((4, m), dtype=np.bool_), np.empty((3, m), dtype=np.int64))
         transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0])
         pw.list_version[0] = ws.counters[C_REBUILDS]
@@ -393,14 +395,14 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _now(pf)
     lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
     t = _tick(pf, tm, T_LIST, t)
-    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pint = pairs.pint
     pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pairs.pvt, pw.own,
                     pw.tstart, pint[0])
     t = _tick(pf, tm, T_PAIRS, t)
-    wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on, z_tab,
-                           fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
+    wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz,
+                           ws.wall_on, z_tab, fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
     t = _tick(pf, tm, T_WALL_TABLES, t)
     lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
     nbr = lists.nbr
@@ -416,7 +418,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                                                  pval, pvt, flags[1], flags[3], pw.row_count,
                                                  pw.tstart, pint[0])
     t = _tick(pf, tm, T_COLLISION, t)
-    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_on)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
@@ -433,7 +435,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     if not ok:
         return STATUS_NONFINITE, lists, pairs
     correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], flags[2], press, ws.wall_d,
-                ws.wall_nx, ws.wall_ny, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
+                ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
