@@ -240,7 +240,7 @@ def cmd_bench_scaling(a):
         except ParameterError:
             a.k = reference_k()
     n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
-                                     threads=threads)
+                                     threads=threads, dim=a.dim)
     for mode, ts in times.items():
         med = float(np.median(ts))
         print(f"{mode:<12} N={n}: median {1e3 * med:.2f} ms/step, {n / med / 1e6:.3f} M particle-steps/s "
@@ -256,6 +256,9 @@ def cmd_bench_scaling(a):
 def cmd_bench(a):
     if a.scaling:
         return cmd_bench_scaling(a)
+    if a.dim != 2:
+        raise ParameterError(f"dim = {a.dim}: mps bench times the 2D droplet; --dim is for "
+                             "--scaling (or time `mps droplet --dim 3`)")
     from .api import run_droplet
     a.k = _k_or_reference(a)
     compile_s = _compile_warmup()
@@ -359,7 +362,7 @@ def build_parser():
                         "N = round(pi D^3 / (6 l0^3)))")
     d.add_argument("--dim", type=int, default=2,
                    help="dimension: 2 (default, the paper) or 3 (a sphere on the plane z = 0, "
-                        "SPEC 6.3; serial step only)")
+                        "SPEC 6.3; --threads as in 2D)")
     d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
                    help="sampling interval in s (default %(default)g)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
@@ -420,6 +423,8 @@ def build_parser():
                         "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles")
     b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
     b.add_argument("--steps", type=int, default=20, help="timed steps per run with --scaling")
+    b.add_argument("--dim", type=int, default=2,
+                   help="with --scaling: 2 (default, the 2D droplet) or 3 (the 3D sphere droplet)")
     b.add_argument("--repeats", type=int, default=4, help="runs of each with --scaling")
     b.set_defaults(func=cmd_bench)
 

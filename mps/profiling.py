@@ -100,7 +100,7 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
     return 1e6 * best["constant"], 1e6 * best["size"], rebuilds
 
 
-def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20):
+def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20, dim=2):
     """Per-step time of one droplet state advanced by the serial step, the threaded
     step on 1 thread and on `threads` threads, in turn, `repeats` times.
 
@@ -109,17 +109,20 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     load, work arrays). The threaded step is used whatever the size (the
     PAR_MIN_PARTICLES switch is bypassed). Returns (n, {mode: [s per step]},
     {mode: CG iterations per solve}); modes "serial", "threaded_1",
-    f"threaded_{threads}".
+    f"threaded_{threads}". dim = 3: the 3D droplet (a sphere on the plane z = 0).
     """
     import copy
 
     from . import simulation as S
     from .api import make_params
-    from .scenes.droplet import droplet_positions
-    from .wall import flat_wall
+    from .scenes.droplet import droplet_positions, droplet_positions_3d
+    from .wall import flat_wall, plane_wall
 
-    p = make_params(l0_mm, k, dt_s=dt_s)
-    base = S.Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    p = make_params(l0_mm, k, dt_s=dt_s, dim=dim)
+    if p.dim == 3:
+        base = S.Simulation(p, droplet_positions_3d(p.l0_m), plane_wall())
+    else:
+        base = S.Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
     base.advance(warmup_steps)
     modes = [("serial", 1), ("threaded_1", 1), (f"threaded_{threads}", threads)]
     times = {m: [] for m, _ in modes}
