@@ -109,11 +109,12 @@ def test_3d_droplet_layout():
         droplet_positions_3d(6e-3)
 
 
-def test_bad_dimension_and_threads_are_clear_errors():
+def test_bad_dimension_is_a_clear_error_and_3d_takes_threads():
     with pytest.raises(ParameterError, match="dim"):
         P.validate(P.Params(l0_m=1e-3, dim=4))
-    with pytest.raises(ParameterError, match="threads"):
-        Simulation(_params(1.0, 20.0, 50.0, threads=2), [[0.0, 0.0, 1e-3]], plane_wall())
+    # threads in 3D (tests/test_par3d.py): one particle, far below the threshold: serial steps
+    sim = Simulation(_params(1.0, 20.0, 50.0, threads=2), [[0.0, 0.0, 1e-3]], plane_wall())
+    assert sim.advance(5) and sim.stats()["threads"] == 2 and sim.stats()["threaded_steps"] == 0
     with pytest.raises(ParameterError, match="components"):
         Simulation(_params(1.0, 20.0, 50.0), [[0.0, 1e-3]], plane_wall())
 
@@ -130,17 +131,19 @@ def test_run_droplet_3d_writes_the_droplet_output(tmp_path):
     assert float(ds.vx[-1]) > 0.0 and "across" in ds.vy.attrs["long_name"]
     out = tmp_path / "d3.nc"
     assert main(["droplet", "--dim", "3", "--l0", "4.254", "--k", "240", "--t-end", "0.02",
-                 "--no-progress", "--out", str(out)]) == 0
-    assert out.exists()
+                 "--threads", "2", "--no-progress", "--out", str(out)]) == 0
+    import xarray as xr
+    with xr.open_dataset(out) as back:  # 1 particle: below the threshold, the serial step ran
+        assert back.attrs["param_threads"] == 2 and back.attrs["stat_threaded_steps"] == 0
 
 
 def test_bad_dimension_on_the_command_line_writes_no_file(tmp_path, capsys):
     from mps.cli import main
     for argv in (["--dim", "4", "--l0", "1.0"], ["--dim", "3", "--l0", "5.0"],
-                 ["--dim", "3", "--l0", "1.0", "--threads", "2"]):
+                 ["--dim", "3", "--l0", "1.0", "--threads", "0"]):
         out = tmp_path / "bad.nc"
         assert main(["droplet", *argv, "--k", "20", "--t-end", "0.01", "--no-progress",
                      "--out", str(out)]) == 2
         assert not out.exists()
     err = capsys.readouterr().err
-    assert "dim = 4" in err and "no particle in 3D" in err and "threads = 2" in err
+    assert "dim = 4" in err and "no particle in 3D" in err and "threads = 0" in err
