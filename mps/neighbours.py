@@ -196,16 +196,19 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
 
 
 @njit(cache=True)
-def transpose_list(n, order, start, nbr, rank, tstart, tpos):
+def transpose_list(n, order, start, nbr, rank, tstart, tpos, tpart):
     """The half list seen from its second particle, for the threaded step.
 
     The pairs whose later particle is order[t] get the slots
     tstart[t]:tstart[t+1] of a second, transposed list, in increasing list
     position a (the order in which the serial sweep adds them to that
-    particle); tpos[a] is pair a's slot there. A threaded sweep writes each
-    pair's terms for the later particle into its slot, then every particle
-    reads its slots in order: the serial sums, with no two threads writing
-    the same particle and no scattered reads. Built once per list build.
+    particle); tpos[a] is pair a's slot there, tpart[b] the pair's earlier
+    particle (the row's). A threaded sweep writes each pair's terms for the
+    later particle into its slot, then every particle reads its slots in
+    order: the serial sums, with no two threads writing the same particle;
+    or a particle recomputes its slots' terms from tpart (the same
+    expressions, the same bits), which writes nothing scattered. Built once
+    per list build.
     """
     for s in range(n):
         rank[order[s]] = s
@@ -215,10 +218,14 @@ def transpose_list(n, order, start, nbr, rank, tstart, tpos):
         tstart[rank[nbr[a]] + 1] += 1
     for t in range(n):
         tstart[t + 1] += tstart[t]
-    for a in range(start[n]):  # in increasing a: each particle's slots fill in serial order
-        t = rank[nbr[a]]
-        tpos[a] = tstart[t]
-        tstart[t] += 1
+    for s in range(n):  # in increasing a: each particle's slots fill in serial order
+        i = order[s]
+        for a in range(start[s], start[s + 1]):
+            t = rank[nbr[a]]
+            b = tstart[t]
+            tpos[a] = b
+            tpart[b] = i
+            tstart[t] += 1
     for t in range(n, 0, -1):  # the fill advanced every start by its count: shift back
         tstart[t] = tstart[t - 1]
     tstart[0] = 0

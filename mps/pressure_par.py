@@ -33,12 +33,15 @@ SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, pval, pvt, pinv, inside_re, inside_t, own, row_count, tstart,
-                       tpos):
+                       cstart, cnbr, pval, pinv, inside_re, own, row_count, tstart, tpart):
     """pressure.number_density in threaded sweeps, the same numbers and compact list.
 
-    Also keeps, per list pair a, 1/r (pinv) and whether it interacts
-    (inside_re), for the gradient's sweeps."""
+    Sweep 1 (rows): each pair's w, 1/r and whether it interacts (inside_re,
+    kept for the gradient's sweeps), by list position, and each row's sum.
+    Sweep 2 (particles): the weights a particle receives as the later
+    particle of a pair, recomputed from its slots' earlier particles (tpart)
+    by the row's own expressions (the same bits), added in the serial order,
+    then its own row's sum; and its row of the compact list."""
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
@@ -66,9 +69,6 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             pval[a, 0] = w
             pinv[a] = inv_r
             inside_re[a] = inside
-            b = tpos[a]
-            pvt[b, 0] = w
-            inside_t[b] = inside
             c += inside
         own[i, 0] = w_sum
         row_count[s] = c
@@ -78,17 +78,29 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         m += row_count[s]
     cstart[n] = m
     for t in prange(n):
-        i = order[t]
+        j = order[t]
+        xj = pos[j, 0]
+        yj = pos[j, 1]
+        zj = pos[j, 2] if three else 0.0
         g = 0.0
         for b in range(tstart[t], tstart[t + 1]):
-            g += pvt[b, 0]
-        v = g + own[i, 0]
-        nd_fluid[i] = v
-        if wall_on[i]:
-            d = wall_d[i] / l0
+            i = np.uint64(tpart[b])
+            dx = xj - pos[i, 0]
+            dy = yj - pos[i, 1]
+            r2 = dx * dx + dy * dy
+            if three:
+                dz = zj - pos[i, 2]
+                r2 += dz * dz
+            inside = r2 < re2 and r2 > 0.0
+            r = r2 ** 0.5 if inside else re
+            g += re * (1.0 / r) - 1.0
+        v = g + own[j, 0]
+        nd_fluid[j] = v
+        if wall_on[j]:
+            d = wall_d[j] / l0
             if d < cfg.re:
                 v += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
-        nd[i] = v
+        nd[j] = v
         c = cstart[t]
         for a in range(start[t], start[t + 1]):
             if inside_re[a]:
@@ -361,23 +373,27 @@ def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_
 
 
 @njit(parallel=True, cache=True)
-def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, press, wall_d,
-                wall_nx, wall_ny, wall_nz, wall_on, pvt, own, tstart, tpos):
+def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny,
+                wall_nz, wall_on, dvel, own, tstart, tpart):
     """pressure.correct in threaded sweeps, the same numbers.
 
-    Sweep 1 (rows): each interacting pair's c_ij = (r_j - r_i) w / r^2, P_i
-    and P_i's term of the minimum into its transposed slot pvt[tpos[a]],
-    each row's sums of P_j c_ij and c_ij into own[i]. Sweep 2
+    Sweep 1 (rows of the step's compact list, as pressure.correct reads
+    them): each row's sums of P_j c_ij and c_ij into own[i], with
+    c_ij = (r_j - r_i) w / r^2 of each interacting pair. Sweep 2
     (particles): what the particle receives as the later particle of a pair
-    (-P_i c_ij, -c_ij, the minimum with P_i), then its own row, in the
-    serial order; then its velocity and position. The list's pairs that do
-    not interact at r* (not inside_re) are exactly those the compact list
-    leaves out. In 3D (cfg.dim == 3) pvt's slot 4 holds c_ij's z component
-    and own's slots 4 and 5 the row's S_z and C_z.
+    (-P_i c_ij, -c_ij, the minimum with P_i), recomputed from its slots'
+    earlier particles (tpart) by the row's expressions at the positions of
+    number_density_par (1/r the same bits as the compact list's), then its
+    own row, in the serial order, into dvel; sweep 3 moves every particle by
+    dvel (sweep 2 reads the neighbours' positions). A slot interacts at r*
+    (0 < r < re, recomputed) exactly when its pair is in the compact list. In
+    3D (cfg.dim == 3) own's slots 4 and 5 hold the row's S_z and C_z.
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
     inv_re = 1.0 / re
+    re_n = cfg.re * l0  # number density's cut-off: the pairs interacting at r*
+    re_n2 = re_n * re_n
     three = cfg.dim == 3
     coef = -cfg.dt / cfg.rho * float(cfg.dim) / cfg.n0_grad
     h = cfg.h_wall * l0
@@ -393,13 +409,11 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
         cx = 0.0
         cy = 0.0
         cz = 0.0
-        for a in range(start[s], start[s + 1]):
-            if not inside_re[a]:
-                continue
-            inv_r = pinv[a]
+        for a in range(cstart[s], cstart[s + 1]):
+            inv_r = wpair[a, 1]
             inside = inv_r > inv_re
             inv_r = inv_r if inside else inv_re
-            j = np.uint64(nbr[a])
+            j = np.uint64(cnbr[a])
             pj = press[j]
             f = (re * inv_r - 1.0) * inv_r * inv_r
             ex = f * (pos[j, 0] - xi)
@@ -408,16 +422,10 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
             sy += pj * ey
             cx += ex
             cy += ey
-            b = tpos[a]
-            pvt[b, 0] = ex
-            pvt[b, 1] = ey
-            pvt[b, 2] = press[i]
-            pvt[b, 3] = press[i] if inside else np.inf
             if three:
                 ez = f * (pos[j, 2] - zi)
                 sz += pj * ez
                 cz += ez
-                pvt[b, 4] = ez
         own[i, 0] = sx
         own[i, 1] = sy
         own[i, 2] = cx
@@ -426,57 +434,75 @@ def correct_par(cfg, pos, vel, n, order, start, nbr, pinv, inside_re, inside_t, 
             own[i, 4] = sz
             own[i, 5] = cz
     for t in prange(n):
-        i = order[t]
+        j = order[t]
+        xj = pos[j, 0]
+        yj = pos[j, 1]
+        zj = pos[j, 2] if three else 0.0
         g0 = 0.0
         g1 = 0.0
         g2 = 0.0
         g3 = 0.0
         g4 = 0.0
         g5 = 0.0
-        pm = press[i]
+        pm = press[j]
         for b in range(tstart[t], tstart[t + 1]):
-            if not inside_t[b]:
+            i = np.uint64(tpart[b])
+            dx = xj - pos[i, 0]
+            dy = yj - pos[i, 1]
+            r2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = zj - pos[i, 2]
+                r2 += dz * dz
+            if not (r2 < re_n2 and r2 > 0.0):
                 continue
-            pi = pvt[b, 2]
-            ex = pvt[b, 0]
-            ey = pvt[b, 1]
+            inv_r = 1.0 / r2 ** 0.5
+            inside = inv_r > inv_re
+            inv_r = inv_r if inside else inv_re
+            pi = press[i]
+            f = (re * inv_r - 1.0) * inv_r * inv_r
+            ex = f * dx
+            ey = f * dy
             g0 -= pi * ex
             g1 -= pi * ey
             g2 -= ex
             g3 -= ey
             if three:
-                ez = pvt[b, 4]
+                ez = f * dz
                 g4 -= pi * ez
                 g5 -= ez
-            pm = min(pm, pvt[b, 3])
-        for a in range(start[t], start[t + 1]):
-            if not inside_re[a]:
-                continue
-            pm = min(pm, press[nbr[a]] if pinv[a] > inv_re else np.inf)
-        g0 = g0 + own[i, 0]
-        g1 = g1 + own[i, 1]
-        g2 = g2 + own[i, 2]
-        g3 = g3 + own[i, 3]
+            pm = min(pm, pi if inside else np.inf)
+        for a in range(cstart[t], cstart[t + 1]):
+            pm = min(pm, press[cnbr[a]] if wpair[a, 1] > inv_re else np.inf)
+        g0 = g0 + own[j, 0]
+        g1 = g1 + own[j, 1]
+        g2 = g2 + own[j, 2]
+        g3 = g3 + own[j, 3]
         du = coef * (g0 - pm * g2)
         dv = coef * (g1 - pm * g3)
         dw = 0.0
         if three:
-            g4 = g4 + own[i, 4]
-            g5 = g5 + own[i, 5]
+            g4 = g4 + own[j, 4]
+            g5 = g5 + own[j, 5]
             dw = coef * (g4 - pm * g5)
-        if wall_on[i] and wall_d[i] < h:
-            push = (h - wall_d[i]) / dt
-            du += push * wall_nx[i]
-            dv += push * wall_ny[i]
+        if wall_on[j] and wall_d[j] < h:
+            push = (h - wall_d[j]) / dt
+            du += push * wall_nx[j]
+            dv += push * wall_ny[j]
             if three:
-                dw += push * wall_nz[i]
-        vel[i, 0] += du
-        vel[i, 1] += dv
-        pos[i, 0] += dt * du
-        pos[i, 1] += dt * dv
+                dw += push * wall_nz[j]
+        dvel[j, 0] = du
+        dvel[j, 1] = dv
         if three:
-            vel[i, 2] += dw
-            pos[i, 2] += dt * dw
+            dvel[j, 2] = dw
+    for i in prange(n):
+        vel[i, 0] += dvel[i, 0]
+        vel[i, 1] += dvel[i, 1]
+        pos[i, 0] += dt * dvel[i, 0]
+        pos[i, 1] += dt * dvel[i, 1]
+        if three:
+            vel[i, 2] += dvel[i, 2]
+            pos[i, 2] += dt * dvel[i, 2]
 
 
 @njit(parallel=True, cache=True)

@@ -323,8 +323,9 @@ ParPairs = namedtuple(
         "pval",   # (m, 2 d) pair terms by list position (d = dim: 4 wide in 2D, 6 in 3D)
         "pvt",    # (m, 2 d) pair terms by transposed slot
         "pinv",   # (m) 1/r of each pair
-        "flags",  # (4, m) bool: interacting at r*, collision; by position, then by slot
-        "pint",   # (3, m) int: each pair's transposed slot; couplings between CG pieces (position, row)
+        "flags",  # (3, m) bool: [0] interacting at r*, [1] collision, by position; [2] collision by slot
+        "pint",   # (4, m) int: each pair's transposed slot; couplings between CG pieces (position,
+                  # row); each slot's earlier particle (neighbours.transpose_list's tpart)
     ],
 )
 
@@ -341,8 +342,8 @@ def make_par_work(capacity, m, dim=2):
         u_mid=f(c + 1, np.int64),
         list_version=f(1, np.int64) - 1,
     )
-    return pw, ParPairs(pval=f((m, w)), pvt=f((m, w)), pinv=f(m), flags=f((4, m), np.bool_),
-                        pint=f((3, m), np.int64))
+    return pw, ParPairs(pval=f((m, w)), pvt=f((m, w)), pinv=f(m), flags=f((3, m), np.bool_),
+                        pint=f((4, m), np.int64))
 
 
 @njit(cache=True)
@@ -356,8 +357,8 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
         if pairs.pval.shape[0] < m:
             w = pairs.pval.shape[1]
             pairs = ParPairs(np.empty((m, w)), np.empty((m, w)), np.empty(m),
-                             np.empty((4, m), dtype=np.bool_), np.empty((3, m), dtype=np.int64))
-        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0])
+                             np.empty((3, m), dtype=np.bool_), np.empty((4, m), dtype=np.int64))
+        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
         pw.list_version[0] = ws.counters[C_REBUILDS]
     return lists, pairs
 
@@ -415,15 +416,15 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
-                                                 pval, pvt, flags[1], flags[3], pw.row_count,
+                                                 pval, pvt, flags[1], flags[2], pw.row_count,
                                                  pw.tstart, pint[0])
     t = _tick(pf, tm, T_COLLISION, t)
     wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pvt, pinv, flags[0], flags[2],
-                       pw.own, pw.row_count, pw.tstart, pint[0])
+                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, flags[0], pw.own,
+                       pw.row_count, pw.tstart, pint[3])
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
@@ -434,8 +435,8 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs
-    correct_par(cfg, pos, vel, n, ws.order, ws.start, nbr, pinv, flags[0], flags[2], press, ws.wall_d,
-                ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on, pvt, pw.own, pw.tstart, pint[0])
+    correct_par(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
+                ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, pw.own, pw.tstart, pint[3])
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
