@@ -44,6 +44,10 @@ _TABLE_CACHE = {}
 # has pressure_par.SPLIT_MIN_ROWS (= 3000) rows; a 1000-particle droplet's step
 # (about 1 ms on a quiet core) would gain nothing. Not larger than SPLIT_MIN_ROWS,
 # so the threaded step's numbers are the serial ones whenever no body is split.
+# The same in 3D (README "Three dimensions: threads"): there the threaded step on one
+# thread costs about 1.8 times the serial step, as in 2D, so 2 threads can at best
+# break even with serial at any size; no 3D size measured (463-7238 particles) made a
+# lower (or a separate) 3D threshold pay.
 PAR_MIN_PARTICLES = 3000
 
 

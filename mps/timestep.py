@@ -289,7 +289,7 @@ def advance(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists, n_ste
 
 
 # ---- The threaded step (used when a run asks for threads and is large enough; see
-# simulation.par_min_particles), in 2D and 3D: the same kernels, the z terms beside the 2D
+# simulation.PAR_MIN_PARTICLES), in 2D and 3D: the same kernels, the z terms beside the 2D
 # ones under cfg.dim == 3 as in `step`. Same order of operations as `step`, each phase in
 # threaded sweeps that give the serial numbers (mps/pressure_par.py says where the
 # conjugate gradient of a large body differs). Compiled only when first used.
