@@ -83,3 +83,13 @@ def test_par_work_widths_follow_the_dimension():
         assert pw.own.shape == (10, w) and pairs.pval.shape == pairs.pvt.shape == (50, w)
     pw, pairs = make_par_work(10, 50)
     assert pw.own.shape[1] == 4 and pairs.pvt.shape[1] == 4 and np.all(pw.list_version == -1)
+
+
+def test_bench_scaling_3d_runs(capsys):
+    from mps.cli import main
+    assert main(["bench", "--scaling", "--dim", "3", "--l0", "2.127", "--k", "60", "--steps", "2",
+                 "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "N=6" in out and "threaded_1" in out and "threaded_2" in out
+    assert main(["bench", "--dim", "3", "--l0", "2.127", "--k", "60"]) == 2  # --dim: --scaling only
+    assert "--scaling" in capsys.readouterr().err
