@@ -535,8 +535,8 @@ def fig_dims(tables, stem):
             f = sub.sel(mode=m)
             xm = x if not np.isfinite(split) else (x[x <= 1.5 * split] if m == "F" else x[x >= split / 1.5])
             if int(f.fit_n) >= 2 and np.isfinite(float(f.fit_slope)):
-                a1.plot(xm, float(f.fit_prefactor) * xm ** float(f.fit_slope), ls=ls, color=st["color"], lw=0.8,
-                        alpha=0.7, label=f"{int(d)}D fit {m}: slope {float(f.fit_slope):.2f}, "
+                a1.plot(xm, float(f.fit_prefactor) * xm ** float(f.fit_slope), ls=ls, color=st["color"],
+                        lw=0.8, alpha=0.7, label=f"{int(d)}D fit {m}: slope {float(f.fit_slope):.2f}, "
                                          f"R² {float(f.fit_r_squared):.3f}")
         a2.plot(l0, sub.theory_ratio.values, ls="-", label=f"{int(d)}D", **st)
     a2.axhline(1.0, color="k", lw=0.8)

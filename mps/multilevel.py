@@ -99,11 +99,11 @@ threshold, then timestep._ensure_ml makes it for the capacity's rows and the
 neighbour list's length (which bounds nnz), and again when the list has
 outgrown it (ml_fits). The threaded step (pressure_par) keeps its block SSOR.
 
-The switch is on n_rows, all bodies together; it belongs on the largest
-connected body (SSOR's iterations follow the largest body, not the sum of
-many small ones): its rows can be counted from the union-find roots
-classify_assemble already has (parent[], O(n)). n_rows is exact for droplet
-runs (one body). ML_MIN_ROWS is the crossover measured by
+The switch is on the largest connected body's rows (pressure.largest_body_rows,
+from the union-find roots classify_assemble already has; counted only when the
+whole system reaches the threshold): SSOR's iterations follow the largest body,
+not the sum of many small ones, so a flow of many droplets stays on SSOR.
+ML_MIN_ROWS is the crossover measured by
 python -m mps.tools.preconditioner_scaling (below).
 
 The whole serial step, multigrid against SSOR (python -m mps.tools.multilevel_step:

@@ -6,8 +6,8 @@ diagonal, and its strict upper triangle in CSR, which is exactly the half
 neighbour list's pairs between two non-surface particles. It is solved by
 a conjugate gradient with the symmetric SOR preconditioner in Eisenstat's
 form (one sweep down and one up per iteration, no separate matrix product),
-started from the previous step's pressure; a system of cfg.multilevel_min_rows
-rows or more takes the aggregation multigrid preconditioner of mps/multilevel.py
+started from the previous step's pressure; a system whose largest body has
+cfg.multilevel_min_rows rows or more takes the aggregation multigrid preconditioner of mps/multilevel.py
 instead (same stopping test, in its own norm), whose iterations barely grow with
 the size of the body. Two optional textbook
 regularisations: a small compressibility on the diagonal and a relaxation
@@ -418,6 +418,26 @@ def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, par
 
 
 @njit(cache=True)
+def largest_body_rows(cfg, n_rows, particle_of, parent, count):
+    """The rows that decide the multigrid switch: those of the largest body (rows linked
+    through the matrix; poisson_system's union-find in parent). SSOR's iterations grow
+    with one body's size, not with how many bodies there are, so a flow of many small
+    droplets stays on SSOR. Counted only when the whole system reaches
+    cfg.multilevel_min_rows (below it no body can); count is scratch of n ints (the
+    step's anchored array, free once the system is assembled)."""
+    if cfg.multilevel_min_rows == 0 or n_rows < cfg.multilevel_min_rows:
+        return n_rows
+    for k in range(n_rows):
+        count[_find(parent, particle_of[k])] = 0
+    big = 0
+    for k in range(n_rows):
+        r = _find(parent, particle_of[k])
+        count[r] += 1
+        big = max(big, count[r])
+    return big
+
+
+@njit(cache=True)
 def _solve_multilevel(cfg, n_rows, system):
     """CG with the multigrid preconditioner on system (x holds the start); pcg's returns, and
     -3 when the hierarchy does not fit system.ml (the caller then runs pcg)."""
@@ -431,14 +451,15 @@ def _solve_multilevel(cfg, n_rows, system):
 
 
 @njit(cache=True)
-def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
+def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
     """Solve the assembled system (a PoissonSystem); writes press[:n]. Returns False on a
     non-finite solve.
 
     n_rows == 0 (all surface: a lone particle, or a tiny cluster) does no
     solve. press_raw keeps the unclamped solution per particle: the warm
     start of the next step (the clamped field would be a worse start).
-    From cfg.multilevel_min_rows rows on (0: never), when system.ml fits the
+    When the largest body has cfg.multilevel_min_rows rows or more (n_body, from
+    largest_body_rows; 0: never), and system.ml fits the
     system (the step allocates it, timestep._ensure_ml), CG takes the
     multigrid preconditioner (multilevel.pcg_multilevel_split: pcg's test
     ||r||_{M^-1} <= cg_tol ||b||_{M^-1} with M the multigrid cycle instead of
@@ -456,7 +477,7 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters):
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
     its = -3  # -3: SSOR's pcg still to run
-    if 0 < cfg.multilevel_min_rows <= n_rows and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
+    if 0 < cfg.multilevel_min_rows <= n_body and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
         its = _solve_multilevel(cfg, n_rows, system)
         if its < 0:  # not converged (or broke down): SSOR from the warm start
             if its == -1:

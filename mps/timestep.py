@@ -29,7 +29,14 @@ from .forces import (
 )
 from .multilevel import make_ml_work, ml_fits
 from .neighbours import build_list, needs_rebuild, transpose_list
-from .pressure import PoissonSystem, correct, number_density, poisson_system, solve_pressure
+from .pressure import (
+    PoissonSystem,
+    correct,
+    largest_body_rows,
+    number_density,
+    poisson_system,
+    solve_pressure,
+)
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
 from .roughness import assign_size_friction, constant_table
 
@@ -198,12 +205,13 @@ def _poisson(ws, lists):
 
 
 @njit(cache=True)
-def _ensure_ml(cfg, n_rows, ws, lists):
+def _ensure_ml(cfg, n_rows, n_body, ws, lists):
     """Lists whose multigrid work fits the step's assembled Poisson system of n_rows rows
-    when pressure.solve_pressure will use it (n_rows >= cfg.multilevel_min_rows > 0): made
+    when pressure.solve_pressure will use it (its largest body's n_body rows >=
+    cfg.multilevel_min_rows > 0): made
     for the capacity's rows and the list's length (which bounds the matrix's entries) when a
     system first needs it and again when the list has outgrown it. Returns the Lists."""
-    if cfg.multilevel_min_rows == 0 or n_rows < cfg.multilevel_min_rows:
+    if cfg.multilevel_min_rows == 0 or n_body < cfg.multilevel_min_rows:
         return lists
     if ml_fits(lists.ml, n_rows, ws.a_start[n_rows]):
         return lists
@@ -250,9 +258,10 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
-    lists = _ensure_ml(cfg, n_rows, ws, lists)
+    n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
+    lists = _ensure_ml(cfg, n_rows, n_body, ws, lists)
     system = _poisson(ws, lists)
-    ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters)
+    ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists

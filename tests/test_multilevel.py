@@ -239,7 +239,7 @@ def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
     """A droplet's Poisson system of a step, solved through solve_pressure with the threshold
     below its rows (the multigrid's hierarchy is built: lev[0, 0] = rows), equals a dense solve."""
     from mps import timestep as T
-    from mps.pressure import number_density, poisson_system, solve_pressure
+    from mps.pressure import largest_body_rows, number_density, poisson_system, solve_pressure
     sim = _droplet(100)
     ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-9)
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
@@ -249,11 +249,13 @@ def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
                             lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
                             counters)
     assert n_rows > 200
-    lists = T._ensure_ml(cfg, n_rows, ws, lists)
+    n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
+    assert n_body == n_rows                                  # one droplet: one body
+    lists = T._ensure_ml(cfg, n_rows, n_body, ws, lists)
     assert ML.ml_fits(lists.ml, n_rows, ws.a_start[n_rows])
     lists.ml[0][0, 0] = -1
     press, raw = np.zeros(sim.n), np.zeros(sim.n)
-    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_body)
     assert lists.ml[0][0, 0] == n_rows and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 0
     us = ws.a_start[:n_rows + 1]
     nnz = us[-1]
@@ -262,6 +264,35 @@ def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
     ref = np.linalg.solve((u + u.T + sp.diags(ws.a_diag[:n_rows])).toarray(), ws.rhs[:n_rows])
     x = raw[ws.particle_of[:n_rows]]
     assert np.linalg.norm(x - ref) <= 1e-6 * np.linalg.norm(ref)
+
+
+def _two_droplets(min_rows, steps=10):
+    """Two Table 2 droplets (l0 = 0.2 mm) 20 mm apart on one wall: two bodies of about the
+    same rows, their sum past min_rows and each below it (or not)."""
+    from mps.api import make_params
+    from mps.scenes.droplet import droplet_positions
+    from mps.simulation import Simulation
+    from mps.wall import flat_wall
+    p = make_params(0.2, 14.208, multilevel_min_rows=min_rows)
+    one = droplet_positions(p.l0_m)
+    sim = Simulation(p, np.vstack([one, one + [0.02, 0.0]]), flat_wall(-0.1, 5.0))
+    sim.advance(steps)
+    return sim
+
+
+def test_the_switch_counts_the_largest_body_not_every_row():
+    """Two droplets of ~300 rows each: with the threshold at 450 rows the system (~600 rows)
+    is past it but neither body is, so CG stays on SSOR, to the bit; at 250 rows both bodies
+    are past it and the multigrid is used (fewer iterations)."""
+    from mps import timestep as T
+    ssor, below, above = _two_droplets(0), _two_droplets(450), _two_droplets(250)
+    rows = ssor.work.row_of[:ssor.n]
+    assert (rows >= 0).sum() > 450
+    assert below.lists.ml[2].shape[0] == 64 and above.lists.ml[2].shape[0] > 64   # allocated when used
+    assert np.array_equal(below.pos[:below.n], ssor.pos[:ssor.n])
+    assert np.array_equal(below.work.counters, ssor.work.counters)
+    its = [s.work.counters[T.C_CG_ITERS] / s.work.counters[T.C_CG_SOLVES] for s in (ssor, above)]
+    assert its[1] < 0.8 * its[0]
 
 
 def test_droplet_with_the_multigrid_steps_as_with_ssor():
@@ -289,8 +320,8 @@ def test_multigrid_not_converged_falls_back_to_ssor_and_is_counted():
     n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
                             lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
                             counters)
-    lists = T._ensure_ml(cfg, n_rows, ws, lists)
+    lists = T._ensure_ml(cfg, n_rows, n_rows, ws, lists)
     press, raw = np.zeros(sim.n), np.zeros(sim.n)
-    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_rows)
     # 3 multigrid iterations, then SSOR's 3 (not converged either: counted as failed once)
     assert counters[T.C_CG_ITERS] == 6 and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 1
