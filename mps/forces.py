@@ -13,25 +13,26 @@ from .wall import nearest_plane, nearest_wall, table_lookup
 
 
 @njit(cache=True)
+def _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
+    """Particle i's signed wall distance and normal (wall_geometry, one particle)."""
+    if pos.shape[1] == 3:
+        d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
+        wall_nz[i] = nz
+    else:
+        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
+    wall_d[i] = d
+    wall_nx[i] = nx
+    wall_ny[i] = ny
+    wall_on[i] = found
+
+
+@njit(cache=True)
 def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
     """Signed wall distance and normal of every particle: the nearest segment in 2D
     (positions (n, 2)), the nearest plane in 3D (positions (n, 3), segments then the
     planes of mps.wall.nearest_plane; wall_nz is written only in 3D)."""
-    if pos.shape[1] == 3:
-        for i in range(n):
-            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
-            wall_d[i] = d
-            wall_nx[i] = nx
-            wall_ny[i] = ny
-            wall_nz[i] = nz
-            wall_on[i] = found
-        return
     for i in range(n):
-        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
-        wall_d[i] = d
-        wall_nx[i] = nx
-        wall_ny[i] = ny
-        wall_on[i] = found
+        _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on)
 
 
 @njit(cache=True)
@@ -180,21 +181,8 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
 @njit(parallel=True, cache=True)
 def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
     """wall_geometry, each particle on its own."""
-    if pos.shape[1] == 3:
-        for i in prange(n):
-            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
-            wall_d[i] = d
-            wall_nx[i] = nx
-            wall_ny[i] = ny
-            wall_nz[i] = nz
-            wall_on[i] = found
-        return
     for i in prange(n):
-        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
-        wall_d[i] = d
-        wall_nx[i] = nx
-        wall_ny[i] = ny
-        wall_on[i] = found
+        _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on)
 
 
 @njit(parallel=True, cache=True)

@@ -508,6 +508,23 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
 
 
 @njit(cache=True)
+def write_correction(i, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel):
+    """dvel[i] = particle i's velocity correction (du, dv, dw) from the pressure gradient,
+    plus eq. 13's push off the wall where it is closer than h: (h - r_iw) / dt along the
+    wall's normal (the serial and the threaded correction share it)."""
+    if wall_on[i] and wall_d[i] < h:
+        push = (h - wall_d[i]) / dt
+        du += push * wall_nx[i]
+        dv += push * wall_ny[i]
+        if three:
+            dw += push * wall_nz[i]
+    dvel[i, 0] = du
+    dvel[i, 1] = dv
+    if three:
+        dvel[i, 2] = dw
+
+
+@njit(cache=True)
 def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_nz,
             wall_on, dvel, grad, pmin):
     """Velocity and position correction from the pressure gradient.
@@ -587,16 +604,7 @@ def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx
         dw = 0.0
         if three:
             dw = coef * (grad[i, 4] - pmin[i] * grad[i, 5])
-        if wall_on[i] and wall_d[i] < h:
-            push = (h - wall_d[i]) / dt
-            du += push * wall_nx[i]
-            dv += push * wall_ny[i]
-            if three:
-                dw += push * wall_nz[i]
-        dvel[i, 0] = du
-        dvel[i, 1] = dv
-        if three:
-            dvel[i, 2] = dw
+        write_correction(i, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
     # applied after the sweep, so every gradient sees the same positions
     for i in range(n):
         for c in range(dim):

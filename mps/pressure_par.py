@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit, prange
 
 from .clusters import _find
+from .pressure import write_correction
 from .wall import table_lookup
 
 N_PIECES = 2  # pieces of a large body: one per core of this 2-core host (README "Threads")
@@ -485,16 +486,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
             g4 = g4 + own[j, 4]
             g5 = g5 + own[j, 5]
             dw = coef * (g4 - pm * g5)
-        if wall_on[j] and wall_d[j] < h:
-            push = (h - wall_d[j]) / dt
-            du += push * wall_nx[j]
-            dv += push * wall_ny[j]
-            if three:
-                dw += push * wall_nz[j]
-        dvel[j, 0] = du
-        dvel[j, 1] = dv
-        if three:
-            dvel[j, 2] = dw
+        write_correction(j, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
     for i in prange(n):
         vel[i, 0] += dvel[i, 0]
         vel[i, 1] += dvel[i, 1]

@@ -6,36 +6,17 @@ import subprocess
 import sys
 
 import numpy as np
+from threaded_child import CHILD_PRELUDE
 
 from mps.timestep import make_par_work
 
 # Run in a child with two numba threads (conftest keeps this session on one).
 # PAR_MIN_PARTICLES = 1 makes these small runs take the threaded step, as in test_threads.py.
-_CHILD = r"""
-import sys
-import numpy as np
+_CHILD = CHILD_PRELUDE + r"""
 import xarray as xr
-import mps.simulation as S
-import mps.pressure_par as PP
 from mps.api import run_droplet
 from mps.provenance import write_netcdf
-S.PAR_MIN_PARTICLES = 1
-orig = S.set_threads
 out_dir = sys.argv[1]
-
-def same(a, b):
-    for name in a.data_vars:
-        if name in ("wall_time_s", "particle_steps_per_s"):
-            continue
-        x, y = a[name].values, b[name].values
-        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), name
-
-def threaded(fn, one_thread=False):
-    S.set_threads = (lambda k: (orig(1), 1)[1]) if one_thread else orig
-    try:
-        return fn()
-    finally:
-        S.set_threads = orig
 
 # the 3D sphere at l0 = 0.8 mm: 113 particles, 1000 steps, collisions and wall pushes on
 f = lambda th: run_droplet(0.8, 20.0, t_end_s=0.05, sample_dt_s=0.005, threads=th, dim=3,

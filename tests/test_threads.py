@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
+from threaded_child import CHILD_PRELUDE
 
 from mps import pressure, pressure_par
 from mps.api import make_params
@@ -18,27 +19,8 @@ from mps.wall import flat_wall
 
 # Run in a child with two numba threads (conftest keeps this session on one).
 # PAR_MIN_PARTICLES = 1 makes these small runs take the threaded step.
-_CHILD = r"""
-import numpy as np
-import mps.simulation as S
-import mps.pressure_par as PP
+_CHILD = CHILD_PRELUDE + r"""
 from mps.api import run_droplet, run_flow
-S.PAR_MIN_PARTICLES = 1
-orig = S.set_threads
-
-def same(a, b):
-    for name in a.data_vars:
-        if name in ("wall_time_s", "particle_steps_per_s"):
-            continue
-        x, y = a[name].values, b[name].values
-        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), name
-
-def threaded(fn, one_thread=False):
-    S.set_threads = (lambda k: (orig(1), 1)[1]) if one_thread else orig
-    try:
-        return fn()
-    finally:
-        S.set_threads = orig
 
 for l0 in (1.0, 0.5):
     f = lambda th: run_droplet(l0, 14.7, t_end_s=0.05, sample_dt_s=0.005, threads=th)
