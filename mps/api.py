@@ -194,6 +194,10 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
       map k_map, k=None; see `roughness`).
     numerics: any Numerics field (collision=False, implicit_friction=False, ...).
     """
+    if dim == 3 and k_model == "size":
+        # the map's k_opt(l0, D) and its sizes D_eq = sqrt(4 N l0^2 / pi) are 2D droplets'
+        raise P.ParameterError("k_model = 'size' is outside its valid range for dim = 3: the k map "
+                               "is calibrated on 2D droplets (use k_model = 'constant' in 3D)")
     k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, dim=dim, **numerics)
     P.validate(p)

@@ -72,7 +72,8 @@ def _add_run(p):
                    help="roughness parameter k (>= 0); required with --k-model constant")
     p.add_argument("--k-model", choices=("constant", "size"), default="constant",
                    help="constant: one k for every particle (the paper's, default); size: each "
-                        "particle's k from its cluster's size in the map --k-map (no --k)")
+                        "particle's k from its cluster's size in the map --k-map (no --k; 2D "
+                        "only: the map is calibrated on 2D droplets)")
     p.add_argument("--k-map", default=None, metavar="FILE",
                    help="calibration map k_opt(l0, D) for --k-model size (default: the archive's "
                         "results/tables/k_map.nc, made by `snakemake size_k`)")

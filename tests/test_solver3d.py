@@ -145,5 +145,10 @@ def test_bad_dimension_on_the_command_line_writes_no_file(tmp_path, capsys):
         assert main(["droplet", *argv, "--k", "20", "--t-end", "0.01", "--no-progress",
                      "--out", str(out)]) == 2
         assert not out.exists()
+    # the size-aware k's map is calibrated on 2D droplets: refused in 3D, no file
+    assert main(["droplet", "--dim", "3", "--l0", "1.0", "--k-model", "size", "--t-end", "0.01",
+                 "--no-progress", "--out", str(out)]) == 2
+    assert not out.exists()
     err = capsys.readouterr().err
     assert "dim = 4" in err and "no particle in 3D" in err and "threads = 0" in err
+    assert "k_model = 'size'" in err and "2D droplets" in err
