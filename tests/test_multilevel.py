@@ -235,19 +235,29 @@ def test_default_threshold_is_the_measured_crossover_and_in_the_attributes():
         P.validate(P.Params(2e-4).replace(multilevel_min_rows=-1))
 
 
-def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
-    """A droplet's Poisson system of a step, solved through solve_pressure with the threshold
-    below its rows (the multigrid's hierarchy is built: lev[0, 0] = rows), equals a dense solve."""
+def _assemble(sim, cfg):
+    """The number density and Poisson system of sim's state, as the step builds them:
+    (rows, fresh counters)."""
     from mps import timestep as T
-    from mps.pressure import largest_body_rows, number_density, poisson_system, solve_pressure
-    sim = _droplet(100)
-    ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-9)
+    from mps.pressure import number_density, poisson_system
+    ws, lists = sim.work, sim.lists
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
                    sim.z_tab, ws.nd, ws.nd_fluid, lists.wpair, ws.cstart, lists.pair_idx[1])
     counters = np.zeros_like(ws.counters)
     n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
                             lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
                             counters)
+    return n_rows, counters
+
+
+def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
+    """A droplet's Poisson system of a step, solved through solve_pressure with the threshold
+    below its rows (the multigrid's hierarchy is built: lev[0, 0] = rows), equals a dense solve."""
+    from mps import timestep as T
+    from mps.pressure import largest_body_rows, solve_pressure
+    sim = _droplet(100)
+    ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-9)
+    n_rows, counters = _assemble(sim, cfg)
     assert n_rows > 200
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
     assert n_body == n_rows                                  # one droplet: one body
@@ -311,15 +321,10 @@ def test_droplet_with_the_multigrid_steps_as_with_ssor():
 
 def test_multigrid_not_converged_falls_back_to_ssor_and_is_counted():
     from mps import timestep as T
-    from mps.pressure import number_density, poisson_system, solve_pressure
+    from mps.pressure import solve_pressure
     sim = _droplet(100, steps=10)
     ws, lists, cfg = sim.work, sim.lists, sim.cfg._replace(cg_tol=1e-12, cg_max_iter=3)
-    number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
-                   sim.z_tab, ws.nd, ws.nd_fluid, lists.wpair, ws.cstart, lists.pair_idx[1])
-    counters = np.zeros_like(ws.counters)
-    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
-                            lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
-                            counters)
+    n_rows, counters = _assemble(sim, cfg)
     lists = T._ensure_ml(cfg, n_rows, n_rows, ws, lists)
     press, raw = np.zeros(sim.n), np.zeros(sim.n)
     assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_rows)
