@@ -35,7 +35,7 @@ def pooled(datasets):
     out = {}
     for d in datasets:
         key = case_key(d)
-        c = out.setdefault(key, {"vx": [], "size": [], "h": [], "top": [], "ejections": 0,
+        c = out.setdefault(key, {"vx": [], "size": [], "h": [], "top": [], "run_means": [], "ejections": 0,
                                  "delivered": [], "wall_time_s": [], "pps": [], "runs": 0,
                                  "runs_ok": 0, "alive_max": 0, "queue_end": 0, "deferred": 0,
                                  "fast": 0})
@@ -44,6 +44,7 @@ def pooled(datasets):
             continue
         c["runs_ok"] += 1
         c["vx"].append(np.asarray(d.crossing_vx.values, float))
+        c["run_means"].append(float(np.mean(d.crossing_vx.values)) if d.crossing_vx.size else np.nan)
         c["size"].append(np.asarray(d.crossing_cluster_size.values, np.int64))
         c["h"].append(np.asarray(d.crossing_height.values, float))
         c["top"].append(np.asarray(d.crossing_cluster_top.values, float))
@@ -61,7 +62,7 @@ def pooled(datasets):
     return out
 
 
-SCALARS = ("vx_mean", "vx_std", "n_m", "single_fraction", "one_layer_fraction",
+SCALARS = ("vx_mean", "vx_std", "seed_mean_std", "n_m", "single_fraction", "one_layer_fraction",
            "wall_contact_fraction", "cluster_size_median", "layers_median", "ejections_total",
            "fast_total", "delivered_inflow_mean", "queue_end_total", "wall_time_mean_s",
            "particle_steps_per_s_mean", "alive_max", "runs", "runs_ok")
@@ -84,7 +85,8 @@ def line_table(datasets, title):
             "queue_end_total": c["queue_end"],
             "wall_time_mean_s": float(np.mean(c["wall_time_s"])) if c["wall_time_s"] else np.nan,
             "particle_steps_per_s_mean": float(np.mean(c["pps"])) if c["pps"] else np.nan,
-            "alive_max": c["alive_max"], "runs": c["runs"], "runs_ok": c["runs_ok"]})
+            "alive_max": c["alive_max"], "runs": c["runs"], "runs_ok": c["runs_ok"],
+            "seed_mean_std": seed_scatter(c["run_means"])})
         for name in SCALARS:
             rows[name].append(s[name])
         hist.append(np.histogram(c["vx"], bins=VELOCITY_BINS_M_S)[0])
@@ -107,6 +109,29 @@ def line_table(datasets, title):
     return ds, cases
 
 
+def seed_scatter(run_means, ddof=0):
+    """Seed-to-seed scatter of a case's mean: the standard deviation (population, as
+    flow_stats' seed_mean_std; ddof=1 for a standard error) of the runs' own line means;
+    NaN with fewer than two finite runs."""
+    m = np.asarray(run_means, dtype=float)
+    m = m[np.isfinite(m)]
+    return float(np.std(m, ddof=ddof)) if m.size > 1 else float("nan")
+
+
+def mean_difference_se(a_run_means, b_run_means):
+    """Standard error (m/s) of the difference of two cases' means from their seed scatter:
+    sqrt(s_a^2 / n_a + s_b^2 / n_b) with s the sample std of the runs' means; NaN unless
+    both have two runs or more."""
+    terms = []
+    for m in (a_run_means, b_run_means):
+        m = np.asarray(m, dtype=float)
+        m = m[np.isfinite(m)]
+        if m.size < 2:
+            return float("nan")
+        terms.append(np.var(m, ddof=1) / m.size)
+    return float(np.sqrt(sum(terms)))
+
+
 def versus_reference(coarse, reference):
     """Each coarse case against the reference case of the same inlet and inflow.
 
@@ -122,7 +147,8 @@ def versus_reference(coarse, reference):
         sc, sr = (float(np.std(x)) if len(x) else np.nan for x in (c["vx"], ref["vx"]))
         tc = float(np.mean(c["wall_time_s"])) if c["wall_time_s"] else np.nan
         tr = float(np.mean(ref["wall_time_s"])) if ref["wall_time_s"] else np.nan
-        rows.append((key, mc, mr, sc, sr, L.wasserstein1(c["vx"], ref["vx"]), tc, tr))
+        rows.append((key, mc, mr, sc, sr, L.wasserstein1(c["vx"], ref["vx"]), tc, tr,
+                     mean_difference_se(c["run_means"], ref["run_means"]) / mr))
     n = len(rows)
     ds = xr.Dataset(coords={"case": ("case", np.arange(n))})
     ds["inlet"] = ("case", [r[0][0] for r in rows])
@@ -130,7 +156,8 @@ def versus_reference(coarse, reference):
     ds["k"] = ("case", [r[0][2] for r in rows])
     ds["inflow_mm2_s"] = ("case", [r[0][3] for r in rows])
     for i, name in enumerate(("vx_mean", "reference_vx_mean", "vx_std", "reference_vx_std",
-                              "wasserstein1_m_s", "wall_time_mean_s", "reference_wall_time_mean_s"),
+                              "wasserstein1_m_s", "wall_time_mean_s", "reference_wall_time_mean_s",
+                              "mean_error_se"),
                              start=1):
         ds[name] = ("case", np.array([r[i] for r in rows], dtype=float))
     ds["mean_error"] = ("case", (ds.vx_mean - ds.reference_vx_mean).values / ds.reference_vx_mean.values)

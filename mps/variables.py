@@ -265,6 +265,8 @@ CONTEXT["flow_reference"] = {
     "inflow_mm2_s": ("mm2 s-1", "inflow Q"),
     "vx_mean": ("m s-1", "mean x-velocity of all crossings of all seeds"),
     "vx_std": ("m s-1", "standard deviation (population) of the crossing x-velocities"),
+    "seed_mean_std": ("m s-1", "std (population) of the seeds' own line means (seed-to-seed scatter; "
+                      "NaN with one seed)"),
     "n_m": ("1", "crossings of the line, all seeds (N_m)"),
     "single_fraction": ("1", "fraction of crossings by single particles (cluster of 1)"),
     "one_layer_fraction": ("1", "fraction of crossings by one-layer clusters (chains on the wall)"),
@@ -288,6 +290,8 @@ CONTEXT["flow_reference"] = {
                          "velocity distributions"),
     "reference_wall_time_mean_s": ("s", "wall time of one reference run, mean over seeds"),
     "mean_error": ("1", "relative error of the mean against the reference"),
+    "mean_error_se": ("1", "standard error of mean_error from both cases' seed-to-seed scatter "
+                      "(NaN unless both have 2 seeds or more)"),
     "std_error_m_s": ("m s-1", "std minus the reference's std"),
     "wall_time_ratio": ("1", "reference wall time / case wall time"),
     "onset_inflow_mm2_s": ("mm2 s-1", "smallest inflow from which the mean stays more than 2 % above "

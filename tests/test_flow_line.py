@@ -168,6 +168,10 @@ def test_reference_tables_from_short_runs(tmp_path):
     both = np.concatenate([runs[0].crossing_vx.values, runs[1].crossing_vx.values])
     assert float(vs.wasserstein1_m_s[0]) == pytest.approx(L.wasserstein1(both, ref[0].crossing_vx.values))
     assert float(vs.mean_error[0]) == pytest.approx(both.mean() / ref[0].crossing_vx.values.mean() - 1)
+    # seed scatter: the two coarse seeds' own means; one reference seed gives no standard error
+    m = [float(r.crossing_vx.values.mean()) for r in runs[:2]]
+    assert float(table.seed_mean_std[0]) == pytest.approx(np.std(m))
+    assert np.isnan(rtable.seed_mean_std.values).all() and np.isnan(vs.mean_error_se.values).all()
     ex = FR.regime_exponents(xr_concat(table, rtable))
     assert ex.sizes["l0_mm"] == 2
     # eq. 18: a lone wall particle at l0 = 1 mm, k = 15 slides at 0.4272 m/s
@@ -178,6 +182,16 @@ def test_reference_tables_from_short_runs(tmp_path):
     assert {"vx_mean", "n_m", "inflow_mm2_s"} <= set(df.columns) and len(df) == 2
     assert {p.name for p in written} == {"reference_flow.csv", "reference_flow_velocity_bin.csv",
                                          "reference_flow_size_class.csv"}
+
+
+def test_seed_scatter_and_standard_error_of_the_difference():
+    from mps import flow_reference as FR
+    # population std of the runs' means (NaN runs left out), NaN with one run
+    assert FR.seed_scatter([0.4, 0.5, np.nan]) == pytest.approx(0.05)
+    assert np.isnan(FR.seed_scatter([0.4]))
+    # sqrt(s_a^2/n_a + s_b^2/n_b), s the sample std: a = (1, 3): s^2 = 2; b = (0, 0, 3): s^2 = 3
+    assert FR.mean_difference_se([1.0, 3.0], [0.0, 0.0, 3.0]) == pytest.approx(np.sqrt(2 / 2 + 3 / 3))
+    assert np.isnan(FR.mean_difference_se([1.0, 3.0], [0.5]))
 
 
 def xr_concat(a, b):

@@ -21,14 +21,16 @@ def _row(cells):
 
 def line_rows(ds, with_inlet=False):
     head = (["inlet"] if with_inlet else []) + [
-        "l0 (mm)", "k", "Q (mm²/s)", "runs ok", "mean (m/s)", "std (m/s)", "N_m", "median cluster",
+        "l0 (mm)", "k", "Q (mm²/s)", "runs ok", "mean (m/s)", "seed scatter (m/s)", "std (m/s)", "N_m",
+        "median cluster",
         "median layers", "one-layer", "ejected / fast", "delivered (mm²/s)", "wall time/run (s)"]
     out = [_row(head), _row(["---"] * len(head))]
     for i in range(ds.sizes["case"]):
         c = ds.isel(case=i)
         cells = ([str(c.inlet.item())] if with_inlet else []) + [
             f"{float(c.l0_mm):g}", f"{float(c.k):.4g}", f"{float(c.inflow_mm2_s):g}",
-            f"{int(c.runs_ok)}/{int(c.runs)}", f"{float(c.vx_mean):.4f}", f"{float(c.vx_std):.4f}",
+            f"{int(c.runs_ok)}/{int(c.runs)}", f"{float(c.vx_mean):.4f}",
+            _fmt(float(c.seed_mean_std) if "seed_mean_std" in c else np.nan, ".4f"), f"{float(c.vx_std):.4f}",
             f"{int(c.n_m)}", f"{float(c.cluster_size_median):.0f}", f"{float(c.layers_median):.0f}",
             f"{float(c.one_layer_fraction):.2f}", f"{int(c.ejections_total)} / {int(c.fast_total)}",
             f"{float(c.delivered_inflow_mean):.1f}", f"{float(c.wall_time_mean_s):.0f}"]
@@ -38,14 +40,15 @@ def line_rows(ds, with_inlet=False):
 
 def versus_rows(ds, with_inlet=False):
     head = (["inlet"] if with_inlet else []) + [
-        "l0 (mm)", "Q (mm²/s)", "mean (m/s)", "reference mean", "error of the mean", "std", "reference std",
+        "l0 (mm)", "Q (mm²/s)", "mean (m/s)", "reference mean", "error of the mean (± s.e. from the seeds)",
+        "std", "reference std",
         "W1 (m/s)", "reference / case wall time"]
     out = [_row(head), _row(["---"] * len(head))]
     for i in range(ds.sizes["case"]):
         c = ds.isel(case=i)
         cells = ([str(c.inlet.item())] if with_inlet else []) + [
             f"{float(c.l0_mm):g}", f"{float(c.inflow_mm2_s):g}", f"{float(c.vx_mean):.4f}",
-            f"{float(c.reference_vx_mean):.4f}", f"{100 * float(c.mean_error):+.1f} %",
+            f"{float(c.reference_vx_mean):.4f}", _error_cell(c),
             f"{float(c.vx_std):.4f}", f"{float(c.reference_vx_std):.4f}",
             f"{float(c.wasserstein1_m_s):.4f}", f"{float(c.wall_time_ratio):.0f}"]
         out.append(_row(cells))
@@ -54,6 +57,13 @@ def versus_rows(ds, with_inlet=False):
 
 def _fmt(v, fmt):
     return "–" if not np.isfinite(v) else format(v, fmt)
+
+
+def _error_cell(c):
+    """Error of the mean in %, with its standard error where both cases have 2 seeds or more."""
+    se = float(c.mean_error_se) if "mean_error_se" in c else np.nan
+    cell = f"{100 * float(c.mean_error):+.1f}"
+    return f"{cell} ± {100 * se:.1f} %" if np.isfinite(se) else f"{cell} %"
 
 
 def exponent_rows(ds):
