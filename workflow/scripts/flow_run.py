@@ -17,7 +17,7 @@ with study.log_to(sm.log[0]):
     case = study.flow_case(sm.config, float(sm.wildcards.l0), float(sm.wildcards.q),
                            int(sm.wildcards.seed), k=k)
     log.info(case)
-    ds = study.run_flow_case(case)
+    ds = study.run_flow_case(case, progress=True)  # lines in the log
     write_netcdf(ds, sm.output[0])
     log.info(f"line: {int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "
              f"status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")
