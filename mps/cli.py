@@ -56,6 +56,9 @@ def _add_numerics(p):
                         f"(default {_NU.cg_tol:g})")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
+    g.add_argument("--step-retries", type=int, default=None,
+                   help=f"a step the divergence guard rejects is taken again as 2, 4, ... "
+                        f"sub-steps, up to 2^N (default {_NU.step_retries}; 0: stop, diverged)")
     _add_threads(g)
 
 
@@ -105,6 +108,8 @@ def _numerics(a):
         out["cg_tol"] = a.cg_tol
     if a.allow_unstable_dt:
         out["check_dt"] = False
+    if a.step_retries is not None:
+        out["step_retries"] = a.step_retries
     if a.threads is not None:
         out["threads"] = a.threads
     return out

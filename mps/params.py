@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from .errors import ParameterError  # noqa: F401  (its home is mps.errors; imported from here too)
 
 CAPILLARY_SAFETY = 0.5
+MAX_STEP_RETRIES = 6               # a rejected step split into at most 2^6 sub-steps
 
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
 INLETS = ("column", "rest", "film", "droplet")
@@ -58,6 +59,10 @@ class Numerics:
     skin: float = 0.5                # Verlet skin, in units of l0
     # Runtime divergence guard: a particle moving more than this many l0 in a step
     max_step_l0: float = 1.0
+    # A step the guard rejects is taken again from its start as 2, then 4, ... sub-steps of
+    # dt / 2^h, up to h = step_retries (0: the run stops there, diverged). A run none of whose
+    # steps is rejected is the same bit for bit (README "Stabilisers").
+    step_retries: int = 2
     check_dt: bool = True            # refuse a dt past the stability limits
     # Threads of the step (README "Threads"); 1: the serial step. Only large runs use them.
     threads: int = 1
@@ -216,6 +221,10 @@ def validate(p: Params, z_max: float | None = None) -> None:
                              "range: an integer >= 0 (0: never)")
     _check_range("skin", num.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", num.max_step_l0, lo=0.0, lo_open=True)
+    if (not isinstance(num.step_retries, int) or isinstance(num.step_retries, bool)
+            or not 0 <= num.step_retries <= MAX_STEP_RETRIES):
+        raise ParameterError(f"step_retries = {num.step_retries!r} is outside its valid range: an "
+                             f"integer 0 .. {MAX_STEP_RETRIES} (0: no retry)")
     if not isinstance(num.threads, int) or isinstance(num.threads, bool) or num.threads < 1:
         raise ParameterError(f"threads = {num.threads!r} is outside its valid range: an integer >= 1")
     if num.check_dt:

@@ -22,6 +22,8 @@ from .timestep import (
     C_DIVERGED_STEP,
     C_PAR_STEPS,
     C_REBUILDS,
+    C_RETRIED,
+    C_RETRY_DEPTH,
     C_STATUS,
     C_STEPS,
     C_UNANCHORED,
@@ -90,6 +92,7 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
         multilevel_min_rows=int(num.multilevel_min_rows),
         max_step_l0=num.max_step_l0,
         contact_distance=CONTACT_DISTANCE_L0, profile=False,
+        step_retries=int(num.step_retries),
     )
 
 
@@ -190,6 +193,8 @@ class Simulation:
             "collision_pairs": int(c[C_COLLISIONS]),
             "threads": self.threads,
             "threaded_steps": int(c[C_PAR_STEPS]),
+            "retried_steps": int(c[C_RETRIED]),
+            "retry_depth_max": int(c[C_RETRY_DEPTH]),
         }
 
     def particle_k(self):

@@ -65,6 +65,7 @@ Config = namedtuple(
         "multilevel_min_rows",                        # rows from which CG uses mps/multilevel.py
         "contact_distance",                           # units of l0
         "profile",                                    # time the phases (mps profile)
+        "step_retries",                               # a rejected step is retaken as 2, 4, ... sub-steps
     ],
 )
 
@@ -106,6 +107,7 @@ Work = namedtuple(
         "timers",       # (len(PHASES)) CPU cycles per phase when profiling (T_* below)
         "fric",         # (c) friction rate per unit Z, 4 d nu k_i / (lambda0 n0) (eq. 16), 1/s
         "k_table",      # the size model's (log N, log k, k) nodes (mps/roughness.py)
+        "backup",       # (c, 2 d + 2) the state before a step (pos, vel, press, press_raw): retries
     ],
 )
 
@@ -125,9 +127,12 @@ Lists = namedtuple(
 
 # counters[] slots
 C_STEPS, C_CG_ITERS, C_CG_SOLVES, C_REBUILDS, C_UNANCHORED, C_COLLISIONS, \
-    C_CG_FAILED, C_STATUS, C_DIVERGED_STEP, C_PAR_STEPS = range(10)
-N_COUNTERS = 10
-STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST = 0, 1, 2
+    C_CG_FAILED, C_STATUS, C_DIVERGED_STEP, C_PAR_STEPS, C_RETRIED, C_RETRY_DEPTH = range(12)
+N_COUNTERS = 12
+STATUS_OK, STATUS_NONFINITE, STATUS_TOO_FAST, STATUS_RETRIES_SPENT = 0, 1, 2, 3
+# Retries are for the rare step (a fast collision), not for a dt too large for the run: a
+# run may retake at most max(RETRY_MIN, RETRY_FRACTION * steps) steps, then it stops.
+RETRY_MIN, RETRY_FRACTION = 10, 1.0e-3
 PHASES = ["neighbour_list", "viscosity_surface_tension", "wall_tables", "collision",
           "wall_geometry", "number_density", "poisson_assembly", "conjugate_gradient",
           "correction", "guard"]
@@ -137,6 +142,8 @@ STATUS_TEXT = {
     STATUS_OK: "ok",
     STATUS_NONFINITE: "diverged: non-finite position, velocity or pressure",
     STATUS_TOO_FAST: "diverged: an interacting particle moved more than max_step_l0 * l0 in one step",
+    STATUS_RETRIES_SPENT: "diverged: steps rejected by the guard too often (more than 10 and 0.1 % of "
+                          "the steps were retaken in sub-steps): dt is too large for this run",
 }
 
 
@@ -156,6 +163,7 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
         fric=np.full(c, float(friction_per_z)),
         k_table=constant_table() if k_table is None else np.ascontiguousarray(k_table, float),
+        backup=f((c, 2 * d + 2)),
     )
     m = max(c * nbr_per_particle, 64)
     return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m),
@@ -275,11 +283,86 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
 
 
 @njit(cache=True)
+def with_dt(cfg, dt):
+    """cfg with the time step dt (numba has no namedtuple._replace): every field in order."""
+    return Config(cfg.dim, cfg.l0, dt, cfg.rho, cfg.nu, cfg.mass, cfg.gx, cfg.gy, cfg.gz, cfg.n0,
+                  cfg.n0_grad, cfg.lambda0, cfg.beta, cfg.re, cfg.re_grad, cfg.h_wall, cfg.skin,
+                  cfg.c_ff, cfg.c_fs, cfg.friction_per_z, cfg.k_by_size, cfg.friction_num,
+                  cfg.friction_den, cfg.table_r0, cfg.table_dr, cfg.collision,
+                  cfg.collision_distance, cfg.restitution, cfg.clamp_negative_pressure,
+                  cfg.compressibility, cfg.relaxation, cfg.implicit_friction, cfg.cg_tol,
+                  cfg.cg_max_iter, cfg.ssor_omega, cfg.max_step_l0, cfg.multilevel_min_rows,
+                  cfg.contact_distance, cfg.profile, cfg.step_retries)
+
+
+@njit(cache=True)
+def save_state(pos, vel, press, ws, n):
+    """ws.backup = the state a step starts from (positions, velocities, pressure, warm start)."""
+    d = pos.shape[1]
+    b = ws.backup
+    for i in range(n):
+        for c in range(d):
+            b[i, c] = pos[i, c]
+            b[i, d + c] = vel[i, c]
+        b[i, 2 * d] = press[i]
+        b[i, 2 * d + 1] = ws.press_raw[i]
+
+
+@njit(cache=True)
+def restore_state(pos, vel, press, ws, n):
+    """The state save_state kept, back in place (the neighbour list checks itself against it)."""
+    d = pos.shape[1]
+    b = ws.backup
+    for i in range(n):
+        for c in range(d):
+            pos[i, c] = b[i, c]
+            vel[i, c] = b[i, d + c]
+        press[i] = b[i, 2 * d]
+        ws.press_raw[i] = b[i, 2 * d + 1]
+
+
+@njit(cache=True)
+def retry_allowed(counters):
+    """Another retry fits the run's budget: max(RETRY_MIN, RETRY_FRACTION * steps so far)."""
+    return counters[C_RETRIED] < max(RETRY_MIN, int(RETRY_FRACTION * counters[C_STEPS]))
+
+
+@njit(cache=True)
+def retried_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
+    """The step the guard rejected, taken again from its start (save_state) as 2^h sub-steps
+    of dt / 2^h, h = 1 .. cfg.step_retries, until every sub-step passes the guard (whose
+    limit is max_step_l0 * l0 per sub-step). Counted: C_RETRIED, the deepest h in
+    C_RETRY_DEPTH. Returns (status, lists): the last attempt's."""
+    ws.counters[C_RETRIED] += 1
+    status = STATUS_OK
+    for h in range(1, cfg.step_retries + 1):
+        restore_state(pos, vel, press, ws, n)
+        sub = with_dt(cfg, cfg.dt / 2.0 ** h)
+        ws.counters[C_RETRY_DEPTH] = max(ws.counters[C_RETRY_DEPTH], h)
+        for _ in range(2 ** h):
+            status, lists = step(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
+            if status != STATUS_OK:
+                break
+        if status == STATUS_OK:
+            break
+    return status, lists
+
+
+@njit(cache=True)
 def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     """step, counted in ws.counters, the status and step of a divergence kept there.
+    With cfg.step_retries > 0 a step the guard rejects is retaken in sub-steps
+    (retried_step); a run no step of which is rejected is the same bit for bit.
 
     Returns (ok, lists)."""
+    if cfg.step_retries > 0:
+        save_state(pos, vel, press, ws, n)
     status, lists = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
+    if status != STATUS_OK and cfg.step_retries > 0:
+        if retry_allowed(ws.counters):
+            status, lists = retried_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
+        else:
+            status = STATUS_RETRIES_SPENT
     ws.counters[C_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
@@ -455,9 +538,27 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
 @njit(cache=True)
 def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks,
                      lists, pairs):
-    """counted_step with step_par. Returns (ok, lists, pairs)."""
+    """counted_step with step_par (and its retry in sub-steps). Returns (ok, lists, pairs)."""
+    if cfg.step_retries > 0:
+        save_state(pos, vel, press, ws, n)
     status, lists, pairs = step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
                                     split_min, n_tasks, lists, pairs)
+    if status != STATUS_OK and cfg.step_retries > 0 and not retry_allowed(ws.counters):
+        status = STATUS_RETRIES_SPENT
+    elif status != STATUS_OK and cfg.step_retries > 0:
+        # retried_step's sub-steps, by the threaded step
+        ws.counters[C_RETRIED] += 1
+        for h in range(1, cfg.step_retries + 1):
+            restore_state(pos, vel, press, ws, n)
+            sub = with_dt(cfg, cfg.dt / 2.0 ** h)
+            ws.counters[C_RETRY_DEPTH] = max(ws.counters[C_RETRY_DEPTH], h)
+            for _ in range(2 ** h):
+                status, lists, pairs = step_par(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
+                                                pw, split_min, n_tasks, lists, pairs)
+                if status != STATUS_OK:
+                    break
+            if status == STATUS_OK:
+                break
     ws.counters[C_STEPS] += 1
     ws.counters[C_PAR_STEPS] += 1
     if status != STATUS_OK:
