@@ -87,14 +87,14 @@ speed_error:
 
 # Beyond the paper: the water flow against a fine-resolution reference
 # (snakemake reference_flow, flow_regime, flow_inlets, or flow_reference_all;
-# not in the default target: about 1 h on 2 cores for this budget, README
+# not in the default target: about 2.5 h on 2 cores of a quiet host for this budget, README
 # "The water flow against a reference"). The coarse cases are the `flow`
 # cases above at the reference's inflows.
 flow_reference:
   l0_mm: 0.200                # the droplet study's reference resolution
   k: null                     # null: the optimal k at l0_mm from <results_dir>/tables/optimal_k.nc
   inflow_mm2_s: [83.3, 167, 250, 333]
-  seeds: 1                    # per inflow; a 2 s run at 333 mm^2/s takes about 25 min on one core
+  seeds: 10                   # per inflow; a 2 s run at 333 mm^2/s takes about 7 min on one core of a quiet host
   inlet: column
   t_end_s: 2.0
   line_mm: 500.0
