@@ -87,7 +87,7 @@ speed_error:
 
 # Beyond the paper: the water flow against a fine-resolution reference
 # (snakemake reference_flow, flow_regime, flow_inlets, or flow_reference_all;
-# not in the default target: about 2.5 h on 2 cores of a quiet host for this budget, README
+# not in the default target: about 2 h on 2 cores of a quiet host for this budget, README
 # "The water flow against a reference"). The coarse cases are the `flow`
 # cases above at the reference's inflows.
 flow_reference:
