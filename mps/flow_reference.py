@@ -109,12 +109,16 @@ def line_table(datasets, title):
     return ds, cases
 
 
+def _finite(values):
+    m = np.asarray(values, dtype=float)
+    return m[np.isfinite(m)]
+
+
 def seed_scatter(run_means, ddof=0):
     """Seed-to-seed scatter of a case's mean: the standard deviation (population, as
     flow_stats' seed_mean_std; ddof=1 for a standard error) of the runs' own line means;
     NaN with fewer than two finite runs."""
-    m = np.asarray(run_means, dtype=float)
-    m = m[np.isfinite(m)]
+    m = _finite(run_means)
     return float(np.std(m, ddof=ddof)) if m.size > 1 else float("nan")
 
 
@@ -123,9 +127,7 @@ def mean_difference_se(a_run_means, b_run_means):
     sqrt(s_a^2 / n_a + s_b^2 / n_b) with s the sample std of the runs' means; NaN unless
     both have two runs or more."""
     terms = []
-    for m in (a_run_means, b_run_means):
-        m = np.asarray(m, dtype=float)
-        m = m[np.isfinite(m)]
+    for m in (_finite(a_run_means), _finite(b_run_means)):
         if m.size < 2:
             return float("nan")
         terms.append(np.var(m, ddof=1) / m.size)

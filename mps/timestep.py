@@ -328,41 +328,48 @@ def retry_allowed(counters):
 
 
 @njit(cache=True)
-def retried_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
-    """The step the guard rejected, taken again from its start (save_state) as 2^h sub-steps
-    of dt / 2^h, h = 1 .. cfg.step_retries, until every sub-step passes the guard (whose
-    limit is max_step_l0 * l0 per sub-step). Counted: C_RETRIED, the deepest h in
-    C_RETRY_DEPTH. Returns (status, lists): the last attempt's."""
-    ws.counters[C_RETRIED] += 1
-    status = STATUS_OK
-    for h in range(1, cfg.step_retries + 1):
-        restore_state(pos, vel, press, ws, n)
-        sub = with_dt(cfg, cfg.dt / 2.0 ** h)
-        ws.counters[C_RETRY_DEPTH] = max(ws.counters[C_RETRY_DEPTH], h)
-        for _ in range(2 ** h):
-            status, lists = step(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
-            if status != STATUS_OK:
-                break
-        if status == STATUS_OK:
-            break
-    return status, lists
+def begin_retry(cfg, status, counters):
+    """After a step: (retake it?, status). A rejected step is retaken (counted in
+    C_RETRIED) while the run's budget lasts (retry_allowed); past it the status becomes
+    STATUS_RETRIES_SPENT. The serial and the threaded step share this policy."""
+    if status == STATUS_OK or cfg.step_retries == 0:
+        return False, status
+    if not retry_allowed(counters):
+        return False, STATUS_RETRIES_SPENT
+    counters[C_RETRIED] += 1
+    return True, status
+
+
+@njit(cache=True)
+def retake_config(cfg, h, pos, vel, press, ws, n):
+    """Attempt h of a retake: the state back as the step found it (save_state), and the
+    config of its 2^h sub-steps of dt / 2^h (the guard's limit is max_step_l0 * l0 per
+    sub-step); the deepest h is kept in C_RETRY_DEPTH."""
+    restore_state(pos, vel, press, ws, n)
+    ws.counters[C_RETRY_DEPTH] = max(ws.counters[C_RETRY_DEPTH], h)
+    return with_dt(cfg, cfg.dt / 2.0 ** h)
 
 
 @njit(cache=True)
 def counted_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     """step, counted in ws.counters, the status and step of a divergence kept there.
     With cfg.step_retries > 0 a step the guard rejects is retaken in sub-steps
-    (retried_step); a run no step of which is rejected is the same bit for bit.
+    (begin_retry, retake_config); a run no step of which is rejected is the same bit for bit.
 
     Returns (ok, lists)."""
     if cfg.step_retries > 0:
         save_state(pos, vel, press, ws, n)
     status, lists = step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
-    if status != STATUS_OK and cfg.step_retries > 0:
-        if retry_allowed(ws.counters):
-            status, lists = retried_step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
-        else:
-            status = STATUS_RETRIES_SPENT
+    retake, status = begin_retry(cfg, status, ws.counters)
+    if retake:  # h = 1, 2, ...: 2^h sub-steps, until all of one attempt pass the guard
+        for h in range(1, cfg.step_retries + 1):
+            sub = retake_config(cfg, h, pos, vel, press, ws, n)
+            for _ in range(2 ** h):
+                status, lists = step(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists)
+                if status != STATUS_OK:
+                    break
+            if status == STATUS_OK:
+                break
     ws.counters[C_STEPS] += 1
     if status != STATUS_OK:
         ws.counters[C_STATUS] = status
@@ -543,15 +550,10 @@ def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
         save_state(pos, vel, press, ws, n)
     status, lists, pairs = step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
                                     split_min, n_tasks, lists, pairs)
-    if status != STATUS_OK and cfg.step_retries > 0 and not retry_allowed(ws.counters):
-        status = STATUS_RETRIES_SPENT
-    elif status != STATUS_OK and cfg.step_retries > 0:
-        # retried_step's sub-steps, by the threaded step
-        ws.counters[C_RETRIED] += 1
+    retake, status = begin_retry(cfg, status, ws.counters)
+    if retake:  # as counted_step's, by the threaded step
         for h in range(1, cfg.step_retries + 1):
-            restore_state(pos, vel, press, ws, n)
-            sub = with_dt(cfg, cfg.dt / 2.0 ** h)
-            ws.counters[C_RETRY_DEPTH] = max(ws.counters[C_RETRY_DEPTH], h)
+            sub = retake_config(cfg, h, pos, vel, press, ws, n)
             for _ in range(2 ** h):
                 status, lists, pairs = step_par(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
                                                 pw, split_min, n_tasks, lists, pairs)
