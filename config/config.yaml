@@ -142,12 +142,13 @@ flow_animation:
 # k at flow_reference's inflows against the reference flow.
 size_k:
   l0_mm: [0.200, 0.300, 0.500, 0.800, 0.900, 1.000, 1.345, 2.127, 3.008, 4.254]
-  diameters_mm: [0.6, 1.2, 2.4, 4.8, 9.6]
+  diameters_mm: [0.6, 1.2, 2.4, 3.0, 4.0, 4.8, 5.7, 8.0, 9.6]
   held_out_diameters_mm: [3.4, 6.8]
   # u_ref(D) only (no search): the curve between the calibrated sizes that the size model
   # interpolates along (docs/design.md "A size-aware k"); none of them a held-out size
-  curve_diameters_mm: [0.85, 1.7, 3.0, 4.0, 5.7, 8.0]
+  curve_diameters_mm: [0.85, 1.7]
   reference_seeds: 3          # seed 0 the exact layout, 1-2 perturbed by perturb_l0 l0
+  check_seeds: 3              # starts of each held-out droplet, the same way (mean and scatter)
   perturb_l0: 0.02
   flow_inflow_mm2_s: [83.3, 167, 250, 333]
   flow_seeds: 1

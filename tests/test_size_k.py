@@ -345,7 +345,7 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
     cfg_path = tmp_path / "tiny.yaml"
     cfg_path.write_text(yaml.safe_dump(config))
     targets = ["results/tables/k_map.nc", "results/runs/size_k/check/k_model=size/diameter_mm=6.8/"
-               "l0_mm=2.127.nc"]
+               "l0_mm=2.127/seed=0.nc"]
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     r = subprocess.run([exe, "-s", str(root / "Snakefile"), "--directory", str(tmp_path), "-c2",
                         "--configfile", str(cfg_path), "--", *targets], capture_output=True, text=True,
@@ -367,7 +367,7 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
     kmap = KMap.from_file(tmp_path / "results" / "tables" / "k_map.nc")
     assert kmap.k(2.127, 9.6) == float(km.k_opt.sel(l0_mm=2.127, diameter_mm=9.6))
     chk = xr.open_dataset(tmp_path / "results" / "runs" / "size_k" / "check" / "k_model=size" /
-                          "diameter_mm=6.8" / "l0_mm=2.127.nc")
+                          "diameter_mm=6.8" / "l0_mm=2.127" / "seed=0.nc")
     assert chk.attrs["k_model"] == "size" and int(chk.n_particles) == 8
     assert math.isclose(float(chk.k_main_cluster), k_of_size(kmap.size_table(2.127), 8), rel_tol=1e-12)
     # the lone particle's node: eq. 18 with u_ref at its own equivalent diameter, on the
@@ -379,3 +379,43 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
         assert math.isclose(k1, SK.single_particle_k(l0, kmap.u_ref(d_eq), 50.0), rel_tol=1e-12)
         n1, k_node = kmap.nodes_at(l0)[0]
         assert n1 == 1 and math.isclose(k_node, k1, rel_tol=1e-12)
+
+
+# ------------------------------------------------------------------ the held-out table
+
+def _check_run(model, d, l0, seed, u, status="ok", k=15.0):
+    ds = xr.Dataset({"terminal_velocity": u, "contact_fraction_terminal": 0.2, "n_particles": 9})
+    ds.attrs.update({"k_model": model, "diameter_mm": d, "param_l0_mm": l0, "seed": seed,
+                     "status": status, "param_k": k})
+    return ds
+
+
+def test_held_out_table_is_the_mean_of_its_starts_and_its_rule_uses_the_mean():
+    """Each held-out (model, D, l0) is the mean and scatter of its ok starts (a diverged
+    start is left out); within_scatter compares that mean with max(2 u_ref_std, rel_tol u_ref)."""
+    from mps.study import size_k as SK
+    ref = xr.Dataset({"u_ref": ("diameter_mm", [0.40]), "u_ref_std": ("diameter_mm", [0.004])},
+                     coords={"diameter_mm": [3.4]})
+    runs = [_check_run("size", 3.4, 0.5, 0, 0.40), _check_run("size", 3.4, 0.5, 1, 0.41),
+            _check_run("size", 3.4, 0.5, 2, 0.42),
+            _check_run("size", 3.4, 1.0, 0, 0.43), _check_run("size", 3.4, 1.0, 1, 9.9, status="diverged"),
+            _check_run("size", 3.4, 1.0, 2, 0.45)]
+    tab = SK.finish_check(SK.size_check_table(runs, ref), 0.01)
+    c = tab.sel(k_model="size", diameter_mm=3.4)
+    assert np.allclose(c.terminal_velocity.values, [0.41, 0.44])
+    assert np.allclose(c.terminal_velocity_std.values, [np.std([0.40, 0.41, 0.42]), 0.01])
+    assert list(c.n_starts.values) == [3, 2]
+    assert np.allclose(c.error_rel.values, [0.025, 0.10])
+    assert np.isnan(float(c.start_velocity.sel(l0_mm=1.0, seed=1)))
+    # tolerance max(2 x 0.004, 0.01 x 0.40) = 0.008: 0.41 is 0.010 off, not within
+    assert not c.within_scatter.values.any()
+    tab = SK.finish_check(SK.size_check_table(runs[:3], ref.assign(u_ref_std=("diameter_mm", [0.006]))), 0.01)
+    assert bool(tab.within_scatter.sel(k_model="size", diameter_mm=3.4, l0_mm=0.5))   # 0.010 <= 0.012
+    assert tab.attrs["within_scatter_rel_tol"] == 0.01
+
+
+def test_held_out_starts_are_perturbed_as_the_reference_starts():
+    from mps.study import size_k as SK
+    config = {"size_k": {"perturb_l0": 0.02}}
+    assert SK.start_perturbation(config, 0) == 0.0
+    assert SK.start_perturbation(config, 1) == SK.start_perturbation(config, 2) == 0.02

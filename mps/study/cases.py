@@ -109,7 +109,7 @@ RUN_FILES = {
     "size_reference": "size_k/reference/diameter_mm={d}/seed={seed}.nc",
     "size_search": "size_k/search/diameter_mm={d}/l0_mm={l0}/search.nc",
     "size_search_cache": "size_k/search/diameter_mm={d}/l0_mm={l0}/runs",
-    "size_check": "size_k/check/k_model={model}/diameter_mm={d}/l0_mm={l0}.nc",
+    "size_check": "size_k/check/k_model={model}/diameter_mm={d}/l0_mm={l0}/seed={seed}.nc",
     "size_flow": "size_k/flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc",
 }
 WILDCARD_PATTERNS = {

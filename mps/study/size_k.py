@@ -13,6 +13,7 @@ and the checks of the map on sizes it did not calibrate.
 """
 
 import math
+import warnings
 
 import numpy as np
 import xarray as xr
@@ -29,12 +30,17 @@ def section(config):
     return config["size_k"]
 
 
+def start_perturbation(config, seed):
+    """The start's displacement (in l0) of a reference or held-out start: seed 0 is the
+    exact layout, every other seed displaced by up to size_k.perturb_l0 l0."""
+    return 0.0 if int(seed) == 0 else float(section(config)["perturb_l0"])
+
+
 def reference_case(config, diameter_mm, seed, k_ref):
     """One start of the reference droplet of diameter D (seed 0: exact; others perturbed)."""
-    sec, ref = section(config), config["reference"]
-    perturb = 0.0 if int(seed) == 0 else float(sec["perturb_l0"])
+    ref = config["reference"]
     return DropletCase(float(ref["l0_mm"]), float(k_ref), float(ref["angle_deg"]),
-                       perturb_l0=perturb, seed=int(seed), label="size_reference",
+                       perturb_l0=start_perturbation(config, seed), seed=int(seed), label="size_reference",
                        diameter_mm=float(diameter_mm), **run_kwargs(config))
 
 
@@ -194,36 +200,52 @@ def k_map_table(config, entries, u_ref_by_d, curve=None):
 
 
 def size_check_table(runs, reference):
-    """Dims (k_model, diameter_mm, l0_mm): each held-out droplet against its u_ref(D).
+    """Dims (k_model, diameter_mm, l0_mm[, seed]): each held-out droplet against its u_ref(D).
 
-    within_scatter: |u - u_ref| <= max(2 u_ref_std, rel_tol u_ref), rel_tol the search's
-    tolerance (the accuracy the map was built to)."""
-    models = sorted({str(d.attrs.get("k_model", "constant")) for d in runs})
-    diams = sorted({round(float(d.attrs["diameter_mm"]), 3) for d in runs})
-    l0s = sorted({round(float(d.attrs["param_l0_mm"]), 3) for d in runs})
-    shape = (len(models), len(diams), len(l0s))
+    Every start (seed 0 the exact layout, the others perturbed as the reference's are) is
+    kept as start_*; terminal_velocity is their mean and terminal_velocity_std their
+    scatter, the same statistics as u_ref and u_ref_std. within_scatter (finish_check):
+    |u - u_ref| <= max(2 u_ref_std, rel_tol u_ref), rel_tol the search's tolerance (the
+    accuracy the map was built to)."""
+    def key(d):
+        return (str(d.attrs.get("k_model", "constant")), round(float(d.attrs["diameter_mm"]), 3),
+                round(float(d.attrs["param_l0_mm"]), 3))
+    models = sorted({key(d)[0] for d in runs})
+    diams = sorted({key(d)[1] for d in runs})
+    l0s = sorted({key(d)[2] for d in runs})
+    seeds = sorted({int(d.attrs.get("seed", 0)) for d in runs})
+    shape = (len(models), len(diams), len(l0s), len(seeds))
     u, kk, c = (np.full(shape, np.nan) for _ in range(3))
-    n = np.zeros(shape, np.int64)
+    n = np.zeros(shape[:3], np.int64)
     for d in runs:
-        idx = (models.index(str(d.attrs.get("k_model", "constant"))),
-               diams.index(round(float(d.attrs["diameter_mm"]), 3)),
-               l0s.index(round(float(d.attrs["param_l0_mm"]), 3)))
-        u[idx] = float(d.terminal_velocity)
-        kk[idx] = float(d.k_main_cluster) if "k_main_cluster" in d else float(d.attrs["param_k"])
-        c[idx] = float(d.contact_fraction_terminal)
+        m, dd, l0 = key(d)
+        idx = (models.index(m), diams.index(dd), l0s.index(l0))
+        j = seeds.index(int(d.attrs.get("seed", 0)))
+        ok = d.attrs.get("status", "ok") == "ok"
+        u[idx + (j,)] = float(d.terminal_velocity) if ok else np.nan
+        kk[idx + (j,)] = float(d.k_main_cluster) if "k_main_cluster" in d else float(d.attrs["param_k"])
+        c[idx + (j,)] = float(d.contact_fraction_terminal)
         n[idx] = int(d.n_particles)
     dims = ("k_model", "diameter_mm", "l0_mm")
     ds = xr.Dataset(coords={"k_model": ("k_model", models), "diameter_mm": ("diameter_mm", diams),
-                            "l0_mm": ("l0_mm", l0s)})
-    ds["terminal_velocity"] = (dims, u)
-    ds["k_used"] = (dims, kk)
-    ds["contact_fraction"] = (dims, c)
+                            "l0_mm": ("l0_mm", l0s), "seed": ("seed", seeds)})
+    ds["start_velocity"] = (dims + ("seed",), u)
+    ds["start_k_used"] = (dims + ("seed",), kk)
+    ds["start_contact_fraction"] = (dims + ("seed",), c)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # an (l0, D) with no start ok: NaN
+        ds["terminal_velocity"] = (dims, np.nanmean(u, axis=-1))
+        ds["terminal_velocity_std"] = (dims, np.nanstd(u, axis=-1))
+        ds["k_used"] = (dims, np.nanmean(kk, axis=-1))
+        ds["contact_fraction"] = (dims, np.nanmean(c, axis=-1))
+    ds["n_starts"] = (dims, np.isfinite(u).sum(axis=-1))
     ds["n_particles"] = (dims, n)
     ref = reference.sel(diameter_mm=diams)
     ds["u_ref"] = ("diameter_mm", ref.u_ref.values)
     ds["u_ref_std"] = ("diameter_mm", ref.u_ref_std.values)
-    err = u - ref.u_ref.values[None, :, None]
+    err = ds.terminal_velocity.values - ref.u_ref.values[None, :, None]
     ds["error_rel"] = (dims, err / ref.u_ref.values[None, :, None])
+    ds["start_error_rel"] = (dims + ("seed",), u / ref.u_ref.values[None, :, None, None] - 1.0)
     # what the lattice makes of the size: N l0^2 against the circle's pi D^2 / 4
     area = math.pi * np.asarray(diams)[None, :, None] ** 2 / 4.0
     ds["volume_ratio"] = (dims, n * np.asarray(l0s)[None, None, :] ** 2 / area)
@@ -235,7 +257,9 @@ def finish_check(ds, rel_tol):
     err = np.abs(ds.error_rel.values * ds.u_ref.values[None, :, None])
     ds["within_scatter"] = (ds.error_rel.dims, err <= tol)
     ds.attrs["within_scatter_rule"] = (f"|u - u_ref| <= max(2 u_ref_std, {rel_tol:g} u_ref) "
-                                       "(u_ref_std: scatter of the reference starts; rel_tol: the search's)")
+                                       "(u: mean of the held-out starts; u_ref_std: scatter of the "
+                                       "reference starts; rel_tol: the search's)")
+    ds.attrs["within_scatter_rel_tol"] = float(rel_tol)
     return finish_dataset(ds, "Held-out droplet sizes at every l0: the size-aware k against the constant k",
                           context="size_k", history=False)
 

@@ -75,7 +75,9 @@ def check_rows(chk):
                     continue
                 cm = c.sel(k_model=m)
                 ok = "" if bool(cm.within_scatter) else " ✗"
-                cells += [f"{float(cm.k_used):.4g}", f"{float(cm.terminal_velocity):.4f}",
+                spread = (f" ± {float(cm.terminal_velocity_std):.4f}"
+                          if int(cm.get("n_starts", 1)) > 1 else "")
+                cells += [f"{float(cm.k_used):.4g}", f"{float(cm.terminal_velocity):.4f}{spread}",
                           f"{100 * float(cm.error_rel):+.1f} %{ok}"]
             out.append(_row(cells))
     return out

@@ -7,6 +7,7 @@ SIZE_HELD = [study.diameter_str(d) for d in SIZE["held_out_diameters_mm"]]
 SIZE_CURVE = [study.diameter_str(d) for d in SIZE.get("curve_diameters_mm", [])]
 SIZE_L0 = [study.l0_str(v) for v in SIZE["l0_mm"]]
 SIZE_SEEDS = list(range(SIZE["reference_seeds"]))
+SIZE_CHECK_SEEDS = list(range(SIZE.get("check_seeds", 1)))
 
 
 def size_reference_files(d):
@@ -21,9 +22,10 @@ def size_map_inputs(wildcards):
 
 
 def size_check_files():
-    return [run_file("size_check", model=m, d=d, l0=l0) for m in ("constant", "size")
+    return [run_file("size_check", model=m, d=d, l0=l0, seed=s) for m in ("constant", "size")
             for d in SIZE_HELD for l0 in SIZE_L0 if l0 != REF_L0
-            and droplet_particle_count(float(l0) * 1e-3, float(d) * 1e-3) >= 1]
+            and droplet_particle_count(float(l0) * 1e-3, float(d) * 1e-3) >= 1
+            for s in SIZE_CHECK_SEEDS]
 
 
 def size_flow_files():

@@ -79,17 +79,18 @@ rule table_size_k:
 
 
 rule size_check_run:
-    """A held-out droplet size at spacing l0, with the size-aware k (the map) or with the
-    constant k of l0 (the 4.8 mm droplet's optimal k from the finished optimal_k table)."""
+    """One start of a held-out droplet size at spacing l0 (seed 0 exact, others perturbed),
+    with the size-aware k (the map) or with the constant k of l0 (the 4.8 mm droplet's
+    optimal k from the finished optimal_k table)."""
     input:
         warmup=ancient(WARMUP),
         k_map=table("k_map"),
     output:
-        run_file("size_check", model="{model}", d="{d}", l0="{l0}"),
+        run_file("size_check", model="{model}", d="{d}", l0="{l0}", seed="{seed}"),
     log:
-        log_file("size_check_run", "size_check", model="{model}", d="{d}", l0="{l0}"),
+        log_file("size_check_run", "size_check", model="{model}", d="{d}", l0="{l0}", seed="{seed}"),
     benchmark:
-        bench_file("size_check_run", "size_check", model="{model}", d="{d}", l0="{l0}")
+        bench_file("size_check_run", "size_check", model="{model}", d="{d}", l0="{l0}", seed="{seed}")
     params:
         kind="check",
         k=lambda w: archived_k(w.l0) if w.model == "constant" else None,

@@ -185,6 +185,8 @@ properties:
                            description: "sizes with u_ref(D) at the reference only: the u_ref curve the size model interpolates along"}
       reference_seeds: {type: integer, minimum: 1, default: 3,
                         description: "starts per size at the reference: seed 0 exact, others perturbed"}
+      check_seeds: {type: integer, minimum: 1, default: 1,
+                    description: "starts per held-out droplet (and k model, l0): seed 0 exact, others perturbed"}
       perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
       flow_inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
       flow_seeds: {type: integer, minimum: 1, default: 1}

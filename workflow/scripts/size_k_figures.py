@@ -88,13 +88,19 @@ def fig_check(chk, flow):
                                     strict=False)}
     for m in chk.k_model.values:
         for d in chk.diameter_mm.values:
-            e = chk.error_rel.sel(k_model=m, diameter_mm=d).values
+            c = chk.sel(k_model=m, diameter_mm=d)
+            e = c.error_rel.values
             ok = np.isfinite(e)
-            a1.plot(chk.l0_mm.values[ok], 100 * e[ok], style[m][0], color=colours.get(d, "k"), ms=4,
-                    label=f"D = {d:g} mm, {style[m][1]}")
+            # bars: the scatter of the held-out droplet's own starts (none in an older table)
+            bar = (100 * c.terminal_velocity_std.values / float(c.u_ref) if "terminal_velocity_std" in c
+                   else np.zeros_like(e))
+            a1.errorbar(chk.l0_mm.values[ok], 100 * e[ok], yerr=bar[ok], fmt=style[m][0],
+                        color=colours.get(d, "k"), ms=4, capsize=2, lw=1,
+                        label=f"D = {d:g} mm, {style[m][1]}")
+    rel_tol = float(chk.attrs.get("within_scatter_rel_tol", 0.01))
     for d in chk.diameter_mm.values:
         ref = chk.sel(diameter_mm=d)
-        tol = 100 * max(2 * float(ref.u_ref_std), 0.01 * float(ref.u_ref)) / float(ref.u_ref)
+        tol = 100 * max(2 * float(ref.u_ref_std), rel_tol * float(ref.u_ref)) / float(ref.u_ref)
         a1.axhspan(-tol, tol, color=colours.get(d, "k"), alpha=0.08)
     a1.axhline(0, color="k", lw=0.6)
     a1.set_xscale("log")

@@ -26,14 +26,16 @@ with study.log_to(sm.log[0]):
         log.info(f"target u_ref({w.d} mm) = {target:.4f} +- {spread:.4f} m/s ({n_ok} starts); {case}")
         ds = study.run_search(case, cache_dir=sm.params.cache_dir, log="logging")
     elif kind == "check":
-        l0, d = float(w.l0), float(w.d)
+        l0, d, seed = float(w.l0), float(w.d), int(w.seed)
         k = None if w.model == "size" else float(sm.params.k)
         run = study.run_kwargs(config)
         numerics = run.pop("numerics")
         ds = api.run_droplet(l0, k, float(config["optimal_k"]["angle_deg"]), diameter_mm=d,
                              k_model=w.model, k_map=sm.input.k_map if w.model == "size" else None,
+                             perturb_l0=SK.start_perturbation(config, seed), seed=seed,
                              **run, **numerics)
-        log.info(f"{w.model} D={d} l0={l0}: N={int(ds.n_particles)} u={float(ds.terminal_velocity):.4f} m/s")
+        log.info(f"{w.model} D={d} l0={l0} seed={seed}: N={int(ds.n_particles)} "
+                 f"u={float(ds.terminal_velocity):.4f} m/s")
     elif kind == "flow":
         fref = config["flow_reference"]
         ds = api.run_flow(float(w.l0), None, float(w.q), int(w.seed), angle_deg=fref["angle_deg"],
