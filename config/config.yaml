@@ -151,7 +151,7 @@ size_k:
   check_seeds: 3              # starts of each held-out droplet, the same way (mean and scatter)
   perturb_l0: 0.02
   flow_inflow_mm2_s: [83.3, 167, 250, 333]
-  flow_seeds: 1
+  flow_seeds: 3                # seeds of each size-aware flow case (the reference has 10)
   flow_cases:
     - {l0_mm: 0.500}
     - {l0_mm: 1.000}
