@@ -324,7 +324,8 @@ CONTEXT["size_k"] = {
     "contact_fraction": ("1", "wall-contact fraction at k_opt"),
     "target_velocity": ("m s-1", "the search's target, u_ref(D)"),
     "method": (NONE, "how k_opt was found: reference, single_particle (eq. 18), search, no_particle"),
-    "search_status": (NONE, "search status (ok, irregular, not_bracketed; empty: no search)"),
+    "search_status": (NONE, "search status (ok, irregular, not_bracketed; no_root: no k reaches "
+                            "u_ref, k_opt is the k whose starts' mean comes closest; empty: no search)"),
     "k_theory_single": ("1", "eq. 18: the k with which a lone particle at l0 slides at u_ref(D)"),
     "curve_diameter_mm": ("mm", "droplet diameter of the u_ref curve (calibrated and curve-only sizes)"),
     "u_ref_curve": ("m s-1", "u_ref(D) on the curve the size model interpolates along"),

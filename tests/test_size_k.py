@@ -419,3 +419,22 @@ def test_held_out_starts_are_perturbed_as_the_reference_starts():
     config = {"size_k": {"perturb_l0": 0.02}}
     assert SK.start_perturbation(config, 0) == 0.0
     assert SK.start_perturbation(config, 1) == SK.start_perturbation(config, 2) == 0.02
+
+
+def test_a_search_without_root_gives_the_map_the_k_whose_starts_come_closest_on_average():
+    """Two states straddling u_ref at every k (the change of mode): the map takes the k whose
+    starts' mean is closest to the target, not the luckiest start, and says no_root."""
+    from mps.study import size_k as SK
+    from mps.study.search import closest_mean_k
+    k = np.array([10.0, 14.0, 14.0, 14.0, 20.0, 20.0, 20.0])
+    u = np.array([0.47, 0.33, 0.24, 0.24, 0.17, 0.30, 0.17])
+    s = xr.Dataset({"run_k": ("run", k), "run_terminal_velocity": ("run", u),
+                    "run_contact_fraction": ("run", np.full(7, 0.5)), "k_opt": np.nan, "k_opt_std": 1.2,
+                    "velocity_at_k_opt": np.nan, "residual_rel": np.nan, "contact_fraction": np.nan,
+                    "n_runs": 7, "target_velocity": 0.29})
+    s.attrs["search_status"] = "irregular"
+    assert closest_mean_k(s) == (14.0, pytest.approx(0.27), 0.5)     # not 20 (one start at 0.30)
+    config = {"reference": {"l0_mm": 0.2}, "optimal_k": {"angle_deg": 50.0}}
+    row = SK.map_entry(config, 0.8, 3.0, 0.29, 14.2, s)
+    assert row["method"] == "search" and row["search_status"] == "no_root"
+    assert row["k_opt"] == 14.0 and row["residual_rel"] == pytest.approx(0.27 / 0.29 - 1)

@@ -399,3 +399,23 @@ def best_k(search_ds):
     u = search_ds.run_terminal_velocity.values
     d = np.abs(np.where(np.isfinite(u), u, np.inf) - float(search_ds.target_velocity))
     return float(search_ds.run_k.values[int(np.argmin(d))])
+
+
+def closest_mean_k(search_ds):
+    """(k, mean velocity, mean contact fraction) at the k of a search whose starts' mean
+    terminal velocity is closest to the target: for a search that found no k_opt, as a
+    bistable droplet whose two states straddle the target at every k tried (the mean over
+    starts, not the luckiest single start that best_k takes)."""
+    k = search_ds.run_k.values
+    u = search_ds.run_terminal_velocity.values
+    c = search_ds.run_contact_fraction.values
+    ok = np.isfinite(u)
+    best = None
+    for kv in np.unique(k[ok]):
+        sel = ok & (k == kv)
+        m = float(u[sel].mean())
+        if best is None or abs(m - float(search_ds.target_velocity)) < abs(best[1] - float(search_ds.target_velocity)):
+            best = (float(kv), m, float(c[sel].mean()))
+    if best is None:
+        return math.nan, math.nan, math.nan
+    return best

@@ -24,6 +24,7 @@ from ..variables import finish_dataset
 from .analysis import terminal_scalars
 from .cases import DropletCase, SearchCase, l0_str, run_kwargs, search_settings
 from .fits import theory_coefficient
+from .search import closest_mean_k
 
 
 def section(config):
@@ -125,6 +126,12 @@ def map_entry(config, l0_mm, diameter_mm, target_m_s, k_ref, search_ds=None):
                    velocity_at_k_opt=float(s.velocity_at_k_opt), residual_rel=float(s.residual_rel),
                    contact_fraction=float(s.contact_fraction), n_runs=int(s.n_runs),
                    search_status=str(s.attrs["search_status"]))
+        if not math.isfinite(row["k_opt"]):
+            # no k gives u_ref(D) (two states straddle it): the map needs a k where the droplet
+            # exists, so the k whose starts come closest on average; residual_rel says how far
+            k, u, c = closest_mean_k(s)
+            row.update(k_opt=k, velocity_at_k_opt=u, contact_fraction=c,
+                       residual_rel=u / target_m_s - 1.0, search_status="no_root")
     return row
 
 

@@ -39,7 +39,7 @@ def map_rows(km):
             if not np.isfinite(k):
                 cells.append("–")
                 continue
-            irr = "*" if str(e.search_status.item()) == "irregular" else ""
+            irr = {"irregular": "*", "no_root": "†"}.get(str(e.search_status.item()), "")
             cells.append(f"{k:.4g}{mark[str(e.method.item())]}{irr} (N={int(e.n_particles)})")
         out.append(_row(cells))
     out.append(_row(["Mode C slope"] + [f"{float(km.mode_c_slope.sel(diameter_mm=d)):.2f}" for d in ds_]))
