@@ -409,12 +409,13 @@ def closest_mean_k(search_ds):
     k = search_ds.run_k.values
     u = search_ds.run_terminal_velocity.values
     c = search_ds.run_contact_fraction.values
+    target = float(search_ds.target_velocity)
     ok = np.isfinite(u)
     best = None
     for kv in np.unique(k[ok]):
         sel = ok & (k == kv)
         m = float(u[sel].mean())
-        if best is None or abs(m - float(search_ds.target_velocity)) < abs(best[1] - float(search_ds.target_velocity)):
+        if best is None or abs(m - target) < abs(best[1] - target):
             best = (float(kv), m, float(c[sel].mean()))
     if best is None:
         return math.nan, math.nan, math.nan
