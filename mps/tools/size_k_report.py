@@ -94,6 +94,12 @@ def summary(chk):
     return lines
 
 
+def _se(c):
+    """' ± x.x' : the standard error of the error of the mean, from both cases' seeds."""
+    se = float(c.mean_error_se) if "mean_error_se" in c else float("nan")
+    return f" ± {100 * se:.1f}" if np.isfinite(se) else ""
+
+
 def flow_rows(fl):
     head = ["k model", "l0 (mm)", "Q (mm²/s)", "mean (m/s)", "reference (m/s)", "error of mean",
             "std (m/s)", "reference std", "W1 (mm/s)"]
@@ -103,7 +109,7 @@ def flow_rows(fl):
         c = fl.isel(case=i)
         out.append(_row([str(c.k_model.item()), f"{float(c.l0_mm):g}", f"{float(c.inflow_mm2_s):g}",
                          f"{float(c.vx_mean):.4f}", f"{float(c.reference_vx_mean):.4f}",
-                         f"{100 * float(c.mean_error):+.1f} %", f"{float(c.vx_std):.4f}",
+                         f"{100 * float(c.mean_error):+.1f}{_se(c)} %", f"{float(c.vx_std):.4f}",
                          f"{float(c.reference_vx_std):.4f}", f"{1e3 * float(c.wasserstein1_m_s):.0f}"]))
     return out
 
