@@ -109,7 +109,7 @@ flow_reference:
   inlets:                     # the inlet families (mps flow --inlet) at two resolutions
     families: [column, rest, film, droplet]
     inflow_mm2_s: [83.3]
-    seeds: 1
+    seeds: 3                  # the column's are the reference's seeds 0-2
     cases:
       - {l0_mm: 0.200, k: null}   # null: the reference k
       - {l0_mm: 1.000, k: 15}
