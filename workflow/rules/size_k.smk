@@ -138,6 +138,7 @@ rule table_size_k_check:
     output:
         check=table("size_check"),
         check_csv=table("size_check", "csv"),
+        check_seed_csv=table("size_check_seed", "csv"),
         flow=table("flow_size_k"),
         flow_csv=table("flow_size_k", "csv"),
     log:

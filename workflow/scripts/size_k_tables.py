@@ -52,7 +52,7 @@ with study.log_to(sm.log[0]):
         runs = study.load_all(sm.input.checks)
         tab = SK.finish_check(SK.size_check_table(runs, ref), SK.target_tolerance(config))
         write_table(finish(tab, len(runs)), sm.output.check, ("k_model", "diameter_mm", "l0_mm"),
-                    declared_csvs=[sm.output.check_csv])
+                    declared_csvs=[sm.output.check_csv, sm.output.check_seed_csv])
         # the flow with the size-aware k, and the constant-k cases, against the reference flow
         size_runs = study.load_all(sm.input.flows)
         const_runs = study.load_all(sm.input.coarse)
