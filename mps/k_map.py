@@ -247,13 +247,15 @@ class KMap:
         """[(N particles, k)]: the solver's nodes at spacing l0.
 
         Without a u_ref curve: the calibrated sizes (calibrated_nodes). With one, on a fine
-        grid of N up to the curve's largest droplet, between two nodes that both slide in
+        grid of N up to the curve's largest droplet, at and between nodes that slide in
         Mode C (and beyond the largest, if it does): C = k u_ref interpolated log-log in N,
         k = C / u_ref(D_eq(N)), D_eq(N) = sqrt(4 N / pi) l0 the cluster's equivalent
-        diameter; next to a Mode F node k itself, log-log in N (Mode F's k hardly depends on
-        the size). A lone particle (k_single, eq. 18, Mode C) is a node at every l0 but the
-        reference's. Where every calibrated size has the same k (the reference resolution)
-        that k is every size's."""
+        diameter (at a Mode C node too: its lattice droplet's volume, not the calibrated D,
+        says which u_ref it must reach); a Mode F node has its calibrated k, and next to one
+        k itself is interpolated, log-log in N (Mode F's k hardly depends on the size). A
+        lone particle (k_single, eq. 18, Mode C) is a node at every l0 but the reference's.
+        Where every calibrated size has the same k (the reference resolution) that k is
+        every size's."""
         cal = self.calibrated_nodes(l0_mm, extrapolate)
         if self.curve_u is None:
             return [(n, k) for n, k, _, _ in cal]
@@ -264,7 +266,12 @@ class KMap:
         d_eq = lambda n: math.sqrt(4.0 * n / math.pi) * l0   # noqa: E731
         by_n = {}
         for n, k, j, c in cal:
-            by_n.setdefault(n, []).append((math.log(k), math.log(k * self._node_u(j)), c))
+            log_c = math.log(k * self._node_u(j))
+            # a Mode C node is a chain of N particles, a droplet of D_eq(N) whatever size it was
+            # calibrated as (at coarse l0, D = 3 and 3.4 mm are both N = 2 at 2.127 mm): its
+            # calibrated mobility C over u_ref(D_eq(N)), as for the lone particle
+            log_k = log_c - math.log(self.u_ref(d_eq(n))) if c else math.log(k)
+            by_n.setdefault(n, []).append((log_k, log_c, c))
         i0, i1, wl = self._bracket(self.l0_mm, l0, "l0", extrapolate)
         k1 = self._in_l0(self.k_single, i0, i1, wl)
         if np.isfinite(k1):       # a lone particle: eq. 18 exactly (replaces a calibrated N = 1)

@@ -136,23 +136,40 @@ def test_map_along_the_u_ref_curve_is_exact_at_nodes_and_follows_the_curve():
         assert math.isclose(km.k(1.0, d), 10.0 / km.u_ref(d), rel_tol=1e-12)
     plain = KMap(L0S, DS, km.k_opt)
     assert abs(plain.k(1.0, 3.0) / km.k(1.0, 3.0) - 1) > 0.05   # the curve matters here
-    # the solver's nodes (every node Mode C here): a calibrated size's own k at its N, and
-    # k = C / u_ref(D_eq(N)) between, C = 10 l0^2 exactly
+    # the solver's nodes (every node Mode C here): k = C / u_ref(D_eq(N)) at and between the
+    # calibrated sizes' N, C = 10 l0^2 exactly, D_eq(N) the lattice droplet's own diameter
     for l0 in (1.0, 2.127):
         nodes = km.nodes_at(l0)
         ns = [n for n, _ in nodes]
         assert ns[0] == 1 and ns == sorted(set(ns))
-        calibrated = {n: k for n, k, _, _ in km.calibrated_nodes(l0)}
         for n, k in nodes:
             d_eq = math.sqrt(4 * n / math.pi) * l0
-            if n == 1:
-                want = km.k_single[L0S.index(l0)]
-            else:
-                want = calibrated.get(n, 10.0 * l0 ** 2 / km.u_ref(d_eq))
+            want = km.k_single[L0S.index(l0)] if n == 1 else 10.0 * l0 ** 2 / km.u_ref(d_eq)
             assert math.isclose(k, want, rel_tol=1e-9)
         table = km.size_table(l0)
         for n, k in nodes:
             assert math.isclose(k_of_size(table, n), k, rel_tol=1e-12)
+
+
+def test_a_mode_c_node_is_the_lattice_droplet_of_its_own_volume():
+    """A calibrated size whose lattice droplet holds another volume than its circle (D = 3 mm
+    at l0 = 2.127 mm: N = 2, 1.28 times the volume, the N of a 3.4 mm droplet too) gives its
+    node the calibrated mobility C over u_ref(D_eq(2)), not its own k; the map by diameter
+    stays exact at the calibrated point."""
+    ds = [1.2, 2.4, 3.0, 4.8, 9.6]
+    u = dict(zip(CURVE_D, CURVE_U, strict=True))
+    k = np.array([[10.0 * l0 ** 2 / u[d] if droplet_particle_count(l0 * 1e-3, d * 1e-3) else np.nan
+                   for d in ds] for l0 in L0S])
+    km = KMap(L0S, ds, k, curve=(CURVE_D, CURVE_U))
+    n3 = droplet_particle_count(2.127e-3, 3.0e-3)
+    assert n3 == 2 and n3 == droplet_particle_count(2.127e-3, 3.4e-3)
+    k3 = dict(km.nodes_at(2.127))[n3]
+    assert math.isclose(k3 * km.u_ref(math.sqrt(4 * n3 / math.pi) * 2.127), 10.0 * 2.127 ** 2, rel_tol=1e-9)
+    assert abs(k3 / km.k(2.127, 3.0) - 1) > 0.1
+    assert km.k(2.127, 3.0) == k[L0S.index(2.127), ds.index(3.0)]
+    # a Mode F node keeps its calibrated k
+    f = KMap(L0S, ds, k, curve=(CURVE_D, CURVE_U), mode_c=np.zeros(k.shape, bool))
+    assert math.isclose(dict(f.nodes_at(2.127))[n3], k[L0S.index(2.127), ds.index(3.0)], rel_tol=1e-12)
 
 
 def test_curve_is_a_monotone_cubic_through_its_points_and_mode_f_interpolates_k():
