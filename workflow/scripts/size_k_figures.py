@@ -61,14 +61,14 @@ def fig_map(km):
         ok = np.isfinite(k)
         ax.plot(l0[ok], k[ok], "-", color=c, lw=1, label=f"D = {d:g} mm")
         single = meth == "single_particle"
-        irregular = km.search_status.values[:, j] == "irregular"
+        irregular = np.isin(km.search_status.values[:, j], ("irregular", "no_root"))
         ax.plot(l0[ok & ~single], k[ok & ~single], "o", color=c, ms=4)
         ax.plot(l0[single], k[single], "^", color=c, ms=6, mfc="none")
         ax.plot(l0[irregular], k[irregular], "x", color="tab:red", ms=7)
         ax.plot(l0, km.k_theory_single.values[:, j], ":", color=c, lw=0.8)
     ax.plot([], [], "k^", mfc="none", label="one particle: eq. 18")
     ax.plot([], [], "k:", lw=0.8, label="eq. 18 with u_ref(D)")
-    ax.plot([], [], "x", color="tab:red", label="irregular search")
+    ax.plot([], [], "x", color="tab:red", label="irregular search (or no root)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xticks(l0)
