@@ -304,11 +304,14 @@ def cmd_profile(a):
     _compile_warmup()
     if a.size_k_overhead:
         from .profiling import size_k_overhead
-        c_us, s_us, per_step = size_k_overhead(a.l0, a.k, a.steps)
+        c_us, s_us, per_step, rebuild_us = size_k_overhead(a.l0, a.k, a.steps)
         print(f"droplet l0={a.l0:g}mm k={a.k:g}: {c_us:.1f} us/step with the constant k, {s_us:.1f} "
               f"us/step with the size model (same k for every size, same steps): the size-aware k "
               f"costs {s_us - c_us:+.1f} us/step ({100 * (s_us - c_us) / c_us:+.1f} %); neighbour "
               f"rebuilds {per_step:.3f} per step")
+        print(f"one relabelling and lookup, timed alone: {rebuild_us:.2f} us; x {per_step:.3f} rebuilds "
+              f"per step = {rebuild_us * per_step:.2f} us/step ({100 * rebuild_us * per_step / c_us:.2f} % "
+              f"of the constant-k step)")
         return 0
     if a.flow_overhead:
         from .profiling import flow_machinery_overhead

@@ -73,7 +73,8 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
     cost. The table has as many nodes as a map along its u_ref curve gives the solver
     (every N up to k_map.FINE_GRID_ALL_N, then FINE_GRID_LOG_N log-spaced N: the lookup
     scans them). Alternated `repeats` times; returns (constant_us, size_us, rebuilds per
-    step), best of each."""
+    step, rebuild_us), the first two the best of each, rebuild_us one relabelling and
+    lookup timed alone (size_k_rebuild_cost) on the size run's last state."""
     import numpy as np
 
     from .api import make_params
@@ -97,7 +98,27 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
             sim.advance(n_steps)
             best[model] = min(best[model], (time.perf_counter() - t0) / n_steps)
             rebuilds = sim.stats()["neighbour_rebuilds"] / sim.stats()["steps"]
-    return 1e6 * best["constant"], 1e6 * best["size"], rebuilds
+            if model == "size":
+                last_size = sim
+    return 1e6 * best["constant"], 1e6 * best["size"], rebuilds, 1e6 * size_k_rebuild_cost(last_size)
+
+
+def size_k_rebuild_cost(sim, calls=2000):
+    """Best time (s) of one relabelling and lookup of the size model (what each neighbour
+    rebuild adds, roughness.assign_size_friction) on a Simulation's current state and
+    list, `calls` calls in one compiled loop, best of 5: a cost too small for whole-step
+    timings on a noisy host to resolve."""
+    from .roughness import assign_size_friction_repeated
+
+    w, c = sim.work, sim.cfg
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        assign_size_friction_repeated(calls, sim.pos, sim.n, w.order, w.start, sim.lists.nbr,
+                                      c.re * c.l0, w.parent, w.size, w.k_table, c.friction_num,
+                                      c.friction_den, w.fric)
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best
 
 
 def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20, dim=2):

@@ -455,3 +455,22 @@ def test_a_search_without_root_gives_the_map_the_k_whose_starts_come_closest_on_
     row = SK.map_entry(config, 0.8, 3.0, 0.29, 14.2, s)
     assert row["method"] == "search" and row["search_status"] == "no_root"
     assert row["k_opt"] == 14.0 and row["residual_rel"] == pytest.approx(0.27 / 0.29 - 1)
+
+
+def test_the_rebuild_cost_probe_times_the_solver_s_own_relabelling():
+    """mps profile --size-k-overhead times one relabelling and lookup alone: the probe runs
+    the solver's assign_size_friction on the run's own state and leaves its friction as is."""
+    from mps.api import make_params
+    from mps.profiling import size_k_rebuild_cost
+    from mps.roughness import size_table
+    from mps.scenes.droplet import droplet_positions
+    from mps.simulation import Simulation
+    from mps.wall import flat_wall
+    p = make_params(1.0, 15.0)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0),
+                     k_table=size_table([1, 18], [200.0, 15.0]))
+    sim.advance(5)
+    fric = sim.work.fric[:sim.n].copy()
+    t = size_k_rebuild_cost(sim, calls=3)
+    assert 0.0 < t < 0.1
+    assert np.array_equal(sim.work.fric[:sim.n], fric)
