@@ -102,6 +102,10 @@ flow_reference:
   regime:                     # mean and spread against inflow per resolution
     inflow_mm2_s: [83.3, 167, 250, 333, 500, 700, 1000]
     seeds: 3                  # where a flow case above has the same l0, k, Q its runs are used
+    # the reference above its own inflows, as far as its cost allows (a 2 s run at
+    # 500 mm^2/s holds up to about 15,000 particles)
+    reference_inflow_mm2_s: [500]
+    reference_seeds: 3
     cases:
       - {l0_mm: 0.500, k: 19}
       - {l0_mm: 1.000, k: 15}

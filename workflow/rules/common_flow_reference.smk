@@ -45,6 +45,8 @@ def coarse_runs():
 
 
 def regime_runs():
+    """The coarse cases at every regime inflow, and the reference above its own inflows
+    (regime.reference_inflow_mm2_s, regime.reference_seeds)."""
     reg = FREF["regime"]
     out = []
     for case in reg["cases"]:
@@ -52,6 +54,8 @@ def regime_runs():
             reuse = _table3_runs(case["l0_mm"], case["k"], q)
             out += reuse or [flow_study_file(FREF["inlet"], case["l0_mm"], case["k"], q, s)
                              for s in range(reg["seeds"])]
+    out += [flow_study_file(FREF["inlet"], FREF["l0_mm"], reference_flow_k(), q, s)
+            for q in reg.get("reference_inflow_mm2_s", []) for s in range(reg.get("reference_seeds", 3))]
     return out
 
 

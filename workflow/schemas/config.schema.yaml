@@ -108,6 +108,9 @@ properties:
         properties:
           inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
           seeds: {type: integer, minimum: 1, default: 2}
+          reference_inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
+                                   description: "the reference above its own inflows, as far as its cost allows"}
+          reference_seeds: {type: integer, minimum: 1, default: 3}
           cases:
             type: array
             default: []
