@@ -424,6 +424,7 @@ def test_held_out_table_is_the_mean_of_its_starts_and_its_rule_uses_the_mean():
     assert list(c.n_starts.values) == [3, 2]
     assert np.allclose(c.error_rel.values, [0.025, 0.10])
     assert np.isnan(float(c.start_velocity.sel(l0_mm=1.0, seed=1)))
+    assert np.isnan(float(c.start_k_used.sel(l0_mm=1.0, seed=1)))
     # tolerance max(2 x 0.004, 0.01 x 0.40) = 0.008: 0.41 is 0.010 off, not within
     assert not c.within_scatter.values.any()
     tab = SK.finish_check(SK.size_check_table(runs[:3], ref.assign(u_ref_std=("diameter_mm", [0.006]))), 0.01)

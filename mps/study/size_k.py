@@ -228,11 +228,12 @@ def size_check_table(runs, reference):
         m, dd, l0 = key(d)
         idx = (models.index(m), diams.index(dd), l0s.index(l0))
         j = seeds.index(int(d.attrs.get("seed", 0)))
-        ok = d.attrs.get("status", "ok") == "ok"
-        u[idx + (j,)] = float(d.terminal_velocity) if ok else np.nan
+        n[idx] = int(d.n_particles)
+        if d.attrs.get("status", "ok") != "ok":
+            continue                      # a start that did not end ok counts in none of the means
+        u[idx + (j,)] = float(d.terminal_velocity)
         kk[idx + (j,)] = float(d.k_main_cluster) if "k_main_cluster" in d else float(d.attrs["param_k"])
         c[idx + (j,)] = float(d.contact_fraction_terminal)
-        n[idx] = int(d.n_particles)
     dims = ("k_model", "diameter_mm", "l0_mm")
     ds = xr.Dataset(coords={"k_model": ("k_model", models), "diameter_mm": ("diameter_mm", diams),
                             "l0_mm": ("l0_mm", l0s), "seed": ("seed", seeds)})
