@@ -103,7 +103,7 @@ flow_reference:
     inflow_mm2_s: [83.3, 167, 250, 333, 500, 700, 1000]
     seeds: 3                  # where a flow case above has the same l0, k, Q its runs are used
     # the reference above its own inflows, as far as its cost allows (a 2 s run at
-    # 500 mm^2/s holds up to about 15,000 particles, at 700 about 20,000)
+    # 500 mm^2/s held up to 16,450 particles alive, at 700 up to 18,815)
     reference_inflow_mm2_s: [500, 700]
     reference_seeds: 3
     cases:
