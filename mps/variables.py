@@ -344,6 +344,7 @@ CONTEXT["size_k"] = {
     "error_rel": ("1", "(terminal velocity - u_ref(D)) / u_ref(D)"),
     "start_error_rel": ("1", "(one start's terminal velocity - u_ref(D)) / u_ref(D)"),
     "within_scatter": ("1", "error within the reference's scatter (within_scatter_rule)"),
+    "within_scatter_tolerance": ("m s-1", "the held-out check's tolerance max(2 u_ref_std, rel_tol u_ref)"),
     "volume_ratio": ("1", "droplet volume on the lattice N l0^2 / (pi D^2 / 4)"),
 }
 

@@ -429,7 +429,7 @@ def test_held_out_table_is_the_mean_of_its_starts_and_its_rule_uses_the_mean():
     assert not c.within_scatter.values.any()
     tab = SK.finish_check(SK.size_check_table(runs[:3], ref.assign(u_ref_std=("diameter_mm", [0.006]))), 0.01)
     assert bool(tab.within_scatter.sel(k_model="size", diameter_mm=3.4, l0_mm=0.5))   # 0.010 <= 0.012
-    assert tab.attrs["within_scatter_rel_tol"] == 0.01
+    assert float(tab.within_scatter_tolerance.sel(diameter_mm=3.4)) == pytest.approx(0.012)
 
 
 def test_held_out_starts_are_perturbed_as_the_reference_starts():

@@ -261,13 +261,13 @@ def size_check_table(runs, reference):
 
 
 def finish_check(ds, rel_tol):
-    tol = np.maximum(2.0 * ds.u_ref_std.values, rel_tol * ds.u_ref.values)[None, :, None]
+    tol = np.maximum(2.0 * ds.u_ref_std.values, rel_tol * ds.u_ref.values)
+    ds["within_scatter_tolerance"] = ("diameter_mm", tol)
     err = np.abs(ds.error_rel.values * ds.u_ref.values[None, :, None])
-    ds["within_scatter"] = (ds.error_rel.dims, err <= tol)
+    ds["within_scatter"] = (ds.error_rel.dims, err <= tol[None, :, None])
     ds.attrs["within_scatter_rule"] = (f"|u - u_ref| <= max(2 u_ref_std, {rel_tol:g} u_ref) "
                                        "(u: mean of the held-out starts; u_ref_std: scatter of the "
                                        "reference starts; rel_tol: the search's)")
-    ds.attrs["within_scatter_rel_tol"] = float(rel_tol)
     return finish_dataset(ds, "Held-out droplet sizes at every l0: the size-aware k against the constant k",
                           context="size_k", history=False)
 

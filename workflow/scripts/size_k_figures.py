@@ -97,10 +97,9 @@ def fig_check(chk, flow):
             a1.errorbar(chk.l0_mm.values[ok], 100 * e[ok], yerr=bar[ok], fmt=style[m][0],
                         color=colours.get(d, "k"), ms=4, capsize=2, lw=1,
                         label=f"D = {d:g} mm, {style[m][1]}")
-    rel_tol = float(chk.attrs.get("within_scatter_rel_tol", 0.01))
     for d in chk.diameter_mm.values:
         ref = chk.sel(diameter_mm=d)
-        tol = 100 * max(2 * float(ref.u_ref_std), rel_tol * float(ref.u_ref)) / float(ref.u_ref)
+        tol = 100 * float(ref.within_scatter_tolerance) / float(ref.u_ref)
         a1.axhspan(-tol, tol, color=colours.get(d, "k"), alpha=0.08)
     a1.axhline(0, color="k", lw=0.6)
     a1.set_xscale("log")
