@@ -13,26 +13,30 @@ from .wall import nearest_plane, nearest_wall, table_lookup
 
 
 @njit(cache=True)
-def _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
-    """Particle i's signed wall distance and normal (wall_geometry, one particle)."""
-    if pos.shape[1] == 3:
-        d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
-        wall_nz[i] = nz
-    else:
-        d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
-    wall_d[i] = d
-    wall_nx[i] = nx
-    wall_ny[i] = ny
-    wall_on[i] = found
-
-
-@njit(cache=True)
 def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
     """Signed wall distance and normal of every particle: the nearest segment in 2D
     (positions (n, 2)), the nearest plane in 3D (positions (n, 3), segments then the
-    planes of mps.wall.nearest_plane; wall_nz is written only in 3D)."""
-    for i in range(n):
-        _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on)
+    planes of mps.wall.nearest_plane; wall_nz is written only in 3D).
+
+    The dimension is tested once, outside the loops, and the loops call the wall
+    functions directly: a test per particle, or a helper taking the arrays, made the
+    2D loop 3-5 times slower (12-18 against 3.6 us for 452 particles). The threaded
+    step calls this serial loop too: a few ns a particle."""
+    if pos.shape[1] == 3:
+        for i in range(n):
+            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_nz[i] = nz
+            wall_on[i] = found
+    else:
+        for i in range(n):
+            d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_on[i] = found
 
 
 @njit(cache=True)
@@ -176,13 +180,6 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
 # the serial function above gives: a particle's sums are added in the serial order. In 3D
 # (cfg.dim == 3, or pos.shape[1] == 3 where no Config is passed) the z terms come beside the
 # 2D ones, as in the serial functions; the pair arrays are then 6 wide (timestep.make_par_work).
-
-
-@njit(parallel=True, cache=True)
-def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
-    """wall_geometry, each particle on its own."""
-    for i in prange(n):
-        _wall_geometry_one(i, pos, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on)
 
 
 @njit(parallel=True, cache=True)

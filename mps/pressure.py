@@ -508,20 +508,24 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
 
 
 @njit(cache=True)
-def write_correction(i, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel):
-    """dvel[i] = particle i's velocity correction (du, dv, dw) from the pressure gradient,
-    plus eq. 13's push off the wall where it is closer than h: (h - r_iw) / dt along the
-    wall's normal (the serial and the threaded correction share it)."""
-    if wall_on[i] and wall_d[i] < h:
-        push = (h - wall_d[i]) / dt
-        du += push * wall_nx[i]
-        dv += push * wall_ny[i]
-        if three:
-            dw += push * wall_nz[i]
-    dvel[i, 0] = du
-    dvel[i, 1] = dv
-    if three:
-        dvel[i, 2] = dw
+def add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel):
+    """Eq. 13 added to the velocity corrections dvel: a particle closer than h to the
+    wall is pushed back by (h - r_iw) / dt along the wall's normal (the serial and the
+    threaded correction share it). A loop of its own with the dimension tested once:
+    a helper called per particle with the arrays cost about 30 ns a particle."""
+    if dvel.shape[1] == 3:
+        for i in range(n):
+            if wall_on[i] and wall_d[i] < h:
+                push = (h - wall_d[i]) / dt
+                dvel[i, 0] += push * wall_nx[i]
+                dvel[i, 1] += push * wall_ny[i]
+                dvel[i, 2] += push * wall_nz[i]
+    else:
+        for i in range(n):
+            if wall_on[i] and wall_d[i] < h:
+                push = (h - wall_d[i]) / dt
+                dvel[i, 0] += push * wall_nx[i]
+                dvel[i, 1] += push * wall_ny[i]
 
 
 @njit(cache=True)
@@ -599,12 +603,12 @@ def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx
             grad[i, 5] += cz
         pmin[i] = pmin_i
     for i in range(n):
-        du = coef * (grad[i, 0] - pmin[i] * grad[i, 2])
-        dv = coef * (grad[i, 1] - pmin[i] * grad[i, 3])
-        dw = 0.0
-        if three:
-            dw = coef * (grad[i, 4] - pmin[i] * grad[i, 5])
-        write_correction(i, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
+        dvel[i, 0] = coef * (grad[i, 0] - pmin[i] * grad[i, 2])
+        dvel[i, 1] = coef * (grad[i, 1] - pmin[i] * grad[i, 3])
+    if three:
+        for i in range(n):
+            dvel[i, 2] = coef * (grad[i, 4] - pmin[i] * grad[i, 5])
+    add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
     # applied after the sweep, so every gradient sees the same positions
     for i in range(n):
         for c in range(dim):

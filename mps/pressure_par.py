@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit, prange
 
 from .clusters import _find
-from .pressure import write_correction
+from .pressure import add_wall_push
 from .wall import table_lookup
 
 N_PIECES = 2  # pieces of a large body: one per core of this 2-core host (README "Threads")
@@ -479,14 +479,13 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
         g1 = g1 + own[j, 1]
         g2 = g2 + own[j, 2]
         g3 = g3 + own[j, 3]
-        du = coef * (g0 - pm * g2)
-        dv = coef * (g1 - pm * g3)
-        dw = 0.0
+        dvel[j, 0] = coef * (g0 - pm * g2)
+        dvel[j, 1] = coef * (g1 - pm * g3)
         if three:
             g4 = g4 + own[j, 4]
             g5 = g5 + own[j, 5]
-            dw = coef * (g4 - pm * g5)
-        write_correction(j, du, dv, dw, three, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
+            dvel[j, 2] = coef * (g4 - pm * g5)
+    add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
     for i in prange(n):
         vel[i, 0] += dvel[i, 0]
         vel[i, 1] += dvel[i, 1]

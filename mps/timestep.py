@@ -25,7 +25,6 @@ from .forces import (
     wall_forces,
     wall_forces_update_par,
     wall_geometry,
-    wall_geometry_par,
 )
 from .multilevel import make_ml_work, ml_fits
 from .neighbours import build_list, needs_rebuild, transpose_list
@@ -495,7 +494,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _now(pf)
     lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
     t = _tick(pf, tm, T_LIST, t)
-    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pint = pairs.pint
     pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pairs.pvt, pw.own,
@@ -518,7 +517,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                                                  pval, pvt, flags[1], flags[2], pw.row_count,
                                                  pw.tstart, pint[0])
     t = _tick(pf, tm, T_COLLISION, t)
-    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
+    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
