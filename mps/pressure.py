@@ -23,7 +23,8 @@ space). Such particles are detected each step and treated as surface
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from .clusters import _find, _link
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
@@ -450,6 +451,32 @@ def _solve_multilevel(cfg, n_rows, system):
                                 system.ml)
 
 
+def multilevel_absent(ml_type):
+    """The type of a run's multigrid work says it has none (timestep.NO_MULTILEVEL, the
+    empty tuple): the run can never reach cfg.multilevel_min_rows rows, and the step it
+    compiles holds no multigrid code (about a minute less of a cold compile)."""
+    return isinstance(ml_type, types.BaseTuple) and len(ml_type) == 0
+
+
+def _multilevel_solve(cfg, n_rows, n_body, system):
+    """In compiled code: _solve_multilevel's returns when the system takes the multigrid
+    (its largest body has cfg.multilevel_min_rows rows or more and system.ml fits it), else
+    -4 (SSOR's pcg only). Chosen by the type of system.ml when the step compiles."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(_multilevel_solve)
+def _multilevel_solve_impl(cfg, n_rows, n_body, system):
+    if multilevel_absent(system.types[system.fields.index("ml")]):
+        return lambda cfg, n_rows, n_body, system: -4
+
+    def impl(cfg, n_rows, n_body, system):
+        if 0 < cfg.multilevel_min_rows <= n_body and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
+            return _solve_multilevel(cfg, n_rows, system)
+        return -4
+    return impl
+
+
 @njit(cache=True)
 def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
     """Solve the assembled system (a PoissonSystem); writes press[:n]. Returns False on a
@@ -476,9 +503,10 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
         return True
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = -3  # -3: SSOR's pcg still to run
-    if 0 < cfg.multilevel_min_rows <= n_body and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
-        its = _solve_multilevel(cfg, n_rows, system)
+    its = _multilevel_solve(cfg, n_rows, n_body, system)  # -4: the multigrid was not used
+    if its == -4:
+        its = -3  # -3: SSOR's pcg still to run
+    else:
         if its < 0:  # not converged (or broke down): SSOR from the warm start
             if its == -1:
                 counters[1] += cfg.cg_max_iter

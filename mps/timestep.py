@@ -15,6 +15,7 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from .clock import cycles
 from .collision import collide, collide_par
@@ -32,6 +33,7 @@ from .pressure import (
     PoissonSystem,
     correct,
     largest_body_rows,
+    multilevel_absent,
     number_density,
     poisson_system,
     solve_pressure,
@@ -146,7 +148,13 @@ STATUS_TEXT = {
 }
 
 
-def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, dim=2):
+# The multigrid work of a run that can never use it (fewer particles than
+# cfg.multilevel_min_rows, or the switch off): its step is compiled without the multigrid.
+NO_MULTILEVEL = ()
+
+
+def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, dim=2, multilevel=True):
+    """Work and Lists for capacity particles; multilevel=False: Lists.ml = NO_MULTILEVEL."""
     c = int(capacity)
     d = int(dim)
     f = np.zeros
@@ -166,7 +174,7 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
     )
     m = max(c * nbr_per_particle, 64)
     return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m),
-                       ml=make_ml_work(0, 0))
+                       ml=make_ml_work(0, 0) if multilevel else NO_MULTILEVEL)
 
 
 @njit(cache=True)
@@ -209,6 +217,19 @@ def _poisson(ws, lists):
     """The step's Poisson system (pressure.PoissonSystem): views of ws and lists."""
     return PoissonSystem(ws.a_start, lists.pair_idx[0], lists.a_val, ws.a_diag, ws.rhs,
                          ws.particle_of, ws.x, ws.cg, lists.ml)
+
+
+def _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists):
+    """In compiled code: _ensure_ml, or the lists as they are when the run has no
+    multigrid work (NO_MULTILEVEL; chosen by its type when the step compiles)."""
+    raise NotImplementedError("compiled code only")
+
+
+@overload(_ensure_ml_of_run)
+def _ensure_ml_of_run_impl(cfg, n_rows, n_body, ws, lists):
+    if multilevel_absent(lists.types[lists.fields.index("ml")]):
+        return lambda cfg, n_rows, n_body, ws, lists: lists
+    return lambda cfg, n_rows, n_body, ws, lists: _ensure_ml(cfg, n_rows, n_body, ws, lists)
 
 
 @njit(cache=True)
@@ -266,7 +287,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
-    lists = _ensure_ml(cfg, n_rows, n_body, ws, lists)
+    lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
     system = _poisson(ws, lists)
     ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
     t = _tick(pf, tm, T_CG, t)

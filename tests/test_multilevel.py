@@ -310,7 +310,7 @@ def test_droplet_with_the_multigrid_steps_as_with_ssor():
     iterations, the same flow to the tolerance's level after a few steps."""
     from mps import timestep as T
     ssor, mg = _droplet(0, steps=20), _droplet(100, steps=20)
-    assert mg.lists.ml[2].shape[0] > 64 and ssor.lists.ml[2].shape[0] == 64   # allocated when used
+    assert mg.lists.ml[2].shape[0] > 64 and ssor.lists.ml == T.NO_MULTILEVEL   # allocated when used
     its = [s.work.counters[T.C_CG_ITERS] / s.work.counters[T.C_CG_SOLVES] for s in (ssor, mg)]
     assert its[1] < 0.8 * its[0]
     assert ssor.n == mg.n
@@ -330,3 +330,17 @@ def test_multigrid_not_converged_falls_back_to_ssor_and_is_counted():
     assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_rows)
     # 3 multigrid iterations, then SSOR's 3 (not converged either: counted as failed once)
     assert counters[T.C_CG_ITERS] == 6 and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 1
+
+
+def test_a_run_below_the_threshold_has_no_multigrid_work_and_the_same_steps():
+    """Fewer particles than multilevel_min_rows (or the switch off): the run's Lists.ml is
+    NO_MULTILEVEL, so its step is compiled without the multigrid; it steps bit for bit as a
+    run that has the work (a threshold within its particles) but never reaches it."""
+    from mps import timestep as T
+    unused, absent, off = _droplet(450, steps=20), _droplet(ML.ML_MIN_ROWS, steps=20), _droplet(0, steps=20)
+    assert unused.lists.ml != T.NO_MULTILEVEL and unused.lists.ml[2].shape[0] == 64  # made, never grown
+    assert absent.lists.ml == T.NO_MULTILEVEL and off.lists.ml == T.NO_MULTILEVEL
+    for other in (absent, off):
+        assert np.array_equal(other.pos[:other.n], unused.pos[:unused.n])
+        assert np.array_equal(other.vel[:other.n], unused.vel[:unused.n])
+        assert np.array_equal(other.work.counters, unused.work.counters)
