@@ -126,7 +126,7 @@ class Simulation:
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
         # work: particle-sized (timestep.Work); lists: list-sized, grown (timestep.Lists)
         # rows <= particles <= cap: below the multigrid's threshold the step is compiled and
-        # run without it (the same numbers; a cold compile about a minute shorter)
+        # run without it (the same numbers; a cold compile about 40 s shorter)
         multilevel = 0 < self.cfg.multilevel_min_rows <= cap
         self.work, self.lists = make_work(cap, friction_per_z=self.cfg.friction_per_z,
                                           k_table=k_table, dim=dim, multilevel=multilevel)
