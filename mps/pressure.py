@@ -540,7 +540,7 @@ def add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel):
     """Eq. 13 added to the velocity corrections dvel: a particle closer than h to the
     wall is pushed back by (h - r_iw) / dt along the wall's normal (the serial and the
     threaded correction share it). A loop of its own with the dimension tested once:
-    a helper called per particle with the arrays cost about 30 ns a particle."""
+    a helper called per particle with the arrays cost 20-40 ns a particle."""
     if dvel.shape[1] == 3:
         for i in range(n):
             if wall_on[i] and wall_d[i] < h:
