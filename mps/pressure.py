@@ -461,19 +461,20 @@ def multilevel_absent(ml_type):
 def _multilevel_solve(cfg, n_rows, n_body, system):
     """In compiled code: _solve_multilevel's returns when the system takes the multigrid
     (its largest body has cfg.multilevel_min_rows rows or more and system.ml fits it), else
-    -4 (SSOR's pcg only). Chosen by the type of system.ml when the step compiles."""
+    -3 (SSOR's pcg to run; x untouched). Chosen by the type of system.ml when the step
+    compiles."""
     raise NotImplementedError("compiled code only")
 
 
 @overload(_multilevel_solve)
 def _multilevel_solve_impl(cfg, n_rows, n_body, system):
     if multilevel_absent(system.types[system.fields.index("ml")]):
-        return lambda cfg, n_rows, n_body, system: -4
+        return lambda cfg, n_rows, n_body, system: -3
 
     def impl(cfg, n_rows, n_body, system):
         if 0 < cfg.multilevel_min_rows <= n_body and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
             return _solve_multilevel(cfg, n_rows, system)
-        return -4
+        return -3
     return impl
 
 
@@ -503,16 +504,13 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
         return True
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = _multilevel_solve(cfg, n_rows, n_body, system)  # -4: the multigrid was not used
-    if its == -4:
-        its = -3  # -3: SSOR's pcg still to run
-    else:
-        if its < 0:  # not converged (or broke down): SSOR from the warm start
-            if its == -1:
-                counters[1] += cfg.cg_max_iter
-            for k in range(n_rows):
-                x[k] = press_raw[particle_of[k]]
-            its = -3
+    its = _multilevel_solve(cfg, n_rows, n_body, system)  # -3: SSOR's pcg to run, x untouched
+    if its == -1 or its == -2:  # the multigrid did not converge (or broke down): SSOR from the warm start
+        if its == -1:
+            counters[1] += cfg.cg_max_iter
+        for k in range(n_rows):
+            x[k] = press_raw[particle_of[k]]
+        its = -3
     if its == -3:
         its = pcg(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, system.rhs, x,
                   cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg)

@@ -9,7 +9,10 @@ phase.
 
 import time
 
+from numba import njit
+
 from .clock import cycles_per_second
+from .roughness import assign_size_friction
 from .timestep import PHASES
 
 
@@ -103,13 +106,19 @@ def size_k_overhead(l0_mm=0.2, k=14.208, n_steps=2000, repeats=4):
     return 1e6 * best["constant"], 1e6 * best["size"], rebuilds, 1e6 * size_k_rebuild_cost(last_size)
 
 
+@njit(cache=True)
+def assign_size_friction_repeated(calls, pos, n, order, start, nbr, link, parent, size, table, num, den,
+                                  fric):
+    """roughness.assign_size_friction `calls` times in one compiled loop (size_k_rebuild_cost)."""
+    for _ in range(calls):
+        assign_size_friction(pos, n, order, start, nbr, link, parent, size, table, num, den, fric)
+
+
 def size_k_rebuild_cost(sim, calls=2000):
     """Best time (s) of one relabelling and lookup of the size model (what each neighbour
     rebuild adds, roughness.assign_size_friction) on a Simulation's current state and
     list, `calls` calls in one compiled loop, best of 5: a cost too small for whole-step
     timings on a noisy host to resolve."""
-    from .roughness import assign_size_friction_repeated
-
     w, c = sim.work, sim.cfg
     best = float("inf")
     for _ in range(5):

@@ -75,11 +75,3 @@ def assign_size_friction(pos, n, order, start, nbr, link, parent, size, table, n
             fric[i] = num * k_of_size(table, size[i]) / den
     for i in range(n):
         fric[i] = fric[parent[i]]
-
-
-@njit(cache=True)
-def assign_size_friction_repeated(calls, pos, n, order, start, nbr, link, parent, size, table, num, den,
-                                  fric):
-    """assign_size_friction `calls` times (mps.profiling.size_k_rebuild_cost)."""
-    for _ in range(calls):
-        assign_size_friction(pos, n, order, start, nbr, link, parent, size, table, num, den, fric)
