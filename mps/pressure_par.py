@@ -9,16 +9,22 @@ surface, matrix and gradient are bit for bit those of the serial step.
 The conjugate gradient's SSOR sweeps run down and up the rows in order,
 which no two threads can share within one connected body. Different
 bodies are independent blocks of the matrix, so each body's sweeps run on
-one thread, in the serial order: same numbers. A body of split_min rows
-or more is cut into N_PIECES pieces (consecutive rows in list order, that
-is strips across the slope), and the preconditioner becomes SSOR within
-each piece (block Jacobi between pieces): Eisenstat's form then adds the
-product with the couplings between pieces, E t. The iteration, its
-stopping test (the same relative tolerance on the preconditioned residual)
-and the matrix are unchanged; only the preconditioner of such a body
-differs, so its pressure agrees with the serial solve to the CG tolerance,
-not to the bit. The pieces depend on the body alone, never on the number of
-threads: the result is the same on 1, 2 or more threads.
+one thread, in the serial order: same numbers. The system is renumbered
+part by part (build_pieces) so that every sweep runs over a range of
+consecutive rows. A body of split_min rows or more is cut at its middle
+row (list order: strips across the slope) into A and B; the rows of B
+coupled to A form a separator S, numbered after both. A and B minus S do
+not touch, so two threads sweep them at once, and S follows them going
+down and precedes them going up: this is SSOR on the renumbered matrix (a
+nested-dissection order with one separator), and its iterations stay
+within a few per cent of the serial order's (45.1 against 44.4 on the 10^4
+droplet; block Jacobi between two strips, the previous form, took 55.4).
+The iteration, its stopping test (the same relative tolerance on the
+preconditioned residual) and the matrix are unchanged; only the row order
+of such a body's preconditioner differs, so its pressure agrees with the
+serial solve to the CG tolerance, not to the bit. The parts depend on the
+body alone, never on the number of threads: the result is the same on 1,
+2 or more threads.
 """
 
 import numpy as np
@@ -28,7 +34,6 @@ from .clusters import _find
 from .pressure import add_wall_push
 from .wall import table_lookup
 
-N_PIECES = 2  # pieces of a large body: one per core of this 2-core host (README "Threads")
 SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); see README
 
 
@@ -112,22 +117,33 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
 
 
 @njit(cache=True)
-def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks_target, lab,
-                 comp_of, comp_size, comp_seen, piece_of, prow, pstart, task_start, xa, xk, u_mid):
-    """Bodies (connected blocks of the matrix) and their pieces, for pcg_par.
+def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, n_tasks_target, lab,
+                 comp_of, comp_size, comp_seen, piece_of, perm, new_of, pstart, task_start, cnt,
+                 n_start, n_mid, n_col, n_val, g_start, g_src, g_val):
+    """Bodies (connected blocks of the matrix), their parts, and the system renumbered
+    part by part, for pcg_par.
 
     parent is the union-find of the step's anchor check (pressure.classify*),
-    whose roots are the bodies. Rows of piece p: prow[pstart[p]:pstart[p+1]],
-    increasing. A body of split_min rows or more is cut into N_PIECES pieces
-    of consecutive rows; (xk, xa) lists the matrix entries (row, position)
-    that couple two pieces. Pieces are grouped into tasks of about equal
-    rows (task_start), the threads' unit of work; tasks do not change the
-    numbers. Returns (n_pieces, n_tasks, n_cross).
-
-    A row's columns increase (the half list holds later ranks in increasing
-    order, rows are numbered in rank order), and a piece holds all of its
-    body's rows up to its last, so a row's entries within its piece are a
-    prefix, u_start[k]:u_mid[k], and its couplings to later pieces the rest.
+    whose roots are the bodies. A body of fewer than split_min rows is one
+    part. A larger body is cut at its middle row (list order, i.e. strips
+    across the slope) into A and B; the rows of B coupled to A are its
+    separator S, and the body's parts are A, B \\ S (no coupling between the
+    two) and S. Rows are renumbered part by part, keeping their order within
+    a part (perm: old row of each new row, new_of its inverse): first every
+    body's A, B \\ S or whole body, body by body (the main parts), then the
+    separators. In that order the matrix's upper triangle is (n_start,
+    n_col, n_val): a row's entries within its part first (in the old order,
+    up to n_mid), then those to its body's separator; (g_start, g_src,
+    g_val) lists, for each separator row, the entries from main rows into it
+    (the same couplings, by the separator's side). The sweeps of different
+    main parts touch different rows, so threads share them; a separator
+    follows its body's main parts going down and precedes them going up.
+    This is SSOR on the renumbered matrix, not block Jacobi. A body that is
+    one part keeps its rows' order and each row's entries: its sweeps are
+    the serial ones. Main parts are grouped into tasks of about equal rows
+    (task_start), the threads' unit of work; tasks do not change the numbers.
+    Returns (n_main, n_parts, n_tasks); part p is rows pstart[p]:pstart[p+1], and
+    lab[p] is 1 when it belongs to a split body.
     """
     n_comp = 0
     for k in range(n_rows):
@@ -141,14 +157,23 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks
         c = lab[root]
         comp_of[k] = c
         comp_size[c] += 1
-    # pieces per body, numbered body by body: comp_seen[c] = first piece of body c
-    n_pieces = 0
+    # main parts numbered body by body (comp_seen[c]: the first of body c), then separators
+    n_main = 0
+    n_split = 0
     for c in range(n_comp):
-        comp_seen[c] = n_pieces
-        n_pieces += N_PIECES if comp_size[c] >= split_min else 1
-    for p in range(n_pieces + 1):
-        pstart[p] = 0
-    # piece of each row: its rank within the body, cut into equal parts
+        comp_seen[c] = n_main
+        if comp_size[c] >= split_min:
+            n_main += 2
+            n_split += 1
+        else:
+            n_main += 1
+    n_parts = n_main + n_split
+    s_of = cnt  # reused below as a counter; here: the separator part of each split body
+    sp = n_main
+    for c in range(n_comp):
+        if comp_size[c] >= split_min:
+            s_of[c] = sp
+            sp += 1
     for c in range(n_comp):
         lab[c] = 0  # reused: rows of body c seen so far
     for k in range(n_rows):
@@ -156,141 +181,208 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min, n_tasks
         size = comp_size[c]
         local = 0
         if size >= split_min:
-            local = lab[c] * N_PIECES // size
+            local = 2 * lab[c] // size  # 0: A, 1: B
         lab[c] += 1
-        p = comp_seen[c] + local
-        piece_of[k] = p
-        pstart[p + 1] += 1
-    for p in range(n_pieces):
+        piece_of[k] = comp_seen[c] + local
+    # S: the rows of B that a row of A couples to (A's rows come first: the entry is A's)
+    for k in range(n_rows):
+        c = comp_of[k]
+        if comp_size[c] >= split_min and piece_of[k] == comp_seen[c]:
+            for a in range(u_start[k], u_start[k + 1]):
+                j = u_col[a]
+                if piece_of[j] == comp_seen[c] + 1:
+                    piece_of[j] = -1 - s_of[c]  # marked: (a row of A may meet j again)
+    for k in range(n_rows):
+        if piece_of[k] < 0:
+            piece_of[k] = -1 - piece_of[k]
+    for p in range(n_parts + 1):
+        pstart[p] = 0
+    for k in range(n_rows):
+        pstart[piece_of[k] + 1] += 1
+    for p in range(n_parts):
         pstart[p + 1] += pstart[p]
-    for p in range(n_pieces):
+    for p in range(n_parts):
         comp_seen[p] = pstart[p]  # reused: fill cursor
     for k in range(n_rows):
         p = piece_of[k]
-        prow[comp_seen[p]] = k
-        comp_seen[p] += 1
-    n_cross = 0
+        m = comp_seen[p]
+        perm[m] = k
+        new_of[k] = m
+        comp_seen[p] = m + 1
+    # the renumbered upper triangle: per new row, entries in its part, then to a separator
+    for m in range(n_rows + 1):
+        n_mid[m] = 0  # count within the part
+        cnt[m] = 0    # count to a separator (main rows), or from main rows (separator rows)
     for k in range(n_rows):
-        e = u_start[k + 1]
-        mid = e
+        mk = new_of[k]
+        for a in range(u_start[k], u_start[k + 1]):
+            mj = new_of[u_col[a]]
+            if piece_of[k] == piece_of[u_col[a]]:
+                n_mid[mk] += 1
+            else:  # a main row and a separator row: the entry is the main row's
+                lo = min(mk, mj)
+                cnt[lo] += 1
+    n_start[0] = 0
+    for m in range(n_rows):
+        n_start[m + 1] = n_start[m] + n_mid[m] + cnt[m]
+        n_mid[m] = n_start[m]   # fill cursor within the part
+        cnt[m] = n_start[m + 1] - cnt[m]  # fill cursor of the cross entries
+    for k in range(n_rows):
+        mk = new_of[k]
+        for a in range(u_start[k], u_start[k + 1]):
+            mj = new_of[u_col[a]]
+            if piece_of[k] == piece_of[u_col[a]]:
+                b = n_mid[mk]
+                n_col[b] = mj
+                n_val[b] = u_val[a]
+                n_mid[mk] = b + 1
+            else:
+                lo = min(mk, mj)
+                b = cnt[lo]
+                n_col[b] = max(mk, mj)
+                n_val[b] = u_val[a]
+                cnt[lo] = b + 1
+    # n_mid is now each row's end of the in-part entries (fill cursor); g: cross entries by
+    # their separator row, in main-row order
+    for m in range(n_rows + 1):
+        g_start[m] = 0
+    for m in range(pstart[n_main]):
+        for a in range(n_mid[m], n_start[m + 1]):
+            g_start[n_col[a] + 1] += 1
+    for m in range(n_rows):
+        g_start[m + 1] += g_start[m]
+    for m in range(n_rows):
+        cnt[m] = g_start[m]
+    for m in range(pstart[n_main]):
+        for a in range(n_mid[m], n_start[m + 1]):
+            s = n_col[a]
+            b = cnt[s]
+            g_src[b] = m
+            g_val[b] = n_val[a]
+            cnt[s] = b + 1
+    for p in range(n_parts):  # lab, reused: 1 for a part of a split body
+        lab[p] = 0
+    for k in range(n_rows):
         if comp_size[comp_of[k]] >= split_min:
-            p = piece_of[k]
-            last = prow[pstart[p + 1] - 1]
-            mid = u_start[k]
-            while mid < e and u_col[mid] <= last:
-                mid += 1
-            for a in range(mid, e):
-                xa[n_cross] = a
-                xk[n_cross] = k
-                n_cross += 1
-        u_mid[k] = mid
-    # tasks: consecutive pieces, about n_rows / n_tasks_target rows each
-    target = max(1, (n_rows + n_tasks_target - 1) // n_tasks_target)
+            lab[piece_of[k]] = 1
+    # tasks: consecutive main parts, about n_rows / n_tasks_target rows each
+    target = max(1, (pstart[n_main] + n_tasks_target - 1) // n_tasks_target)
     n_tasks = 0
     task_start[0] = 0
     acc = 0
-    for p in range(n_pieces):
+    for p in range(n_main):
         acc += pstart[p + 1] - pstart[p]
-        if acc >= target or p == n_pieces - 1:
+        if acc >= target or p == n_main - 1:
             n_tasks += 1
             task_start[n_tasks] = p + 1
             acc = 0
-    return n_pieces, n_tasks, n_cross
+    return n_main, n_parts, n_tasks
 
+
+# The sweeps of pcg_par over one part, rows lo:hi of the renumbered system. A main
+# part's entries past n_mid go to its separator: read there (the separator is final
+# or unused), never written; the separator receives them through (g_start, g_src,
+# g_val) once every main part is done.
 
 @njit(cache=True)
-def _piece_residual(p, prow, pstart, u_start, u_mid, u_col, u_val, dtl, x, r, xh):
-    """r -= (U + U^T) x within piece p (scatter in row order), xhat = (Dt + U_in) x."""
-    for q_ in range(pstart[p], pstart[p + 1]):
-        k = prow[q_]
-        ku = np.uint64(k)  # unsigned: no wraparound test per access
+def _part_residual(lo, hi, n_start, n_mid, n_col, n_val, dtl, x, r, xh):
+    """r -= (U + U^T) x within the part (scatter in row order), xhat = (Dt + U) x."""
+    for m in range(lo, hi):
         s = 0.0
-        xk = x[ku]
-        for a in range(u_start[k], u_mid[k]):
-            j = np.uint64(u_col[a])
-            s += u_val[a] * x[j]
-            r[j] -= u_val[a] * xk
-        r[ku] -= s
-        xh[ku] = dtl[ku] * xk + s
+        xm = x[m]
+        for a in range(n_start[m], n_mid[m]):
+            j = np.uint64(n_col[a])
+            s += n_val[a] * x[j]
+            r[j] -= n_val[a] * xm
+        for a in range(n_mid[m], n_start[m + 1]):
+            s += n_val[a] * x[np.uint64(n_col[a])]
+        r[m] -= s
+        xh[m] = dtl[m] * xm + s
 
 
 @njit(cache=True)
-def _piece_forward_setup(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, r, t, pv, e1,
-                         e2):
-    """rhat = (Dt+L_in)^-1 r and bhat (in t) in piece p; terms of rz and |bhat|^2."""
-    for q_ in range(pstart[p], pstart[p + 1]):
-        k = prow[q_]
-        ku = np.uint64(k)  # unsigned: no wraparound test per access
-        rk = r[ku] * inv_dt[ku]
-        bk = t[ku] * inv_dt[ku]
-        for a in range(u_start[k], u_mid[k]):
-            j = np.uint64(u_col[a])
-            r[j] -= u_val[a] * rk
-            t[j] -= u_val[a] * bk
-        r[ku] = rk
-        pk = dtl[ku] * rk
-        pv[ku] = pk
-        e1[ku] = rk * pk
-        e2[ku] = bk * dtl[ku] * bk
+def _gather(lo, hi, g_start, g_src, g_val, v, out):
+    """out[s] -= sum of the entries from main rows into separator rows s, times v."""
+    for s in range(lo, hi):
+        acc = out[s]
+        for b in range(g_start[s], g_start[s + 1]):
+            acc -= g_val[b] * v[np.uint64(g_src[b])]
+        out[s] = acc
 
 
 @njit(cache=True)
-def _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, kk, r,
-                    pv, t, q):
-    """p = Dt rhat + beta p, t = (Dt+U_in)^-1 p, q = p + (D - 2 Dt) t, rows of piece p down."""
-    for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
-        k = prow[q_]
-        ku = np.uint64(k)  # unsigned: no wraparound test per access
-        pk = pv[ku] if it == 1 else dtl[ku] * r[ku] + beta * pv[ku]
-        pv[ku] = pk
+def _part_forward_setup(lo, hi, n_start, n_mid, n_col, n_val, inv_dt, dtl, r, t, pv, e1, e2):
+    """rhat = (Dt+L)^-1 r and bhat (into t) over the part; terms of rz and |bhat|^2."""
+    for m in range(lo, hi):
+        rk = r[m] * inv_dt[m]
+        bk = t[m] * inv_dt[m]
+        for a in range(n_start[m], n_mid[m]):
+            j = np.uint64(n_col[a])
+            r[j] -= n_val[a] * rk
+            t[j] -= n_val[a] * bk
+        r[m] = rk
+        t[m] = bk
+        pk = dtl[m] * rk
+        pv[m] = pk
+        e1[m] = rk * pk
+        e2[m] = bk * dtl[m] * bk
+
+
+@njit(cache=True)
+def _part_backward(lo, hi, it, beta, n_start, n_col, n_val, inv_dt, dtl, kk, r, pv, t, q):
+    """p = Dt rhat + beta p, t = (Dt+U)^-1 p, q = p + (D - 2 Dt) t, rows of the part down."""
+    for m in range(hi - 1, lo - 1, -1):
+        pk = pv[m] if it == 1 else dtl[m] * r[m] + beta * pv[m]
+        pv[m] = pk
         s0 = pk
         s1 = 0.0
-        a = u_start[k]
-        e = u_mid[k]
+        a = n_start[m]
+        e = n_start[m + 1]
         # the serial sweep's two partial sums: the same numbers for a whole body
         while a + 1 < e:
-            s0 -= u_val[a] * t[np.uint64(u_col[a])]
-            s1 -= u_val[a + 1] * t[np.uint64(u_col[a + 1])]
+            s0 -= n_val[a] * t[np.uint64(n_col[a])]
+            s1 -= n_val[a + 1] * t[np.uint64(n_col[a + 1])]
             a += 2
         if a < e:
-            s0 -= u_val[a] * t[np.uint64(u_col[a])]
-        tk = (s0 + s1) * inv_dt[ku]
-        t[ku] = tk
-        q[ku] = pk + kk[ku] * tk
+            s0 -= n_val[a] * t[np.uint64(n_col[a])]
+        tk = (s0 + s1) * inv_dt[m]
+        t[m] = tk
+        q[m] = pk + kk[m] * tk
 
 
 @njit(cache=True)
-def _piece_forward(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, pv, t, q, e1):
-    """q <- (Dt+L_in)^-1 q + t = Ahat p in piece p; terms of p.q."""
-    for q_ in range(pstart[p], pstart[p + 1]):
-        k = prow[q_]
-        ku = np.uint64(k)  # unsigned: no wraparound test per access
-        yk = q[ku] * inv_dt[ku]
-        for a in range(u_start[k], u_mid[k]):
-            j = np.uint64(u_col[a])
-            q[j] -= u_val[a] * yk
-        qk = yk + t[ku]
-        q[ku] = qk
-        e1[ku] = pv[ku] * qk
+def _part_forward(lo, hi, keep_y, n_start, n_mid, n_col, n_val, inv_dt, pv, t, q, y, e1):
+    """q <- (Dt+L)^-1 q + t = Ahat p over the part (y keeps (Dt+L)^-1 q for the
+    separator when keep_y); terms of p.q."""
+    for m in range(lo, hi):
+        yk = q[m] * inv_dt[m]
+        for a in range(n_start[m], n_mid[m]):
+            q[np.uint64(n_col[a])] -= n_val[a] * yk
+        if keep_y:
+            y[m] = yk
+        qk = yk + t[m]
+        q[m] = qk
+        e1[m] = pv[m] * qk
 
 
 @njit(cache=True)
-def _piece_upper_solve(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, v, out):
-    for q_ in range(pstart[p + 1] - 1, pstart[p] - 1, -1):
-        k = prow[q_]
-        ku = np.uint64(k)  # unsigned: no wraparound test per access
-        s = v[ku]
-        for a in range(u_start[k], u_mid[k]):
-            j = np.uint64(u_col[a])
-            s -= u_val[a] * out[j]
-        out[ku] = s * inv_dt[ku]
+def _part_upper_solve(lo, hi, n_start, n_col, n_val, inv_dt, v, out):
+    for m in range(hi - 1, lo - 1, -1):
+        s = v[m]
+        for a in range(n_start[m], n_start[m + 1]):
+            s -= n_val[a] * out[np.uint64(n_col[a])]
+        out[m] = s * inv_dt[m]
 
 
 @njit(parallel=True, cache=True)
-def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg, prow, pstart,
-            task_start, n_tasks, xa, xk, n_cross, e1, e2):
-    """pressure.pcg on the pieces (see the module text); the same numbers when no
-    body is split. Dot products are summed in row order, as pcg sums them."""
+def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, pstart, split_part,
+            n_main, n_parts, task_start, n_tasks, n_start, n_mid, n_col, n_val, g_start, g_src, g_val,
+            e1, e2):
+    """pressure.pcg on the renumbered system of build_pieces (see there and the module
+    text); the serial numbers when no body is split. a_diag, b and x (start and answer)
+    are by old row; the vectors inside, and the dot products' terms, by new row; the
+    terms are summed in old row order, as pcg sums them. split_part[p]: part p belongs
+    to a split body (its sweep keeps y for the separator)."""
     dtl = cg[0]
     inv_dt = cg[1]
     kk = cg[2]
@@ -299,66 +391,75 @@ def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_
     pv = cg[5]
     q = cg[6]
     t = cg[7]
-    for k in prange(n_rows):
-        dtl[k] = a_diag[k] / omega
-        inv_dt[k] = omega / a_diag[k]
-        kk[k] = a_diag[k] - 2.0 * dtl[k]
-        r[k] = b[k] - a_diag[k] * x[k]
-        t[k] = b[k]
+    xn = vec[0]
+    y = vec[1]
+    for m in prange(n_rows):
+        k = perm[m]
+        d = a_diag[k]
+        xm = x[k]
+        xn[m] = xm
+        dtl[m] = d / omega
+        inv_dt[m] = omega / d
+        kk[m] = d - 2.0 * dtl[m]
+        r[m] = b[k] - d * xm
+        t[m] = b[k]
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_residual(p, prow, pstart, u_start, u_mid, u_col, u_val, dtl, x, r, xh)
-    for c in range(n_cross):  # couplings between pieces: in r, not in xhat
-        a = xa[c]
-        k = xk[c]
-        j = u_col[a]
-        r[k] -= u_val[a] * x[j]
-        r[j] -= u_val[a] * x[k]
+            _part_residual(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, dtl, xn, r, xh)
+    for p in range(n_main, n_parts):  # separators: few and small, on this thread
+        _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, xn, r)
+        _part_residual(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, dtl, xn, r, xh)
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_forward_setup(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, dtl, r, t,
-                                 pv, e1, e2)
+            _part_forward_setup(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, inv_dt,
+                                dtl, r, t, pv, e1, e2)
+    for p in range(n_main, n_parts):
+        _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, r, r)
+        _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, t, t)
+        _part_forward_setup(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, inv_dt,
+                            dtl, r, t, pv, e1, e2)
     rz = 0.0
     bnorm2 = 0.0
-    for k in range(n_rows):
-        rz += e1[k]
-        bnorm2 += e2[k]
+    for k in range(n_rows):  # terms by new row, summed in old row order
+        m = new_of[k]
+        rz += e1[m]
+        bnorm2 += e2[m]
     lim2 = tol * tol * bnorm2
     its = 0
     if rz > lim2 and bnorm2 > 0.0:
         its = -1
         beta = 0.0
         for it in range(1, max_iter + 1):
+            for p in range(n_main, n_parts):
+                _part_backward(pstart[p], pstart[p + 1], it, beta, n_start, n_col, n_val, inv_dt,
+                               dtl, kk, r, pv, t, q)
+            # a main part's forward sweep needs its own backward sweep alone: one region
             for task in prange(n_tasks):
                 for p in range(task_start[task], task_start[task + 1]):
-                    _piece_backward(p, it, beta, prow, pstart, u_start, u_mid, u_col, u_val,
-                                    inv_dt, dtl, kk, r, pv, t, q)
-            for c in range(n_cross):  # q += E t, E the couplings between pieces
-                a = xa[c]
-                k = xk[c]
-                j = u_col[a]
-                q[k] += u_val[a] * t[j]
-                q[j] += u_val[a] * t[k]
-            for task in prange(n_tasks):
-                for p in range(task_start[task], task_start[task + 1]):
-                    _piece_forward(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, pv, t, q,
-                                   e1)
+                    _part_backward(pstart[p], pstart[p + 1], it, beta, n_start, n_col, n_val,
+                                   inv_dt, dtl, kk, r, pv, t, q)
+                    _part_forward(pstart[p], pstart[p + 1], split_part[p] != 0, n_start, n_mid,
+                                  n_col, n_val, inv_dt, pv, t, q, y, e1)
+            for p in range(n_main, n_parts):
+                _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, y, q)
+                _part_forward(pstart[p], pstart[p + 1], False, n_start, n_mid, n_col, n_val, inv_dt,
+                              pv, t, q, y, e1)
             pq = 0.0
             for k in range(n_rows):
-                pq += e1[k]
+                pq += e1[new_of[k]]
             alpha = rz / pq
-            for k in prange(n_rows):
-                xh[k] += alpha * pv[k]
-                r0 = r[k] - alpha * q[k]
-                r[k] = r0
-                e2[k] = r0 * dtl[k] * r0
+            for m in prange(n_rows):
+                xh[m] += alpha * pv[m]
+                r0 = r[m] - alpha * q[m]
+                r[m] = r0
+                e2[m] = r0 * dtl[m] * r0
             rz0 = 0.0
             rz1 = 0.0
             for k in range(0, n_rows - 1, 2):
-                rz0 += e2[k]
-                rz1 += e2[k + 1]
+                rz0 += e2[new_of[k]]
+                rz1 += e2[new_of[k + 1]]
             if n_rows % 2:
-                rz0 += e2[n_rows - 1]
+                rz0 += e2[new_of[n_rows - 1]]
             rz_new = rz0 + rz1
             if not np.isfinite(rz_new):
                 return -2
@@ -367,9 +468,13 @@ def pcg_par(n_rows, u_start, u_mid, u_col, u_val, a_diag, b, x, omega, tol, max_
                 break
             beta = rz_new / rz
             rz = rz_new
+    for p in range(n_main, n_parts):
+        _part_upper_solve(pstart[p], pstart[p + 1], n_start, n_col, n_val, inv_dt, xh, xn)
     for task in prange(n_tasks):
         for p in range(task_start[task], task_start[task + 1]):
-            _piece_upper_solve(p, prow, pstart, u_start, u_mid, u_col, u_val, inv_dt, xh, x)
+            _part_upper_solve(pstart[p], pstart[p + 1], n_start, n_col, n_val, inv_dt, xh, xn)
+    for m in prange(n_rows):
+        x[perm[m]] = xn[m]
     return its
 
 
@@ -497,10 +602,10 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
 
 
 @njit(parallel=True, cache=True)
-def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, parent, pw, xa, xk,
-                       split_min, n_tasks_target):
+def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, parent, pw, pairs, split_min,
+                       n_tasks_target):
     """pressure.solve_pressure with pcg_par; system is the step's pressure.PoissonSystem, pw
-    the threaded step's work (timestep.ParWork)."""
+    and pairs the threaded step's work (timestep.ParWork, timestep.ParPairs)."""
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     particle_of = system.particle_of
     x = system.x
@@ -511,13 +616,18 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
         return True
     for k in prange(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    n_pieces, n_tasks, n_cross = build_pieces(n_rows, particle_of, parent, u_start, u_col, split_min,
-                                              n_tasks_target, pw.lab, pw.comp_of, pw.comp_size,
-                                              pw.comp_seen, pw.piece_of, pw.prow, pw.pstart,
-                                              pw.task_start, xa, xk, pw.u_mid)
-    its = pcg_par(n_rows, u_start, pw.u_mid, u_col, u_val, system.a_diag, system.rhs, x,
-                  cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg, pw.prow, pw.pstart,
-                  pw.task_start, n_tasks, xa, xk, n_cross, pw.terms[0], pw.terms[1])
+    n_col, g_src = pairs.pint[1], pairs.pint[2]
+    n_val, g_val = pairs.pfl[0], pairs.pfl[1]
+    n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
+                                            split_min, n_tasks_target, pw.lab, pw.comp_of,
+                                            pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
+                                            pw.new_of, pw.pstart, pw.task_start, pw.cnt, pw.n_start,
+                                            pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
+    its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
+                  system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
+                  pw.task_start, n_tasks,
+                  pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val, pw.terms[0],
+                  pw.terms[1])
     if its == -2:
         return False
     if its < 0:

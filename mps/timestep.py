@@ -424,13 +424,18 @@ ParWork = namedtuple(
         "lab",           # (c) body number at each union-find root, then rows seen per body
         "comp_of",       # (c) the body of each Poisson row
         "comp_size",     # (c) rows per body
-        "comp_seen",     # (c + 1) each body's first piece, then each piece's fill cursor
-        "piece_of",      # (c) the CG piece of each row
-        "prow",          # (c) rows by piece: piece p holds prow[pstart[p]:pstart[p + 1]]
-        "pstart",        # (c + 1) start of each piece in prow
-        "task_start",    # (c + 1) pieces per task (the threads' unit of work)
-        "terms",         # (2, c) per-task terms of the CG's dot products, summed in order
-        "u_mid",         # (c + 1) end of each row's entries within its own piece
+        "comp_seen",     # (c + 1) each body's first part, then each part's fill cursor
+        "piece_of",      # (c) the CG part of each row (pressure_par.build_pieces)
+        "perm",          # (c) the old row of each row of the renumbered system
+        "new_of",        # (c) the new row of each old row
+        "pstart",        # (c + 1) first new row of each part
+        "task_start",    # (c + 1) main parts per task (the threads' unit of work)
+        "cnt",           # (c + 1) counts and fill cursors of build_pieces
+        "n_start",       # (c + 1) the renumbered upper triangle's row starts
+        "n_mid",         # (c + 1) end of each new row's entries within its own part
+        "g_start",       # (c + 1) per separator row: its entries from main rows
+        "vec",           # (2, c) the CG's start/answer and (Dt + L)^-1 q, by new row
+        "terms",         # (2, c) terms of the CG's dot products by old row, summed in order
         "list_version",  # (1) the rebuild count the transposed list was made for
     ],
 )
@@ -443,8 +448,10 @@ ParPairs = namedtuple(
         "pvt",    # (m, 2 d) pair terms by transposed slot
         "pinv",   # (m) 1/r of each pair
         "flags",  # (3, m) bool: [0] interacting at r*, [1] collision, by position; [2] collision by slot
-        "pint",   # (4, m) int: each pair's transposed slot; couplings between CG pieces (position,
-                  # row); each slot's earlier particle (neighbours.transpose_list's tpart)
+        "pint",   # (4, m) int: each pair's transposed slot; the renumbered upper triangle's
+                  # columns and the separators' sources (build_pieces); each slot's earlier
+                  # particle (neighbours.transpose_list's tpart)
+        "pfl",    # (2, m) the renumbered upper triangle's values and the separators' (build_pieces)
     ],
 )
 
@@ -456,13 +463,14 @@ def make_par_work(capacity, m, dim=2):
     pw = ParWork(
         rank=f(c, np.int64), tstart=f(c + 1, np.int64), own=f((c, w)), row_count=f(c + 1, np.int64),
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
-        comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), prow=f(c, np.int64),
-        pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64), terms=f((2, c)),
-        u_mid=f(c + 1, np.int64),
+        comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), perm=f(c, np.int64),
+        new_of=f(c, np.int64), pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64),
+        cnt=f(c + 1, np.int64), n_start=f(c + 1, np.int64), n_mid=f(c + 1, np.int64),
+        g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
         list_version=f(1, np.int64) - 1,
     )
     return pw, ParPairs(pval=f((m, w)), pvt=f((m, w)), pinv=f(m), flags=f((3, m), np.bool_),
-                        pint=f((4, m), np.int64))
+                        pint=f((4, m), np.int64), pfl=f((2, m)))
 
 
 @njit(cache=True)
@@ -476,7 +484,8 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
         if pairs.pval.shape[0] < m:
             w = pairs.pval.shape[1]
             pairs = ParPairs(np.empty((m, w)), np.empty((m, w)), np.empty(m),
-                             np.empty((3, m), dtype=np.bool_), np.empty((4, m), dtype=np.int64))
+                             np.empty((3, m), dtype=np.bool_), np.empty((4, m), dtype=np.int64),
+                             np.empty((2, m)))
         transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
         pw.list_version[0] = ws.counters[C_REBUILDS]
     return lists, pairs
@@ -550,7 +559,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent, pw,
-                            pint[1], pint[2], split_min, n_tasks)
+                            pairs, split_min, n_tasks)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs

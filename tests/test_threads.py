@@ -74,21 +74,32 @@ def test_pieces_cg_solves_the_system():
     its = pressure.pcg(n_rows, us, uc, a_val, d, b, x_serial, 1.2, 1e-8, 500, np.zeros((8, cap)))
     assert its > 0
     pw, pairs = make_par_work(cap, nbr.shape[0])
-    pint = pairs.pint
+    (n_col, g_src), (n_val, g_val) = pairs.pint[1:3], pairs.pfl
     for split_min, identical in ((10 ** 9, True), (10, False)):
         x = np.zeros(cap)
-        n_pieces, n_tasks, n_cross = pressure_par.build_pieces(
-            n_rows, ws.particle_of, ws.parent, us, uc, split_min, 4, pw.lab, pw.comp_of,
-            pw.comp_size, pw.comp_seen, pw.piece_of, pw.prow, pw.pstart, pw.task_start, pint[1],
-            pint[2], pw.u_mid)
-        assert (n_cross == 0) == identical and n_pieces == (1 if identical else pressure_par.N_PIECES)
-        its_p = pressure_par.pcg_par(n_rows, us, pw.u_mid, uc, a_val, d, b, x, 1.2, 1e-8, 500,
-                                     np.zeros((8, cap)), pw.prow, pw.pstart, pw.task_start, n_tasks,
-                                     pint[1], pint[2], n_cross, pw.terms[0], pw.terms[1])
+        n_main, n_parts, n_tasks = pressure_par.build_pieces(
+            n_rows, ws.particle_of, ws.parent, us, uc, a_val, split_min, 4, pw.lab, pw.comp_of,
+            pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm, pw.new_of, pw.pstart, pw.task_start,
+            pw.cnt, pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
+        # one body: whole, or A, B without its separator, and the separator
+        assert (n_main, n_parts) == ((1, 1) if identical else (2, 3))
+        assert np.array_equal(np.sort(pw.perm[:n_rows]), np.arange(n_rows))
+        assert pw.n_start[n_rows] == nnz  # every entry kept, none twice
+        if not identical:
+            n_sep = pw.pstart[3] - pw.pstart[2]
+            assert 0 < n_sep < n_rows // 2
+            assert pw.g_start[n_rows] == pw.n_start[n_rows] - np.sum(
+                pw.n_mid[:n_rows] - pw.n_start[:n_rows])  # the cross entries, by separator row
+        its_p = pressure_par.pcg_par(n_rows, d, b, x, 1.2, 1e-8, 500, np.zeros((8, cap)), pw.vec,
+                                     pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
+                                     pw.task_start, n_tasks,
+                                     pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val,
+                                     pw.terms[0], pw.terms[1])
         assert its_p > 0
         err = np.linalg.norm(x[:n_rows] - direct) / np.linalg.norm(direct)
         assert err < 1e-6
         assert np.array_equal(x[:n_rows], x_serial[:n_rows]) == identical
+        print(split_min, its, its_p)
 
 
 def test_threads_validated_and_recorded(tmp_path):
