@@ -250,13 +250,15 @@ def cmd_bench_scaling(a):
                                      threads=threads, dim=a.dim)
     for mode, ts in times.items():
         med = float(np.median(ts))
+        # the best run too: on a shared host the median carries the neighbours' load
         print(f"{mode:<12} N={n}: median {1e3 * med:.2f} ms/step, {n / med / 1e6:.3f} M particle-steps/s "
-              f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms), CG {iters[mode]:.1f} it/solve")
+              f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms; best {1e3 * min(ts):.2f}), "
+              f"CG {iters[mode]:.1f} it/solve")
     two = np.array(times[f"threaded_{threads}"])
     for ref in ("serial", "threaded_1"):
         r = np.array(times[ref]) / two
         print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
-              f"median {np.median(r):.2f}")
+              f"median {np.median(r):.2f}; best against best {min(times[ref]) / two.min():.2f}")
     return 0
 
 

@@ -7,7 +7,10 @@ of the previous sweep are used for every pair (order-independent), and each
 position moves by dt times its velocity change, as in the textbook code.
 """
 
+import numpy as np
 from numba import njit, prange
+
+from .forces import strip_bounds
 
 
 @njit(cache=True)
@@ -70,93 +73,108 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
 
 
 @njit(parallel=True, cache=True)
-def collide_par(cfg, pos, vel, n, order, start, nbr, dvel, pval, pvt, hit, hit_t, row_hits, tstart,
-                tpos):
-    """collide in two threaded sweeps, the same numbers.
-
-    Sweep 1 (rows): each pair's impulse into pval[a] and hit[a], and into its
-    transposed slot (pvt, hit_t at tpos[a]); sweep 2
-    (particles): a particle's velocity change gathers, in the serial order,
-    the impulses it receives as the later particle of a pair (+), then those
-    of its own row (-). Pairs without an impulse are skipped, as in collide.
-    In 3D (cfg.dim == 3) slot 2 of pval and pvt holds the impulse's z component.
-    """
+def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, tstart, tpart, n_strips):
+    """collide on threads, the same numbers: a strip of ranks a thread
+    (forces.pair_forces_par says how). Within its strip a thread runs the
+    serial sweep, each particle started with the impulses it receives from
+    earlier strips' rows (its first transposed slots, recomputed by the row's
+    expressions), an impulse for a later strip's particle left to that strip;
+    the velocities and positions change after every strip is done, as in
+    collide. The changes are summed in acc by rank (each strip its own block of
+    memory), then applied. In 3D (cfg.dim == 3) the impulse has its z
+    component."""
     dist = cfg.collision_distance * cfg.l0
     d2lim = dist * dist
     coef = 0.5 * (1.0 + cfg.restitution)
     three = cfg.dim == 3
-    for s in prange(n):
-        i = order[s]
-        h = 0
-        for a in range(start[s], start[s + 1]):
-            j = nbr[a]
-            hit[a] = False
-            hit_t[tpos[a]] = False
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            dz = 0.0
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for t in range(lo, hi):
+            j = order[t]
+            gx = 0.0
+            gy = 0.0
+            gz = 0.0
+            for b in range(tstart[t], tstart[t + 1]):
+                i = np.uint64(tpart[b])
+                if rank[i] >= lo:
+                    break
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                r2 = dx * dx + dy * dy
+                dz = 0.0
+                if three:
+                    dz = pos[j, 2] - pos[i, 2]
+                    r2 += dz * dz
+                if r2 >= d2lim or r2 == 0.0:
+                    continue
+                r = r2 ** 0.5
+                ex = dx / r
+                ey = dy / r
+                approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+                ez = 0.0
+                if three:
+                    ez = dz / r
+                    approach += (vel[i, 2] - vel[j, 2]) * ez
+                if approach > 0.0:
+                    gx += coef * approach * ex
+                    gy += coef * approach * ey
+                    if three:
+                        gz += coef * approach * ez
+            acc[t, 0] = gx
+            acc[t, 1] = gy
             if three:
-                dz = pos[j, 2] - pos[i, 2]
-                r2 += dz * dz
-            if r2 >= d2lim or r2 == 0.0:
-                continue
-            r = r2 ** 0.5
-            ex = dx / r
-            ey = dy / r
-            approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
-            ez = 0.0
-            if three:
-                ez = dz / r
-                approach += (vel[i, 2] - vel[j, 2]) * ez
-            if approach > 0.0:
-                jx = coef * approach * ex
-                jy = coef * approach * ey
-                b = tpos[a]
-                pval[a, 0] = jx
-                pval[a, 1] = jy
-                pvt[b, 0] = jx
-                pvt[b, 1] = jy
+                acc[t, 2] = gz
+        for s in range(lo, hi):
+            i = order[s]
+            h = 0
+            for a in range(start[s], start[s + 1]):
+                j = nbr[a]
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                r2 = dx * dx + dy * dy
+                dz = 0.0
                 if three:
-                    jz = coef * approach * ez
-                    pval[a, 2] = jz
-                    pvt[b, 2] = jz
-                hit[a] = True
-                hit_t[b] = True
-                h += 1
-        row_hits[s] = h
-    for t in prange(n):
-        i = order[t]
-        gx = 0.0
-        gy = 0.0
-        gz = 0.0
-        for b in range(tstart[t], tstart[t + 1]):
-            if hit_t[b]:
-                gx += pvt[b, 0]
-                gy += pvt[b, 1]
+                    dz = pos[j, 2] - pos[i, 2]
+                    r2 += dz * dz
+                if r2 >= d2lim or r2 == 0.0:
+                    continue
+                r = r2 ** 0.5
+                ex = dx / r
+                ey = dy / r
+                approach = (vel[i, 0] - vel[j, 0]) * ex + (vel[i, 1] - vel[j, 1]) * ey
+                ez = 0.0
                 if three:
-                    gz += pvt[b, 2]
-        for a in range(start[t], start[t + 1]):
-            if hit[a]:
-                gx -= pval[a, 0]
-                gy -= pval[a, 1]
-                if three:
-                    gz -= pval[a, 2]
-        dvel[i, 0] = gx
-        dvel[i, 1] = gy
-        if three:
-            dvel[i, 2] = gz
+                    ez = dz / r
+                    approach += (vel[i, 2] - vel[j, 2]) * ez
+                if approach > 0.0:
+                    jx = coef * approach * ex
+                    jy = coef * approach * ey
+                    acc[s, 0] -= jx
+                    acc[s, 1] -= jy
+                    tj = rank[j]
+                    in_strip = tj < hi
+                    if in_strip:
+                        acc[tj, 0] += jx
+                        acc[tj, 1] += jy
+                    if three:
+                        jz = coef * approach * ez
+                        acc[s, 2] -= jz
+                        if in_strip:
+                            acc[tj, 2] += jz
+                    h += 1
+            row_hits[s] = h
     hits = 0
     for s in range(n):
         hits += row_hits[s]
     dt = cfg.dt
-    for i in prange(n):
-        vel[i, 0] += dvel[i, 0]
-        vel[i, 1] += dvel[i, 1]
+    for t in prange(n):
+        i = order[t]
+        vel[i, 0] += acc[t, 0]
+        vel[i, 1] += acc[t, 1]
         if three:
-            vel[i, 2] += dvel[i, 2]
-        pos[i, 0] += dt * dvel[i, 0]
-        pos[i, 1] += dt * dvel[i, 1]
+            vel[i, 2] += acc[t, 2]
+        pos[i, 0] += dt * acc[t, 0]
+        pos[i, 1] += dt * acc[t, 1]
         if three:
-            pos[i, 2] += dt * dvel[i, 2]
+            pos[i, 2] += dt * acc[t, 2]
     return hits

@@ -182,100 +182,139 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
 # 2D ones, as in the serial functions; the pair arrays are then 6 wide (timestep.make_par_work).
 
 
-@njit(parallel=True, cache=True)
-def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, pvt, own, tstart, tpos):
-    """pair_forces in two threaded sweeps, the same numbers.
+@njit(cache=True)
+def strip_bounds(n, n_strips, strip):
+    """Ranks lo:hi of strip `strip` of n_strips (consecutive ranks in the list's cell order)."""
+    return n * strip // n_strips, n * (strip + 1) // n_strips
 
-    Sweep 1 (rows): each pair's terms into its transposed slot pvt[tpos[a]],
-    each row's own sums into own[i]. Sweep 2 (particles): the terms a
-    particle receives as the later particle of its pairs, in the serial
-    order, then its own sum: (0 - t_1 - t_2 ...) + own, as the serial
-    scatter adds them. In 3D slots 4 and 5 (of pvt, own and pair_sums) hold
-    the z terms (viscous, potential).
+
+@njit(parallel=True, cache=True)
+def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, tstart, tpart,
+                    n_strips):
+    """pair_forces on threads, the same numbers: the ranks (the list's cell order) cut
+    into strips, one a thread.
+
+    A particle receives its pairs' terms from earlier rows only (the half list
+    holds each pair in its earlier particle's row), and the serial sweep adds
+    them in row order, then the particle's own row: (0 - t_1 - t_2 ...) + own.
+    Within a strip that is the serial sweep itself, except that a term for a
+    particle of a later strip is left to that strip. Before its sweep, a strip
+    starts each of its particles with the terms from earlier strips' rows, the
+    first slots of its transposed list (neighbours.transpose_list: in row
+    order), recomputed from the slot's earlier particle by the row's own
+    expressions (the same bits). Only pairs across a strip boundary are
+    computed twice; the numbers do not depend on the strips. In 3D slots 4 and
+    5 of pair_sums hold the z terms (viscous, potential). The sums are made in
+    acc (c, 6) by rank, so that each strip writes its own block of memory (by
+    particle, strips interleave within cache lines), then copied to pair_sums.
     """
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     c_ff = cfg.c_ff
     three = cfg.dim == 3
-    for s in prange(n):
-        i = order[s]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        uxi = vel[i, 0]
-        uyi = vel[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        uzi = vel[i, 2] if three else 0.0
-        lap_x = 0.0
-        lap_y = 0.0
-        lap_z = 0.0
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        for a in range(start[s], start[s + 1]):
-            j = np.uint64(nbr[a])
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            r2 = dx * dx + dy * dy
-            dz = 0.0
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for t in range(lo, hi):  # terms from earlier strips' rows, in row order
+            j = order[t]
+            g0 = 0.0
+            g1 = 0.0
+            g2 = 0.0
+            g3 = 0.0
+            g4 = 0.0
+            g5 = 0.0
+            for b in range(tstart[t], tstart[t + 1]):
+                i = np.uint64(tpart[b])
+                if rank[i] >= lo:
+                    break
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                r2 = dx * dx + dy * dy
+                dz = 0.0
+                if three:
+                    dz = pos[i, 2] - pos[j, 2]
+                    r2 += dz * dz
+                inside = r2 < re2 and r2 > 0.0
+                r = r2 ** 0.5 if inside else re
+                inv_r = 1.0 / r
+                w = re * inv_r - 1.0
+                g0 -= w * (vel[j, 0] - vel[i, 0])
+                g1 -= w * (vel[j, 1] - vel[i, 1])
+                f = c_ff * (r - l0) * (r - re) * inv_r
+                g2 -= f * dx
+                g3 -= f * dy
+                if three:
+                    g4 -= w * (vel[j, 2] - vel[i, 2])
+                    g5 -= f * dz
+            acc[t, 0] = g0
+            acc[t, 1] = g1
+            acc[t, 2] = g2
+            acc[t, 3] = g3
             if three:
-                dz = zi - pos[j, 2]
-                r2 += dz * dz
-            inside = r2 < re2 and r2 > 0.0
-            r = r2 ** 0.5 if inside else re
-            inv_r = 1.0 / r
-            w = re * inv_r - 1.0
-            vx = w * (vel[j, 0] - uxi)
-            vy = w * (vel[j, 1] - uyi)
-            lap_x += vx
-            lap_y += vy
-            f = c_ff * (r - l0) * (r - re) * inv_r
-            fdx = f * dx
-            fdy = f * dy
-            fx += fdx
-            fy += fdy
-            b = tpos[a]
-            pvt[b, 0] = vx
-            pvt[b, 1] = vy
-            pvt[b, 2] = fdx
-            pvt[b, 3] = fdy
+                acc[t, 4] = g4
+                acc[t, 5] = g5
+        for s in range(lo, hi):
+            i = order[s]
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            uxi = vel[i, 0]
+            uyi = vel[i, 1]
+            zi = pos[i, 2] if three else 0.0
+            uzi = vel[i, 2] if three else 0.0
+            lap_x = 0.0
+            lap_y = 0.0
+            lap_z = 0.0
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            for a in range(start[s], start[s + 1]):
+                j = np.uint64(nbr[a])
+                dx = xi - pos[j, 0]
+                dy = yi - pos[j, 1]
+                r2 = dx * dx + dy * dy
+                dz = 0.0
+                if three:
+                    dz = zi - pos[j, 2]
+                    r2 += dz * dz
+                inside = r2 < re2 and r2 > 0.0
+                r = r2 ** 0.5 if inside else re
+                inv_r = 1.0 / r
+                w = re * inv_r - 1.0
+                vx = w * (vel[j, 0] - uxi)
+                vy = w * (vel[j, 1] - uyi)
+                lap_x += vx
+                lap_y += vy
+                f = c_ff * (r - l0) * (r - re) * inv_r
+                fdx = f * dx
+                fdy = f * dy
+                fx += fdx
+                fy += fdy
+                if three:
+                    vz = w * (vel[j, 2] - uzi)
+                    fdz = f * dz
+                    lap_z += vz
+                    fz += fdz
+                tj = rank[j]
+                if tj < hi:
+                    acc[tj, 0] -= vx
+                    acc[tj, 1] -= vy
+                    acc[tj, 2] -= fdx
+                    acc[tj, 3] -= fdy
+                    if three:
+                        acc[tj, 4] -= vz
+                        acc[tj, 5] -= fdz
+            acc[s, 0] += lap_x
+            acc[s, 1] += lap_y
+            acc[s, 2] += fx
+            acc[s, 3] += fy
             if three:
-                vz = w * (vel[j, 2] - uzi)
-                fdz = f * dz
-                lap_z += vz
-                fz += fdz
-                pvt[b, 4] = vz
-                pvt[b, 5] = fdz
-        own[i, 0] = lap_x
-        own[i, 1] = lap_y
-        own[i, 2] = fx
-        own[i, 3] = fy
-        if three:
-            own[i, 4] = lap_z
-            own[i, 5] = fz
+                acc[s, 4] += lap_z
+                acc[s, 5] += fz
+    w = pair_sums.shape[1]
     for t in prange(n):
         i = order[t]
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        g3 = 0.0
-        g4 = 0.0
-        g5 = 0.0
-        for b in range(tstart[t], tstart[t + 1]):
-            g0 -= pvt[b, 0]
-            g1 -= pvt[b, 1]
-            g2 -= pvt[b, 2]
-            g3 -= pvt[b, 3]
-            if three:
-                g4 -= pvt[b, 4]
-                g5 -= pvt[b, 5]
-        pair_sums[i, 0] = g0 + own[i, 0]
-        pair_sums[i, 1] = g1 + own[i, 1]
-        pair_sums[i, 2] = g2 + own[i, 2]
-        pair_sums[i, 3] = g3 + own[i, 3]
-        if three:
-            pair_sums[i, 4] = g4 + own[i, 4]
-            pair_sums[i, 5] = g5 + own[i, 5]
+        for c in range(w):
+            pair_sums[i, c] = acc[t, c]
 
 
 @njit(parallel=True, cache=True)

@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .clusters import _find
+from .forces import strip_bounds
 from .pressure import add_wall_push
 from .wall import table_lookup
 
@@ -39,45 +40,70 @@ SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, pval, pinv, inside_re, own, row_count, tstart, tpart):
-    """pressure.number_density in threaded sweeps, the same numbers and compact list.
+                       cstart, cnbr, pval, pinv, inside_re, row_count, acc, rank, tstart, tpart,
+                       n_strips):
+    """pressure.number_density on threads, the same numbers and compact list.
 
-    Sweep 1 (rows): each pair's w, 1/r and whether it interacts (inside_re,
-    kept for the gradient's sweeps), by list position, and each row's sum.
-    Sweep 2 (particles): the weights a particle receives as the later
-    particle of a pair, recomputed from its slots' earlier particles (tpart)
-    by the row's own expressions (the same bits), added in the serial order,
-    then its own row's sum; and its row of the compact list."""
+    Sweep 1, a strip of ranks a thread (forces.pair_forces_par says how): the
+    serial sweep within the strip, each particle started with the weights from
+    earlier strips' rows (recomputed from its first transposed slots by the
+    row's expressions, the same bits), a weight for a later strip's particle
+    left to that strip; each pair's w, 1/r and whether it interacts kept by
+    list position, and each row's count of interacting pairs. Sweep 2 (rows):
+    the compact list's rows at their serial offsets, and the wall term. The sums
+    are made in acc by rank (each strip its own block of memory)."""
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     three = cfg.dim == 3
-    for s in prange(n):
-        i = order[s]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        w_sum = 0.0
-        c = 0
-        for a in range(start[s], start[s + 1]):
-            j = np.uint64(nbr[a])
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            r2 = dx * dx + dy * dy
-            if three:
-                dz = pos[j, 2] - zi
-                r2 += dz * dz
-            inside = r2 < re2 and r2 > 0.0
-            r = r2 ** 0.5 if inside else re
-            inv_r = 1.0 / r
-            w = re * inv_r - 1.0
-            w_sum += w
-            pval[a, 0] = w
-            pinv[a] = inv_r
-            inside_re[a] = inside
-            c += inside
-        own[i, 0] = w_sum
-        row_count[s] = c
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for t in range(lo, hi):
+            j = order[t]
+            g = 0.0
+            for b in range(tstart[t], tstart[t + 1]):
+                i = np.uint64(tpart[b])
+                if rank[i] >= lo:
+                    break
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                r2 = dx * dx + dy * dy
+                if three:
+                    dz = pos[j, 2] - pos[i, 2]
+                    r2 += dz * dz
+                inside = r2 < re2 and r2 > 0.0
+                r = r2 ** 0.5 if inside else re
+                g += re * (1.0 / r) - 1.0
+            acc[t] = g
+        for s in range(lo, hi):
+            i = order[s]
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2] if three else 0.0
+            w_sum = 0.0
+            c = 0
+            for a in range(start[s], start[s + 1]):
+                j = np.uint64(nbr[a])
+                dx = pos[j, 0] - xi
+                dy = pos[j, 1] - yi
+                r2 = dx * dx + dy * dy
+                if three:
+                    dz = pos[j, 2] - zi
+                    r2 += dz * dz
+                inside = r2 < re2 and r2 > 0.0
+                r = r2 ** 0.5 if inside else re
+                inv_r = 1.0 / r
+                w = re * inv_r - 1.0
+                w_sum += w
+                tj = rank[j]
+                if tj < hi:
+                    acc[tj] += w
+                pval[a] = w
+                pinv[a] = inv_r
+                inside_re[a] = inside
+                c += inside
+            acc[s] += w_sum
+            row_count[s] = c
     m = 0
     for s in range(n):
         cstart[s] = m
@@ -85,22 +111,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
     cstart[n] = m
     for t in prange(n):
         j = order[t]
-        xj = pos[j, 0]
-        yj = pos[j, 1]
-        zj = pos[j, 2] if three else 0.0
-        g = 0.0
-        for b in range(tstart[t], tstart[t + 1]):
-            i = np.uint64(tpart[b])
-            dx = xj - pos[i, 0]
-            dy = yj - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            if three:
-                dz = zj - pos[i, 2]
-                r2 += dz * dz
-            inside = r2 < re2 and r2 > 0.0
-            r = r2 ** 0.5 if inside else re
-            g += re * (1.0 / r) - 1.0
-        v = g + own[j, 0]
+        v = acc[t]
         nd_fluid[j] = v
         if wall_on[j]:
             d = wall_d[j] / l0
@@ -111,7 +122,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         for a in range(start[t], start[t + 1]):
             if inside_re[a]:
                 cnbr[c] = nbr[a]
-                wpair[c, 0] = pval[a, 0]
+                wpair[c, 0] = pval[a]
                 wpair[c, 1] = pinv[a]
                 c += 1
 
@@ -480,20 +491,20 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
 
 @njit(parallel=True, cache=True)
 def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny,
-                wall_nz, wall_on, dvel, own, tstart, tpart):
-    """pressure.correct in threaded sweeps, the same numbers.
+                wall_nz, wall_on, dvel, grad, pmin, rank, tstart, tpart, n_strips):
+    """pressure.correct on threads, the same numbers.
 
-    Sweep 1 (rows of the step's compact list, as pressure.correct reads
-    them): each row's sums of P_j c_ij and c_ij into own[i], with
-    c_ij = (r_j - r_i) w / r^2 of each interacting pair. Sweep 2
-    (particles): what the particle receives as the later particle of a pair
-    (-P_i c_ij, -c_ij, the minimum with P_i), recomputed from its slots'
-    earlier particles (tpart) by the row's expressions at the positions of
-    number_density_par (1/r the same bits as the compact list's), then its
-    own row, in the serial order, into dvel; sweep 3 moves every particle by
-    dvel (sweep 2 reads the neighbours' positions). A slot interacts at r*
-    (0 < r < re, recomputed) exactly when its pair is in the compact list. In
-    3D (cfg.dim == 3) own's slots 4 and 5 hold the row's S_z and C_z.
+    Sweep 1, a strip of ranks a thread (forces.pair_forces_par says how): the
+    serial sweep of the step's compact list within the strip (S, C and the
+    minimum pressure, grad and pmin as in pressure.correct), each particle
+    started with what earlier strips' rows give it: -P_i c_ij, -c_ij and the
+    minimum with P_i, recomputed from its first transposed slots by the row's
+    expressions at the positions of number_density_par (a slot is in the
+    compact list exactly when 0 < r < re; its 1/r the same bits as the
+    list's). Sweep 2: the velocity change, eq. 13's push, and the move (after
+    every strip has read the positions). In 3D (cfg.dim == 3) grad's slots 4
+    and 5 hold S_z and C_z. grad and pmin are indexed by rank here (each strip
+    its own block of memory).
     """
     l0 = cfg.l0
     re = cfg.re_grad * l0
@@ -504,92 +515,113 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
     coef = -cfg.dt / cfg.rho * float(cfg.dim) / cfg.n0_grad
     h = cfg.h_wall * l0
     dt = cfg.dt
-    for s in prange(n):
-        i = order[s]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        for a in range(cstart[s], cstart[s + 1]):
-            inv_r = wpair[a, 1]
-            inside = inv_r > inv_re
-            inv_r = inv_r if inside else inv_re
-            j = np.uint64(cnbr[a])
-            pj = press[j]
-            f = (re * inv_r - 1.0) * inv_r * inv_r
-            ex = f * (pos[j, 0] - xi)
-            ey = f * (pos[j, 1] - yi)
-            sx += pj * ex
-            sy += pj * ey
-            cx += ex
-            cy += ey
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for t in range(lo, hi):
+            j = order[t]
+            xj = pos[j, 0]
+            yj = pos[j, 1]
+            zj = pos[j, 2] if three else 0.0
+            g0 = 0.0
+            g1 = 0.0
+            g2 = 0.0
+            g3 = 0.0
+            g4 = 0.0
+            g5 = 0.0
+            pm = press[j]
+            for b in range(tstart[t], tstart[t + 1]):
+                i = np.uint64(tpart[b])
+                if rank[i] >= lo:
+                    break
+                dx = xj - pos[i, 0]
+                dy = yj - pos[i, 1]
+                r2 = dx * dx + dy * dy
+                dz = 0.0
+                if three:
+                    dz = zj - pos[i, 2]
+                    r2 += dz * dz
+                if not (r2 < re_n2 and r2 > 0.0):
+                    continue
+                inv_r = 1.0 / r2 ** 0.5
+                inside = inv_r > inv_re
+                inv_r = inv_r if inside else inv_re
+                pi = press[i]
+                f = (re * inv_r - 1.0) * inv_r * inv_r
+                ex = f * dx
+                ey = f * dy
+                g0 -= pi * ex
+                g1 -= pi * ey
+                g2 -= ex
+                g3 -= ey
+                if three:
+                    ez = f * dz
+                    g4 -= pi * ez
+                    g5 -= ez
+                pm = min(pm, pi if inside else np.inf)
+            grad[t, 0] = g0
+            grad[t, 1] = g1
+            grad[t, 2] = g2
+            grad[t, 3] = g3
             if three:
-                ez = f * (pos[j, 2] - zi)
-                sz += pj * ez
-                cz += ez
-        own[i, 0] = sx
-        own[i, 1] = sy
-        own[i, 2] = cx
-        own[i, 3] = cy
-        if three:
-            own[i, 4] = sz
-            own[i, 5] = cz
-    for t in prange(n):
-        j = order[t]
-        xj = pos[j, 0]
-        yj = pos[j, 1]
-        zj = pos[j, 2] if three else 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        g3 = 0.0
-        g4 = 0.0
-        g5 = 0.0
-        pm = press[j]
-        for b in range(tstart[t], tstart[t + 1]):
-            i = np.uint64(tpart[b])
-            dx = xj - pos[i, 0]
-            dy = yj - pos[i, 1]
-            r2 = dx * dx + dy * dy
-            dz = 0.0
-            if three:
-                dz = zj - pos[i, 2]
-                r2 += dz * dz
-            if not (r2 < re_n2 and r2 > 0.0):
-                continue
-            inv_r = 1.0 / r2 ** 0.5
-            inside = inv_r > inv_re
-            inv_r = inv_r if inside else inv_re
+                grad[t, 4] = g4
+                grad[t, 5] = g5
+            pmin[t] = pm
+        for s in range(lo, hi):
+            i = order[s]
             pi = press[i]
-            f = (re * inv_r - 1.0) * inv_r * inv_r
-            ex = f * dx
-            ey = f * dy
-            g0 -= pi * ex
-            g1 -= pi * ey
-            g2 -= ex
-            g3 -= ey
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2] if three else 0.0
+            pmin_i = pmin[s]
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            cx = 0.0
+            cy = 0.0
+            cz = 0.0
+            for a in range(cstart[s], cstart[s + 1]):
+                inv_r = wpair[a, 1]
+                inside = inv_r > inv_re
+                inv_r = inv_r if inside else inv_re
+                j = np.uint64(cnbr[a])
+                pj = press[j]
+                f = (re * inv_r - 1.0) * inv_r * inv_r
+                ex = f * (pos[j, 0] - xi)
+                ey = f * (pos[j, 1] - yi)
+                sx += pj * ex
+                sy += pj * ey
+                cx += ex
+                cy += ey
+                ez = 0.0
+                if three:
+                    ez = f * (pos[j, 2] - zi)
+                    sz += pj * ez
+                    cz += ez
+                pmin_i = min(pmin_i, pj if inside else np.inf)
+                tj = rank[j]
+                if tj < hi:
+                    grad[tj, 0] -= pi * ex
+                    grad[tj, 1] -= pi * ey
+                    grad[tj, 2] -= ex
+                    grad[tj, 3] -= ey
+                    if three:
+                        grad[tj, 4] -= pi * ez
+                        grad[tj, 5] -= ez
+                    pmin[tj] = min(pmin[tj], pi if inside else np.inf)
+            grad[s, 0] += sx
+            grad[s, 1] += sy
+            grad[s, 2] += cx
+            grad[s, 3] += cy
             if three:
-                ez = f * dz
-                g4 -= pi * ez
-                g5 -= ez
-            pm = min(pm, pi if inside else np.inf)
-        for a in range(cstart[t], cstart[t + 1]):
-            pm = min(pm, press[cnbr[a]] if wpair[a, 1] > inv_re else np.inf)
-        g0 = g0 + own[j, 0]
-        g1 = g1 + own[j, 1]
-        g2 = g2 + own[j, 2]
-        g3 = g3 + own[j, 3]
-        dvel[j, 0] = coef * (g0 - pm * g2)
-        dvel[j, 1] = coef * (g1 - pm * g3)
+                grad[s, 4] += sz
+                grad[s, 5] += cz
+            pmin[s] = pmin_i
+    for t in prange(n):
+        i = order[t]
+        dvel[i, 0] = coef * (grad[t, 0] - pmin[t] * grad[t, 2])
+        dvel[i, 1] = coef * (grad[t, 1] - pmin[t] * grad[t, 3])
         if three:
-            g4 = g4 + own[j, 4]
-            g5 = g5 + own[j, 5]
-            dvel[j, 2] = coef * (g4 - pm * g5)
+            dvel[i, 2] = coef * (grad[t, 4] - pmin[t] * grad[t, 5])
     add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel)
     for i in prange(n):
         vel[i, 0] += dvel[i, 0]

@@ -149,7 +149,7 @@ class Simulation:
 
     def call_step_loop(self, serial_loop, par_loop, head, tail):
         """Run a compiled step loop, serial_loop(*head, lists, *tail) or its threaded
-        twin par_loop(*head, par_work, split_min, n_tasks, lists, par_pairs, *tail)
+        twin par_loop(*head, par_work, split_min, threads, lists, par_pairs, *tail)
         when use_threads(); keeps the grown arrays they return."""
         if not self.use_threads():
             self.lists = serial_loop(*head, self.lists, *tail)
@@ -157,10 +157,10 @@ class Simulation:
         from .pressure_par import SPLIT_MIN_ROWS
         k = set_threads(getattr(self, "set_threads_to", self.threads))
         if self.par_work is None:
-            self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
-                                                          self.lists.nbr.shape[0], self.cfg.dim)
+            self.par_work, self.par_pairs = make_par_work(self.pos.shape[0], self.lists.nbr.shape[0],
+                                                          self.cfg.dim)
         split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
-        self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), 4 * k,
+        self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), k,
                                               self.lists, self.par_pairs, *tail)
 
     def advance(self, n_steps):

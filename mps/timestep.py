@@ -419,8 +419,9 @@ ParWork = namedtuple(
     [
         "rank",          # (c) each particle's rank in the list's cell order (inverse of order)
         "tstart",        # (c + 1) slots of the transposed list per rank (neighbours.transpose_list)
-        "own",           # (c, 2 d) a particle's sums over its own list row, before its slots' terms
         "row_count",     # (c + 1) per row: compact pairs (number density), or collisions
+        "acc",           # (c, 2 d) the pair sweeps' sums by rank (forces.pair_forces_par)
+        "acc1",          # (c) the number density's sums by rank
         "lab",           # (c) body number at each union-find root, then rows seen per body
         "comp_of",       # (c) the body of each Poisson row
         "comp_size",     # (c) rows per body
@@ -444,10 +445,9 @@ ParWork = namedtuple(
 ParPairs = namedtuple(
     "ParPairs",
     [
-        "pval",   # (m, 2 d) pair terms by list position (d = dim: 4 wide in 2D, 6 in 3D)
-        "pvt",    # (m, 2 d) pair terms by transposed slot
+        "pval",   # (m) each pair's weight w by list position (number density)
         "pinv",   # (m) 1/r of each pair
-        "flags",  # (3, m) bool: [0] interacting at r*, [1] collision, by position; [2] collision by slot
+        "inside", # (m) bool: the pair interacts at r* (number density)
         "pint",   # (4, m) int: each pair's transposed slot; the renumbered upper triangle's
                   # columns and the separators' sources (build_pieces); each slot's earlier
                   # particle (neighbours.transpose_list's tpart)
@@ -458,10 +458,11 @@ ParPairs = namedtuple(
 
 def make_par_work(capacity, m, dim=2):
     c = int(capacity)
-    w = 2 * int(dim)  # the pair terms' width: the z slots 4, 5 after the 2D layout in 3D
+    w = 2 * int(dim)  # the pair sums' width, as Work.pair_sums: the z slots 4, 5 in 3D
     f = np.zeros
     pw = ParWork(
-        rank=f(c, np.int64), tstart=f(c + 1, np.int64), own=f((c, w)), row_count=f(c + 1, np.int64),
+        rank=f(c, np.int64), tstart=f(c + 1, np.int64), row_count=f(c + 1, np.int64),
+        acc=f((c, w)), acc1=f(c),
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
         comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), perm=f(c, np.int64),
         new_of=f(c, np.int64), pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64),
@@ -469,8 +470,8 @@ def make_par_work(capacity, m, dim=2):
         g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
         list_version=f(1, np.int64) - 1,
     )
-    return pw, ParPairs(pval=f((m, w)), pvt=f((m, w)), pinv=f(m), flags=f((3, m), np.bool_),
-                        pint=f((4, m), np.int64), pfl=f((2, m)))
+    return pw, ParPairs(pval=f(m), pinv=f(m), inside=f(m, np.bool_), pint=f((4, m), np.int64),
+                        pfl=f((2, m)))
 
 
 @njit(cache=True)
@@ -482,10 +483,8 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
         nbr = lists.nbr
         m = nbr.shape[0]
         if pairs.pval.shape[0] < m:
-            w = pairs.pval.shape[1]
-            pairs = ParPairs(np.empty((m, w)), np.empty((m, w)), np.empty(m),
-                             np.empty((3, m), dtype=np.bool_), np.empty((4, m), dtype=np.int64),
-                             np.empty((2, m)))
+            pairs = ParPairs(np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_),
+                             np.empty((4, m), dtype=np.int64), np.empty((2, m)))
         transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
         pw.list_version[0] = ws.counters[C_REBUILDS]
     return lists, pairs
@@ -516,9 +515,12 @@ def _guard(cfg, pos, vel, press, n, ws):
 
 
 @njit(cache=True)
-def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, lists,
+def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, threads, lists,
              pairs):
-    """`step` on threads. Returns (status, lists, pairs)."""
+    """`step` on threads (threads: numba's thread count, set by the caller). Returns
+    (status, lists, pairs). The pair sweeps take a strip of particles a thread, the CG
+    about four tasks a thread (for balance); neither changes the numbers."""
+    n_strips = threads
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
@@ -527,8 +529,8 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pint = pairs.pint
-    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pairs.pvt, pw.own,
-                    pw.tstart, pint[0])
+    pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pw.acc, pw.rank,
+                    pw.tstart, pint[3], n_strips)
     t = _tick(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz,
                            ws.wall_on, z_tab, fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
@@ -537,34 +539,33 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     nbr = lists.nbr
     wpair = lists.wpair
     pval = pairs.pval
-    pvt = pairs.pvt
     pinv = pairs.pinv
-    flags = pairs.flags
     pint = pairs.pint
     t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
-        ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr, ws.dvel,
-                                                 pval, pvt, flags[1], flags[2], pw.row_count,
-                                                 pw.tstart, pint[0])
+        ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr,
+                                                 pw.row_count, pw.acc, pw.rank, pw.tstart, pint[3],
+                                                 n_strips)
     t = _tick(pf, tm, T_COLLISION, t)
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, flags[0], pw.own,
-                       pw.row_count, pw.tstart, pint[3])
+                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, pairs.inside, pw.row_count,
+                       pw.acc1, pw.rank, pw.tstart, pint[3], n_strips)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent, pw,
-                            pairs, split_min, n_tasks)
+                            pairs, split_min, 4 * threads)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs
     correct_par(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
-                ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, pw.own, pw.tstart, pint[3])
+                ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin, pw.rank, pw.tstart,
+                pint[3], n_strips)
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
@@ -572,20 +573,20 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
 
 
 @njit(cache=True)
-def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks,
+def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, threads,
                      lists, pairs):
     """counted_step with step_par (and its retry in sub-steps). Returns (ok, lists, pairs)."""
     if cfg.step_retries > 0:
         save_state(pos, vel, press, ws, n)
     status, lists, pairs = step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
-                                    split_min, n_tasks, lists, pairs)
+                                    split_min, threads, lists, pairs)
     retake, status = begin_retry(cfg, status, ws.counters)
     if retake:  # as counted_step's, by the threaded step
         for h in range(1, cfg.step_retries + 1):
             sub = retake_config(cfg, h, pos, vel, press, ws, n)
             for _ in range(2 ** h):
                 status, lists, pairs = step_par(sub, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
-                                                pw, split_min, n_tasks, lists, pairs)
+                                                pw, split_min, threads, lists, pairs)
                 if status != STATUS_OK:
                     break
             if status == STATUS_OK:
@@ -599,12 +600,12 @@ def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
 
 
 @njit(cache=True)
-def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, n_tasks, lists,
+def advance_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, threads, lists,
                 pairs, n_steps):
     """advance with step_par. Returns (lists, pairs)."""
     for _ in range(n_steps):
         ok, lists, pairs = counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
-                                            split_min, n_tasks, lists, pairs)
+                                            split_min, threads, lists, pairs)
         if not ok:
             break
     return lists, pairs

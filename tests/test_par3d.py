@@ -57,13 +57,79 @@ def test_threaded_3d_step_equals_serial(tmp_path):
     assert "PAR3D-OK" in out.stdout
 
 
-def test_par_work_widths_follow_the_dimension():
-    """The threaded step's pair arrays: 4 wide in 2D (as before), 6 in 3D (the z slots)."""
-    for dim, w in ((2, 4), (3, 6)):
-        pw, pairs = make_par_work(10, 50, dim)
-        assert pw.own.shape == (10, w) and pairs.pval.shape == pairs.pvt.shape == (50, w)
-    pw, pairs = make_par_work(10, 50)
-    assert pw.own.shape[1] == 4 and pairs.pvt.shape[1] == 4 and np.all(pw.list_version == -1)
+def _sphere(dim):
+    from mps.api import make_params
+    from mps.scenes.droplet import droplet_positions, droplet_positions_3d
+    from mps.simulation import Simulation
+    from mps.wall import flat_wall, plane_wall
+    if dim == 3:
+        p = make_params(0.8, 20.0, dim=3)
+        return Simulation(p, droplet_positions_3d(p.l0_m), plane_wall())
+    p = make_params(0.3, 15.0)
+    return Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+
+
+def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
+    """The threaded pair sweeps cut the ranks into strips (one a thread in the step); any
+    count of strips gives the serial sweep's numbers to the bit, in 2D and 3D. Run here on
+    one thread: the strips then run one after the other, which changes nothing."""
+    from mps import collision, forces, pressure, pressure_par
+    from mps.neighbours import transpose_list
+    for dim in (2, 3):
+        sim = _sphere(dim)
+        sim.advance(30)  # a droplet in motion: collisions, a compact list, pressures
+        ws, cfg, n = sim.work, sim.cfg, sim.n
+        nbr = sim.lists.nbr
+        order, start = ws.order, ws.start
+        pos, vel = sim.pos, sim.vel
+        press = np.abs(np.random.default_rng(1).normal(size=pos.shape[0])) * 10.0
+        pw, pairs = make_par_work(pos.shape[0], nbr.shape[0], dim)
+        assert pw.acc.shape[1] == ws.pair_sums.shape[1] == 2 * dim
+        transpose_list(n, order, start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
+        tpart = pairs.pint[3]
+        w = ws.pair_sums.shape[1]
+        ref = np.zeros((pos.shape[0], w))
+        forces.pair_forces(cfg, pos, vel, n, order, start, nbr, ref)
+        # collisions at 0.5 l0 are rare in a calm droplet: test the sweep at 0.95 l0
+        cc = cfg._replace(collision_distance=0.95)
+        pv0, vv0 = pos.copy(), vel.copy()
+        hits_ref = collision.collide(cc, pv0, vv0, n, order, start, nbr, np.zeros_like(vel))
+        assert hits_ref > 10
+        nd_r, ndf_r = np.zeros(pos.shape[0]), np.zeros(pos.shape[0])
+        m_list = nbr.shape[0]
+        wp_r, cs_r, cn_r = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
+        pressure.number_density(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on, sim.z_tab, nd_r,
+                                ndf_r, wp_r, cs_r, cn_r)
+        m = cs_r[n]
+        pc_r, vc_r = pos.copy(), vel.copy()
+        dvc = np.zeros_like(vel)
+        pressure.correct(cfg, pc_r, vc_r, n, order, cs_r, cn_r, wp_r, press, ws.wall_d, ws.wall_nx,
+                         ws.wall_ny, ws.wall_nz, ws.wall_on, dvc, np.zeros((pos.shape[0], w)),
+                         np.zeros(pos.shape[0]))
+        for n_strips in (1, 2, 3, 7):
+            got = np.zeros((pos.shape[0], w))
+            forces.pair_forces_par(cfg, pos, vel, n, order, start, nbr, got, pw.acc, pw.rank, pw.tstart,
+                                   tpart, n_strips)
+            assert np.array_equal(got[:n], ref[:n])
+            pv1, vv1 = pos.copy(), vel.copy()
+            hits = collision.collide_par(cc, pv1, vv1, n, order, start, nbr, pw.row_count, pw.acc,
+                                         pw.rank, pw.tstart, tpart, n_strips)
+            assert hits == hits_ref and np.array_equal(pv1, pv0) and np.array_equal(vv1, vv0)
+            nd, ndf = np.zeros(pos.shape[0]), np.zeros(pos.shape[0])
+            wp, cs, cn = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
+            pressure_par.number_density_par(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on,
+                                            sim.z_tab, nd, ndf, wp, cs, cn, pairs.pval, pairs.pinv,
+                                            pairs.inside, pw.row_count, pw.acc1, pw.rank,
+                                            pw.tstart, tpart, n_strips)
+            assert np.array_equal(nd[:n], nd_r[:n]) and np.array_equal(ndf[:n], ndf_r[:n])
+            assert np.array_equal(cs, cs_r) and np.array_equal(cn[:m], cn_r[:m])
+            assert np.array_equal(wp[:m], wp_r[:m])
+            pc, vc = pos.copy(), vel.copy()
+            pressure_par.correct_par(cfg, pc, vc, n, order, cs, cn, wp, press, ws.wall_d, ws.wall_nx,
+                                     ws.wall_ny, ws.wall_nz, ws.wall_on, np.zeros_like(vel),
+                                     np.zeros((pos.shape[0], w)), np.zeros(pos.shape[0]), pw.rank,
+                                     pw.tstart, tpart, n_strips)
+            assert np.array_equal(pc, pc_r) and np.array_equal(vc, vc_r)
 
 
 def test_bench_scaling_3d_runs(capsys):

@@ -332,14 +332,14 @@ def advance_flow(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, lis
 
 @njit(cache=True)
 def advance_flow_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n_arr, ws, pw, split_min,
-                     n_tasks, lists, pairs, n_steps, fl):
+                     threads, lists, pairs, n_steps, fl):
     """advance_flow with the threaded step (timestep.step_par): the same loop. A list
     rebuilt for the crossings' clusters is transposed by the next step (list version).
     Returns (lists, pairs)."""
     for _ in range(n_steps):
         n = before_step(pos, vel, press, n_arr, ws, fl)
         ok, lists, pairs = counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws,
-                                            pw, split_min, n_tasks, lists, pairs)
+                                            pw, split_min, threads, lists, pairs)
         if not ok:
             break
         lists = after_step(cfg, pos, vel, press, n, n_arr, ws, lists, fl)
