@@ -127,7 +127,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 c += 1
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, n_tasks_target, lab,
                  comp_of, comp_size, comp_seen, piece_of, perm, new_of, pstart, task_start, cnt,
                  n_start, n_mid, n_col, n_val, g_start, g_src, g_val):
@@ -220,39 +220,57 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
         perm[m] = k
         new_of[k] = m
         comp_seen[p] = m + 1
-    # the renumbered upper triangle: per new row, entries in its part, then to a separator
-    for m in range(n_rows + 1):
-        n_mid[m] = 0  # count within the part
-        cnt[m] = 0    # count to a separator (main rows), or from main rows (separator rows)
-    for k in range(n_rows):
+    # the renumbered upper triangle: per new row, entries in its part, then to a separator.
+    # A row's entries in its part are its own (in order) and are counted and copied on
+    # threads; the few across a cut (a main row and its separator's) on this thread.
+    for m in prange(n_rows + 1):
+        cnt[m] = 0    # count to a separator (main rows)
+    for k in prange(n_rows):
         mk = new_of[k]
-        for a in range(u_start[k], u_start[k + 1]):
-            mj = new_of[u_col[a]]
-            if piece_of[k] == piece_of[u_col[a]]:
-                n_mid[mk] += 1
-            else:  # a main row and a separator row: the entry is the main row's
-                lo = min(mk, mj)
-                cnt[lo] += 1
+        if comp_size[comp_of[k]] < split_min:
+            n_mid[mk] = u_start[k + 1] - u_start[k]
+        else:
+            c = 0
+            for a in range(u_start[k], u_start[k + 1]):
+                c += piece_of[k] == piece_of[u_col[a]]
+            n_mid[mk] = c
+    n_mid[n_rows] = 0
+    for k in range(n_rows):
+        if comp_size[comp_of[k]] >= split_min:
+            mk = new_of[k]
+            for a in range(u_start[k], u_start[k + 1]):
+                if piece_of[k] != piece_of[u_col[a]]:  # the entry is the main row's
+                    cnt[min(mk, new_of[u_col[a]])] += 1
     n_start[0] = 0
     for m in range(n_rows):
         n_start[m + 1] = n_start[m] + n_mid[m] + cnt[m]
-        n_mid[m] = n_start[m]   # fill cursor within the part
         cnt[m] = n_start[m + 1] - cnt[m]  # fill cursor of the cross entries
-    for k in range(n_rows):
+    for k in prange(n_rows):
         mk = new_of[k]
-        for a in range(u_start[k], u_start[k + 1]):
-            mj = new_of[u_col[a]]
-            if piece_of[k] == piece_of[u_col[a]]:
-                b = n_mid[mk]
-                n_col[b] = mj
+        b = n_start[mk]
+        if comp_size[comp_of[k]] < split_min:
+            for a in range(u_start[k], u_start[k + 1]):
+                n_col[b] = new_of[u_col[a]]
                 n_val[b] = u_val[a]
-                n_mid[mk] = b + 1
-            else:
-                lo = min(mk, mj)
-                b = cnt[lo]
-                n_col[b] = max(mk, mj)
-                n_val[b] = u_val[a]
-                cnt[lo] = b + 1
+                b += 1
+        else:
+            for a in range(u_start[k], u_start[k + 1]):
+                if piece_of[k] == piece_of[u_col[a]]:
+                    n_col[b] = new_of[u_col[a]]
+                    n_val[b] = u_val[a]
+                    b += 1
+        n_mid[mk] = b
+    for k in range(n_rows):
+        if comp_size[comp_of[k]] >= split_min:
+            mk = new_of[k]
+            for a in range(u_start[k], u_start[k + 1]):
+                if piece_of[k] != piece_of[u_col[a]]:
+                    mj = new_of[u_col[a]]
+                    lo = min(mk, mj)
+                    b = cnt[lo]
+                    n_col[b] = max(mk, mj)
+                    n_val[b] = u_val[a]
+                    cnt[lo] = b + 1
     # n_mid is now each row's end of the in-part entries (fill cursor); g: cross entries by
     # their separator row, in main-row order
     for m in range(n_rows + 1):

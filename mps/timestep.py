@@ -41,13 +41,17 @@ from .pressure import (
 from .pressure_par import correct_par, number_density_par, solve_pressure_par
 from .roughness import assign_size_friction, constant_table
 
-# The threaded step meets its threads at a barrier some 150 times a step (3 per CG
+# The threaded step meets its threads at a barrier some 100 times a step (2 per CG
 # iteration). OpenMP's default lets a waiting thread spin for about 300,000 turns:
 # on a host whose other core is busy with another job that spinning holds the core
 # the late thread needs, and a barrier took 7 ms instead of 20 us (measured here,
-# load 4.7 on 2 cores). A short spin, then sleep: 17-26 us there, ~10 us when idle.
-# Set before numba starts its OpenMP pool (at the first threaded call).
-os.environ.setdefault("GOMP_SPINCOUNT", "10000")
+# load 4.7 on 2 cores). Too short a spin and an idle host pays instead: with 10,000
+# turns the worker fell asleep in the CG's serial stretches (15-25 us) and each
+# wake-up cost about 80 us (the x, r update: 83 us against 5 us with 30,000, one
+# 10^4-row CG, README "Threads"). 30,000: awake through those stretches, and a
+# tenth of the default's spin on a busy host. Set before numba starts its OpenMP
+# pool (at the first threaded call).
+os.environ.setdefault("GOMP_SPINCOUNT", "30000")
 
 # Scalars the compiled code needs, SI units (lengths relative to l0 are marked).
 Config = namedtuple(
