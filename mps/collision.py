@@ -10,7 +10,7 @@ position moves by dt times its velocity change, as in the textbook code.
 import numpy as np
 from numba import njit, prange
 
-from .forces import strip_bounds
+from .neighbours import strip_bounds
 
 
 @njit(cache=True)
@@ -73,11 +73,11 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
 
 
 @njit(parallel=True, cache=True)
-def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, tstart, tpart, n_strips):
+def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, bstart, bsrc, n_strips):
     """collide on threads, the same numbers: a strip of ranks a thread
     (forces.pair_forces_par says how). Within its strip a thread runs the
     serial sweep, each particle started with the impulses it receives from
-    earlier strips' rows (its first transposed slots, recomputed by the row's
+    earlier strips' rows (its boundary pairs, recomputed by the row's
     expressions), an impulse for a later strip's particle left to that strip;
     the velocities and positions change after every strip is done, as in
     collide. The changes are summed in acc by rank (each strip its own block of
@@ -94,10 +94,8 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, tstart
             gx = 0.0
             gy = 0.0
             gz = 0.0
-            for b in range(tstart[t], tstart[t + 1]):
-                i = np.uint64(tpart[b])
-                if rank[i] >= lo:
-                    break
+            for b in range(bstart[t], bstart[t + 1]):
+                i = np.uint64(bsrc[b])
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
                 r2 = dx * dx + dy * dy

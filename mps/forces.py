@@ -9,6 +9,7 @@ friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 import numpy as np
 from numba import njit, prange
 
+from .neighbours import strip_bounds
 from .wall import nearest_plane, nearest_wall, table_lookup
 
 
@@ -182,14 +183,8 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
 # 2D ones, as in the serial functions; the pair arrays are then 6 wide (timestep.make_par_work).
 
 
-@njit(cache=True)
-def strip_bounds(n, n_strips, strip):
-    """Ranks lo:hi of strip `strip` of n_strips (consecutive ranks in the list's cell order)."""
-    return n * strip // n_strips, n * (strip + 1) // n_strips
-
-
 @njit(parallel=True, cache=True)
-def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, tstart, tpart,
+def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, bstart, bsrc,
                     n_strips):
     """pair_forces on threads, the same numbers: the ranks (the list's cell order) cut
     into strips, one a thread.
@@ -199,9 +194,9 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, t
     them in row order, then the particle's own row: (0 - t_1 - t_2 ...) + own.
     Within a strip that is the serial sweep itself, except that a term for a
     particle of a later strip is left to that strip. Before its sweep, a strip
-    starts each of its particles with the terms from earlier strips' rows, the
-    first slots of its transposed list (neighbours.transpose_list: in row
-    order), recomputed from the slot's earlier particle by the row's own
+    starts each of its particles with the terms from earlier strips' rows, its
+    boundary pairs (neighbours.boundary_list, built for these n_strips: in row
+    order), recomputed from the pair's earlier particle by the row's own
     expressions (the same bits). Only pairs across a strip boundary are
     computed twice; the numbers do not depend on the strips. In 3D slots 4 and
     5 of pair_sums hold the z terms (viscous, potential). The sums are made in
@@ -223,10 +218,8 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, t
             g3 = 0.0
             g4 = 0.0
             g5 = 0.0
-            for b in range(tstart[t], tstart[t + 1]):
-                i = np.uint64(tpart[b])
-                if rank[i] >= lo:
-                    break
+            for b in range(bstart[t], bstart[t + 1]):
+                i = np.uint64(bsrc[b])
                 dx = pos[i, 0] - pos[j, 0]
                 dy = pos[i, 1] - pos[j, 1]
                 r2 = dx * dx + dy * dy

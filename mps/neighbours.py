@@ -26,7 +26,7 @@ for a in range(start[s], start[s + 1]): j = nbr[a].
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -196,36 +196,56 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
 
 
 @njit(cache=True)
-def transpose_list(n, order, start, nbr, rank, tstart, tpos, tpart):
-    """The half list seen from its second particle, for the threaded step.
+def strip_bounds(n, n_strips, strip):
+    """Ranks lo:hi of strip `strip` of n_strips (consecutive ranks in the list's cell order)."""
+    return n * strip // n_strips, n * (strip + 1) // n_strips
 
-    The pairs whose later particle is order[t] get the slots
-    tstart[t]:tstart[t+1] of a second, transposed list, in increasing list
-    position a (the order in which the serial sweep adds them to that
-    particle); tpos[a] is pair a's slot there, tpart[b] the pair's earlier
-    particle (the row's). A threaded sweep writes each pair's terms for the
-    later particle into its slot, then every particle reads its slots in
-    order: the serial sums, with no two threads writing the same particle;
-    or a particle recomputes its slots' terms from tpart (the same
-    expressions, the same bits), which writes nothing scattered. Built once
-    per list build.
+
+@njit(parallel=True, cache=True)
+def boundary_list(n, order, start, nbr, n_strips, rank, bstart, bsrc, row_cross):
+    """The pairs across strip boundaries, seen from their later particle, for the
+    threaded pair sweeps (forces.pair_forces_par).
+
+    The ranks are cut into n_strips strips (strip_bounds). A pair whose later
+    particle lies in a later strip than its row is a boundary pair; the
+    boundary pairs of the particle of rank t are bsrc[bstart[t]:bstart[t+1]],
+    their earlier particles in increasing row order (the order in which the
+    serial sweep adds them). rank[i] is particle i's rank; row_cross (n) a
+    work array. Built once per list build (and for another strip count):
+    rows are scanned on threads, the few boundary pairs gathered on this one.
     """
-    for s in range(n):
+    for s in prange(n):
         rank[order[s]] = s
-    for t in range(n + 1):
-        tstart[t] = 0
-    for a in range(start[n]):
-        tstart[rank[nbr[a]] + 1] += 1
+    for s in prange(n + 1):
+        bstart[s] = 0
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for s in range(lo, hi):
+            c = 0
+            for a in range(start[s], start[s + 1]):
+                c += rank[nbr[a]] >= hi
+            row_cross[s] = c
+    for strip in range(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for s in range(lo, hi):
+            if row_cross[s] > 0:
+                for a in range(start[s], start[s + 1]):
+                    t = rank[nbr[a]]
+                    if t >= hi:
+                        bstart[t + 1] += 1
     for t in range(n):
-        tstart[t + 1] += tstart[t]
-    for s in range(n):  # in increasing a: each particle's slots fill in serial order
-        i = order[s]
-        for a in range(start[s], start[s + 1]):
-            t = rank[nbr[a]]
-            b = tstart[t]
-            tpos[a] = b
-            tpart[b] = i
-            tstart[t] += 1
+        bstart[t + 1] += bstart[t]
+    for strip in range(n_strips):  # rows in increasing order: each particle's sources in row order
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for s in range(lo, hi):
+            if row_cross[s] > 0:
+                i = order[s]
+                for a in range(start[s], start[s + 1]):
+                    t = rank[nbr[a]]
+                    if t >= hi:
+                        b = bstart[t]
+                        bsrc[b] = i
+                        bstart[t] = b + 1
     for t in range(n, 0, -1):  # the fill advanced every start by its count: shift back
-        tstart[t] = tstart[t - 1]
-    tstart[0] = 0
+        bstart[t] = bstart[t - 1]
+    bstart[0] = 0

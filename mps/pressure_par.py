@@ -2,9 +2,9 @@
 
 The same operators as mps/pressure.py, in sweeps that threads can share
 (timestep.step_par uses them when a run asks for threads and is large
-enough). Pair sums are gathered per particle through the transposed list
-(neighbours.transpose_list) in the serial order, so number density, free
-surface, matrix and gradient are bit for bit those of the serial step.
+enough). The pair sweeps run in strips of particles (forces.pair_forces_par),
+each the serial sweep, so number density, free surface, matrix and gradient
+are bit for bit those of the serial step.
 
 The conjugate gradient's SSOR sweeps run down and up the rows in order,
 which no two threads can share within one connected body. Different
@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit, prange
 
 from .clusters import _find
-from .forces import strip_bounds
+from .neighbours import strip_bounds
 from .pressure import add_wall_push
 from .wall import table_lookup
 
@@ -40,13 +40,13 @@ SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, pval, pinv, inside_re, row_count, acc, rank, tstart, tpart,
+                       cstart, cnbr, pval, pinv, inside_re, row_count, acc, rank, bstart, bsrc,
                        n_strips):
     """pressure.number_density on threads, the same numbers and compact list.
 
     Sweep 1, a strip of ranks a thread (forces.pair_forces_par says how): the
     serial sweep within the strip, each particle started with the weights from
-    earlier strips' rows (recomputed from its first transposed slots by the
+    earlier strips' rows (recomputed from its boundary pairs by the
     row's expressions, the same bits), a weight for a later strip's particle
     left to that strip; each pair's w, 1/r and whether it interacts kept by
     list position, and each row's count of interacting pairs. Sweep 2 (rows):
@@ -61,10 +61,8 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         for t in range(lo, hi):
             j = order[t]
             g = 0.0
-            for b in range(tstart[t], tstart[t + 1]):
-                i = np.uint64(tpart[b])
-                if rank[i] >= lo:
-                    break
+            for b in range(bstart[t], bstart[t + 1]):
+                i = np.uint64(bsrc[b])
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
                 r2 = dx * dx + dy * dy
@@ -509,14 +507,14 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
 
 @njit(parallel=True, cache=True)
 def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny,
-                wall_nz, wall_on, dvel, grad, pmin, rank, tstart, tpart, n_strips):
+                wall_nz, wall_on, dvel, grad, pmin, rank, bstart, bsrc, n_strips):
     """pressure.correct on threads, the same numbers.
 
     Sweep 1, a strip of ranks a thread (forces.pair_forces_par says how): the
     serial sweep of the step's compact list within the strip (S, C and the
     minimum pressure, grad and pmin as in pressure.correct), each particle
     started with what earlier strips' rows give it: -P_i c_ij, -c_ij and the
-    minimum with P_i, recomputed from its first transposed slots by the row's
+    minimum with P_i, recomputed from its boundary pairs by the row's
     expressions at the positions of number_density_par (a slot is in the
     compact list exactly when 0 < r < re; its 1/r the same bits as the
     list's). Sweep 2: the velocity change, eq. 13's push, and the move (after
@@ -547,10 +545,8 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
             g4 = 0.0
             g5 = 0.0
             pm = press[j]
-            for b in range(tstart[t], tstart[t + 1]):
-                i = np.uint64(tpart[b])
-                if rank[i] >= lo:
-                    break
+            for b in range(bstart[t], bstart[t + 1]):
+                i = np.uint64(bsrc[b])
                 dx = xj - pos[i, 0]
                 dy = yj - pos[i, 1]
                 r2 = dx * dx + dy * dy

@@ -28,7 +28,7 @@ from .forces import (
     wall_geometry,
 )
 from .multilevel import make_ml_work, ml_fits
-from .neighbours import build_list, needs_rebuild, transpose_list
+from .neighbours import boundary_list, build_list, needs_rebuild
 from .pressure import (
     PoissonSystem,
     correct,
@@ -422,7 +422,8 @@ ParWork = namedtuple(
     "ParWork",
     [
         "rank",          # (c) each particle's rank in the list's cell order (inverse of order)
-        "tstart",        # (c + 1) slots of the transposed list per rank (neighbours.transpose_list)
+        "bstart",        # (c + 1) boundary pairs per rank (neighbours.boundary_list)
+        "row_cross",     # (c + 1) boundary pairs per row (neighbours.boundary_list)
         "row_count",     # (c + 1) per row: compact pairs (number density), or collisions
         "acc",           # (c, 2 d) the pair sweeps' sums by rank (forces.pair_forces_par)
         "acc1",          # (c) the number density's sums by rank
@@ -441,7 +442,7 @@ ParWork = namedtuple(
         "g_start",       # (c + 1) per separator row: its entries from main rows
         "vec",           # (2, c) the CG's start/answer and (Dt + L)^-1 q, by new row
         "terms",         # (2, c) terms of the CG's dot products by old row, summed in order
-        "list_version",  # (1) the rebuild count the transposed list was made for
+        "list_version",  # (2) the rebuild count and the strip count the boundary pairs are for
     ],
 )
 
@@ -452,9 +453,9 @@ ParPairs = namedtuple(
         "pval",   # (m) each pair's weight w by list position (number density)
         "pinv",   # (m) 1/r of each pair
         "inside", # (m) bool: the pair interacts at r* (number density)
-        "pint",   # (4, m) int: each pair's transposed slot; the renumbered upper triangle's
-                  # columns and the separators' sources (build_pieces); each slot's earlier
-                  # particle (neighbours.transpose_list's tpart)
+        "pint",   # (3, m) int: the boundary pairs' earlier particles (neighbours.boundary_list);
+                  # the renumbered upper triangle's columns and the separators' sources
+                  # (pressure_par.build_pieces)
         "pfl",    # (2, m) the renumbered upper triangle's values and the separators' (build_pieces)
     ],
 )
@@ -465,32 +466,36 @@ def make_par_work(capacity, m, dim=2):
     w = 2 * int(dim)  # the pair sums' width, as Work.pair_sums: the z slots 4, 5 in 3D
     f = np.zeros
     pw = ParWork(
-        rank=f(c, np.int64), tstart=f(c + 1, np.int64), row_count=f(c + 1, np.int64),
+        rank=f(c, np.int64), bstart=f(c + 1, np.int64), row_cross=f(c + 1, np.int64),
+        row_count=f(c + 1, np.int64),
         acc=f((c, w)), acc1=f(c),
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
         comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), perm=f(c, np.int64),
         new_of=f(c, np.int64), pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64),
         cnt=f(c + 1, np.int64), n_start=f(c + 1, np.int64), n_mid=f(c + 1, np.int64),
         g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
-        list_version=f(1, np.int64) - 1,
+        list_version=f(2, np.int64) - 1,
     )
-    return pw, ParPairs(pval=f(m), pinv=f(m), inside=f(m, np.bool_), pint=f((4, m), np.int64),
+    return pw, ParPairs(pval=f(m), pinv=f(m), inside=f(m, np.bool_), pint=f((3, m), np.int64),
                         pfl=f((2, m)))
 
 
 @njit(cache=True)
-def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs):
-    """_ensure_list, and the transposed list whenever the list is new (also after a
-    build elsewhere, e.g. in the droplet's observables). Returns (lists, pairs)."""
+def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips):
+    """_ensure_list, and the boundary pairs of n_strips strips whenever the list is new
+    (also after a build elsewhere, e.g. in the droplet's observables) or the strips
+    change. Returns (lists, pairs)."""
     lists = _ensure_list(cfg, pos, n, ws, lists)
-    if pw.list_version[0] != ws.counters[C_REBUILDS]:
+    if pw.list_version[0] != ws.counters[C_REBUILDS] or pw.list_version[1] != n_strips:
         nbr = lists.nbr
         m = nbr.shape[0]
         if pairs.pval.shape[0] < m:
             pairs = ParPairs(np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_),
-                             np.empty((4, m), dtype=np.int64), np.empty((2, m)))
-        transpose_list(n, ws.order, ws.start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
+                             np.empty((3, m), dtype=np.int64), np.empty((2, m)))
+        boundary_list(n, ws.order, ws.start, nbr, n_strips, pw.rank, pw.bstart, pairs.pint[0],
+                      pw.row_cross)
         pw.list_version[0] = ws.counters[C_REBUILDS]
+        pw.list_version[1] = n_strips
     return lists, pairs
 
 
@@ -528,18 +533,18 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     pf = cfg.profile
     tm = ws.timers
     t = _now(pf)
-    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
+    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips)
     t = _tick(pf, tm, T_LIST, t)
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pint = pairs.pint
     pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pw.acc, pw.rank,
-                    pw.tstart, pint[3], n_strips)
+                    pw.bstart, pint[0], n_strips)
     t = _tick(pf, tm, T_PAIRS, t)
     wall_forces_update_par(cfg, pos, vel, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz,
                            ws.wall_on, z_tab, fwet_tab, ws.pair_sums, ws.fric, ws.acc, ws.gamma)
     t = _tick(pf, tm, T_WALL_TABLES, t)
-    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs)
+    lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips)
     nbr = lists.nbr
     wpair = lists.wpair
     pval = pairs.pval
@@ -548,7 +553,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
         ws.counters[C_COLLISIONS] += collide_par(cfg, pos, vel, n, ws.order, ws.start, nbr,
-                                                 pw.row_count, pw.acc, pw.rank, pw.tstart, pint[3],
+                                                 pw.row_count, pw.acc, pw.rank, pw.bstart, pint[0],
                                                  n_strips)
     t = _tick(pf, tm, T_COLLISION, t)
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
@@ -556,7 +561,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                        ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, pairs.inside, pw.row_count,
-                       pw.acc1, pw.rank, pw.tstart, pint[3], n_strips)
+                       pw.acc1, pw.rank, pw.bstart, pint[0], n_strips)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
@@ -568,8 +573,8 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     if not ok:
         return STATUS_NONFINITE, lists, pairs
     correct_par(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
-                ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin, pw.rank, pw.tstart,
-                pint[3], n_strips)
+                ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin, pw.rank, pw.bstart,
+                pint[0], n_strips)
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)

@@ -74,7 +74,7 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
     count of strips gives the serial sweep's numbers to the bit, in 2D and 3D. Run here on
     one thread: the strips then run one after the other, which changes nothing."""
     from mps import collision, forces, pressure, pressure_par
-    from mps.neighbours import transpose_list
+    from mps.neighbours import boundary_list
     for dim in (2, 3):
         sim = _sphere(dim)
         sim.advance(30)  # a droplet in motion: collisions, a compact list, pressures
@@ -85,8 +85,7 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
         press = np.abs(np.random.default_rng(1).normal(size=pos.shape[0])) * 10.0
         pw, pairs = make_par_work(pos.shape[0], nbr.shape[0], dim)
         assert pw.acc.shape[1] == ws.pair_sums.shape[1] == 2 * dim
-        transpose_list(n, order, start, nbr, pw.rank, pw.tstart, pairs.pint[0], pairs.pint[3])
-        tpart = pairs.pint[3]
+        bsrc = pairs.pint[0]
         w = ws.pair_sums.shape[1]
         ref = np.zeros((pos.shape[0], w))
         forces.pair_forces(cfg, pos, vel, n, order, start, nbr, ref)
@@ -107,20 +106,27 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
                          ws.wall_ny, ws.wall_nz, ws.wall_on, dvc, np.zeros((pos.shape[0], w)),
                          np.zeros(pos.shape[0]))
         for n_strips in (1, 2, 3, 7):
+            boundary_list(n, order, start, nbr, n_strips, pw.rank, pw.bstart, bsrc, pw.row_cross)
+            # exactly the pairs whose later particle lies in a later strip than the row
+            strip_of = np.searchsorted([n * k // n_strips for k in range(1, n_strips)],
+                                       np.arange(n), side="right")
+            rows = np.repeat(np.arange(n), np.diff(start[:n + 1]))
+            later = strip_of[pw.rank[nbr[:start[n]]]] > strip_of[rows]
+            assert pw.bstart[n] == later.sum() and (n_strips == 1) == (later.sum() == 0)
             got = np.zeros((pos.shape[0], w))
-            forces.pair_forces_par(cfg, pos, vel, n, order, start, nbr, got, pw.acc, pw.rank, pw.tstart,
-                                   tpart, n_strips)
+            forces.pair_forces_par(cfg, pos, vel, n, order, start, nbr, got, pw.acc, pw.rank, pw.bstart,
+                                   bsrc, n_strips)
             assert np.array_equal(got[:n], ref[:n])
             pv1, vv1 = pos.copy(), vel.copy()
             hits = collision.collide_par(cc, pv1, vv1, n, order, start, nbr, pw.row_count, pw.acc,
-                                         pw.rank, pw.tstart, tpart, n_strips)
+                                         pw.rank, pw.bstart, bsrc, n_strips)
             assert hits == hits_ref and np.array_equal(pv1, pv0) and np.array_equal(vv1, vv0)
             nd, ndf = np.zeros(pos.shape[0]), np.zeros(pos.shape[0])
             wp, cs, cn = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
             pressure_par.number_density_par(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on,
                                             sim.z_tab, nd, ndf, wp, cs, cn, pairs.pval, pairs.pinv,
                                             pairs.inside, pw.row_count, pw.acc1, pw.rank,
-                                            pw.tstart, tpart, n_strips)
+                                            pw.bstart, bsrc, n_strips)
             assert np.array_equal(nd[:n], nd_r[:n]) and np.array_equal(ndf[:n], ndf_r[:n])
             assert np.array_equal(cs, cs_r) and np.array_equal(cn[:m], cn_r[:m])
             assert np.array_equal(wp[:m], wp_r[:m])
@@ -128,7 +134,7 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             pressure_par.correct_par(cfg, pc, vc, n, order, cs, cn, wp, press, ws.wall_d, ws.wall_nx,
                                      ws.wall_ny, ws.wall_nz, ws.wall_on, np.zeros_like(vel),
                                      np.zeros((pos.shape[0], w)), np.zeros(pos.shape[0]), pw.rank,
-                                     pw.tstart, tpart, n_strips)
+                                     pw.bstart, bsrc, n_strips)
             assert np.array_equal(pc, pc_r) and np.array_equal(vc, vc_r)
 
 
