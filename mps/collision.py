@@ -165,8 +165,8 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, bstart
     for s in range(n):
         hits += row_hits[s]
     dt = cfg.dt
-    for t in prange(n):
-        i = order[t]
+    for i in prange(n):  # by particle: each thread writes its own block of vel and pos
+        t = rank[i]
         vel[i, 0] += acc[t, 0]
         vel[i, 1] += acc[t, 1]
         if three:

@@ -304,8 +304,8 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, b
                 acc[s, 4] += lap_z
                 acc[s, 5] += fz
     w = pair_sums.shape[1]
-    for t in prange(n):
-        i = order[t]
+    for i in prange(n):  # by particle: each thread writes its own block of pair_sums
+        t = rank[i]
         for c in range(w):
             pair_sums[i, c] = acc[t, c]
 

@@ -107,15 +107,15 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         cstart[s] = m
         m += row_count[s]
     cstart[n] = m
-    for t in prange(n):
-        j = order[t]
-        v = acc[t]
+    for j in prange(n):  # by particle: each thread writes its own block of nd
+        v = acc[rank[j]]
         nd_fluid[j] = v
         if wall_on[j]:
             d = wall_d[j] / l0
             if d < cfg.re:
                 v += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
         nd[j] = v
+    for t in prange(n):  # the compact list by row
         c = cstart[t]
         for a in range(start[t], start[t + 1]):
             if inside_re[a]:
@@ -630,8 +630,8 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
                 grad[s, 4] += sz
                 grad[s, 5] += cz
             pmin[s] = pmin_i
-    for t in prange(n):
-        i = order[t]
+    for i in prange(n):  # by particle: each thread writes its own block of dvel
+        t = rank[i]
         dvel[i, 0] = coef * (grad[t, 0] - pmin[t] * grad[t, 2])
         dvel[i, 1] = coef * (grad[t, 1] - pmin[t] * grad[t, 3])
         if three:
