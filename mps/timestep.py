@@ -567,8 +567,17 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
-    ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent, pw,
-                            pairs, split_min, 4 * threads)
+    # A body the multigrid takes (pressure.solve_pressure, serial) is solved by it, as in
+    # `step`: 15 iterations against threaded SSOR's 121 at 10^5 particles, faster on one
+    # core than SSOR on two (README "Threads"). Otherwise the threaded CG.
+    n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
+    if cfg.multilevel_min_rows > 0 and n_body >= cfg.multilevel_min_rows:
+        lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
+        system = _poisson(ws, lists)
+        ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
+    else:
+        ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent,
+                                pw, pairs, split_min, 4 * threads)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs

@@ -33,6 +33,14 @@ g = lambda th: run_flow(1.0, 14.7, 333.0, 3, t_end_s=0.15, line_mm=20.0, threads
 serial, par = g(1), threaded(lambda: g(2))
 assert par.attrs["stat_threaded_steps"] > 0 and int(par.line_count) > 0
 same(serial, par)
+# a body the multigrid takes: the threaded step solves it by the multigrid too (serial code),
+# so the serial numbers; fewer CG iterations than SSOR's show the multigrid ran
+m = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
+                                 multilevel_min_rows=rows)
+ms, mp, ssor = m(1, 30), threaded(lambda: m(2, 30)), m(1, 0)
+assert mp.attrs["stat_threaded_steps"] > 0
+assert ms.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"]
+same(ms, mp)
 # a body cut into CG pieces: other numbers than serial, but the same on 1 and 2 threads
 PP.SPLIT_MIN_ROWS = 20
 h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)
