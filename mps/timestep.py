@@ -441,7 +441,7 @@ ParWork = namedtuple(
         "n_mid",         # (c + 1) end of each new row's entries within its own part
         "g_start",       # (c + 1) per separator row: its entries from main rows
         "vec",           # (2, c) the CG's start/answer and (Dt + L)^-1 q, by new row
-        "terms",         # (2, c) terms of the CG's dot products by old row, summed in order
+        "terms",         # (2, c) terms of the CG's dot products by new row, summed in old row order
         "list_version",  # (2) the rebuild count and the strip count the boundary pairs are for
     ],
 )
