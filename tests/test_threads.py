@@ -47,6 +47,12 @@ h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)
 two, one = threaded(h), threaded(h, one_thread=True)
 assert two.attrs["stat_threaded_steps"] > 0
 same(two, one)
+# and a flow: many bodies, the larger ones cut, in tasks; the same on 1 and 2 threads
+PP.SPLIT_MIN_ROWS = 100
+q = lambda: run_flow(0.5, 19.0, 333.0, 1, t_end_s=0.3, line_mm=60.0, threads=2)
+two, one = threaded(q), threaded(q, one_thread=True)
+assert two.attrs["stat_threaded_steps"] > 0 and int(two.line_count) > 0
+same(two, one)
 print("THREADS-OK")
 """
 
