@@ -439,6 +439,14 @@ def largest_body_rows(cfg, n_rows, particle_of, parent, count):
 
 
 @njit(cache=True)
+def multigrid_takes(cfg, n_body):
+    """The multigrid switch: a largest body of cfg.multilevel_min_rows rows or more
+    (n_body from largest_body_rows; 0: never). The serial and the threaded step and the
+    multigrid's work (timestep._ensure_ml) all ask here."""
+    return 0 < cfg.multilevel_min_rows <= n_body
+
+
+@njit(cache=True)
 def _solve_multilevel(cfg, n_rows, system):
     """CG with the multigrid preconditioner on system (x holds the start); pcg's returns, and
     -3 when the hierarchy does not fit system.ml (the caller then runs pcg)."""
@@ -472,7 +480,7 @@ def _multilevel_solve_impl(cfg, n_rows, n_body, system):
         return lambda cfg, n_rows, n_body, system: -3
 
     def impl(cfg, n_rows, n_body, system):
-        if 0 < cfg.multilevel_min_rows <= n_body and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
+        if multigrid_takes(cfg, n_body) and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
             return _solve_multilevel(cfg, n_rows, system)
         return -3
     return impl

@@ -33,6 +33,7 @@ from .pressure import (
     PoissonSystem,
     correct,
     largest_body_rows,
+    multigrid_takes,
     multilevel_absent,
     number_density,
     poisson_system,
@@ -243,7 +244,7 @@ def _ensure_ml(cfg, n_rows, n_body, ws, lists):
     cfg.multilevel_min_rows > 0): made
     for the capacity's rows and the list's length (which bounds the matrix's entries) when a
     system first needs it and again when the list has outgrown it. Returns the Lists."""
-    if cfg.multilevel_min_rows == 0 or n_body < cfg.multilevel_min_rows:
+    if not multigrid_takes(cfg, n_body):
         return lists
     if ml_fits(lists.ml, n_rows, ws.a_start[n_rows]):
         return lists
@@ -571,7 +572,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     # `step`: 15 iterations against threaded SSOR's 121 at 10^5 particles, faster on one
     # core than SSOR on two (README "Threads"). Otherwise the threaded CG.
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
-    if cfg.multilevel_min_rows > 0 and n_body >= cfg.multilevel_min_rows:
+    if multigrid_takes(cfg, n_body):
         lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
         system = _poisson(ws, lists)
         ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
