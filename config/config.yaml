@@ -117,6 +117,12 @@ flow_reference:
     cases:
       - {l0_mm: 0.200, k: null}   # null: the reference k
       - {l0_mm: 1.000, k: 15}
+  ejections:                  # what the ejected particles are (snakemake flow_ejections, mps.ejections):
+    inflow_mm2_s: [700, 1000] # the inflows at which the coarse flows eject
+    seeds: 3                  # the regime map's seeds; the same runs, traced step by step
+    cases:
+      - {l0_mm: 0.500, k: 19}
+      - {l0_mm: 1.000, k: 15}
 
 # Pictures of the flow (snakemake flow_animation; not in the default target: the
 # reference run takes about 10 min on one core): one run per case with the

@@ -86,8 +86,8 @@ VARIABLES = {
     "removed_end": ("1", "particles removed past the end of the slope"),
     "removed_out": ("1", "particles removed leaving the domain box"),
     "ejections": ("1", "particles thrown out of the water: faster than the ejection speed (3 x 0.47 "
-                  "m/s) while detached (no neighbour within re, off the wall), or above the band "
-                  "over the inlet"),
+                  "m/s) while detached (no neighbour within re, off the wall), or ever higher than "
+                  "the band (the inlet's top port + 10 mm) anywhere on the slope"),
     "fast_particles": ("1", "particles ever faster than the ejection speed, anywhere (splashes "
                        "included)"),
     "crossing_cluster_size": ("1", "particles in the cluster (connected within re) the crossing "
@@ -202,6 +202,37 @@ VARIABLES = {
     "flow_vx_mean": ("m s-1", "mean line velocity over all seeds"),
     "flow_wall_time_s": ("s", "mean wall-clock time of one run (one seed)"),
     "flow_rel_deviation": ("1", "mean line velocity relative to the finest l0 at that inflow"),
+    # ---- the ejected particles, traced (mps.ejections)
+    "ejection_id": ("1", "id of the ejected particle"),
+    "ejection_time_s": ("s", "time at which the run first flags the particle as ejected"),
+    "ejection_age_s": ("s", "time from the particle's creation to its flag"),
+    "ejection_x_mm": ("mm", "position down the slope when flagged"),
+    "ejection_height_mm": ("mm", "height above the wall when flagged"),
+    "ejection_speed_m_s": ("m s-1", "speed when flagged"),
+    "ejection_vx_m_s": ("m s-1", "x-velocity (down the slope) when flagged"),
+    "ejection_vy_m_s": ("m s-1", "y-velocity (away from the wall) when flagged"),
+    "ejection_energy_bound_m_s": ("m s-1", "energy bound: speed of a frictionless slide from its "
+                                  "creation at the inlet's speed, sqrt(u_in^2 + 2 g (sin a dx - cos a dy))"),
+    "ejection_above_energy_bound": ("1", "1: faster than kick_margin x the energy bound (kicked)"),
+    "ejection_near_n": ("1", "particles within 5 l0 when flagged"),
+    "ejection_near_speed_max_m_s": ("m s-1", "fastest particle within 5 l0 when flagged (NaN: none)"),
+    "ejection_near_speed_mean_m_s": ("m s-1", "mean speed of the particles within 5 l0 (NaN: none)"),
+    "ejection_own_speed_max_before_m_s": ("m s-1", "the particle's fastest speed over the history "
+                                          "window before its flag"),
+    "traced_total": ("1", "ejected particles the trace recorded, all seeds"),
+    "untraced_total": ("1", "ejected particles flagged in the step they left the domain (removed "
+                       "before the trace sees them): ejections_total - traced_total"),
+    "above_band_total": ("1", "of them flagged above the band (eject_height_m), all seeds"),
+    "fast_detached_total": ("1", "of them below the band, flagged fast (> eject_speed_m_s) while "
+                            "detached, all seeds"),
+    "kicked_total": ("1", "of them faster than kick_margin x the energy bound (energy the method put "
+                     "in), all seeds"),
+    "with_water_near_fraction": ("1", "fraction of them with a particle within 5 l0 when flagged"),
+    "ejection_speed_median_m_s": ("m s-1", "median speed of the ejected particles when flagged"),
+    "speed_over_bound_median": ("1", "median of speed / energy bound of the ejected particles"),
+    "speed_over_bound_max": ("1", "largest speed / energy bound of the ejected particles"),
+    "ejection_height_median_mm": ("mm", "median height above the wall of the ejected particles"),
+    "ejection_x_min_mm": ("mm", "smallest x (down the slope) at which a particle was flagged"),
 }
 
 # Where a name means something narrower in one table (the table's name as in results/tables/).

@@ -125,6 +125,21 @@ def test_dry_run_job_counts(tmp_path, config_file, total):
         assert any(p.endswith("runs/warmup.txt") for p in inputs[rule]), (rule, inputs[rule][:3])
 
 
+def test_dry_run_of_the_ejection_trace(tmp_path):
+    # flow_ejections: one traced run per case x inflow x seed of flow_reference.ejections,
+    # each waiting for the compile, then one table
+    rc, out = snakemake(tmp_path, "-n", "flow_ejections", "--configfile", str(FULL),
+                        "--config", "results_dir=results")
+    assert rc == 0, out[-3000:]
+    ej = load_config(FULL)["flow_reference"]["ejections"]
+    counts = job_counts(out)
+    n = len(ej["cases"]) * len(ej["inflow_mm2_s"]) * ej["seeds"]
+    assert counts == {"warmup": 1, "flow_ejection_trace": n, "table_flow_ejections": 1,
+                      "flow_ejections": 1, "total": n + 3}
+    inputs = rule_inputs(out)
+    assert all(p.startswith("results/runs/flow_ejections/") for p in inputs["table_flow_ejections"])
+
+
 CONFIG3D = ROOT / "config" / "config3d.yaml"
 
 

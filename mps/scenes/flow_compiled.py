@@ -204,7 +204,8 @@ def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat):
     ejected: thrown out of the water, the paper's "ejected at high speed"
     (Kushiya et al., section 4): faster than the ejection speed while detached
     (no fluid neighbour within re and farther than re from the wall, from the
-    step's number density at r*), or ever above the band over the inlet."""
+    step's number density at r*), or ever higher than the band (the inlet's top port +
+    eject_band, P_EJECT_HEIGHT) anywhere on the slope."""
     v2lim = fpar[P_EJECT_SPEED] * fpar[P_EJECT_SPEED]
     reach = cfg.re * cfg.l0
     for i in range(n):

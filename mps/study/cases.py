@@ -105,6 +105,7 @@ RUN_FILES = {
     "speed_error": "speed_error/l0_mm={l0}/k_kind={kind}/dt_s={dt}.nc",
     "flow_study": "flow_study/inlet={inlet}/l0_mm={l0}/k={k}/inflow_mm2_s={q}/seed={seed}.nc",
     "flow_frames": "flow_frames/l0_mm={l0}/k={k}/inflow_mm2_s={q}/seed={seed}.nc",
+    "flow_ejections": "flow_ejections/l0_mm={l0}/k={k}/inflow_mm2_s={q}/seed={seed}.nc",
     # the size-aware k (mps.study.size_k)
     "size_reference": "size_k/reference/diameter_mm={d}/seed={seed}.nc",
     "size_search": "size_k/search/diameter_mm={d}/l0_mm={l0}/search.nc",

@@ -69,6 +69,15 @@ def inlet_runs():
     return out
 
 
+def ejection_runs():
+    """The traced flows of flow_reference.ejections (mps.ejections): cases x inflows x seeds."""
+    ej = FREF.get("ejections", {})
+    return [run_file("flow_ejections", l0=study.l0_str(c["l0_mm"]), k=study.k_str(c["k"]),
+                     q=study.inflow_str(q), seed=s)
+            for c in ej.get("cases", []) for q in ej.get("inflow_mm2_s", [])
+            for s in range(ej.get("seeds", 3))]
+
+
 def runtime_flow_study(wildcards, attempt):
     # measured: 0.2 mm, 83.3 mm^2/s, 2 s: 355 s (about 2000 particles alive); cost ~ Q / l0^2
     l0, q = float(wildcards.l0), float(wildcards.q)

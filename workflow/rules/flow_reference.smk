@@ -1,8 +1,9 @@
 # Beyond the paper: the water flow against a fine-resolution reference (l0 =
 # 0.2 mm with the droplet study's reference k), the regime map against inflow,
-# and the inlet families. Targets: reference_flow, flow_regime, flow_inlets
-# (also run by `snakemake flow_reference_all`); not in the default target
-# because of their cost (README: "The water flow against a reference").
+# the inlet families, and what the ejected particles are. Targets: reference_flow,
+# flow_regime, flow_inlets, flow_ejections (also run by `snakemake flow_reference_all`);
+# not in the default target because of their cost (README: "The water flow against a
+# reference").
 # Helpers in common_flow_reference.smk.
 
 
@@ -94,6 +95,44 @@ rule table_flow_inlets:
         "../scripts/flow_reference_tables.py"
 
 
+rule flow_ejection_trace:
+    """One seed of one flow case run step by step, each ejected particle recorded (mps.ejections)."""
+    input:
+        warmup=ancient(WARMUP),
+    output:
+        run_file("flow_ejections", l0="{l0}", k="{k}", q="{q}", seed="{seed}"),
+    log:
+        log_file("flow_ejection_trace", "flow_ejections", l0="{l0}", k="{k}", q="{q}", seed="{seed}"),
+    benchmark:
+        bench_file("flow_ejection_trace", "flow_ejections", l0="{l0}", k="{k}", q="{q}", seed="{seed}")
+    params:
+        t_end_s=FREF["t_end_s"],
+        line_mm=FREF["line_mm"],
+        angle_deg=FREF["angle_deg"],
+    threads: 1
+    resources:
+        runtime=lambda w, attempt: 2 * runtime_flow_study(w, attempt),
+        mem_mb=2000,
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_ejection_trace.py"
+
+
+rule table_flow_ejections:
+    input:
+        lambda w: ejection_runs(),
+    output:
+        nc=table("flow_ejections"),
+        csv=table("flow_ejections", "csv"),
+    log:
+        f"{LOGS}/tables/flow_ejections.log",
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/flow_ejections_table.py"
+
+
 rule fig_flow_reference:
     input:
         reference=table("reference_flow"),
@@ -133,9 +172,15 @@ rule flow_inlets:
         table("flow_inlets"),
 
 
+rule flow_ejections:
+    input:
+        table("flow_ejections"),
+
+
 rule flow_reference_all:
     input:
         rules.reference_flow.input,
         rules.flow_regime.input,
         rules.flow_inlets.input,
+        rules.flow_ejections.input,
         rules.flow_animation.input,

@@ -140,6 +140,24 @@ properties:
               required: [l0_mm, k]
               additionalProperties: false
         additionalProperties: false
+      ejections:
+        type: object
+        default: {}
+        description: "what the ejected particles are, traced step by step (snakemake flow_ejections)"
+        properties:
+          inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+          seeds: {type: integer, minimum: 1, default: 3}
+          cases:
+            type: array
+            default: []
+            items:
+              type: object
+              properties:
+                l0_mm: {$ref: "#/$defs/l0"}
+                k: {type: number, exclusiveMinimum: 0}
+              required: [l0_mm, k]
+              additionalProperties: false
+        additionalProperties: false
     additionalProperties: false
   flow_animation:
     type: object

@@ -1,0 +1,15 @@
+"""Table flow_ejections: per case, the ejected particles, kicked or splashed (mps.ejections)."""
+import logging
+
+from mps import ejections as EJ
+from mps import study
+from mps.study.archive import write_table
+
+log = logging.getLogger("mps.workflow")
+sm = snakemake  # noqa: F821
+
+with study.log_to(sm.log[0]):
+    table = EJ.case_table(study.load_all(sm.input))
+    table.attrs["config_flow_reference_ejections"] = str(sm.config["flow_reference"].get("ejections"))
+    write_table(table, sm.output.nc, ("case",), declared_csvs=[sm.output.csv])
+    log.info("%s", table.to_dataframe())
