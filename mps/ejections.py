@@ -49,6 +49,7 @@ def parse_args(argv):
     ap.add_argument("--t-end", type=float, default=2.0, help="simulated time, s (default 2)")
     ap.add_argument("--line-mm", type=float, default=500.0)
     ap.add_argument("--angle", type=float, default=50.0)
+    ap.add_argument("--dt", type=float, default=None, help="time step in s (default: mps flow's, 5e-5)")
     ap.add_argument("--history-ms", type=float, default=20.0,
                     help="how far back each particle's own fastest speed is looked for (default 20)")
     ap.add_argument("--out", default=None,
@@ -65,9 +66,10 @@ def energy_bound_m_s(u_in_m_s, g_m_s2, angle_deg, dx_m, dy_m):
 
 
 def trace(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
-          history_ms=20.0):
-    """Run the flow `mps flow` would run and return (ejection records (dicts), the simulation)."""
-    p = make_params(l0_mm, k, angle_deg=angle_deg)
+          history_ms=20.0, **numerics):
+    """Run the flow `mps flow` would run and return (ejection records (dicts), the simulation);
+    numerics: make_params keywords (dt_s=..., the stabilisers)."""
+    p = make_params(l0_mm, k, angle_deg=angle_deg, **numerics)
     sim = FlowSimulation(p, l0_mm * 1e-3, inflow_mm2_s * 1e-6, seed, t_end_s, line_mm * 1e-3)
     return trace_simulation(sim, int(round(t_end_s / p.numerics.dt_s)), history_ms), sim
 
@@ -161,13 +163,14 @@ RECORD_VARIABLES = ("time_s", "age_s", "x_mm", "height_mm", "speed_m_s", "vx_m_s
 
 
 def run_dataset(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
-                history_ms=20.0):
+                history_ms=20.0, **numerics):
     """One traced flow as a Dataset (dim `ejection`, variables `ejection_<field>`), with the
     run's own count, its flags' thresholds and the tool's settings as attributes."""
     import xarray as xr
 
     from .variables import finish_dataset
-    records, sim = trace(l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, history_ms)
+    records, sim = trace(l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, history_ms,
+                         **numerics)
     data = {f"ejection_{f}": ("ejection", np.array([r[f] for r in records],
                                                    dtype=np.int8 if f == "above_energy_bound" else float))
             for f in RECORD_VARIABLES}
@@ -249,7 +252,9 @@ def records_of(ds):
 
 def main(argv=None):
     a = parse_args(sys.argv[1:] if argv is None else argv)
-    ds = run_dataset(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle, a.history_ms)
+    numerics = {} if a.dt is None else {"dt_s": a.dt}
+    ds = run_dataset(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle, a.history_ms,
+                     **numerics)
     print(f"flow l0={a.l0} mm k={a.k} Q={a.inflow} mm2/s seed={a.seed}, {ds.attrs['time_s']:.3f} s, "
           f"status {ds.attrs['status']}: the run's own count {ds.attrs['run_ejections']}")
     for line in summary(records_of(ds)):

@@ -91,3 +91,11 @@ def test_case_table_sorts_the_flags_by_cause():
     empty = t.isel(case=1)
     assert int(empty.traced_total) == 0 and np.isnan(float(empty.speed_over_bound_median))
     assert t.traced_total.attrs["units"] == "1" and "kick" in t.kicked_total.attrs["long_name"]
+
+
+def test_run_dataset_takes_the_numerics_and_records_provenance():
+    from mps.ejections import run_dataset
+    ds = run_dataset(1.0, 15.0, 333.0, 0, t_end_s=0.01, line_mm=30.0, dt_s=2.5e-5)
+    assert ds.sizes.get("ejection", 0) == 0 and ds.attrs["run_ejections"] == 0
+    assert ds.attrs["param_dt_s"] == 2.5e-5 and ds.attrs["status"] == "ok"
+    assert "git_commit" in ds.attrs and ds.attrs["untraced"] == 0
