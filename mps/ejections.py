@@ -34,7 +34,8 @@ import numpy as np
 
 from .api import make_params
 from .scenes import flow_compiled as F
-from .scenes.flow import FlowSimulation
+from . import params as P
+from .scenes.flow import FlowSimulation, validate_flow
 
 KICK_MARGIN = 1.01  # above_energy_bound: speed > KICK_MARGIN x the bound
 
@@ -70,6 +71,8 @@ def trace(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50
     """Run the flow `mps flow` would run and return (ejection records (dicts), the simulation);
     numerics: make_params keywords (dt_s=..., the stabilisers)."""
     p = make_params(l0_mm, k, angle_deg=angle_deg, **numerics)
+    P.validate(p)  # the checks of mps flow: a clear error, nothing run, nothing written
+    validate_flow(l0_mm, inflow_mm2_s, line_mm, 4, 1.0, t_end_s)
     sim = FlowSimulation(p, l0_mm * 1e-3, inflow_mm2_s * 1e-6, seed, t_end_s, line_mm * 1e-3)
     return trace_simulation(sim, int(round(t_end_s / p.numerics.dt_s)), history_ms), sim
 
@@ -253,8 +256,14 @@ def records_of(ds):
 def main(argv=None):
     a = parse_args(sys.argv[1:] if argv is None else argv)
     numerics = {} if a.dt is None else {"dt_s": a.dt}
-    ds = run_dataset(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle, a.history_ms,
-                     **numerics)
+    try:
+        if a.seed < 0:
+            raise P.ParameterError(f"seed = {a.seed} is outside its valid range [0, inf)")
+        ds = run_dataset(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle, a.history_ms,
+                         **numerics)
+    except P.ParameterError as e:
+        print(f"python -m mps.tools.ejections: error: {e}", file=sys.stderr)
+        return 2
     print(f"flow l0={a.l0} mm k={a.k} Q={a.inflow} mm2/s seed={a.seed}, {ds.attrs['time_s']:.3f} s, "
           f"status {ds.attrs['status']}: the run's own count {ds.attrs['run_ejections']}")
     for line in summary(records_of(ds)):

@@ -99,3 +99,14 @@ def test_run_dataset_takes_the_numerics_and_records_provenance():
     assert ds.sizes.get("ejection", 0) == 0 and ds.attrs["run_ejections"] == 0
     assert ds.attrs["param_dt_s"] == 2.5e-5 and ds.attrs["status"] == "ok"
     assert "git_commit" in ds.attrs and ds.attrs["untraced"] == 0
+
+
+def test_bad_input_is_refused_before_anything_runs(tmp_path, capsys):
+    from mps.ejections import main
+    out = tmp_path / "e.nc"
+    for argv in (["--l0", "-1", "--k", "15", "--inflow", "100"],
+                 ["--l0", "1", "--k", "15", "--inflow", "0"],
+                 ["--l0", "1", "--k", "15", "--inflow", "100", "--seed", "-2"]):
+        assert main(argv + ["--out", str(out)]) == 2
+        assert "outside its valid range" in capsys.readouterr().err
+    assert not out.exists()
