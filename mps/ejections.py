@@ -32,9 +32,9 @@ import sys
 
 import numpy as np
 
+from . import params as P
 from .api import make_params
 from .scenes import flow_compiled as F
-from . import params as P
 from .scenes.flow import FlowSimulation, validate_flow
 
 KICK_MARGIN = 1.01  # above_energy_bound: speed > KICK_MARGIN x the bound
