@@ -42,6 +42,12 @@ def _add_numerics(p):
     g.add_argument("--theta", type=float, default=_PH.theta_deg,
                    help="contact angle in degrees (default %(default)g)")
     g.add_argument("--no-collision", action="store_true", help="switch off the collision model")
+    g.add_argument("--collision-distance", type=float, default=None, metavar="L0",
+                   help=f"the collision model acts on approaching pairs closer than this, in l0 "
+                        f"(default {_NU.collision_distance:g}, the textbook's)")
+    g.add_argument("--restitution", type=float, default=None,
+                   help=f"the collision model's coefficient of restitution, in [0, 1] "
+                        f"(default {_NU.restitution:g})")
     g.add_argument("--keep-negative-pressure", action="store_true",
                    help="do not set negative pressures to zero")
     g.add_argument("--compressibility", type=float, default=None,
@@ -96,6 +102,10 @@ def _numerics(a):
     out = {}
     if a.no_collision:
         out["collision"] = False
+    if a.collision_distance is not None:
+        out["collision_distance"] = a.collision_distance
+    if a.restitution is not None:
+        out["restitution"] = a.restitution
     if a.keep_negative_pressure:
         out["clamp_negative_pressure"] = False
     if a.compressibility is not None:

@@ -50,9 +50,10 @@ def parse_args(argv):
     ap.add_argument("--t-end", type=float, default=2.0, help="simulated time, s (default 2)")
     ap.add_argument("--line-mm", type=float, default=500.0)
     ap.add_argument("--angle", type=float, default=50.0)
-    ap.add_argument("--dt", type=float, default=None, help="time step in s (default: mps flow's, 5e-5)")
     ap.add_argument("--history-ms", type=float, default=20.0,
                     help="how far back each particle's own fastest speed is looked for (default 20)")
+    from .cli import _add_numerics
+    _add_numerics(ap)  # the stabilisers and numerics of mps flow, the same flags
     ap.add_argument("--out", default=None,
                     help="netCDF file, one entry per ejected particle (default: none written)")
     return ap.parse_args(argv)
@@ -255,7 +256,8 @@ def records_of(ds):
 
 def main(argv=None):
     a = parse_args(sys.argv[1:] if argv is None else argv)
-    numerics = {} if a.dt is None else {"dt_s": a.dt}
+    from .cli import _numerics
+    numerics = {"dt_s": a.dt, "theta_deg": a.theta, **_numerics(a)}
     try:
         if a.seed < 0:
             raise P.ParameterError(f"seed = {a.seed} is outside its valid range [0, inf)")

@@ -61,6 +61,8 @@ def test_droplet_writes_netcdf_with_provenance(tmp_path, capsys):
     (["--l0", "1", "--k", "1", "--theta", "200"], "theta", "[0, 180]"),
     (["--l0", "1", "--k", "1", "--perturb", "0.5"], "perturb", "[0, 0.3]"),
     (["--l0", "1", "--k", "1", "--cg-tol", "2"], "cg_tol", "(0, 1)"),
+    (["--l0", "1", "--k", "1", "--collision-distance", "1.5"], "collision_distance", "[0, 1]"),
+    (["--l0", "1", "--k", "1", "--restitution", "-0.1"], "restitution", "[0, 1]"),
 ])
 def test_bad_input_names_parameter_and_range(tmp_path, args, word, rng):
     out = tmp_path / "bad.nc"
@@ -102,3 +104,11 @@ def test_help_explains():
     assert r.returncode == 0
     for word in ("--l0", "--k", "--angle", "--t-end", "--out", "--vtk", "--no-progress", "mm"):
         assert word in r.stdout
+
+
+def test_collision_model_settings_reach_the_run(tmp_path):
+    out = tmp_path / "c.nc"
+    assert main(["droplet", "--l0", "2.127", "--k", "60", "--t-end", "0.02", "--no-progress",
+                 "--collision-distance", "0.7", "--restitution", "0.3", "--out", str(out)]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["param_collision_distance"] == 0.7 and ds.attrs["param_restitution"] == 0.3
