@@ -52,6 +52,9 @@ def parse_args(argv):
     ap.add_argument("--angle", type=float, default=50.0)
     ap.add_argument("--history-ms", type=float, default=20.0,
                     help="how far back each particle's own fastest speed is looked for (default 20)")
+    ap.add_argument("--follow", default="", metavar="ID[,ID...]",
+                    help="print, for these particle ids, the largest single-step speed changes "
+                         "before their flag, with pressure and nearest particle")
     from .cli import _add_numerics
     _add_numerics(ap)  # the stabilisers and numerics of mps flow, the same flags
     ap.add_argument("--out", default=None,
@@ -68,20 +71,22 @@ def energy_bound_m_s(u_in_m_s, g_m_s2, angle_deg, dx_m, dy_m):
 
 
 def trace(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
-          history_ms=20.0, **numerics):
+          history_ms=20.0, follow=(), **numerics):
     """Run the flow `mps flow` would run and return (ejection records (dicts), the simulation);
     numerics: make_params keywords (dt_s=..., the stabilisers)."""
     p = make_params(l0_mm, k, angle_deg=angle_deg, **numerics)
     P.validate(p)  # the checks of mps flow: a clear error, nothing run, nothing written
     validate_flow(l0_mm, inflow_mm2_s, line_mm, 4, 1.0, t_end_s)
     sim = FlowSimulation(p, l0_mm * 1e-3, inflow_mm2_s * 1e-6, seed, t_end_s, line_mm * 1e-3)
-    return trace_simulation(sim, int(round(t_end_s / p.numerics.dt_s)), history_ms), sim
+    return trace_simulation(sim, int(round(t_end_s / p.numerics.dt_s)), history_ms, follow), sim
 
 
-def trace_simulation(sim, steps, history_ms=20.0):
+def trace_simulation(sim, steps, history_ms=20.0, follow=()):
     """Advance a FlowSimulation `steps` steps one at a time; one record per particle at the
     step the run first flags it as ejected. A particle's start (for the energy bound) is
-    where it was after the step it appeared in."""
+    where it was after the step it appeared in. follow: ids whose every step is kept in
+    sim.follow_history[id] (rows: time s, x mm, height mm, speed m/s, speed change since the
+    step before m/s, pressure Pa, nearest particle in l0, flagged yet)."""
     p = sim.params
     angle_deg = p.physics.angle_deg
     l0_m = p.l0_m
@@ -96,6 +101,8 @@ def trace_simulation(sim, steps, history_ms=20.0):
     g = p.physics.g_m_s2
     records = []
     sim.untraced = 0  # flagged in the step they left the domain (removed before they are seen)
+    sim.follow_history = {int(f): [] for f in follow}
+    last_v = {}
     for step in range(steps):
         before = int(sim.fstat[F.F_EJECTED])
         if not sim.advance(1):
@@ -128,6 +135,19 @@ def trace_simulation(sim, steps, history_ms=20.0):
                 "own_speed_max_before_m_s": float(speed_ring[:, pid].max()),
             })
         sim.untraced += int(sim.fstat[F.F_EJECTED]) - before - int(flagged.sum())
+        for fid, rows in sim.follow_history.items():
+            w = np.flatnonzero(ids == fid)
+            if len(w) == 0:
+                continue
+            i = w[0]
+            d = np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
+            d[i] = np.inf
+            v = vel[i].copy()
+            dv = float(np.hypot(*(v - last_v[fid]))) if fid in last_v else 0.0
+            last_v[fid] = v
+            rows.append(((step + 1) * dt, pos[i, 0] * 1e3, pos[i, 1] * 1e3, float(speed[i]), dv,
+                         float(sim.press[i]), float(d.min() / l0_m) if n > 1 else np.inf,
+                         float(sim.ejected[fid])))
         speed_ring[step % hist, ids] = speed  # after the records: "before" excludes now
     return records
 
@@ -168,22 +188,30 @@ RECORD_VARIABLES = ("time_s", "age_s", "x_mm", "height_mm", "speed_m_s", "vx_m_s
 
 def run_dataset(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
                 history_ms=20.0, **numerics):
-    """One traced flow as a Dataset (dim `ejection`, variables `ejection_<field>`), with the
-    run's own count, its flags' thresholds and the tool's settings as attributes."""
+    """One traced flow as a Dataset (dataset_of)."""
+    records, sim = trace(l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, history_ms,
+                         **numerics)
+    return dataset_of(records, sim, seed, t_end_s, line_mm, history_ms)
+
+
+def dataset_of(records, sim, seed, t_end_s, line_mm, history_ms):
+    """The records of a traced flow as a Dataset (dim `ejection`, variables
+    `ejection_<field>`), with the run's own count, its flags' thresholds and the tool's
+    settings as attributes."""
     import xarray as xr
 
     from .variables import finish_dataset
-    records, sim = trace(l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, history_ms,
-                         **numerics)
     data = {f"ejection_{f}": ("ejection", np.array([r[f] for r in records],
                                                    dtype=np.int8 if f == "above_energy_bound" else float))
             for f in RECORD_VARIABLES}
     data["ejection_id"] = ("ejection", np.array([r["id"] for r in records], dtype=np.int64))
     ds = xr.Dataset(data)
     lay = sim.layout
-    ds.attrs.update({"l0_mm": float(l0_mm), "k": float(k), "inflow_mm2_s": float(inflow_mm2_s),
+    p = sim.params
+    ds.attrs.update({"l0_mm": p.l0_m * 1e3, "k": float(p.physics.k),
+                     "inflow_mm2_s": sim.inflow_m2_s * 1e6,
                      "seed": int(seed), "t_end_s": float(t_end_s), "line_mm": float(line_mm),
-                     "angle_deg": float(angle_deg), "history_ms": float(history_ms),
+                     "angle_deg": float(p.physics.angle_deg), "history_ms": float(history_ms),
                      "kick_margin": KICK_MARGIN, "run_ejections": int(lay["ejected"]),
                      "untraced": int(sim.untraced),
                      "eject_speed_m_s": float(lay["eject_speed_m_s"]),
@@ -191,7 +219,7 @@ def run_dataset(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_
                      "inlet_velocity_m_s": float(lay["inlet_velocity_m_s"]),
                      "status": sim.status()[0], "time_s": float(sim.time_s)})
     return finish_dataset(ds, "Flow: what each ejected particle is (mps.ejections)",
-                          params=sim.params, writer="mps.ejections")
+                          params=p, writer="mps.ejections")
 
 
 def _median(a):
@@ -241,6 +269,22 @@ def case_table(datasets):
                           sources=datasets, context="flow_reference", writer="mps.ejections")
 
 
+def follow_report(fid, rows, largest=8):
+    """Text lines: a followed particle's largest single-step speed changes up to its flag."""
+    if not rows:
+        return [f"id {fid}: never in the domain"]
+    h = np.array(rows)
+    flagged = np.flatnonzero(h[:, 7] > 0)
+    end = flagged[0] if len(flagged) else len(h) - 1
+    out = [f"id {fid}: " + (f"flagged at t = {h[end, 0]:.4f} s, speed {h[end, 3]:.3f} m/s"
+                            if len(flagged) else "never flagged") + "; largest speed changes in one step:"]
+    for j in sorted(np.argsort(h[:end + 1, 4])[-largest:]):
+        out.append(f"  t = {h[j, 0]:.5f} s, x = {h[j, 1]:.1f} mm, height {h[j, 2]:.2f} mm, speed "
+                   f"{h[j, 3]:.3f} m/s, change {h[j, 4]:.3f} m/s, pressure {h[j, 5]:.0f} Pa, "
+                   f"nearest particle {h[j, 6]:.2f} l0")
+    return out
+
+
 def records_of(ds):
     """The records (dicts) of a run_dataset."""
     n = ds.sizes.get("ejection", 0)
@@ -261,15 +305,19 @@ def main(argv=None):
     try:
         if a.seed < 0:
             raise P.ParameterError(f"seed = {a.seed} is outside its valid range [0, inf)")
-        ds = run_dataset(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle, a.history_ms,
-                         **numerics)
-    except P.ParameterError as e:
+        follow = [int(x) for x in a.follow.split(",") if x.strip()]
+        records, sim = trace(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle,
+                             a.history_ms, follow, **numerics)
+    except ValueError as e:  # a ParameterError, or --follow not a list of integers
         print(f"python -m mps.tools.ejections: error: {e}", file=sys.stderr)
         return 2
+    ds = dataset_of(records, sim, a.seed, a.t_end, a.line_mm, a.history_ms)
     print(f"flow l0={a.l0} mm k={a.k} Q={a.inflow} mm2/s seed={a.seed}, {ds.attrs['time_s']:.3f} s, "
           f"status {ds.attrs['status']}: the run's own count {ds.attrs['run_ejections']}")
     for line in summary(records_of(ds)):
         print("  " + line)
+    for fid, rows in sim.follow_history.items():
+        print("  " + "\n  ".join(follow_report(fid, rows)))
     if a.out:
         from .provenance import write_netcdf
         write_netcdf(ds, a.out)

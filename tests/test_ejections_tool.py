@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from mps.api import make_params
-from mps.ejections import RECORD_VARIABLES, case_table, energy_bound_m_s, summary, trace_simulation
+from mps.ejections import (
+    RECORD_VARIABLES,
+    case_table,
+    energy_bound_m_s,
+    follow_report,
+    summary,
+    trace_simulation,
+)
 from mps.scenes.flow import FlowSimulation
 
 
@@ -33,7 +40,7 @@ def test_each_flagged_particle_is_recorded_once_with_its_bound():
     # slide from where they were first seen at the inlet's 0.47 m/s could make them:
     # energy the inlet did not give them, here the test's own start
     sim = _lone_particles([3.0, 1.0, 1.405])
-    records = trace_simulation(sim, 20)
+    records = trace_simulation(sim, 20, follow=(2, 99))
     by_id = {r["id"]: r for r in records}
     assert set(by_id) == {0, 2}
     assert by_id[0]["time_s"] == pytest.approx(5e-5)
@@ -45,6 +52,12 @@ def test_each_flagged_particle_is_recorded_once_with_its_bound():
         assert r["energy_bound_m_s"] < 0.5 and r["above_energy_bound"]
     assert int(sim.inlet_state()["ejected"]) == len(records) == 2 and sim.untraced == 0
     assert summary(records)[0] == "ejections: 2; above the energy bound (kicked): 2"
+    # a followed particle: every step, its speed changing by gravity alone (g dt = 4.9e-4 m/s)
+    rows = sim.follow_history[2]
+    assert len(rows) == 20 and sim.follow_history[99] == []
+    assert max(r[4] for r in rows) < 1e-3 and rows[-1][7] == 1.0
+    assert follow_report(99, [])[0] == "id 99: never in the domain"
+    assert follow_report(2, rows)[0].startswith(f"id 2: flagged at t = {late['time_s']:.4f} s")
 
 
 def test_stepping_one_at_a_time_changes_nothing():
