@@ -1,7 +1,7 @@
 """What the flow's ejected particles are: numerical kicks or splashes at the water's own speed.
 
     python -m mps.tools.ejections --l0 0.5 --k 19 --inflow 1000 --seed 0 [--t-end 2]
-        [--out FILE.nc] [--history-ms 20]
+        [--out FILE.nc] [--history-ms 20] [--follow ID,...] [mps flow's numerics flags]
     snakemake --workflow-profile workflow/profiles/default flow_ejections   (table flow_ejections)
 
 A flow run counts a particle as ejected (`ejections`, mps/scenes/flow_compiled.py
@@ -22,9 +22,13 @@ records:
 - the water it left: the fastest and the mean speed of the particles within 5 l0 at that
   step, and its own fastest speed over the previous `history-ms`.
 
-It prints a summary and writes one entry per ejection to --out (netCDF). Cost: about 1.5 times a
-plain run (one Python call a step); the flow is the one `mps flow` runs with the same
-arguments (defaults of mps.params and the column inlet).
+It prints a summary, writes one entry per ejection to --out (netCDF), and with --follow
+prints the given particles' largest single-step speed changes (with their pressure and
+nearest particle) up to their flag. The flow is the one `mps flow` runs with the same
+arguments (the column inlet, mps.params' defaults, the same numerics flags). Cost: one
+Python call a step; the traced jobs of `snakemake flow_ejections` took 1.3-1.8 times the
+loop time of the same runs in `flow_regime` (their benchmark files against its
+wall_time_mean_s; not back to back).
 """
 
 import argparse
