@@ -178,7 +178,10 @@ def stability_limits(p: Params, z_max: float) -> dict:
 
 
 def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
-    bad = not (isinstance(value, (int, float)) and math.isfinite(value))
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        # e.g. a config value that YAML read as a string ('0.7' from --config a={b: 0.7})
+        raise ParameterError(f"{name} = {value!r} must be a number, not {type(value).__name__}")
+    bad = not math.isfinite(value)
     if not bad and lo is not None:
         bad = value <= lo if lo_open else value < lo
     if not bad and hi is not None:

@@ -225,3 +225,15 @@ def test_reference_k_comes_from_the_archive(tmp_path):
         reference_k(table, l0_mm=0.5)
     with pytest.raises(ParameterError, match="missing"):
         reference_k(tmp_path / "absent.nc")
+
+
+def test_a_numerics_value_that_is_not_a_number_is_named():
+    # a config value YAML read as a string (snakemake --config 'numerics={a: 0.7}' gives '0.7')
+    import pytest
+
+    from mps import params as P
+    from mps.api import make_params
+    for key, value in (("collision_distance", "0.7"), ("relaxation", True), ("cg_tol", None)):
+        with pytest.raises(P.ParameterError, match=f"{key} = .* must be a number"):
+            P.validate(make_params(0.5, 19.0, **{key: value}))
+    P.validate(make_params(0.5, 19.0, collision_distance=0.7))  # a number passes
