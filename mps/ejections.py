@@ -19,7 +19,7 @@ records:
   More than 1 % faster than that (KICK_MARGIN; a free flight keeps its energy to rounding),
   the method gave it energy that gravity did not (a kick); below it, the water could have
   carried it there;
-- the water it left: the fastest and the mean speed of the particles within 5 l0 at that
+- the water it left: the fastest and the mean speed of the particles within NEAR_L0 = 5 l0 at that
   step, and its own fastest speed over the previous `history-ms`.
 
 It prints a summary, writes one entry per ejection to --out (netCDF), and with --follow
@@ -42,6 +42,7 @@ from .scenes import flow_compiled as F
 from .scenes.flow import FlowSimulation, validate_flow
 
 KICK_MARGIN = 1.01  # above_energy_bound: speed > KICK_MARGIN x the bound
+NEAR_L0 = 5.0       # "the water it left": the particles within NEAR_L0 l0 of it
 
 
 def parse_args(argv):
@@ -51,9 +52,12 @@ def parse_args(argv):
     ap.add_argument("--k", type=float, required=True, help="roughness k")
     ap.add_argument("--inflow", type=float, required=True, help="inflow, mm^2/s")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--t-end", type=float, default=2.0, help="simulated time, s (default 2)")
-    ap.add_argument("--line-mm", type=float, default=500.0)
-    ap.add_argument("--angle", type=float, default=50.0)
+    ap.add_argument("--t-end", type=float, default=P.T_END_S,
+                    help="simulated time, s (default %(default)g)")
+    ap.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
+                    help="measurement line, mm down the slope (default %(default)g)")
+    ap.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                    help="slope angle, degrees (default %(default)g)")
     ap.add_argument("--history-ms", type=float, default=20.0,
                     help="how far back each particle's own fastest speed is looked for (default 20)")
     ap.add_argument("--follow", default="", metavar="ID[,ID...]",
@@ -74,15 +78,20 @@ def energy_bound_m_s(u_in_m_s, g_m_s2, angle_deg, dx_m, dy_m):
     return np.sqrt(np.maximum(v2, 0.0))
 
 
-def trace(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
-          history_ms=20.0, follow=(), **numerics):
+def trace(l0_mm, k, inflow_mm2_s, seed, t_end_s=P.T_END_S, line_mm=P.FLOW_LINE_MM,
+          angle_deg=P.ALPHA_REFERENCE_DEG, history_ms=20.0, follow=(), **numerics):
     """Run the flow `mps flow` would run and return (ejection records (dicts), the simulation);
     numerics: make_params keywords (dt_s=..., the stabilisers)."""
     p = make_params(l0_mm, k, angle_deg=angle_deg, **numerics)
     P.validate(p)  # the checks of mps flow: a clear error, nothing run, nothing written
-    validate_flow(l0_mm, inflow_mm2_s, line_mm, 4, 1.0, t_end_s)
+    validate_flow(l0_mm, inflow_mm2_s, line_mm, P.FLOW_PORTS, P.FLOW_CLEARANCE_L0, t_end_s)
     sim = FlowSimulation(p, l0_mm * 1e-3, inflow_mm2_s * 1e-6, seed, t_end_s, line_mm * 1e-3)
     return trace_simulation(sim, int(round(t_end_s / p.numerics.dt_s)), history_ms, follow), sim
+
+
+def _distances(pos, i):
+    """Distance of every particle to particle i (2D: the flow scene)."""
+    return np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
 
 
 def trace_simulation(sim, steps, history_ms=20.0, follow=()):
@@ -124,8 +133,8 @@ def trace_simulation(sim, steps, history_ms=20.0, follow=()):
         for i in np.flatnonzero(flagged):
             pid = int(ids[i])
             seen[pid] = True
-            d = np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
-            near = (d < 5.0 * l0_m) & (d > 0.0)
+            d = _distances(pos, i)
+            near = (d < NEAR_L0 * l0_m) & (d > 0.0)
             bound = float(energy_bound_m_s(u_in, g, angle_deg, pos[i, 0] - site[pid, 0],
                                            pos[i, 1] - site[pid, 1]))
             records.append({
@@ -144,7 +153,7 @@ def trace_simulation(sim, steps, history_ms=20.0, follow=()):
             if len(w) == 0:
                 continue
             i = w[0]
-            d = np.hypot(pos[:, 0] - pos[i, 0], pos[:, 1] - pos[i, 1])
+            d = _distances(pos, i)
             d[i] = np.inf
             v = vel[i].copy()
             dv = float(np.hypot(*(v - last_v[fid]))) if fid in last_v else 0.0
@@ -176,7 +185,7 @@ def summary(records):
         f"{np.median(bound):.3f}; speed / bound median {np.median(sp / bound):.3f}, "
         f"max {np.max(sp / bound):.3f}",
         f"x mm: {x.min():.0f}-{x.max():.0f}; height mm: median {np.median(h):.2f}, max {h.max():.2f}",
-        f"fastest particle within 5 l0 (m/s): median {near_med:.3f}"
+        f"fastest particle within {NEAR_L0:g} l0 (m/s): median {near_med:.3f}"
         f" ({int(finite.sum())} with one); ejected faster than all of them: "
         f"{int(np.sum(sp[finite] > near_max[finite]))}",
         f"own fastest speed in the history window, median {np.median(own):.3f} m/s: "
@@ -190,8 +199,8 @@ RECORD_VARIABLES = ("time_s", "age_s", "x_mm", "height_mm", "speed_m_s", "vx_m_s
                     "near_speed_mean_m_s", "own_speed_max_before_m_s")
 
 
-def run_dataset(l0_mm, k, inflow_mm2_s, seed, t_end_s=2.0, line_mm=500.0, angle_deg=50.0,
-                history_ms=20.0, **numerics):
+def run_dataset(l0_mm, k, inflow_mm2_s, seed, t_end_s=P.T_END_S, line_mm=P.FLOW_LINE_MM,
+                angle_deg=P.ALPHA_REFERENCE_DEG, history_ms=20.0, **numerics):
     """One traced flow as a Dataset (dataset_of)."""
     records, sim = trace(l0_mm, k, inflow_mm2_s, seed, t_end_s, line_mm, angle_deg, history_ms,
                          **numerics)
@@ -318,7 +327,7 @@ def main(argv=None):
     ds = dataset_of(records, sim, a.seed, a.t_end, a.line_mm, a.history_ms)
     print(f"flow l0={a.l0} mm k={a.k} Q={a.inflow} mm2/s seed={a.seed}, {ds.attrs['time_s']:.3f} s, "
           f"status {ds.attrs['status']}: the run's own count {ds.attrs['run_ejections']}")
-    for line in summary(records_of(ds)):
+    for line in summary(records):
         print("  " + line)
     for fid, rows in sim.follow_history.items():
         print("  " + "\n  ".join(follow_report(fid, rows)))
