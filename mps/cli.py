@@ -403,7 +403,9 @@ def build_parser():
                                    "slope records every crossing. Writes a netCDF file.")
     _add_run(f)
     f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s (> 0)")
-    f.add_argument("--seed", type=int, required=True, help="seed of the random port schedule (>= 0)")
+    f.add_argument("--seed", type=int, default=0,
+                   help="seed of the random port schedule, >= 0 (default 0; the study runs 10 "
+                   "seeds per case)")
     f.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
                    help="distance of the measurement line down the slope, mm (default %(default)g)")
     f.add_argument("--ports", type=int, default=P.FLOW_PORTS,

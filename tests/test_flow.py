@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from mps import run_flow
 from mps.scenes.flow import creation_schedule
@@ -131,3 +132,17 @@ def test_neighbour_search_independent_of_area():
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
     want = {frozenset((i, j)) for i in range(n) for j in range(i + 1, n) if d[i, j] < cut}
     assert got_pairs == want
+
+
+def test_flow_seed_defaults_to_zero(tmp_path):
+    # `mps flow` without --seed runs seed 0, the same run as --seed 0 (as `mps droplet`)
+    outs = []
+    for extra in ([], ["--seed", "0"]):
+        out = tmp_path / f"f{len(extra)}.nc"
+        r = subprocess.run([sys.executable, "-m", "mps.cli", "flow", "--l0", "4.254", "--k", "250",
+                            "--inflow", "333", "--t-end", "0.1", "--line-mm", "80", *extra,
+                            "--no-progress", "--out", str(out)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs.append(xr.open_dataset(out))
+    assert int(outs[0].attrs["seed"]) == 0
+    assert np.array_equal(outs[0].n_alive.values, outs[1].n_alive.values)
