@@ -237,3 +237,24 @@ def test_a_numerics_value_that_is_not_a_number_is_named():
         with pytest.raises(P.ParameterError, match=f"{key} = .* must be a number"):
             P.validate(make_params(0.5, 19.0, **{key: value}))
     P.validate(make_params(0.5, 19.0, collision_distance=0.7))  # a number passes
+
+
+def test_every_flow_run_takes_the_configs_numerics():
+    # Table 3's flows and the reference family judged against them (flow_reference,
+    # ejections, frames, size-aware k) get one set of numerics: dt_s, numerics, flow.numerics
+    from mps import study
+    config = {"dt_s": 2.5e-5, "numerics": {"collision_distance": 0.7, "restitution": 0.3},
+              "flow": {"numerics": {"restitution": 0.1},
+                       "cases": [{"case": 1, "l0_mm": 1.0, "k": 15, "inflow_mm2_s": 83.3}]}}
+    num = study.flow_numerics(config)
+    assert num == {"dt_s": 2.5e-5, "collision_distance": 0.7, "restitution": 0.1}
+    case = study.flow_case(config, 1.0, 83.3, 0)
+    assert case.dt_s == num["dt_s"] and case.numerics == {k: v for k, v in num.items() if k != "dt_s"}
+    # and the run really uses them
+    from mps import flow_reference as FR
+    ds = FR.run_case("column", 4.254, 250.0, 333.0, 0, 0.01, 100.0, 50.0, **num)
+    assert float(ds.attrs["param_collision_distance"]) == 0.7
+    assert float(ds.attrs["param_restitution"]) == 0.1
+    assert float(ds.attrs["param_dt_s"]) == 2.5e-5
+    # the defaults: the config's dt_s, nothing else
+    assert study.flow_numerics({"dt_s": 5e-5}) == {"dt_s": 5e-5}

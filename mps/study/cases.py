@@ -229,11 +229,27 @@ def _get(config, *keys):
     return node
 
 
+def section_numerics(config, section=None):
+    """The config's numerics keywords for the runs of one section: the study-wide
+    `numerics`, updated by the section's own `numerics` (if it has one)."""
+    numerics = dict(config.get("numerics") or {})
+    if section:
+        numerics.update((config.get(section) or {}).get("numerics") or {})
+    return numerics
+
+
+def flow_numerics(config):
+    """The numerics of every flow run of the study, Table 3's and those compared with it
+    (reference, regime, inlets, ejections, frames, size-aware k): the config's dt_s and
+    `numerics`, updated by `flow.numerics`, so that a coarse flow and the reference it is
+    judged against always run with the same method."""
+    return {"dt_s": float(_get(config, "dt_s")), **section_numerics(config, "flow")}
+
+
 def run_kwargs(config, section=None):
     """The run settings every droplet of the study shares (t_end, dt, sampling, window, numerics)."""
     sec = (config.get(section) or {}) if section else {}
-    numerics = dict(config.get("numerics") or {})
-    numerics.update(sec.get("numerics") or {})
+    numerics = section_numerics(config, section)
     return {
         "t_end_s": float(sec.get("t_end_s", _get(config, "t_end_s"))),
         "dt_s": float(_get(config, "dt_s")),
@@ -310,15 +326,13 @@ def flow_seeds(config, hard=False):
 
 
 def flow_case(config, l0_mm, inflow_mm2_s, seed, k=None):
-    sec = config.get("flow") or {}
     for num, l0, kk, q, hard in flow_case_specs(config):
         if l0_str(l0) == l0_str(l0_mm) and inflow_str(q) == inflow_str(inflow_mm2_s):
             k_use = float(kk) if k is None else float(k)
-            numerics = dict(config.get("numerics") or {})
-            numerics.update(sec.get("numerics") or {})
             return FlowCase(l0, k_use, q, int(seed), num, hard,
                             float(_get(config, "flow", "angle_deg")), float(_get(config, "flow", "t_end_s")),
-                            float(_get(config, "flow", "line_mm")), float(_get(config, "dt_s")), numerics)
+                            float(_get(config, "flow", "line_mm")), float(_get(config, "dt_s")),
+                            section_numerics(config, "flow"))
     raise KeyError(f"no flow case with l0 = {l0_mm} mm and inflow {inflow_mm2_s} mm2/s in the config")
 
 

@@ -85,7 +85,7 @@ properties:
       angle_deg: {$ref: "#/$defs/angle", default: 50.0}
       use_optimal_k: {type: boolean, default: false}
       fig7_inflow_mm2_s: {$ref: "#/$defs/positive", default: 83.3}
-      numerics: {type: object, default: {}}
+      numerics: {type: object, default: {}, description: "extra Numerics keywords (over the study-wide numerics) for every flow run: Table 3's and the flow_reference, size_k flows compared with them (mps.study.flow_numerics)"}
       cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
       hard_cases: {type: array, items: {$ref: "#/$defs/flow_case"}, default: []}
     additionalProperties: false

@@ -11,6 +11,6 @@ w = sm.wildcards
 
 with study.log_to(sm.log[0]):
     ds = EJ.run_dataset(float(w.l0), float(w.k), float(w.q), int(w.seed), sm.params.t_end_s,
-                        sm.params.line_mm, sm.params.angle_deg)
+                        sm.params.line_mm, sm.params.angle_deg, **study.flow_numerics(sm.config))
     write_netcdf(ds, sm.output[0])
     log.info("%s: %s", dict(w), "; ".join(EJ.summary(EJ.records_of(ds))))

@@ -12,7 +12,8 @@ w = sm.wildcards
 with study.log_to(sm.log[0]):
     ds = FR.run_case(sm.params.inlet, float(w.l0), float(w.k), float(w.q), int(w.seed),
                      sm.params.t_end_s, sm.params.line_mm, sm.params.angle_deg,
-                     frame_dt_s=float(sm.params.frame_interval_s), progress=True)
+                     frame_dt_s=float(sm.params.frame_interval_s), progress=True,
+                     **study.flow_numerics(sm.config))
     write_netcdf(ds, sm.output[0])
     log.info(f"{w}: {ds.sizes['frame']} frames, {ds.sizes['frame_particle']} particle samples, "
              f"{int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "

@@ -40,7 +40,7 @@ with study.log_to(sm.log[0]):
         fref = config["flow_reference"]
         ds = api.run_flow(float(w.l0), None, float(w.q), int(w.seed), angle_deg=fref["angle_deg"],
                           t_end_s=fref["t_end_s"], line_mm=fref["line_mm"], inlet=fref["inlet"],
-                          k_model="size", k_map=sm.input.k_map)
+                          k_model="size", k_map=sm.input.k_map, **study.flow_numerics(config))
         log.info(f"size-k flow {w}: {int(ds.line_count)} crossings, mean {float(ds.line_vx_mean):.4f} m/s, "
                  f"ejections {int(ds.ejections)}, status {ds.attrs['status']}")
     else:
