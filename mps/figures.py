@@ -413,6 +413,12 @@ def fig8(tables, stem, l0s=(1.0, 4.254, 0.5)):
     _save(fig, stem)
 
 
+def drift_title(ds):
+    """fig_drift's title, with the runs' slope angle (the table's angle_deg) where it has one."""
+    angle = f" (alpha = {float(ds.attrs['angle_deg']):g} deg)" if "angle_deg" in ds.attrs else ""
+    return f"Droplet velocity at the optimal k of each l0{angle}"
+
+
 def fig_drift(tables, stem):
     """vx(t) per l0 at its optimal k, the terminal window shaded."""
     ds = _open(tables["drift"])
@@ -426,8 +432,7 @@ def fig_drift(tables, stem):
                       f"change {100 * float(d.relative_change):+.1f} %")
     ax.axvspan(float(ds.window_start_s.min()), float(ds.window_end_s.max()), color="0.9", zorder=0,
                label="terminal window")
-    ax.set(xlabel="time (s)", ylabel="droplet x-velocity (m/s)",
-           title="Droplet velocity at the optimal k of each l0 (alpha = 50 deg)")
+    ax.set(xlabel="time (s)", ylabel="droplet x-velocity (m/s)", title=drift_title(ds))
     ax.legend(loc="lower right")
     _footer(fig, ds)
     _save(fig, stem)

@@ -258,3 +258,19 @@ def test_every_flow_run_takes_the_configs_numerics():
     assert float(ds.attrs["param_dt_s"]) == 2.5e-5
     # the defaults: the config's dt_s, nothing else
     assert study.flow_numerics({"dt_s": 5e-5}) == {"dt_s": 5e-5}
+
+
+def test_drift_figure_names_the_runs_angle(tmp_path):
+    # the drift table carries the runs' slope angle, and fig_drift's title says it
+    # (a study at another angle must not read "alpha = 50 deg")
+    from mps import api, figures
+    from mps.study.tables import drift_table
+    runs = [api.run_droplet(l0, k, 35.0, t_end_s=0.05, sample_dt_s=0.01, terminal_window_s=0.02)
+            for l0, k in ((3.008, 123.35), (4.254, 246.7))]
+    table = drift_table(runs)
+    assert table.attrs["angle_deg"] == 35.0
+    path = tmp_path / "drift.nc"
+    table.to_netcdf(path)
+    assert figures.drift_title(table) == "Droplet velocity at the optimal k of each l0 (alpha = 35 deg)"
+    figures.fig_drift({"drift": str(path)}, str(tmp_path / "fig_drift"))
+    assert (tmp_path / "fig_drift.png").exists()

@@ -212,5 +212,8 @@ def drift_table(runs, config=None):
                        ("terminal_drift", drift), ("relative_change", drift * (w1 - w0) / u),
                        ("window_start_s", w0), ("window_end_s", w1)):
         ds[name] = ("l0_mm", np.asarray(vals))
+    angles = {float(d.attrs["param_angle_deg"]) for d in runs}
+    if len(angles) == 1:  # the figure's title says it
+        ds.attrs["angle_deg"] = angles.pop()
     return finish_dataset(ds, "terminal-velocity drift: vx(t) per l0 at its optimal k", config,
                           context="drift")
