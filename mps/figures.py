@@ -364,10 +364,24 @@ def fig7(tables, stem, inflow=None):
     _save(fig, stem)
 
 
-def fig8(tables, stem, l0s=(1.0, 4.254, 0.5)):
-    """Paper Fig. 8: line velocity against inflow per l0; with the reference_flow table among
-    `tables` (fig8_reference) the fine-resolution reference as a series of its own."""
+FIG8_PAPER_L0_MM = (1.0, 4.254)  # the paper's Fig. 8 series, drawn first (its colours)
+
+
+def fig8_l0s(fl):
+    """The l0 that fig8 draws: every l0 of flow_stats with more than one inflow, the paper's
+    two first, then the others from fine to coarse (a config with other flow cases shows them)."""
+    l0 = fl.l0_mm.values
+    many = [float(v) for v in np.unique(l0) if np.unique(fl.inflow_mm2_s.values[np.isclose(l0, v)]).size > 1]
+    first = [v for v in FIG8_PAPER_L0_MM if any(np.isclose(v, m, rtol=1e-4) for m in many)]
+    return first + [m for m in many if not any(np.isclose(m, f, rtol=1e-4) for f in first)]
+
+
+def fig8(tables, stem, l0s=None):
+    """Paper Fig. 8: line velocity against inflow per l0 (fig8_l0s); with the reference_flow
+    table among `tables` (fig8_reference) the fine-resolution reference as a series of its own."""
     fl = _open(tables["flow_stats"])
+    if l0s is None:
+        l0s = fig8_l0s(fl)
     ref, ref_label = _reference_flow(tables)
     fig, ax = _figure()
     labels = ([], [], [], [])   # x, y, text, colour of every N_m label

@@ -274,3 +274,13 @@ def test_drift_figure_names_the_runs_angle(tmp_path):
     assert figures.drift_title(table) == "Droplet velocity at the optimal k of each l0 (alpha = 35 deg)"
     figures.fig_drift({"drift": str(path)}, str(tmp_path / "fig_drift"))
     assert (tmp_path / "fig_drift.png").exists()
+
+
+def test_fig8_draws_every_l0_with_several_inflows():
+    # the paper's l0 = 1.0 and 4.254 mm first, then any other l0 a config gives several inflows
+    from mps import figures
+    l0 = [0.5, 1.0, 1.0, 2.0, 2.0, 3.0, 4.254, 4.254, 0.5]
+    q = [83.3, 83.3, 167, 83.3, 250, 83.3, 83.3, 167, 167]
+    fl = xr.Dataset({"l0_mm": ("case", l0), "inflow_mm2_s": ("case", q)})
+    assert figures.fig8_l0s(fl) == [1.0, 4.254, 0.5, 2.0]
+    assert figures.fig8_l0s(fl.isel(case=[0, 3, 4])) == [2.0]
