@@ -222,6 +222,8 @@ def cmd_flow(a):
 def cmd_stability(a):
     from .stability import run_suite, suite_dataset
     from .study.archive import write_table
+    if a.jobs < 1:
+        raise ParameterError(f"jobs = {a.jobs} is outside its valid range: an integer >= 1")
     rows = run_suite(quick=not a.all, n_jobs=a.jobs)
     ds, _df = suite_dataset(rows)
     out = Path(a.out)
@@ -240,6 +242,19 @@ def _compile_warmup():
     t0 = time.perf_counter()
     run_droplet(2.127, 1.0, t_end_s=2.0e-3, sample_dt_s=1.0e-3)
     return time.perf_counter() - t0
+
+
+def _check_timing_args(a, counts):
+    """bench / profile: the droplet's l0, angle, k and dt checked as `mps droplet` checks them,
+    and the step and repeat counts (name, smallest value), before anything is compiled."""
+    from .api import make_params
+    for name, lo in counts:
+        v = getattr(a, name)
+        if v < lo:
+            raise ParameterError(f"{name} = {v} is outside its valid range: an integer >= {lo}")
+    dt = getattr(a, "dt", None)
+    P.validate(make_params(a.l0, 0.0 if a.k is None else a.k, a.angle,
+                           **({} if dt is None else {"dt_s": dt})))
 
 
 def _k_or_reference(a):
@@ -273,6 +288,7 @@ def cmd_bench_scaling(a):
 
 
 def cmd_bench(a):
+    _check_timing_args(a, (("steps", 1), ("repeats", 1)) if a.scaling else ())
     if a.scaling:
         return cmd_bench_scaling(a)
     if a.dim != 2:
@@ -312,6 +328,7 @@ def cmd_profile(a):
     from .scenes.droplet import droplet_positions
     from .simulation import Simulation
     from .wall import flat_wall
+    _check_timing_args(a, (("steps", 1), ("warmup", 0)))
     a.k = _k_or_reference(a)
     _compile_warmup()
     if a.size_k_overhead:
@@ -433,26 +450,30 @@ def build_parser():
     b = sub.add_parser("bench", help="time the reference droplet (l0 = 0.2 mm, 452 particles)",
                        description="Times the reference droplet and prints particle-steps per "
                                    "second; compile (or cache load) time is measured apart.")
-    b.add_argument("--l0", type=float, default=REFERENCE_L0_MM)
+    b.add_argument("--l0", type=float, default=REFERENCE_L0_MM,
+                   help="particle spacing in mm (default %(default)g, the reference droplet)")
     b.add_argument("--k", type=float, default=None,
                    help="default: the optimal k at --l0 in results/tables/optimal_k.nc (with "
                         "--scaling, the reference l0's k where --l0 has none)")
-    b.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG)
+    b.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                   help="slope angle in degrees (default %(default)g)")
     b.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
     b.add_argument("--cg-tol", type=float, default=None,
                    help="CG tolerance (default: the solver's, 1e-6)")
-    b.add_argument("--json", action="store_true")
-    b.add_argument("--no-progress", action="store_true")
+    b.add_argument("--json", action="store_true", help="print the result as JSON")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_threads(b)
     b.add_argument("--scaling", action="store_true",
                    help="time one state of the droplet by the serial step and the threaded step on "
                         "1 and on --threads (default 2) threads, in turn (README 'Threads'); "
                         "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles")
     b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
-    b.add_argument("--steps", type=int, default=20, help="timed steps per run with --scaling")
+    b.add_argument("--steps", type=int, default=20,
+                   help="timed steps per run with --scaling (default %(default)d)")
     b.add_argument("--dim", type=int, default=2,
                    help="with --scaling: 2 (default, the 2D droplet) or 3 (the 3D sphere droplet)")
-    b.add_argument("--repeats", type=int, default=4, help="runs of each with --scaling")
+    b.add_argument("--repeats", type=int, default=4,
+                   help="runs of each with --scaling (default %(default)d), alternated")
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("stability", help="run the suite of hard cases, write a table",
@@ -460,18 +481,24 @@ def build_parser():
                                     "contact angles 60/120; dt at and past the derived limits; "
                                     "stabilisers off): does each run, does the solver stop with "
                                     "a reason, is nothing lost. Writes netCDF and CSV.")
-    st.add_argument("--out", default="results/tables/stability.nc")
+    st.add_argument("--out", default="results/tables/stability.nc",
+                    help="netCDF table to write, with a CSV copy beside it (default %(default)s)")
     st.add_argument("--all", action="store_true", help="include the slower cases")
-    st.add_argument("--jobs", type=int, default=1, help="parallel jobs (joblib)")
+    st.add_argument("--jobs", type=int, default=1,
+                    help="parallel jobs (joblib; default %(default)d)")
     st.set_defaults(func=cmd_stability)
 
     pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)")
-    pr.add_argument("--l0", type=float, default=REFERENCE_L0_MM)
+    pr.add_argument("--l0", type=float, default=REFERENCE_L0_MM,
+                    help="particle spacing in mm of the droplet (default %(default)g)")
     pr.add_argument("--k", type=float, default=None,
                     help="default: the optimal k at --l0 in results/tables/optimal_k.nc")
-    pr.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG)
-    pr.add_argument("--steps", type=int, default=2000)
-    pr.add_argument("--warmup", type=int, default=2000)
+    pr.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
+                    help="slope angle in degrees (default %(default)g)")
+    pr.add_argument("--steps", type=int, default=2000, help="timed steps (default %(default)d)")
+    pr.add_argument("--warmup", type=int, default=2000,
+                    help="steps run before the timing starts, so that the droplet has its "
+                         "sliding shape (default %(default)d)")
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
     pr.add_argument("--dt", type=float, default=None, help="time step in s (default 5e-5)")
     _add_threads(pr)

@@ -112,3 +112,20 @@ def test_collision_model_settings_reach_the_run(tmp_path):
                  "--collision-distance", "0.7", "--restitution", "0.3", "--out", str(out)]) == 0
     with xr.open_dataset(out) as ds:
         assert ds.attrs["param_collision_distance"] == 0.7 and ds.attrs["param_restitution"] == 0.3
+
+
+@pytest.mark.parametrize("argv,word", [
+    (["profile", "--steps", "-5", "--k", "14"], "steps"),
+    (["profile", "--warmup", "-3", "--k", "14"], "warmup"),
+    (["profile", "--l0", "0", "--k", "14"], "l0"),
+    (["profile", "--angle", "100", "--k", "14"], "angle"),
+    (["bench", "--scaling", "--repeats", "0", "--k", "14"], "repeats"),
+    (["bench", "--scaling", "--steps", "0", "--k", "14"], "steps"),
+    (["bench", "--l0", "-1", "--k", "3"], "l0"),
+    (["stability", "--jobs", "0"], "jobs"),
+])
+def test_timing_commands_refuse_bad_counts(argv, word, capsys):
+    # exit 2 naming the parameter and its range, before anything is compiled or written
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert word in err and "range" in err, err
