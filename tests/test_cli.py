@@ -129,3 +129,21 @@ def test_timing_commands_refuse_bad_counts(argv, word, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert word in err and "range" in err, err
+
+
+@pytest.mark.parametrize("tool,args", [
+    ("compare_tables", ["{d}"]),                      # one directory without --digest
+    ("compare_tables", ["{d}", "{d}/none"]),
+    ("compare_tables", ["--digest", "{d}"]),          # a directory with no table
+    ("cpu_by_rule", ["{d}"]),
+    ("flow_reference_report", ["{d}/none"]),
+    ("size_k_report", ["{d}"]),
+    ("rewrite_csvs", ["{d}"]),
+])
+def test_tools_refuse_a_directory_without_tables(tmp_path, tool, args):
+    # exit 2 saying which directory was expected, not a traceback or an empty report
+    r = subprocess.run([sys.executable, "-m", f"mps.tools.{tool}", *(a.format(d=tmp_path) for a in args)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert "error:" in r.stderr and ("directory" in r.stderr or "give two" in r.stderr), r.stderr
+    assert "Traceback" not in r.stderr

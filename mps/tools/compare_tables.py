@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from mps.tools import existing_dir
+
 TIMING = ("wall_time_s", "particle_steps_per_s")
 
 
@@ -85,9 +87,15 @@ def main(argv=None):
     ap.add_argument("--digest", action="store_true", help="print the digests of TABLES_DIR as JSON")
     a = ap.parse_args(argv)
     if a.digest:
-        print(json.dumps(digests(a.dirs[0]), indent=1, sort_keys=True))
+        if len(a.dirs) != 1:
+            ap.error("--digest takes one TABLES_DIR")
+        tables = existing_dir(ap, a.dirs[0], "TABLES_DIR", "*.nc")
+        print(json.dumps(digests(tables), indent=1, sort_keys=True))
         return 0
-    before, after = (Path(d) for d in a.dirs)
+    if len(a.dirs) != 2:
+        ap.error("give two results directories, BEFORE AFTER")
+    before, after = (existing_dir(ap, Path(d) / "tables", "results tables directory", "*.nc")
+                     .parent for d in a.dirs)
     diffs = compare(before / "tables", after / "tables")
     n_runs = 0
     if a.runs:

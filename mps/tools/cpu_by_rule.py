@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from mps.tools import existing_dir
+
 
 def cpu_by_rule(results_dir):
     bench = Path(results_dir) / "benchmarks"
@@ -33,9 +35,11 @@ def cpu_by_rule(results_dir):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("results_dir", nargs="?", default="results")
-    ap.add_argument("--out", default=None)
+    ap.add_argument("results_dir", nargs="?", default="results",
+                    help="a results directory with benchmarks/ (default %(default)s)")
+    ap.add_argument("--out", default=None, help="also write the table to this CSV file")
     a = ap.parse_args()
+    existing_dir(ap, Path(a.results_dir) / "benchmarks", "benchmarks directory", "**/*.tsv")
     table = cpu_by_rule(a.results_dir)
     print(table.round(1).to_string())
     if a.out:

@@ -3,11 +3,13 @@
     python -m mps.tools.flow_reference_report results/tables
 """
 
+import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from mps.tools import existing_dir
 
 
 def _open(path):
@@ -79,8 +81,11 @@ def exponent_rows(ds):
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    tables = Path(argv[0] if argv else "results/tables")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tables", nargs="?", default="results/tables",
+                    help="the tables directory (default %(default)s)")
+    a = ap.parse_args(argv)
+    tables = existing_dir(ap, a.tables, "tables directory", "*.nc")
     for name, fn, kw in (("reference_flow", line_rows, {}), ("flow_vs_reference", versus_rows, {}),
                          ("flow_regime", line_rows, {}), ("flow_regime_exponents", exponent_rows, {}),
                          ("flow_inlets", line_rows, {"with_inlet": True}),

@@ -4,10 +4,15 @@
 
 The .nc files are only read.
 """
-import sys
+import argparse
 
 from mps.study.archive import rewrite_csvs
+from mps.tools import existing_dir
 
 if __name__ == "__main__":
-    for p in rewrite_csvs(sys.argv[1] if len(sys.argv) > 1 else "results/tables"):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tables", nargs="?", default="results/tables",
+                    help="the tables directory (default %(default)s)")
+    a = ap.parse_args()
+    for p in rewrite_csvs(existing_dir(ap, a.tables, "tables directory", "*.nc")):
         print(p)

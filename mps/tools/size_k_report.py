@@ -3,10 +3,11 @@
     python -m mps.tools.size_k_report results/tables
 """
 
-import sys
-from pathlib import Path
+import argparse
 
 import numpy as np
+
+from mps.tools import existing_dir
 
 from .flow_reference_report import _open, _row
 
@@ -115,8 +116,11 @@ def flow_rows(fl):
 
 
 def main(argv=None):
-    args = sys.argv[1:] if argv is None else argv
-    tables = Path(args[0] if args else "results/tables")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("tables", nargs="?", default="results/tables",
+                    help="the tables directory (default %(default)s)")
+    a = ap.parse_args(argv)
+    tables = existing_dir(ap, a.tables, "tables directory", "*.nc")
     blocks = []
     if (tables / "size_reference.nc").exists():
         blocks.append(reference_rows(_open(tables / "size_reference.nc")))
