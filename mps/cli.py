@@ -209,9 +209,13 @@ def cmd_flow(a):
                   progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
                   **numerics)
     write_netcdf(ds, out)
-    print(f"flow l0={a.l0:g}mm k={_k_label(a)} Q={a.inflow:g}mm2/s seed={a.seed}: line velocity "
-          f"{float(ds.line_vx_mean):.4f} +- {float(ds.line_vx_std):.4f} m/s over "
-          f"N_m={int(ds.line_count)} crossings; created {int(ds.created)} "
+    if int(ds.line_count) > 0:
+        line = (f"line velocity {float(ds.line_vx_mean):.4f} +- {float(ds.line_vx_std):.4f} m/s over "
+                f"N_m={int(ds.line_count)} crossings")
+    else:  # not an error: the water had not reached the line by t_end
+        line = f"no particle crossed the line at {a.line_mm:g} mm by {a.t_end:g} s (N_m=0)"
+    print(f"flow l0={a.l0:g}mm k={_k_label(a)} Q={a.inflow:g}mm2/s seed={a.seed}: {line}; "
+          f"created {int(ds.created)} "
           f"(delivered {float(ds.delivered_inflow_mm2_s):.1f} mm2/s), alive {int(ds.alive)}, "
           f"removed {int(ds.removed_end) + int(ds.removed_out)}, ejections {int(ds.ejections)}, "
           f"status {ds.attrs['status']}, inlet {ds.attrs.get('inlet_state', 'ok')}, "
