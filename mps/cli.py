@@ -257,7 +257,7 @@ def _check_timing_args(a, counts):
         if v < lo:
             raise ParameterError(f"{name} = {v} is outside its valid range: an integer >= {lo}")
     dt = getattr(a, "dt", None)
-    P.validate(make_params(a.l0, 0.0 if a.k is None else a.k, a.angle,
+    P.validate(make_params(a.l0, 0.0 if a.k is None else a.k, a.angle, dim=getattr(a, "dim", 2),
                            **({} if dt is None else {"dt_s": dt})))
 
 
