@@ -17,7 +17,10 @@ records:
 - its speed, and the **energy bound**: the speed a frictionless slide from where it was
   created, at the inlet's speed u_in, would give it: sqrt(u_in^2 + 2 g (sin(a) dx - cos(a) dy)).
   More than 1 % faster than that (KICK_MARGIN; a free flight keeps its energy to rounding),
-  the method gave it energy that gravity did not (a kick); below it, the water could have
+  it has energy gravity did not give it along its path: from the method (a kick), or from
+  the water around it (pressure work moves energy between particles, so the bound is
+  necessary for a kick, not proof of one; --follow shows which: a kick is a jump of tenths
+  of a m/s in one step with a neighbour closer than l0); below it, the water could have
   carried it there;
 - the water it left: the fastest and the mean speed of the particles within NEAR_L0 = 5 l0 at that
   step, and its own fastest speed over the previous `history-ms`.
