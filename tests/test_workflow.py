@@ -189,6 +189,29 @@ def test_bad_config_is_refused(tmp_path):
     assert rc != 0 and "bracket_points" in out
 
 
+@pytest.mark.parametrize("numerics,flow_numerics,word", [
+    ({"collision_distance": -0.5}, {}, "numerics: collision_distance = -0.5 is outside"),
+    ({"no_such_key": 1}, {}, "unknown parameter 'no_such_key'"),
+    ({}, {"restitution": 2}, "flow.numerics: restitution = 2 is outside"),
+])
+def test_bad_numerics_stop_the_study_before_its_first_job(tmp_path, numerics, flow_numerics, word):
+    # a typo or an out-of-range value in numerics is named at the start, not in every job
+    bad = load_config(QUICK)
+    bad["numerics"] = numerics
+    bad["flow"]["numerics"] = flow_numerics
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0 and word in out, out[-2000:]
+
+
+def test_numerics_problems_accepts_what_the_runs_accept():
+    assert study.numerics_problems({"dt_s": 5e-5, "numerics": {"collision_distance": 0.7, "theta_deg": 70.0},
+                                    "flow": {"numerics": {"restitution": 0.3}}}) == []
+    assert study.numerics_problems({"dt_s": 5e-5}) == []
+    assert study.numerics_problems({"dt_s": 5e-5, "numerics": {"cg_tol": "1e-6"}})  # a string
+
+
 def test_parameter_strings():
     assert study.param_l0(0.2) == "l0_mm=0.200"
     assert study.param_l0(0.1 + 0.2 - 0.1) == "l0_mm=0.200"

@@ -246,6 +246,25 @@ def flow_numerics(config):
     return {"dt_s": float(_get(config, "dt_s")), **section_numerics(config, "flow")}
 
 
+def numerics_problems(config):
+    """What is wrong with the config's numerics, checked at the workflow's start (so that a
+    typo or a value out of range stops the study before its first job, not in every job):
+    each of `numerics` and `numerics` + `flow.numerics` must name Params fields and lie in
+    their ranges (params.validate; the time-step limit, which depends on l0, is left to
+    the runs). A list of messages, empty when all is well."""
+    from .. import params as P
+    problems = []
+    for label, numerics in (("numerics", section_numerics(config)),
+                            ("flow.numerics", section_numerics(config, "flow"))):
+        try:
+            p = P.Params(l0_m=1.0e-3).replace(dt_s=float(_get(config, "dt_s")),
+                                              **dict(numerics, check_dt=False))
+            P.validate(p)
+        except (P.ParameterError, TypeError) as e:
+            problems.append(f"{label}: {e}")
+    return problems
+
+
 def run_kwargs(config, section=None):
     """The run settings every droplet of the study shares (t_end, dt, sampling, window, numerics)."""
     sec = (config.get(section) or {}) if section else {}

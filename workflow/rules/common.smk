@@ -65,6 +65,7 @@ def _check_config():
         problems.append("dim = 3: the Fig. 4 shapes table is 2D only (set shapes.l0_mm to [])")
     if config["compare_2d_dir"] and DIM != 3:
         problems.append("compare_2d_dir is for a 3D study (dim = 3)")
+    problems += study.numerics_problems(config)
     if problems:
         raise ValueError("config: " + "; ".join(problems))
 
