@@ -60,7 +60,7 @@ def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
 def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, dim=2,
                 **numerics):
     """Params from the paper's units; unknown keywords raise ParameterError. dim: 2 (the
-    paper) or 3 (SPEC 6.3); checked by params.validate."""
+    paper) or 3 (docs/design.md §5); checked by params.validate."""
     for name, value in (("l0", l0_mm), ("k", k), ("angle", angle_deg), ("dt", dt_s),
                         ("theta", theta_deg)):
         if not isinstance(value, (int, float)) or isinstance(value, bool):
@@ -82,7 +82,7 @@ def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigm
     resting distance), wall_fwet_rest (wettability force at rest / (C_fs l0^2)),
     mode_c_coefficient (k / l0_mm^2 from eq. 18) and its inputs.
 
-    dim = 3 (SPEC 6.3): the same constants on the simple cubic lattice and a plane
+    dim = 3 (docs/design.md §5): the same constants on the simple cubic lattice and a plane
     wall, with a leading key "dim": 3; Kondo's coefficient is then per unit area,
     C_ff = 2 sigma l0^2 / S in N/m^2 (keys c_ff_n_m2, c_fs_n_m2), and eq. 18 has
     d = 3. dim = 2 (the default) returns exactly the 2D dict. Other dims raise
@@ -176,7 +176,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                 diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, dim=2, **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
 
-    dim: 2 (the paper) or 3 (SPEC 6.3): a sphere of diameter_mm on the plane z = 0, the
+    dim: 2 (the paper) or 3 (docs/design.md §5.1): a sphere of diameter_mm on the plane z = 0, the
       slope along x (mps.scenes.droplet.droplet_positions_3d: N = round(pi D^3 / (6 l0^3))),
       positions (N, 3), the time series' vy / cy across the slope and vz / cz normal to it,
       snapshots with snapshot_z and snapshot_vz; threads = 1 only.

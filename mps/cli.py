@@ -177,7 +177,7 @@ def cmd_droplet(a):
     # run_droplet validates every input before any work; the file is written only at the end
     out = a.out or _default_out(a)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
-                     sample_dt_s=a.sample_dt, terminal_window_s=a.window,
+                     sample_dt_s=_sample_dt(a), terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
                      seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
                      dim=a.dim, **numerics)
@@ -259,6 +259,11 @@ def _check_timing_args(a, counts):
     dt = getattr(a, "dt", None)
     P.validate(make_params(a.l0, 0.0 if a.k is None else a.k, a.angle, dim=getattr(a, "dim", 2),
                            **({} if dt is None else {"dt_s": dt})))
+
+
+def _sample_dt(a):
+    """--sample-dt, by default the study's interval or, for a run shorter than that, t_end."""
+    return min(P.SAMPLE_DT_S, a.t_end) if a.sample_dt is None else a.sample_dt
 
 
 def _k_or_reference(a):
@@ -391,7 +396,7 @@ def build_parser():
     c.add_argument("--json", action="store_true", help="print JSON")
     c.add_argument("--dim", type=int, default=2,
                    help="dimension: 2 (default, the paper) or 3 (simple cubic lattice, plane "
-                        "wall, SPEC 6.3); JSON keys in 3D: see README 'Three dimensions'")
+                        "wall, docs/design.md §5); JSON keys in 3D: see README 'Three dimensions'")
     c.set_defaults(func=cmd_constants)
 
     d = sub.add_parser("droplet", help="simulate one droplet sliding down the wall",
@@ -405,9 +410,9 @@ def build_parser():
                         "N = round(pi D^3 / (6 l0^3)))")
     d.add_argument("--dim", type=int, default=2,
                    help="dimension: 2 (default, the paper) or 3 (a sphere on the plane z = 0, "
-                        "SPEC 6.3; --threads as in 2D)")
-    d.add_argument("--sample-dt", type=float, default=P.SAMPLE_DT_S,
-                   help="sampling interval in s (default %(default)g)")
+                        "docs/design.md §5; --threads as in 2D)")
+    d.add_argument("--sample-dt", type=float, default=None,
+                   help=f"sampling interval in s (default {P.SAMPLE_DT_S:g}, or T_END if that is shorter)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
                    help="terminal-velocity window at the end of the run, s (default %(default)g)")
     _add_outputs(d, "droplet_l0_mm=..._k=..._angle_deg=....nc")

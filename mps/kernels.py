@@ -14,11 +14,11 @@ from numba import njit
 from .errors import ParameterError
 
 DIM = 2  # the paper's dimension: the default of Params.dim (the time loop takes its d from Params)
-DIMS = (2, 3)  # the dimensions the constants below are built for (SPEC 6.3, issue 14)
+DIMS = (2, 3)  # the dimensions the constants below are built for (docs/design.md §5, issue 14)
 
 
 def check_dim(dim):
-    """Raise ParameterError unless dim is one of DIMS (2: the paper, 3: SPEC 6.3)."""
+    """Raise ParameterError unless dim is one of DIMS (2: the paper, 3: docs/design.md §5)."""
     if isinstance(dim, bool) or dim not in DIMS:
         raise ParameterError(f"dim = {dim!r} is outside its valid range: one of "
                              f"{', '.join(str(d) for d in DIMS)}")
@@ -82,7 +82,7 @@ def lattice_n0(re_over_l0, dim=2):
     """Reference number density n0 of a perfect lattice (dimensionless).
 
     dim = 2: the square lattice (the paper's n0); dim = 3: the simple cubic
-    lattice (SPEC 6.3: n0(3.1) = 54.321, n0(2.1) = 14.419).
+    lattice (n0(3.1) = 54.321, n0(2.1) = 14.419).
     """
     r = _lattice_distances(re_over_l0, dim)
     return float(np.sum(re_over_l0 / r - 1.0))

@@ -73,7 +73,7 @@ class Params:
     l0_m: float
     physics: Physics = field(default_factory=Physics)
     numerics: Numerics = field(default_factory=Numerics)
-    dim: int = 2                     # 2: the paper; 3: SPEC 6.3 (docs/design.md §5)
+    dim: int = 2                     # 2: the paper; 3: the same method in 3D (docs/design.md §5)
 
     def replace(self, **changes):
         """A copy with fields changed by name, whichever group holds them."""

@@ -44,7 +44,7 @@ VARIABLES = {
     "snapshot_y": ("m", "particle y (height above the wall)"),
     "snapshot_vx": ("m s-1", "particle x-velocity"),
     "snapshot_vy": ("m s-1", "particle y-velocity"),
-    # 3D droplet (SPEC 6.3): the wall normal is z, y runs across the slope (CONTEXT["droplet3d"])
+    # 3D droplet (docs/design.md §5.1): the wall normal is z, y runs across the slope (CONTEXT["droplet3d"])
     "vz": ("m s-1", "mean z-velocity (normal to the wall) of the main cluster"),
     "cz": ("m", "centroid z (height above the wall) of the main cluster"),
     "snapshot_z": ("m", "particle z (height above the wall)"),

@@ -13,7 +13,7 @@ force (theta = 90 deg) points into the wall, so a particle there stays there.
 That is also the first row of a lattice that fills the half-plane: Z(l0)
 plus the fluid half-lattice gives n0 exactly.
 
-In 3D (SPEC 6.3, issue 14; `dim=3` below) the wall is a plane and the virtual
+In 3D (docs/design.md §5, issue 14; `dim=3` below) the wall is a plane and the virtual
 particles a simple cubic half-lattice: planes at depths r_iw + m l0, sites at
 (n1, n2) l0 along the wall. The resting distance is the same h = l0 (eq. 13 is
 the same in 3D), and Z(l0) plus the fluid half-lattice again gives the 3D n0.
@@ -143,7 +143,7 @@ def nearest_wall(px, py, segments):
     return best, bnx, bny, found
 
 
-# ---- The 3D wall (SPEC 6.3): planes, the analogue of a flat segment. A plane is a row
+# ---- The 3D wall (docs/design.md §5): planes, the analogue of a flat segment. A plane is a row
 # (px, py, pz, nx, ny, nz) of an (S, 6) array: a point on it and the unit normal into the
 # fluid. A plane has no edges, so every particle sees it (found is always True when S > 0).
 

@@ -147,3 +147,14 @@ def test_tools_refuse_a_directory_without_tables(tmp_path, tool, args):
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert "error:" in r.stderr and ("directory" in r.stderr or "give two" in r.stderr), r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_short_droplet_samples_at_t_end(tmp_path):
+    # a run shorter than the default sampling interval samples at t_end instead of refusing
+    out = tmp_path / "d.nc"
+    assert main(["droplet", "--l0", "2.127", "--k", "61.7", "--t-end", "0.002", "--no-progress",
+                 "--out", str(out)]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.time.size >= 1 and float(ds.time[-1]) == pytest.approx(0.002)
+    assert main(["droplet", "--l0", "2.127", "--k", "61.7", "--t-end", "0.002", "--sample-dt", "0.01",
+                 "--out", str(tmp_path / "e.nc")]) == 2   # an explicit one still has to fit

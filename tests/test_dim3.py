@@ -1,4 +1,4 @@
-"""The 3D constants (SPEC 6.3, issue 14): lattice, Kondo's S, the plane wall, eq. 18.
+"""The 3D constants (docs/design.md §5, issue 14): lattice, Kondo's S, the plane wall, eq. 18.
 
 Every 3D number is checked against a numpy brute-force sum written here, apart
 from the code under test; the 2D numbers are checked to the last bit.
@@ -63,7 +63,7 @@ def test_3d_lattice_constants_against_brute_force_and_spec():
         n0, lam = _brute_n0_lambda0(re, 3)
         assert kernels.lattice_n0(re, dim=3) == pytest.approx(n0, rel=1e-12)
         assert kernels.lattice_lambda0(re, dim=3) == pytest.approx(lam, rel=1e-12)
-    # SPEC 6.3, to the printed digits
+    # the direct lattice sums (docs/design.md §5), to the printed digits
     assert round(kernels.lattice_n0(RE, dim=3), 3) == 54.321
     assert round(kernels.lattice_lambda0(RE, dim=3), 4) == 3.2434
     assert round(kernels.lattice_n0(RE_GRAD, dim=3), 3) == 14.419

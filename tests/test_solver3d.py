@@ -1,4 +1,4 @@
-"""The solver in 3D (SPEC 6.3, issue 14 item 1): the same compiled step with positions (n, 3)
+"""The solver in 3D (docs/design.md §5.1, issue 14 item 1): the same compiled step with positions (n, 3)
 and the plane wall z = 0 (docs/design.md §5). Each test is a few seconds of real physics."""
 
 import math

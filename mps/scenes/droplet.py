@@ -69,7 +69,7 @@ def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     return np.column_stack([x[order], y[order]])
 
 
-# ---- The 3D droplet (SPEC 6.3, issue 14): a sphere of diameter d at rest on the plane z = 0.
+# ---- The 3D droplet (docs/design.md §5.1, issue 14): a sphere of diameter d at rest on the plane z = 0.
 #
 # N = round(pi d^3 / (6 l0^3)) particles: the N sites of a simple cubic lattice of spacing l0
 # nearest the sphere's centre. The lattice layers sit at z = l0, 2 l0, ... (the first at the
