@@ -275,8 +275,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
-    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
-        raise P.ParameterError(f"seed = {seed!r} is outside its valid range: an integer >= 0")
+    P.check_count("seed", seed, 0)
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s)
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,

@@ -226,8 +226,7 @@ def cmd_flow(a):
 def cmd_stability(a):
     from .stability import run_suite, suite_dataset
     from .study.archive import write_table
-    if a.jobs < 1:
-        raise ParameterError(f"jobs = {a.jobs} is outside its valid range: an integer >= 1")
+    P.check_count("jobs", a.jobs, 1)
     rows = run_suite(quick=not a.all, n_jobs=a.jobs)
     ds, _df = suite_dataset(rows)
     out = Path(a.out)
@@ -253,9 +252,7 @@ def _check_timing_args(a, counts):
     and the step and repeat counts (name, smallest value), before anything is compiled."""
     from .api import make_params
     for name, lo in counts:
-        v = getattr(a, name)
-        if v < lo:
-            raise ParameterError(f"{name} = {v} is outside its valid range: an integer >= {lo}")
+        P.check_count(name, getattr(a, name), lo)
     dt = getattr(a, "dt", None)
     P.validate(make_params(a.l0, 0.0 if a.k is None else a.k, a.angle, dim=getattr(a, "dim", 2),
                            **({} if dt is None else {"dt_s": dt})))

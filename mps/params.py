@@ -7,6 +7,7 @@ the paper leaves unsaid (docs/design.md §1) follow the MPS textbook (Koshizuka 
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from .errors import ParameterError  # noqa: F401  (its home is mps.errors; imported from here too)
@@ -177,6 +178,12 @@ def stability_limits(p: Params, z_max: float) -> dict:
     return out
 
 
+def check_count(name, value, lo, note=""):
+    """Raise ParameterError unless value is an integer (not a bool) >= lo: a count, a seed."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < lo:
+        raise ParameterError(f"{name} = {value!r} is outside its valid range: an integer >= {lo}{note}")
+
+
 def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         # e.g. a config value that YAML read as a string ('0.7' from --config a={b: 0.7})
@@ -218,18 +225,14 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("cg_tol", num.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     _check_range("cg_max_iter", num.cg_max_iter, lo=1)
     _check_range("ssor_omega", num.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
-    if (not isinstance(num.multilevel_min_rows, int) or isinstance(num.multilevel_min_rows, bool)
-            or num.multilevel_min_rows < 0):
-        raise ParameterError(f"multilevel_min_rows = {num.multilevel_min_rows!r} is outside its valid "
-                             "range: an integer >= 0 (0: never)")
+    check_count("multilevel_min_rows", num.multilevel_min_rows, 0, " (0: never)")
     _check_range("skin", num.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", num.max_step_l0, lo=0.0, lo_open=True)
     if (not isinstance(num.step_retries, int) or isinstance(num.step_retries, bool)
             or not 0 <= num.step_retries <= MAX_STEP_RETRIES):
         raise ParameterError(f"step_retries = {num.step_retries!r} is outside its valid range: an "
                              f"integer 0 .. {MAX_STEP_RETRIES} (0: no retry)")
-    if not isinstance(num.threads, int) or isinstance(num.threads, bool) or num.threads < 1:
-        raise ParameterError(f"threads = {num.threads!r} is outside its valid range: an integer >= 1")
+    check_count("threads", num.threads, 1)
     if num.check_dt:
         if z_max is None:
             from .wall import wall_z_direct
