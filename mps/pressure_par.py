@@ -127,8 +127,8 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
 
 @njit(parallel=True, cache=True)
 def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, n_tasks_target, lab,
-                 comp_of, comp_size, comp_seen, piece_of, perm, new_of, pstart, task_start, cnt,
-                 n_start, n_mid, n_col, n_val, g_start, g_src, g_val):
+                 comp_of, comp_size, comp_seen, piece_of, perm, new_of, pstart, task_start, task_part,
+                 cnt, n_start, n_mid, n_col, n_val, g_start, g_src, g_val):
     """Bodies (connected blocks of the matrix), their parts, and the system renumbered
     part by part, for pcg_par.
 
@@ -149,8 +149,12 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
     follows its body's main parts going down and precedes them going up.
     This is SSOR on the renumbered matrix, not block Jacobi. A body that is
     one part keeps its rows' order and each row's entries: its sweeps are
-    the serial ones. Main parts are grouped into tasks of about equal rows
-    (task_start), the threads' unit of work; tasks do not change the numbers.
+    the serial ones. The main parts are dealt to n_tasks_target tasks (one a
+    thread) of about equal rows, largest part first to the least loaded task
+    (task t's parts are task_part[task_start[t]:task_start[t + 1]], in part
+    order); tasks do not change the numbers. Numba's prange hands each thread
+    one contiguous block of its range, so a task a thread balances what a run
+    of consecutive parts (the flow's bodies, largest near the inlet) would not.
     Returns (n_main, n_parts, n_tasks); part p is rows pstart[p]:pstart[p+1], and
     lab[p] is 1 when it belongs to a split body.
     """
@@ -292,17 +296,35 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
     for k in range(n_rows):
         if comp_size[comp_of[k]] >= split_min:
             lab[piece_of[k]] = 1
-    # tasks: consecutive main parts, about n_rows / n_tasks_target rows each
-    target = max(1, (pstart[n_main] + n_tasks_target - 1) // n_tasks_target)
-    n_tasks = 0
-    task_start[0] = 0
-    acc = 0
+    # tasks: the main parts dealt largest first to the least loaded task (ties: the lower
+    # task, the lower part), then listed task by task in part order
+    n_tasks = max(1, min(n_tasks_target, n_main))
+    size = np.empty(n_main, np.int64)
     for p in range(n_main):
-        acc += pstart[p + 1] - pstart[p]
-        if acc >= target or p == n_main - 1:
-            n_tasks += 1
-            task_start[n_tasks] = p + 1
-            acc = 0
+        size[p] = pstart[p] - pstart[p + 1]  # negated: argsort gives the largest first
+    by_size = np.argsort(size, kind="mergesort")
+    load = np.zeros(n_tasks, np.int64)
+    task_of = cnt  # reused: the task of each main part
+    for a in range(n_main):
+        p = by_size[a]
+        best = 0
+        for tk in range(1, n_tasks):
+            if load[tk] < load[best]:
+                best = tk
+        load[best] += pstart[p + 1] - pstart[p]
+        task_of[p] = best
+    for tk in range(n_tasks + 1):
+        task_start[tk] = 0
+    for p in range(n_main):
+        task_start[task_of[p] + 1] += 1
+    for tk in range(n_tasks):
+        task_start[tk + 1] += task_start[tk]
+    for tk in range(n_tasks):
+        load[tk] = task_start[tk]  # reused: fill cursor
+    for p in range(n_main):
+        tk = task_of[p]
+        task_part[load[tk]] = p
+        load[tk] += 1
     return n_main, n_parts, n_tasks
 
 
@@ -403,8 +425,8 @@ def _part_upper_solve(lo, hi, n_start, n_col, n_val, inv_dt, v, out):
 
 @njit(parallel=True, cache=True)
 def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, pstart, split_part,
-            n_main, n_parts, task_start, n_tasks, n_start, n_mid, n_col, n_val, g_start, g_src, g_val,
-            e1, e2):
+            n_main, n_parts, task_start, task_part, n_tasks, n_start, n_mid, n_col, n_val, g_start,
+            g_src, g_val, e1, e2):
     """pressure.pcg on the renumbered system of build_pieces (see there and the module
     text); the serial numbers when no body is split. a_diag, b and x (start and answer)
     are by old row; the vectors inside, and the dot products' terms, by new row; the
@@ -431,13 +453,15 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
         r[m] = b[k] - d * xm
         t[m] = b[k]
     for task in prange(n_tasks):
-        for p in range(task_start[task], task_start[task + 1]):
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
             _part_residual(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, dtl, xn, r, xh)
     for p in range(n_main, n_parts):  # separators: few and small, on this thread
         _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, xn, r)
         _part_residual(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, dtl, xn, r, xh)
     for task in prange(n_tasks):
-        for p in range(task_start[task], task_start[task + 1]):
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
             _part_forward_setup(pstart[p], pstart[p + 1], n_start, n_mid, n_col, n_val, inv_dt,
                                 dtl, r, t, pv, e1, e2)
     for p in range(n_main, n_parts):
@@ -462,7 +486,8 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
                                dtl, kk, r, pv, t, q)
             # a main part's forward sweep needs its own backward sweep alone: one region
             for task in prange(n_tasks):
-                for p in range(task_start[task], task_start[task + 1]):
+                for a in range(task_start[task], task_start[task + 1]):
+                    p = task_part[a]
                     _part_backward(pstart[p], pstart[p + 1], it, beta, n_start, n_col, n_val,
                                    inv_dt, dtl, kk, r, pv, t, q)
                     _part_forward(pstart[p], pstart[p + 1], split_part[p] != 0, n_start, n_mid,
@@ -498,7 +523,8 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
     for p in range(n_main, n_parts):
         _part_upper_solve(pstart[p], pstart[p + 1], n_start, n_col, n_val, inv_dt, xh, xn)
     for task in prange(n_tasks):
-        for p in range(task_start[task], task_start[task + 1]):
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
             _part_upper_solve(pstart[p], pstart[p + 1], n_start, n_col, n_val, inv_dt, xh, xn)
     for m in prange(n_rows):
         x[perm[m]] = xn[m]
@@ -667,11 +693,12 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
     n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
                                             split_min, n_tasks_target, pw.lab, pw.comp_of,
                                             pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
-                                            pw.new_of, pw.pstart, pw.task_start, pw.cnt, pw.n_start,
+                                            pw.new_of, pw.pstart, pw.task_start, pw.task_part, pw.cnt,
+                                            pw.n_start,
                                             pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
     its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
                   system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
-                  pw.task_start, n_tasks,
+                  pw.task_start, pw.task_part, n_tasks,
                   pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val, pw.terms[0],
                   pw.terms[1])
     if its == -2:

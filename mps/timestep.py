@@ -436,7 +436,8 @@ ParWork = namedtuple(
         "perm",          # (c) the old row of each row of the renumbered system
         "new_of",        # (c) the new row of each old row
         "pstart",        # (c + 1) first new row of each part
-        "task_start",    # (c + 1) main parts per task (the threads' unit of work)
+        "task_start",    # (c + 1) each task's first entry in task_part (a task a thread)
+        "task_part",     # (c) the main parts of each task (pressure_par.build_pieces)
         "cnt",           # (c + 1) counts and fill cursors of build_pieces
         "n_start",       # (c + 1) the renumbered upper triangle's row starts
         "n_mid",         # (c + 1) end of each new row's entries within its own part
@@ -473,6 +474,7 @@ def make_par_work(capacity, m, dim=2):
         lab=f(c, np.int64), comp_of=f(c, np.int64), comp_size=f(c, np.int64),
         comp_seen=f(c + 1, np.int64), piece_of=f(c, np.int64), perm=f(c, np.int64),
         new_of=f(c, np.int64), pstart=f(c + 1, np.int64), task_start=f(c + 1, np.int64),
+        task_part=f(c, np.int64),
         cnt=f(c + 1, np.int64), n_start=f(c + 1, np.int64), n_mid=f(c + 1, np.int64),
         g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
         list_version=f(2, np.int64) - 1,
@@ -529,7 +531,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
              pairs):
     """`step` on threads (threads: numba's thread count, set by the caller). Returns
     (status, lists, pairs). The pair sweeps take a strip of particles a thread, the CG
-    about four tasks a thread (for balance); neither changes the numbers."""
+    a task of bodies a thread (balanced by rows); neither changes the numbers."""
     n_strips = threads
     pf = cfg.profile
     tm = ws.timers
@@ -578,7 +580,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
         ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
     else:
         ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent,
-                                pw, pairs, split_min, 4 * threads)
+                                pw, pairs, split_min, threads)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs

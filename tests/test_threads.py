@@ -94,7 +94,7 @@ def test_pieces_cg_solves_the_system():
         n_main, n_parts, n_tasks = pressure_par.build_pieces(
             n_rows, ws.particle_of, ws.parent, us, uc, a_val, split_min, 4, pw.lab, pw.comp_of,
             pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm, pw.new_of, pw.pstart, pw.task_start,
-            pw.cnt, pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
+            pw.task_part, pw.cnt, pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
         # one body: whole, or A, B without its separator, and the separator
         assert (n_main, n_parts) == ((1, 1) if identical else (2, 3))
         assert np.array_equal(np.sort(pw.perm[:n_rows]), np.arange(n_rows))
@@ -106,7 +106,7 @@ def test_pieces_cg_solves_the_system():
                 pw.n_mid[:n_rows] - pw.n_start[:n_rows])  # the cross entries, by separator row
         its_p = pressure_par.pcg_par(n_rows, d, b, x, 1.2, 1e-8, 500, np.zeros((8, cap)), pw.vec,
                                      pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
-                                     pw.task_start, n_tasks,
+                                     pw.task_start, pw.task_part, n_tasks,
                                      pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val,
                                      pw.terms[0], pw.terms[1])
         assert its_p > 0
