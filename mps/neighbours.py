@@ -28,6 +28,9 @@ for a in range(start[s], start[s + 1]): j = nbr[a].
 import numpy as np
 from numba import njit, prange
 
+# The cell sort is a counting sort while the cell grid has at most this many cells a
+# particle (a droplet's box, a flow's slope), else a comparison sort: the same order.
+COUNTING_SORT_CELLS_PER_PARTICLE = 8
 
 @njit(cache=True)
 def needs_rebuild(pos, n, ref_pos, skin):
@@ -77,9 +80,73 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
     if n == 0:
         start[0] = 0
         return nbr
+    offs, n_runs = _sort_by_cell(pos, n, cutoff, ref_pos, order, cell_keys, start)
+    nbr, cursor = _fill_rows(pos, cell_keys[:n], order[:n], offs, n_runs, cutoff * cutoff, 0, n,
+                             start, nbr, 0, True)
+    start[n] = cursor
+    return nbr
+
+
+@njit(parallel=True, cache=True)
+def build_list_par(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr, scratch, n_strips):
+    """build_list with its rows filled on n_strips threads, the same list bit for bit.
+
+    The cell sort is serial; the rows are cut into strips of consecutive ranks
+    (strip_bounds), the first filled into nbr, each later one into a row of
+    scratch ((>= n_strips - 1, m) ints, or a new one when too small), then
+    copied after the strips before it. When a strip may not fit its row,
+    the whole list is built again by build_list (which grows it)."""
+    if n == 0 or n_strips < 2:
+        return build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr)
+    offs, n_runs = _sort_by_cell(pos, n, cutoff, ref_pos, order, cell_keys, start)
+    keys = cell_keys[:n]
+    buf = order[:n]
+    cut2 = cutoff * cutoff
+    m = nbr.shape[0]
+    if scratch.shape[0] < n_strips - 1 or scratch.shape[1] < m:
+        scratch = np.empty((n_strips - 1, m), np.int64)
+    ends = np.zeros(n_strips, np.int64)
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        if strip == 0:
+            _, c = _fill_rows(pos, keys, buf, offs, n_runs, cut2, lo, hi, start, nbr, 0, False)
+        else:
+            _, c = _fill_rows(pos, keys, buf, offs, n_runs, cut2, lo, hi, start, scratch[strip - 1],
+                              0, False)
+        ends[strip] = c
+    total = 0
+    for strip in range(n_strips):
+        if ends[strip] < 0:
+            return build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr)
+        total += ends[strip]
+    if total > m:
+        grown = np.empty(2 * m + total, dtype=nbr.dtype)
+        grown[:ends[0]] = nbr[:ends[0]]
+        nbr = grown
+    for k in prange(n_strips - 1):
+        strip = k + 1
+        off = 0
+        for q in range(strip):
+            off += ends[q]
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for s in range(lo, hi):
+            start[s] += off
+        row = scratch[k]
+        for a in range(ends[strip]):
+            nbr[off + a] = row[a]
+    start[n] = total
+    return nbr
+
+
+@njit(cache=True)
+def _sort_by_cell(pos, n, cutoff, ref_pos, order, cell_keys, start):
+    """build_list's first half: order[:n] the particles by cell, then by index, cell_keys[:n]
+    their cells' keys, ref_pos the positions now. Returns (offs, n_runs): the runs of
+    cells of the half stencil (below). n >= 1."""
     three = pos.shape[1] == 3
     inv = 1.0 / cutoff
     cxmin = np.int64(1) << 62
+    cxmax = -(np.int64(1) << 62)
     cymin = np.int64(1) << 62
     cymax = -(np.int64(1) << 62)
     czmin = np.int64(1) << 62
@@ -89,6 +156,8 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
         cy = np.int64(np.floor(pos[i, 1] * inv))
         if cx < cxmin:
             cxmin = cx
+        if cx > cxmax:
+            cxmax = cx
         if cy < cymin:
             cymin = cy
         if cy > cymax:
@@ -101,22 +170,44 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
                 czmax = cz
     ny = cymax - cymin + 3  # one spare row on each side for the 3x3 stencil
     nz = czmax - czmin + 3 if three else np.int64(1)  # 3D: one spare layer each side too
-    cap = np.int64(n)
-    for i in range(n):
-        cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
-        cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
-        if three:
-            cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
-            order[i] = ((cx * ny + cy) * nz + cz) * cap + i
-        else:
-            order[i] = (cx * ny + cy) * cap + i
-    buf = order[:n]
-    buf.sort()  # by cell, then by particle index: deterministic
-    for s in range(n):
-        cell_keys[s] = buf[s] // cap
-        buf[s] = buf[s] % cap  # from here on order holds particle indices in cell order
-    keys = cell_keys[:n]
-    cut2 = cutoff * cutoff
+    n_cells = (cxmax - cxmin + 3) * ny * nz
+    if n_cells <= COUNTING_SORT_CELLS_PER_PARTICLE * n:
+        # counting sort by cell, particles of a cell in index order: the order the comparison
+        # sort below gives, in O(n + cells) (a flow's list: 0.43 ms sorting 8,300 particles)
+        count = np.zeros(n_cells + 1, np.int64)
+        for i in range(n):
+            cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
+            cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
+            if three:
+                cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
+                key = (cx * ny + cy) * nz + cz
+            else:
+                key = cx * ny + cy
+            start[i] = key  # start: scratch here, the rows' starts below
+            count[key + 1] += 1
+        for c in range(n_cells):
+            count[c + 1] += count[c]
+        for i in range(n):
+            key = start[i]
+            s = count[key]
+            count[key] = s + 1
+            order[s] = i
+            cell_keys[s] = key
+    else:
+        cap = np.int64(n)
+        for i in range(n):
+            cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
+            cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
+            if three:
+                cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
+                order[i] = ((cx * ny + cy) * nz + cz) * cap + i
+            else:
+                order[i] = (cx * ny + cy) * cap + i
+        buf = order[:n]
+        buf.sort()  # by cell, then by particle index: deterministic
+        for s in range(n):
+            cell_keys[s] = buf[s] // cap
+            buf[s] = buf[s] % cap  # from here on order holds particle indices in cell order
     for i in range(n):
         ref_pos[i, 0] = pos[i, 0]
         ref_pos[i, 1] = pos[i, 1]
@@ -129,8 +220,6 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
     # 1 + 3 + 9 of the 26 neighbour cells, half the 3 x 3 x 3 stencil.
     n_runs = 4 if three else 1
     offs = np.empty(4, np.int64)
-    lo = np.zeros(4, np.int64)
-    hi = np.zeros(4, np.int64)
     if three:
         offs[0] = nz - 1
         offs[1] = ny * nz - nz - 1
@@ -138,10 +227,20 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
         offs[3] = ny * nz + nz - 1
     else:
         offs[0] = ny - 1
-    cursor = 0
+    return offs, n_runs
+
+
+@njit(cache=True)
+def _fill_rows(pos, keys, buf, offs, n_runs, cut2, s_lo, s_hi, start, nbr, cursor, grow):
+    """build_list's second half for ranks s_lo:s_hi, written from nbr[cursor] on (start[s]:
+    each row's first entry). Returns (nbr, cursor after the rows): nbr grown if it had to
+    be, or, with grow False, (nbr, -1) when the rows may not fit."""
+    three = pos.shape[1] == 3
+    lo = np.zeros(4, np.int64)
+    hi = np.zeros(4, np.int64)
     key = np.int64(-1)
     own_end = 0
-    for s in range(n):
+    for s in range(s_lo, s_hi):
         start[s] = cursor
         i = buf[s]
         if keys[s] != key:
@@ -155,6 +254,8 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
         for r in range(n_runs):
             need += hi[r] - lo[r]
         if cursor + need > nbr.shape[0]:
+            if not grow:
+                return nbr, np.int64(-1)
             grown = np.empty(2 * nbr.shape[0] + need, dtype=nbr.dtype)
             grown[:cursor] = nbr[:cursor]
             nbr = grown
@@ -191,8 +292,9 @@ def build_list(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr):
             dy = pos[np.uint64(j), 1] - yi
             nbr[cursor] = j
             cursor += dx * dx + dy * dy < cut2
-    start[n] = cursor
-    return nbr
+    return nbr, cursor
+
+
 
 
 @njit(cache=True)

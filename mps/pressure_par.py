@@ -40,22 +40,22 @@ SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, pval, pinv, inside_re, row_count, acc, rank, bstart, bsrc,
-                       n_strips):
+                       cstart, cnbr, acc, rank, bstart, bsrc, n_strips):
     """pressure.number_density on threads, the same numbers and compact list.
 
-    Sweep 1, a strip of ranks a thread (forces.pair_forces_par says how): the
-    serial sweep within the strip, each particle started with the weights from
-    earlier strips' rows (recomputed from its boundary pairs by the
-    row's expressions, the same bits), a weight for a later strip's particle
-    left to that strip; each pair's w, 1/r and whether it interacts kept by
-    list position, and each row's count of interacting pairs. Sweep 2 (rows):
-    the compact list's rows at their serial offsets, and the wall term. The sums
-    are made in acc by rank (each strip its own block of memory)."""
+    A strip of ranks a thread (forces.pair_forces_par says how): the serial
+    sweep within the strip, each particle started with the weights from
+    earlier strips' rows (recomputed from its boundary pairs by the row's
+    expressions, the same bits), a weight for a later strip's particle left
+    to that strip. Each strip writes its compact rows from its own list
+    position on (a row's compact entries never outrun its list entries), then
+    the strips are moved down to close the gaps. The sums are made in acc by
+    rank (each strip its own block of memory)."""
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     three = cfg.dim == 3
+    ends = np.zeros(n_strips, np.int64)
     for strip in prange(n_strips):
         lo, hi = strip_bounds(n, n_strips, strip)
         for t in range(lo, hi):
@@ -73,13 +73,14 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 r = r2 ** 0.5 if inside else re
                 g += re * (1.0 / r) - 1.0
             acc[t] = g
+        m = start[lo]
         for s in range(lo, hi):
             i = order[s]
             xi = pos[i, 0]
             yi = pos[i, 1]
             zi = pos[i, 2] if three else 0.0
             w_sum = 0.0
-            c = 0
+            cstart[s] = m
             for a in range(start[s], start[s + 1]):
                 j = np.uint64(nbr[a])
                 dx = pos[j, 0] - xi
@@ -96,16 +97,26 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 tj = rank[j]
                 if tj < hi:
                     acc[tj] += w
-                pval[a] = w
-                pinv[a] = inv_r
-                inside_re[a] = inside
-                c += inside
+                # branch-free append, as the serial sweep (m <= a: within the strip's entries)
+                cnbr[m] = j
+                wpair[m, 0] = w
+                wpair[m, 1] = inv_r
+                m += inside
             acc[s] += w_sum
-            row_count[s] = c
-    m = 0
-    for s in range(n):
-        cstart[s] = m
-        m += row_count[s]
+        ends[strip] = m
+    m = ends[0]
+    for strip in range(1, n_strips):  # close the gaps: forward copies, each moving down
+        lo, hi = strip_bounds(n, n_strips, strip)
+        src = start[lo]
+        shift = src - m
+        if shift > 0:
+            for q in range(ends[strip] - src):
+                cnbr[m + q] = cnbr[src + q]
+                wpair[m + q, 0] = wpair[src + q, 0]
+                wpair[m + q, 1] = wpair[src + q, 1]
+            for s in range(lo, hi):
+                cstart[s] -= shift
+        m += ends[strip] - src
     cstart[n] = m
     for j in prange(n):  # by particle: each thread writes its own block of nd
         v = acc[rank[j]]
@@ -115,14 +126,6 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             if d < cfg.re:
                 v += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
         nd[j] = v
-    for t in prange(n):  # the compact list by row
-        c = cstart[t]
-        for a in range(start[t], start[t + 1]):
-            if inside_re[a]:
-                cnbr[c] = nbr[a]
-                wpair[c, 0] = pval[a]
-                wpair[c, 1] = pinv[a]
-                c += 1
 
 
 @njit(parallel=True, cache=True)

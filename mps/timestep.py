@@ -28,7 +28,7 @@ from .forces import (
     wall_geometry,
 )
 from .multilevel import make_ml_work, ml_fits
-from .neighbours import boundary_list, build_list, needs_rebuild
+from .neighbours import boundary_list, build_list, build_list_par, needs_rebuild
 from .pressure import (
     PoissonSystem,
     correct,
@@ -202,19 +202,25 @@ def _tick(profile, timers, k, t_prev):
 @njit(cache=True)
 def _ensure_list(cfg, pos, n, ws, lists):
     """Rebuild the Verlet list if needed; keep the pair arrays as long as it. Returns the Lists."""
-    skin = cfg.skin * cfg.l0
-    if needs_rebuild(pos, n, ws.ref_pos, skin):
+    if needs_rebuild(pos, n, ws.ref_pos, cfg.skin * cfg.l0):
         nbr = build_list(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos,
                          ws.order, ws.cell_keys, ws.start, lists.nbr)
-        ws.counters[C_REBUILDS] += 1
-        if cfg.k_by_size:
-            assign_size_friction(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent,
-                                 ws.size, ws.k_table, cfg.friction_num, cfg.friction_den, ws.fric)
-        if lists.wpair.shape[0] < nbr.shape[0]:
-            return Lists(nbr, np.empty((nbr.shape[0], 2)),
-                         np.empty((2, nbr.shape[0]), dtype=np.int64), np.empty(nbr.shape[0]), lists.ml)
-        return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val, lists.ml)
+        return _rebuilt(cfg, pos, n, ws, lists, nbr)
     return lists
+
+
+@njit(cache=True)
+def _rebuilt(cfg, pos, n, ws, lists, nbr):
+    """The Lists of a list just built (nbr): counted, the size-aware k relabelled, the pair
+    arrays grown to it."""
+    ws.counters[C_REBUILDS] += 1
+    if cfg.k_by_size:
+        assign_size_friction(pos, n, ws.order, ws.start, nbr, cfg.re * cfg.l0, ws.parent,
+                             ws.size, ws.k_table, cfg.friction_num, cfg.friction_den, ws.fric)
+    if lists.wpair.shape[0] < nbr.shape[0]:
+        return Lists(nbr, np.empty((nbr.shape[0], 2)),
+                     np.empty((2, nbr.shape[0]), dtype=np.int64), np.empty(nbr.shape[0]), lists.ml)
+    return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val, lists.ml)
 
 
 @njit(cache=True)
@@ -452,9 +458,6 @@ ParWork = namedtuple(
 ParPairs = namedtuple(
     "ParPairs",
     [
-        "pval",   # (m) each pair's weight w by list position (number density)
-        "pinv",   # (m) 1/r of each pair
-        "inside", # (m) bool: the pair interacts at r* (number density)
         "pint",   # (3, m) int: the boundary pairs' earlier particles (neighbours.boundary_list);
                   # the renumbered upper triangle's columns and the separators' sources
                   # (pressure_par.build_pieces)
@@ -479,7 +482,7 @@ def make_par_work(capacity, m, dim=2):
         g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
         list_version=f(2, np.int64) - 1,
     )
-    return pw, ParPairs(pval=f(m), pinv=f(m), inside=f(m, np.bool_), pint=f((3, m), np.int64),
+    return pw, ParPairs(pint=f((3, m), np.int64),
                         pfl=f((2, m)))
 
 
@@ -488,13 +491,17 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips):
     """_ensure_list, and the boundary pairs of n_strips strips whenever the list is new
     (also after a build elsewhere, e.g. in the droplet's observables) or the strips
     change. Returns (lists, pairs)."""
-    lists = _ensure_list(cfg, pos, n, ws, lists)
+    if needs_rebuild(pos, n, ws.ref_pos, cfg.skin * cfg.l0):
+        # the rows filled on the strips' threads (pairs.pint their scratch: its rows are
+        # made again after every build), the serial list bit for bit
+        nbr = build_list_par(pos, n, (cfg.re + cfg.skin) * cfg.l0, ws.ref_pos, ws.order,
+                             ws.cell_keys, ws.start, lists.nbr, pairs.pint, n_strips)
+        lists = _rebuilt(cfg, pos, n, ws, lists, nbr)
     if pw.list_version[0] != ws.counters[C_REBUILDS] or pw.list_version[1] != n_strips:
         nbr = lists.nbr
         m = nbr.shape[0]
-        if pairs.pval.shape[0] < m:
-            pairs = ParPairs(np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_),
-                             np.empty((3, m), dtype=np.int64), np.empty((2, m)))
+        if pairs.pint.shape[1] < m:
+            pairs = ParPairs(np.empty((3, m), dtype=np.int64), np.empty((2, m)))
         boundary_list(n, ws.order, ws.start, nbr, n_strips, pw.rank, pw.bstart, pairs.pint[0],
                       pw.row_cross)
         pw.list_version[0] = ws.counters[C_REBUILDS]
@@ -550,8 +557,6 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips)
     nbr = lists.nbr
     wpair = lists.wpair
-    pval = pairs.pval
-    pinv = pairs.pinv
     pint = pairs.pint
     t = _tick(pf, tm, T_LIST, t)
     if cfg.collision:
@@ -563,8 +568,8 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                       ws.nd_fluid, wpair, ws.cstart, cnbr, pval, pinv, pairs.inside, pw.row_count,
-                       pw.acc1, pw.rank, pw.bstart, pint[0], n_strips)
+                       ws.nd_fluid, wpair, ws.cstart, cnbr, pw.acc1, pw.rank, pw.bstart, pint[0],
+                       n_strips)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,

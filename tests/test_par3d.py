@@ -124,8 +124,7 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             nd, ndf = np.zeros(pos.shape[0]), np.zeros(pos.shape[0])
             wp, cs, cn = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
             pressure_par.number_density_par(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on,
-                                            sim.z_tab, nd, ndf, wp, cs, cn, pairs.pval, pairs.pinv,
-                                            pairs.inside, pw.row_count, pw.acc1, pw.rank,
+                                            sim.z_tab, nd, ndf, wp, cs, cn, pw.acc1, pw.rank,
                                             pw.bstart, bsrc, n_strips)
             assert np.array_equal(nd[:n], nd_r[:n]) and np.array_equal(ndf[:n], ndf_r[:n])
             assert np.array_equal(cs, cs_r) and np.array_equal(cn[:m], cn_r[:m])
