@@ -31,7 +31,6 @@ def test_cells_in_key_order_then_particles_in_index_order_by_either_sort():
     lists = []
     for pos in (blob, far):
         order, keys, start, nbr = _build(build_list, pos, cut, 64)
-        n = len(pos)
         assert np.all(np.diff(keys) >= 0)
         same = np.diff(keys) == 0
         assert np.all(np.diff(order)[same] > 0)
@@ -54,5 +53,5 @@ def test_threaded_build_is_the_serial_list_for_any_strip_count():
             for scratch, m_given in ((np.zeros((3, m), np.int64), m), (np.zeros((1, 8), np.int64), m),
                                      (np.zeros((3, m), np.int64), 100)):
                 got = _build(build_list_par, pos, cut, m_given, scratch, n_strips)
-                for a, b in zip(got, ref):
+                for a, b in zip(got, ref, strict=True):
                     assert np.array_equal(a, b), (dim, n_strips, m_given)
