@@ -5,6 +5,7 @@ run_flow; metadata from mps.variables)."""
 import numpy as np
 import xarray as xr
 
+from .linefit import line_fit
 from .scenes.droplet_observables import SAMPLE_FIELDS, SAMPLE_FIELDS_3D
 from .variables import describe, finish_dataset
 
@@ -25,7 +26,7 @@ def terminal_velocity(times, vx, window_s):
         return float("nan"), float("nan"), start
     t = times[sel]
     v = vx[sel]
-    slope = np.polyfit(t, v, 1)[0]
+    slope = line_fit(t, v)[0]
     return float(v.mean()), float(slope), float(start)
 
 

@@ -15,6 +15,8 @@ difference of the means when one is a shifted copy of the other.
 import numpy as np
 from scipy.stats import wasserstein_distance
 
+from .linefit import line_fit, log
+
 CONTACT_L0 = 1.5          # a particle closer than 1.5 l0 to the wall touches it (as droplets)
 SIZE_CLASSES = (1, 2, 10, 100, 1000)   # lower bounds of the cluster-size classes
 SIZE_CLASS_LABELS = ("1", "2-9", "10-99", "100-999", ">=1000")
@@ -75,5 +77,5 @@ def power_law_exponent(q, u):
     ok = np.isfinite(q) & np.isfinite(u) & (q > 0) & (u > 0)
     if ok.sum() < 2:
         return float("nan")
-    b, _a = np.polyfit(np.log(q[ok]), np.log(u[ok]), 1)
+    b, _a = line_fit(log(q[ok]), log(u[ok]))
     return float(b)

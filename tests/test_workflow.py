@@ -332,9 +332,11 @@ def test_quick_figures_from_tables_alone(quick_run, tmp_path):
 @pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)
 def test_quick_tables_are_bit_identical_to_the_stored_ones(quick_run):
     """Every variable of every quick table (data, dtype, dims; wall times aside) has the
-    sha256 stored in tests/data/quick_tables.json, made from the quick study before the
-    issue-10 refactor (python -m mps.tools.compare_tables --digest DIR/tables). A change
-    of the numbers must be deliberate: regenerate the file and say why in the commit."""
+    sha256 stored in tests/data/quick_tables.json, made from the quick study (python -m
+    mps.tools.compare_tables --digest DIR/tables); last made when the fits became
+    independent of the machine (mps/linefit.py), the solver's variables unchanged since
+    the issue-10 refactor. A change of the numbers must be deliberate: regenerate the
+    file and say why in the commit."""
     from mps.tools.compare_tables import digests
     res, _config, _out, _wall = quick_run
     stored = json.loads((ROOT / "tests" / "data" / "quick_tables.json").read_text())

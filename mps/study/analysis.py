@@ -7,6 +7,7 @@ import numpy as np
 
 from ..api import terminal_velocity  # noqa: F401  (the terminal-velocity window: mean and drift)
 from ..clusters import label_clusters
+from ..linefit import line_fit
 from ..neighbours import build_list
 from ..params import RE_L0
 
@@ -67,8 +68,8 @@ def contact_angles(x, y, l0_m, direction=1.0, link_l0=RE_L0, fit_fraction=0.3, m
     rear = np.array([np.min(x[rows == r]) for r in use])
     if direction < 0:
         front, rear = -rear, -front
-    b_front = np.polyfit(yy, front, 1)[0]
-    b_rear = np.polyfit(yy, rear, 1)[0]
+    b_front = line_fit(yy, front)[0]
+    b_rear = line_fit(yy, rear)[0]
     adv = math.degrees(math.acos(-b_front / math.sqrt(1.0 + b_front ** 2)))
     rec = math.degrees(math.acos(b_rear / math.sqrt(1.0 + b_rear ** 2)))
     return adv, rec, len(use)

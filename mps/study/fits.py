@@ -14,6 +14,7 @@ import numpy as np
 import xarray as xr
 
 from .. import params as P
+from ..linefit import line_fit, log10
 from ..variables import finish_dataset
 
 
@@ -23,8 +24,8 @@ def fit_loglog(l0, k):
     Returns dict: slope, intercept, prefactor (10^intercept: k = prefactor l0^slope),
     r_squared, residual_std (std of the log10 residuals, ddof = 0), sse, n.
     R^2 is NaN for fewer than two points or a constant log k (no variance to explain)."""
-    x = np.log10(np.asarray(l0, float))
-    y = np.log10(np.asarray(k, float))
+    x = log10(l0)
+    y = log10(k)
     n = len(x)
     out = {"slope": math.nan, "intercept": math.nan, "prefactor": math.nan, "r_squared": math.nan,
            "residual_std": math.nan, "sse": math.nan, "n": n}
@@ -32,7 +33,7 @@ def fit_loglog(l0, k):
         if n == 1:
             out.update(sse=0.0, residual_std=0.0)
         return out
-    slope, intercept = np.polyfit(x, y, 1)
+    slope, intercept = line_fit(x, y)
     res = y - (intercept + slope * x)
     sse = float(np.sum(res ** 2))
     sst = float(np.sum((y - y.mean()) ** 2))
@@ -125,7 +126,7 @@ def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=P.A
         kc = optimal_k.k_opt.sel(l0_mm=c_members).values
         ratio = kc / (coef * c_members ** 2)
     ds["theory_ratio_mean"] = ((), float(np.mean(ratio)))
-    ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(np.log10(ratio) ** 2))))
+    ds["theory_log_rms"] = ((), float(np.sqrt(np.mean(log10(ratio) ** 2))))
     ds["split_n_small"] = ((), int(split["n_small"]))
     ds["split_l0_boundary"] = ((), split["l0_boundary"])
     ds["split_sse"] = ((), split["sse"])

@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from ..k_map import u_ref_interpolant
+from ..linefit import line_fit, log
 from ..scenes.droplet import droplet_particle_count
 from ..variables import finish_dataset
 from .analysis import terminal_scalars
@@ -185,7 +186,7 @@ def k_map_table(config, entries, u_ref_by_d, curve=None):
         mode_c = np.isfinite(k) & (single | (cf >= contact_c))
         first_c.append(float(np.array(l0s)[mode_c][0]) if mode_c.any() else math.nan)
         sel = mode_c & (np.array(l0s) > 0)
-        slope.append(float(np.polyfit(np.log(np.array(l0s)[sel]), np.log(k[sel]), 1)[0])
+        slope.append(float(line_fit(log(np.array(l0s)[sel]), log(k[sel]))[0])
                      if sel.sum() >= 2 else math.nan)
     if curve is not None:
         cd, cu, cs = curve
