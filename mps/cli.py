@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -277,8 +278,12 @@ def cmd_bench_scaling(a):
             a.k = reference_k(l0_mm=a.l0)
         except ParameterError:
             a.k = reference_k()
+    if a.flow_inflow is not None:
+        print(f"the flow at l0 = {a.l0:g} mm, {a.flow_inflow:g} mm2/s: running {a.flow_warm:g} s "
+              "serially for the state to time", file=sys.stderr, flush=True)
     n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
-                                     threads=threads, dim=a.dim)
+                                     threads=threads, dim=a.dim, inflow_mm2_s=a.flow_inflow,
+                                     flow_warm_s=a.flow_warm)
     for mode, ts in times.items():
         med = float(np.median(ts))
         # the best run too: on a shared host the median carries the neighbours' load
@@ -295,6 +300,13 @@ def cmd_bench_scaling(a):
 
 def cmd_bench(a):
     _check_timing_args(a, (("steps", 1), ("repeats", 1)) if a.scaling else ())
+    if a.flow_inflow is not None:
+        from .scenes.flow import validate_flow
+        if not a.scaling:
+            raise ParameterError("--flow-inflow times a flow with --scaling only")
+        validate_flow(a.l0, a.flow_inflow, 500.0, 4, 1.0, max(2.0, a.flow_warm + 0.2))
+        if not (math.isfinite(a.flow_warm) and 0.0 < a.flow_warm <= 10.0):
+            raise ParameterError(f"--flow-warm = {a.flow_warm!r} s is outside its valid range (0, 10] s")
     if a.scaling:
         return cmd_bench_scaling(a)
     if a.dim != 2:
@@ -480,6 +492,13 @@ def build_parser():
                    help="with --scaling: 2 (default, the 2D droplet) or 3 (the 3D sphere droplet)")
     b.add_argument("--repeats", type=int, default=4,
                    help="runs of each with --scaling (default %(default)d), alternated")
+    b.add_argument("--flow-inflow", type=float, default=None, metavar="Q",
+                   help="with --scaling: time a water flow (inflow Q in mm2/s, default inlet, seed 0, "
+                        "line at 500 mm) instead of a droplet, e.g. --l0 0.2 --flow-inflow 333 "
+                        "for the reference flow (about 8,300 particles after 1 s)")
+    b.add_argument("--flow-warm", type=float, default=1.0, metavar="T",
+                   help="with --flow-inflow: simulated seconds run serially before the timing "
+                        "(default %(default)g)")
     b.set_defaults(func=cmd_bench)
 
     st = sub.add_parser("stability", help="run the suite of hard cases, write a table",

@@ -130,7 +130,8 @@ def size_k_rebuild_cost(sim, calls=2000):
     return best
 
 
-def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20, dim=2):
+def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20, dim=2,
+                   inflow_mm2_s=None, flow_warm_s=1.0):
     """Per-step time of one droplet state advanced by the serial step, the threaded
     step on 1 thread and on `threads` threads, in turn, `repeats` times.
 
@@ -140,6 +141,10 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     PAR_MIN_PARTICLES switch is bypassed). Returns (n, {mode: [s per step]},
     {mode: CG iterations per solve}); modes "serial", "threaded_1",
     f"threaded_{threads}". dim = 3: the 3D droplet (a sphere on the plane z = 0).
+    inflow_mm2_s: instead of a droplet, the water flow of the study's layout (default
+    inlet, seed 0, line at 500 mm) at that inflow, after flow_warm_s seconds run serially
+    (the reference flow at 333 mm^2/s holds about 8,300 particles after 1 s; the timed steps
+    create particles too).
     """
     import copy
 
@@ -149,11 +154,16 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     from .wall import flat_wall, plane_wall
 
     p = make_params(l0_mm, k, dt_s=dt_s, dim=dim)
-    if p.dim == 3:
+    if inflow_mm2_s is not None:
+        from .scenes.flow import FlowSimulation
+        base = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, 0, max(2.0, flow_warm_s + 0.2), 0.5)
+        base.advance(int(round(flow_warm_s / dt_s)))
+    elif p.dim == 3:
         base = S.Simulation(p, droplet_positions_3d(p.l0_m), plane_wall())
+        base.advance(warmup_steps)
     else:
         base = S.Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
-    base.advance(warmup_steps)
+        base.advance(warmup_steps)
     modes = [("serial", 1), ("threaded_1", 1), (f"threaded_{threads}", threads)]
     times = {m: [] for m, _ in modes}
     iters = {}

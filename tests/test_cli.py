@@ -122,6 +122,8 @@ def test_collision_model_settings_reach_the_run(tmp_path):
     (["bench", "--scaling", "--repeats", "0", "--k", "14"], "repeats"),
     (["bench", "--scaling", "--steps", "0", "--k", "14"], "steps"),
     (["bench", "--l0", "-1", "--k", "3"], "l0"),
+    (["bench", "--scaling", "--k", "14", "--flow-inflow", "-3"], "inflow"),
+    (["bench", "--scaling", "--k", "14", "--flow-inflow", "333", "--flow-warm", "0"], "flow-warm"),
     (["stability", "--jobs", "0"], "jobs"),
 ])
 def test_timing_commands_refuse_bad_counts(argv, word, capsys):
