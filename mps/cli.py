@@ -281,7 +281,7 @@ def cmd_bench_scaling(a):
     if a.flow_inflow is not None:
         print(f"the flow at l0 = {a.l0:g} mm, {a.flow_inflow:g} mm2/s: running {a.flow_warm:g} s "
               "serially for the state to time", file=sys.stderr, flush=True)
-    n, times, iters = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
+    n, times, iters, phases = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
                                      threads=threads, dim=a.dim, inflow_mm2_s=a.flow_inflow,
                                      flow_warm_s=a.flow_warm)
     for mode, ts in times.items():
@@ -295,6 +295,11 @@ def cmd_bench_scaling(a):
         r = np.array(times[ref]) / two
         print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
               f"median {np.median(r):.2f}; best against best {min(times[ref]) / two.min():.2f}")
+    from .timestep import PHASES
+    print("phase (us/step, median of the runs)" + "".join(f"{m:>14}" for m in phases))
+    for k, name in enumerate(PHASES):
+        print(f"{name:<34}" + "".join(f"{1e6 * np.median([t[k] for t in ph]):14.1f}"
+                                      for ph in phases.values()))
     return 0
 
 

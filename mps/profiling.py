@@ -139,8 +139,9 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     warmup_steps serial steps) and is timed after 2 untimed steps (cache
     load, work arrays). The threaded step is used whatever the size (the
     PAR_MIN_PARTICLES switch is bypassed). Returns (n, {mode: [s per step]},
-    {mode: CG iterations per solve}); modes "serial", "threaded_1",
-    f"threaded_{threads}". dim = 3: the 3D droplet (a sphere on the plane z = 0).
+    {mode: CG iterations per solve}, {mode: [s per step of each phase (timestep.PHASES)]});
+    modes "serial", "threaded_1", f"threaded_{threads}". dim = 3: the 3D droplet (a sphere
+    on the plane z = 0).
     inflow_mm2_s: instead of a droplet, the water flow of the study's layout (default
     inlet, seed 0, line at 500 mm) at that inflow, after flow_warm_s seconds run serially
     (the reference flow at 333 mm^2/s holds about 8,300 particles after 1 s; the timed steps
@@ -166,7 +167,9 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
         base.advance(warmup_steps)
     modes = [("serial", 1), ("threaded_1", 1), (f"threaded_{threads}", threads)]
     times = {m: [] for m, _ in modes}
+    phases = {m: [] for m, _ in modes}
     iters = {}
+    cps = cycles_per_second()
     par_min = S.PAR_MIN_PARTICLES
     S.PAR_MIN_PARTICLES = 0
     try:
@@ -178,13 +181,16 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
                 sim.set_threads_to = k_threads
                 sim.advance(2)
                 c0 = sim.stats()
+                sim.cfg = sim.cfg._replace(profile=True)  # the phase timers, ~0.1 us a step
+                sim.work.timers[:] = 0.0
                 t0 = time.perf_counter()
                 sim.advance(steps)
                 times[mode].append((time.perf_counter() - t0) / steps)
+                phases[mode].append(sim.work.timers / cps / steps)
                 c1 = sim.stats()
                 iters[mode] = ((c1["cg_iterations_mean"] * c1["cg_solves"]
                                 - c0["cg_iterations_mean"] * c0["cg_solves"])
                                / max(c1["cg_solves"] - c0["cg_solves"], 1))
     finally:
         S.PAR_MIN_PARTICLES = par_min
-    return base.n, times, iters
+    return base.n, times, iters, phases

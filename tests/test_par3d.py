@@ -145,3 +145,14 @@ def test_bench_scaling_3d_runs(capsys):
     assert "N=6" in out and "threaded_1" in out and "threaded_2" in out
     assert main(["bench", "--dim", "3", "--l0", "2.127", "--k", "60"]) == 2  # --dim: --scaling only
     assert "--scaling" in capsys.readouterr().err
+
+
+def test_bench_scaling_of_a_flow_runs(capsys):
+    # a short flow's state, the three modes alternated, and the phase table they print
+    from mps.cli import main
+    assert main(["bench", "--scaling", "--l0", "1.0", "--k", "15", "--flow-inflow", "333",
+                 "--flow-warm", "0.02", "--steps", "3", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "serial" in out and "threaded_2" in out and "conjugate_gradient" in out
+    rows = [line.split() for line in out.splitlines() if line.startswith("neighbour_list")]
+    assert len(rows) == 1 and len(rows[0]) == 4 and all(float(v) >= 0 for v in rows[0][1:])
