@@ -146,6 +146,8 @@ the multigrid here is serial.
 import numpy as np
 from numba import njit
 
+from .buckets import counting_sort
+
 MAX_LEVELS = 16
 DENSE_MAX = 256      # largest coarsest level solved by a dense Cholesky factor
 AGG_SIZE = 4         # rows per aggregate, every level (2D; 8 would be the 3D analogue)
@@ -248,18 +250,7 @@ def _galerkin(n, us, uc, uv, d, agg, nc, iw, fw, cs, cc, cv, cd, nnz0, cap):
     bcol = iw[o2 + nnz:o2 + 2 * nnz]
     tval = fw[0:nnz]
     bval = fw[nnz:2 * nnz]
-    # members of each aggregate (counting sort)
-    for c in range(nc + 1):
-        mstart[c] = 0
-    for i in range(n):
-        mstart[agg[i] + 1] += 1
-    for c in range(nc):
-        mstart[c + 1] += mstart[c]
-    for c in range(nc):
-        slot[c] = mstart[c]
-    for i in range(n):
-        mlist[slot[agg[i]]] = i
-        slot[agg[i]] += 1
+    counting_sort(agg, n, nc, mstart, slot, mlist)  # members of each aggregate
     for c in range(nc):
         mark[c] = -1
         bstart[c] = 0

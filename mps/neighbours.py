@@ -28,6 +28,8 @@ for a in range(start[s], start[s + 1]): j = nbr[a].
 import numpy as np
 from numba import njit, prange
 
+from .buckets import counting_sort
+
 # The cell sort is a counting sort while the cell grid has at most this many cells a
 # particle (a droplet's box, a flow's slope), else a comparison sort: the same order.
 COUNTING_SORT_CELLS_PER_PARTICLE = 8
@@ -174,25 +176,18 @@ def _sort_by_cell(pos, n, cutoff, ref_pos, order, cell_keys, start):
     if n_cells <= COUNTING_SORT_CELLS_PER_PARTICLE * n:
         # counting sort by cell, particles of a cell in index order: the order the comparison
         # sort below gives, in O(n + cells) (a flow's list: 0.43 ms sorting 8,300 particles)
-        count = np.zeros(n_cells + 1, np.int64)
         for i in range(n):
             cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
             cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
             if three:
                 cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
-                key = (cx * ny + cy) * nz + cz
+                start[i] = (cx * ny + cy) * nz + cz  # start: scratch here, the rows' starts below
             else:
-                key = cx * ny + cy
-            start[i] = key  # start: scratch here, the rows' starts below
-            count[key + 1] += 1
-        for c in range(n_cells):
-            count[c + 1] += count[c]
-        for i in range(n):
-            key = start[i]
-            s = count[key]
-            count[key] = s + 1
-            order[s] = i
-            cell_keys[s] = key
+                start[i] = cx * ny + cy
+        counting_sort(start, n, n_cells, np.empty(n_cells + 1, np.int64),
+                      np.empty(n_cells, np.int64), order)
+        for s in range(n):
+            cell_keys[s] = start[order[s]]
     else:
         cap = np.int64(n)
         for i in range(n):

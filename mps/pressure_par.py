@@ -30,6 +30,7 @@ body alone, never on the number of threads: the result is the same on 1,
 import numpy as np
 from numba import njit, prange
 
+from .buckets import counting_sort
 from .clusters import _find
 from .neighbours import strip_bounds
 from .pressure import add_wall_push
@@ -211,20 +212,9 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
     for k in range(n_rows):
         if piece_of[k] < 0:
             piece_of[k] = -1 - piece_of[k]
-    for p in range(n_parts + 1):
-        pstart[p] = 0
-    for k in range(n_rows):
-        pstart[piece_of[k] + 1] += 1
-    for p in range(n_parts):
-        pstart[p + 1] += pstart[p]
-    for p in range(n_parts):
-        comp_seen[p] = pstart[p]  # reused: fill cursor
-    for k in range(n_rows):
-        p = piece_of[k]
-        m = comp_seen[p]
-        perm[m] = k
-        new_of[k] = m
-        comp_seen[p] = m + 1
+    counting_sort(piece_of, n_rows, n_parts, pstart, comp_seen, perm)  # comp_seen: scratch
+    for m in range(n_rows):
+        new_of[perm[m]] = m
     # the renumbered upper triangle: per new row, entries in its part, then to a separator.
     # A row's entries in its part are its own (in order) and are counted and copied on
     # threads; the few across a cut (a main row and its separator's) on this thread.
@@ -316,18 +306,7 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
                 best = tk
         load[best] += pstart[p + 1] - pstart[p]
         task_of[p] = best
-    for tk in range(n_tasks + 1):
-        task_start[tk] = 0
-    for p in range(n_main):
-        task_start[task_of[p] + 1] += 1
-    for tk in range(n_tasks):
-        task_start[tk + 1] += task_start[tk]
-    for tk in range(n_tasks):
-        load[tk] = task_start[tk]  # reused: fill cursor
-    for p in range(n_main):
-        tk = task_of[p]
-        task_part[load[tk]] = p
-        load[tk] += 1
+    counting_sort(task_of, n_main, n_tasks, task_start, load, task_part)  # load: scratch
     return n_main, n_parts, n_tasks
 
 
