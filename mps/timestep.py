@@ -431,7 +431,7 @@ ParWork = namedtuple(
         "rank",          # (c) each particle's rank in the list's cell order (inverse of order)
         "bstart",        # (c + 1) boundary pairs per rank (neighbours.boundary_list)
         "row_cross",     # (c + 1) boundary pairs per row (neighbours.boundary_list)
-        "row_count",     # (c + 1) per row: compact pairs (number density), or collisions
+        "row_count",     # (c + 1) per row: collisions (collision.collide_par)
         "acc",           # (c, 2 d) the pair sweeps' sums by rank (forces.pair_forces_par)
         "acc1",          # (c) the number density's sums by rank
         "lab",           # (c) body number at each union-find root, then rows seen per body
@@ -460,7 +460,8 @@ ParPairs = namedtuple(
     [
         "pint",   # (3, m) int: the boundary pairs' earlier particles (neighbours.boundary_list);
                   # the renumbered upper triangle's columns and the separators' sources
-                  # (pressure_par.build_pieces)
+                  # (pressure_par.build_pieces); the list build's scratch rows before those
+                  # (neighbours.build_list_par)
         "pfl",    # (2, m) the renumbered upper triangle's values and the separators' (build_pieces)
     ],
 )
