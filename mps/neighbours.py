@@ -173,36 +173,28 @@ def _sort_by_cell(pos, n, cutoff, ref_pos, order, cell_keys, start):
     ny = cymax - cymin + 3  # one spare row on each side for the 3x3 stencil
     nz = czmax - czmin + 3 if three else np.int64(1)  # 3D: one spare layer each side too
     n_cells = (cxmax - cxmin + 3) * ny * nz
+    for i in range(n):  # each particle's cell key; start: scratch here, the rows' starts later
+        cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
+        cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
+        if three:
+            cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
+            start[i] = (cx * ny + cy) * nz + cz
+        else:
+            start[i] = cx * ny + cy
     if n_cells <= COUNTING_SORT_CELLS_PER_PARTICLE * n:
         # counting sort by cell, particles of a cell in index order: the order the comparison
         # sort below gives, in O(n + cells) (a flow's list: 0.43 ms sorting 8,300 particles)
-        for i in range(n):
-            cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
-            cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
-            if three:
-                cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
-                start[i] = (cx * ny + cy) * nz + cz  # start: scratch here, the rows' starts below
-            else:
-                start[i] = cx * ny + cy
         counting_sort(start, n, n_cells, np.empty(n_cells + 1, np.int64),
                       np.empty(n_cells, np.int64), order)
-        for s in range(n):
-            cell_keys[s] = start[order[s]]
     else:
-        cap = np.int64(n)
-        for i in range(n):
-            cx = np.int64(np.floor(pos[i, 0] * inv)) - cxmin + 1
-            cy = np.int64(np.floor(pos[i, 1] * inv)) - cymin + 1
-            if three:
-                cz = np.int64(np.floor(pos[i, 2] * inv)) - czmin + 1
-                order[i] = ((cx * ny + cy) * nz + cz) * cap + i
-            else:
-                order[i] = (cx * ny + cy) * cap + i
         buf = order[:n]
+        for i in range(n):
+            buf[i] = start[i] * n + i
         buf.sort()  # by cell, then by particle index: deterministic
         for s in range(n):
-            cell_keys[s] = buf[s] // cap
-            buf[s] = buf[s] % cap  # from here on order holds particle indices in cell order
+            buf[s] = buf[s] % n  # from here on order holds particle indices in cell order
+    for s in range(n):
+        cell_keys[s] = start[order[s]]
     for i in range(n):
         ref_pos[i, 0] = pos[i, 0]
         ref_pos[i, 1] = pos[i, 1]
