@@ -61,6 +61,10 @@ def _add_numerics(p):
     g.add_argument("--cg-tol", type=float, default=None,
                    help=f"CG tolerance on the SSOR-preconditioned residual, relative "
                         f"(default {_NU.cg_tol:g})")
+    g.add_argument("--cg-per-body", action="store_true",
+                   help="one CG a body (connected block of the Poisson matrix), each stopped on "
+                        "its own residual, instead of one CG over all bodies at once; the same "
+                        "numbers for a one-body droplet (README 'One CG a body')")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
     g.add_argument("--step-retries", type=int, default=None,
@@ -117,6 +121,8 @@ def _numerics(a):
         out["implicit_friction"] = False
     if a.cg_tol is not None:
         out["cg_tol"] = a.cg_tol
+    if a.cg_per_body:
+        out["cg_per_body"] = True
     if a.allow_unstable_dt:
         out["check_dt"] = False
     if a.step_retries is not None:

@@ -54,6 +54,9 @@ class Numerics:
     cg_tol: float = 1.0e-6           # on the SSOR-preconditioned residual; README "CG tolerance"
     cg_max_iter: int = 500
     ssor_omega: float = 1.2          # SSOR preconditioner's relaxation, 0 < omega < 2
+    # One CG a body (connected block of the Poisson matrix), each stopped on its own residual,
+    # instead of one CG over every body at once (mps/bodies.py, README "One CG a body")
+    cg_per_body: bool = False
     # Poisson rows from which the serial step's CG takes the aggregation multigrid preconditioner
     # (mps/multilevel.py) instead of SSOR: the measured crossover, multilevel.ML_MIN_ROWS; 0: never
     multilevel_min_rows: int = 10000

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from .bodies import body_order, label_bodies
 from .clusters import _find, _link
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
 from .wall import table_lookup
@@ -337,6 +338,63 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
 
 
 @njit(cache=True)
+def pcg_by_body(cfg, n_rows, system, parent, counters):
+    """One pcg a body (Numerics.cg_per_body): each connected block of the matrix is solved
+    on its own, with the stopping test on its own residual and right-hand side (mps/bodies.py).
+    A one-body system is pcg on the whole, bit for bit. Counts each body's solve and
+    iterations in counters (1: iterations, 2: solves, 6: not converged); x (system.x) holds
+    the start and receives the answer. Returns -2 on a non-finite residual, else -4 (counted)."""
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    a_diag, rhs, x, cg = system.a_diag, system.rhs, system.x, system.cg
+    body_of = np.empty(n_rows, np.int64)
+    n_bodies = label_bodies(n_rows, system.particle_of, parent, np.empty(parent.shape[0], np.int64),
+                            body_of)
+    if n_bodies < 2:
+        its = pcg(n_rows, u_start, u_col, u_val, a_diag, rhs, x, cfg.ssor_omega, cfg.cg_tol,
+                  cfg.cg_max_iter, cg)
+        if its == -2:
+            return -2
+        _count_solve(cfg, its, counters)
+        return -4
+    nnz = u_start[n_rows]
+    bstart = np.empty(n_bodies + 1, np.int64)
+    perm = np.empty(n_rows, np.int64)
+    new_of = np.empty(n_rows, np.int64)
+    n_start = np.empty(n_rows + 1, np.int64)
+    n_col = np.empty(nnz, np.int64)
+    n_val = np.empty(nnz)
+    body_order(n_rows, n_bodies, body_of, u_start, u_col, u_val, bstart,
+               np.empty(n_bodies, np.int64), perm, new_of, n_start, n_col, n_val)
+    vec = np.empty((3, n_rows))
+    for m in range(n_rows):
+        k = perm[m]
+        vec[0, m] = a_diag[k]
+        vec[1, m] = rhs[k]
+        vec[2, m] = x[k]
+    for b in range(n_bodies):
+        lo = bstart[b]
+        hi = bstart[b + 1]
+        its = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, vec[0, lo:hi], vec[1, lo:hi],
+                  vec[2, lo:hi], cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
+        if its == -2:
+            return -2
+        _count_solve(cfg, its, counters)
+    for m in range(n_rows):
+        x[perm[m]] = vec[2, m]
+    return -4
+
+
+@njit(cache=True)
+def _count_solve(cfg, its, counters):
+    """One CG solve of its iterations (-1: not converged in cg_max_iter) into counters."""
+    if its < 0:
+        counters[6] += 1
+        its = cfg.cg_max_iter
+    counters[1] += its
+    counters[2] += 1
+
+
+@njit(cache=True)
 def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                       system):
     """classify + assemble in one sweep of the list, for the common case.
@@ -487,7 +545,7 @@ def _multilevel_solve_impl(cfg, n_rows, n_body, system):
 
 
 @njit(cache=True)
-def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
+def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body, parent):
     """Solve the assembled system (a PoissonSystem); writes press[:n]. Returns False on a
     non-finite solve.
 
@@ -501,7 +559,8 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
     ||r||_{M^-1} <= cg_tol ||b||_{M^-1} with M the multigrid cycle instead of
     SSOR); should it not converge in cg_max_iter iterations (counted) or
     break down, pcg solves again from the warm start. Below, pcg alone, as
-    before the multigrid was added.
+    before the multigrid was added; with cfg.cg_per_body, one pcg a body
+    (pcg_by_body; parent: the anchor check's union-find, whose roots are the bodies).
     """
     particle_of = system.particle_of
     x = system.x
@@ -519,16 +578,15 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body):
         for k in range(n_rows):
             x[k] = press_raw[particle_of[k]]
         its = -3
-    if its == -3:
+    if its == -3 and cfg.cg_per_body:
+        its = pcg_by_body(cfg, n_rows, system, parent, counters)  # counts its solves: -4
+    elif its == -3:
         its = pcg(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, system.rhs, x,
                   cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, system.cg)
     if its == -2:
         return False
-    if its < 0:
-        counters[6] += 1
-        its = cfg.cg_max_iter
-    counters[1] += its
-    counters[2] += 1
+    if its != -4:
+        _count_solve(cfg, its, counters)
     for i in range(n):
         press[i] = 0.0
         press_raw[i] = 0.0

@@ -30,10 +30,11 @@ body alone, never on the number of threads: the result is the same on 1,
 import numpy as np
 from numba import njit, prange
 
+from .bodies import label_bodies
 from .buckets import counting_sort
 from .clusters import _find
 from .neighbours import strip_bounds
-from .pressure import add_wall_push
+from .pressure import _count_solve, add_wall_push, pcg
 from .wall import table_lookup
 
 SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); see README
@@ -672,12 +673,28 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
     n_col, g_src = pairs.pint[1], pairs.pint[2]
     n_val, g_val = pairs.pfl[0], pairs.pfl[1]
+    by_body = False
+    if cfg.cg_per_body:  # bodies whole, a pcg each (the serial per-body numbers); one body: as below
+        by_body = label_bodies(n_rows, particle_of, parent, pw.lab, pw.comp_of) > 1
+        if by_body:
+            split_min = n_rows + 1
     n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
                                             split_min, n_tasks_target, pw.lab, pw.comp_of,
                                             pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
                                             pw.new_of, pw.pstart, pw.task_start, pw.task_part, pw.cnt,
                                             pw.n_start,
                                             pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
+    if by_body:
+        its_of = pw.cnt  # free after build_pieces: the iterations of each body
+        pcg_bodies_par(cfg, n_rows, system.a_diag, system.rhs, x, pw.vec[0], pw.terms[0],
+                       pw.terms[1], pw.perm, pw.pstart, pw.task_start, pw.task_part, n_tasks,
+                       pw.n_start, n_col, n_val, its_of)
+        for p in range(n_main):
+            if its_of[p] == -2:
+                return False
+            _count_solve(cfg, its_of[p], counters)
+        _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
+        return True
     its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
                   system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
                   pw.task_start, pw.task_part, n_tasks,
@@ -685,11 +702,14 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
                   pw.terms[1])
     if its == -2:
         return False
-    if its < 0:
-        counters[6] += 1
-        its = cfg.cg_max_iter
-    counters[1] += its
-    counters[2] += 1
+    _count_solve(cfg, its, counters)
+    _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
+    return True
+
+
+@njit(parallel=True, cache=True)
+def _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw):
+    """press (clamped, when asked) and press_raw (the next warm start) from the rows' x."""
     for i in prange(n):
         press[i] = 0.0
         press_raw[i] = 0.0
@@ -699,4 +719,39 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
         if cfg.clamp_negative_pressure and v < 0.0:
             v = 0.0
         press[particle_of[k]] = v
-    return True
+
+
+@njit(parallel=True, cache=True)
+def pcg_bodies_par(cfg, n_rows, a_diag, b, x, xn, dn, bn, perm, pstart, task_start, task_part,
+                   n_tasks, n_start, n_col, n_val, its_of):
+    """pressure.pcg_by_body on threads: one pcg a body, a task's bodies on one thread, no
+    barrier between. build_pieces made every body one part (rows and entries in their order,
+    columns renumbered); here the columns are counted from the part's first row, as
+    bodies.body_order counts them, so each body's pcg is the serial one, bit for bit.
+    xn, dn, bn: scratch of n_rows (start and answer, diagonal, right-hand side by new row);
+    its_of[p]: pcg's return for part p."""
+    for task in prange(n_tasks):
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
+            lo = pstart[p]
+            for e in range(n_start[lo], n_start[pstart[p + 1]]):
+                n_col[e] -= lo
+    for m in prange(n_rows):
+        k = perm[m]
+        dn[m] = a_diag[k]
+        bn[m] = b[k]
+        xn[m] = x[k]
+    for task in prange(n_tasks):
+        rows = 0
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
+            rows = max(rows, pstart[p + 1] - pstart[p])
+        cg = np.empty((8, rows))
+        for a in range(task_start[task], task_start[task + 1]):
+            p = task_part[a]
+            lo = pstart[p]
+            hi = pstart[p + 1]
+            its_of[p] = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, dn[lo:hi], bn[lo:hi],
+                            xn[lo:hi], cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
+    for m in prange(n_rows):
+        x[perm[m]] = xn[m]

@@ -67,7 +67,7 @@ Config = namedtuple(
         "table_r0", "table_dr",                       # wall tables, units of l0
         "collision", "collision_distance", "restitution",
         "clamp_negative_pressure", "compressibility", "relaxation",
-        "implicit_friction", "cg_tol", "cg_max_iter", "ssor_omega", "max_step_l0",
+        "implicit_friction", "cg_tol", "cg_max_iter", "ssor_omega", "cg_per_body", "max_step_l0",
         "multilevel_min_rows",                        # rows from which CG uses mps/multilevel.py
         "contact_distance",                           # units of l0
         "profile",                                    # time the phases (mps profile)
@@ -300,7 +300,8 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
     lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
     system = _poisson(ws, lists)
-    ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
+    ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body,
+                            ws.parent)
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists
@@ -322,7 +323,7 @@ def with_dt(cfg, dt):
                   cfg.friction_den, cfg.table_r0, cfg.table_dr, cfg.collision,
                   cfg.collision_distance, cfg.restitution, cfg.clamp_negative_pressure,
                   cfg.compressibility, cfg.relaxation, cfg.implicit_friction, cfg.cg_tol,
-                  cfg.cg_max_iter, cfg.ssor_omega, cfg.max_step_l0, cfg.multilevel_min_rows,
+                  cfg.cg_max_iter, cfg.ssor_omega, cfg.cg_per_body, cfg.max_step_l0, cfg.multilevel_min_rows,
                   cfg.contact_distance, cfg.profile, cfg.step_retries)
 
 
@@ -583,7 +584,8 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     if multigrid_takes(cfg, n_body):
         lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
         system = _poisson(ws, lists)
-        ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body)
+        ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body,
+                            ws.parent)
     else:
         ok = solve_pressure_par(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, ws.parent,
                                 pw, pairs, split_min, threads)

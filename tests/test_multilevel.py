@@ -265,7 +265,7 @@ def test_solve_pressure_above_the_threshold_equals_a_direct_solve():
     assert ML.ml_fits(lists.ml, n_rows, ws.a_start[n_rows])
     lists.ml[0][0, 0] = -1
     press, raw = np.zeros(sim.n), np.zeros(sim.n)
-    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_body)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_body, ws.parent)
     assert lists.ml[0][0, 0] == n_rows and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 0
     us = ws.a_start[:n_rows + 1]
     nnz = us[-1]
@@ -327,7 +327,7 @@ def test_multigrid_not_converged_falls_back_to_ssor_and_is_counted():
     n_rows, counters = _assemble(sim, cfg)
     lists = T._ensure_ml(cfg, n_rows, n_rows, ws, lists)
     press, raw = np.zeros(sim.n), np.zeros(sim.n)
-    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_rows)
+    assert solve_pressure(cfg, sim.n, n_rows, T._poisson(ws, lists), press, raw, counters, n_rows, ws.parent)
     # 3 multigrid iterations, then SSOR's 3 (not converged either: counted as failed once)
     assert counters[T.C_CG_ITERS] == 6 and counters[T.C_CG_SOLVES] == 1 and counters[T.C_CG_FAILED] == 1
 
