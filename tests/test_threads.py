@@ -33,6 +33,12 @@ g = lambda th: run_flow(1.0, 14.7, 333.0, 3, t_end_s=0.15, line_mm=20.0, threads
 serial, par = g(1), threaded(lambda: g(2))
 assert par.attrs["stat_threaded_steps"] > 0 and int(par.line_count) > 0
 same(serial, par)
+# one CG a body: a task's bodies on one thread, each the serial per-body pcg, bit for bit
+b = lambda th: run_flow(0.5, 19.0, 333.0, 1, t_end_s=0.3, line_mm=60.0, threads=th,
+                        cg_per_body=True)
+serial, par = b(1), threaded(lambda: b(2))
+assert par.attrs["stat_threaded_steps"] > 0 and par.attrs["param_cg_per_body"] == 1
+same(serial, par)
 # a body the multigrid takes: the threaded step solves it by the multigrid too (serial code),
 # so the serial numbers; fewer CG iterations than SSOR's show the multigrid ran
 m = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
