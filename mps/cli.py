@@ -289,7 +289,7 @@ def cmd_bench_scaling(a):
               "serially for the state to time", file=sys.stderr, flush=True)
     n, times, iters, phases = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
                                      threads=threads, dim=a.dim, inflow_mm2_s=a.flow_inflow,
-                                     flow_warm_s=a.flow_warm)
+                                     flow_warm_s=a.flow_warm, cg_per_body=a.cg_per_body)
     for mode, ts in times.items():
         med = float(np.median(ts))
         # the best run too: on a shared host the median carries the neighbours' load
@@ -329,6 +329,8 @@ def cmd_bench(a):
     numerics = {} if a.cg_tol is None else {"cg_tol": a.cg_tol}
     if a.threads is not None:
         numerics["threads"] = a.threads
+    if a.cg_per_body:
+        numerics["cg_per_body"] = True
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, progress=_progress_flag(a), **numerics)
     n, steps, wall = int(ds.n_particles), int(ds.steps), float(ds.wall_time_s)
     res = {
@@ -489,6 +491,8 @@ def build_parser():
     b.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
     b.add_argument("--cg-tol", type=float, default=None,
                    help="CG tolerance (default: the solver's, 1e-6)")
+    b.add_argument("--cg-per-body", action="store_true",
+                   help="one CG a body (README 'One CG a body'); with --scaling too")
     b.add_argument("--json", action="store_true", help="print the result as JSON")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_threads(b)

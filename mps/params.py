@@ -10,6 +10,8 @@ import math
 import numbers
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .errors import ParameterError  # noqa: F401  (its home is mps.errors; imported from here too)
 
 CAPILLARY_SAFETY = 0.5
@@ -236,6 +238,11 @@ def validate(p: Params, z_max: float | None = None) -> None:
         raise ParameterError(f"step_retries = {num.step_retries!r} is outside its valid range: an "
                              f"integer 0 .. {MAX_STEP_RETRIES} (0: no retry)")
     check_count("threads", num.threads, 1)
+    for name in ("collision", "clamp_negative_pressure", "implicit_friction", "cg_per_body",
+                 "check_dt"):
+        flag = getattr(num, name)
+        if not isinstance(flag, (bool, np.bool_)):  # a string "false" would read as true
+            raise ParameterError(f"{name} = {flag!r} is outside its valid range: true or false")
     if num.check_dt:
         if z_max is None:
             from .wall import wall_z_direct

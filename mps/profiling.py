@@ -131,7 +131,7 @@ def size_k_rebuild_cost(sim, calls=2000):
 
 
 def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=20, dim=2,
-                   inflow_mm2_s=None, flow_warm_s=1.0):
+                   inflow_mm2_s=None, flow_warm_s=1.0, cg_per_body=False):
     """Per-step time of one droplet state advanced by the serial step, the threaded
     step on 1 thread and on `threads` threads, in turn, `repeats` times.
 
@@ -145,7 +145,7 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     inflow_mm2_s: instead of a droplet, the water flow of the study's layout (default
     inlet, seed 0, line at 500 mm) at that inflow, after flow_warm_s seconds run serially
     (the reference flow at 333 mm^2/s holds about 8,300 particles after 1 s; the timed steps
-    create particles too).
+    create particles too). cg_per_body: one CG a body (Numerics.cg_per_body) in every mode.
     """
     import copy
 
@@ -154,7 +154,7 @@ def thread_scaling(l0_mm, k, dt_s, steps=20, repeats=4, threads=2, warmup_steps=
     from .scenes.droplet import droplet_positions, droplet_positions_3d
     from .wall import flat_wall, plane_wall
 
-    p = make_params(l0_mm, k, dt_s=dt_s, dim=dim)
+    p = make_params(l0_mm, k, dt_s=dt_s, dim=dim, cg_per_body=bool(cg_per_body))
     if inflow_mm2_s is not None:
         from .scenes.flow import FlowSimulation
         base = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, 0, max(2.0, flow_warm_s + 0.2), 0.5)

@@ -81,7 +81,8 @@ def test_each_body_solved_to_its_own_tolerance():
 
 
 def test_one_body_droplet_is_the_global_solve_bit_for_bit():
-    f = lambda per: run_droplet(1.0, 15.0, t_end_s=0.05, sample_dt_s=0.005, cg_per_body=per)
+    def f(per):
+        return run_droplet(1.0, 15.0, t_end_s=0.05, sample_dt_s=0.005, cg_per_body=per)
     a, b = f(False), f(True)
     assert a.attrs["param_cg_per_body"] == 0 and b.attrs["param_cg_per_body"] == 1
     assert b.attrs["stat_cg_solves"] > 0
