@@ -32,9 +32,9 @@ from numba import njit, prange
 
 from .bodies import label_bodies
 from .buckets import counting_sort
-from .clusters import _find
+from .clusters import _find, _link
 from .neighbours import strip_bounds
-from .pressure import _count_solve, add_wall_push, pcg
+from .pressure import _count_solve, add_wall_push, assemble, classify, pcg
 from .wall import table_lookup
 
 SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); see README
@@ -128,6 +128,132 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             if d < cfg.re:
                 v += table_lookup(z_tab, cfg.table_r0, cfg.table_dr, d)
         nd[j] = v
+
+
+@njit(parallel=True, cache=True)
+def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+                       system, counters, rank, cross_i, cross_j, n_strips):
+    """pressure.poisson_system on threads: the same rows, matrix, bodies and anchors.
+
+    The ranks are cut into strips (strip_bounds), one a thread. Rows are numbered
+    strip by strip (a count, then each strip from its offset: the serial
+    numbering). Each strip assembles its rows as classify_assemble does, writing
+    its entries from its own compact-list position (a row has no more entries than
+    compact pairs), and joins its pairs by union-find; a pair whose later particle
+    lies in a later strip, and a surface row's anchoring of such a particle, are
+    left in (cross_i, cross_j) at the strip's compact position (cross_i -1: an
+    anchor), so that no thread writes another strip's particles. Then, on this
+    thread, the strips' entries are moved down to close the gaps and the left
+    pairs joined. Every root is its body's smallest particle whatever the order of
+    the unions (clusters._link), so the bodies are the serial ones, root for root;
+    the anchor flags too. cross_i, cross_j: scratch as long as the compact list."""
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
+    thresh = cfg.beta * cfg.n0
+    dt2 = cfg.dt * cfg.dt
+    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
+    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
+    strip_rows = np.zeros(n_strips + 1, np.int64)  # rows before each strip
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        c = 0
+        for s in range(lo, hi):
+            c += nd[order[s]] >= thresh
+        strip_rows[strip + 1] = c
+    strip_rows[0] = 0
+    for strip in range(n_strips):
+        strip_rows[strip + 1] += strip_rows[strip]
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        k = strip_rows[strip]
+        for s in range(lo, hi):
+            i = order[s]
+            parent[i] = i
+            anchored[i] = 0
+            if nd[i] < thresh:
+                row_of[i] = -1
+            else:
+                row_of[i] = k
+                k += 1
+    ends = np.zeros(n_strips, np.int64)      # end of each strip's entries (from cstart[lo])
+    n_cross = np.zeros(n_strips, np.int64)   # its left pairs
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        nnz = cstart[lo]
+        m = cstart[lo]
+        for s in range(lo, hi):
+            i = order[s]
+            k = row_of[i]
+            if k < 0:
+                # a surface particle anchors its interacting non-surface neighbours
+                for a in range(cstart[s], cstart[s + 1]):
+                    j = cnbr[a]
+                    if row_of[j] >= 0:
+                        if rank[j] < hi:
+                            anchored[j] = 1
+                        else:
+                            cross_i[m] = -1
+                            cross_j[m] = j
+                            m += 1
+                continue
+            particle_of[k] = i
+            u_start[k] = nnz
+            ri = _find(parent, i)
+            for a in range(cstart[s], cstart[s + 1]):
+                j = cnbr[a]
+                kj = row_of[j]
+                u_col[nnz] = kj
+                u_val[nnz] = -wpair[a, 0]
+                nnz += kj >= 0
+                if kj < 0:
+                    anchored[i] = 1
+                elif rank[j] < hi:
+                    ri = _link(parent, ri, _find(parent, j))
+                else:
+                    cross_i[m] = i
+                    cross_j[m] = j
+                    m += 1
+            a_diag[k] = diag_c + nd_fluid[i]
+            rhs[k] = src * (nd[i] - cfg.n0)
+        ends[strip] = nnz
+        n_cross[strip] = m - cstart[lo]
+    nnz = ends[0]
+    for strip in range(1, n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        base = cstart[lo]
+        shift = base - nnz
+        if shift > 0:
+            for a in range(base, ends[strip]):
+                u_col[a - shift] = u_col[a]
+                u_val[a - shift] = u_val[a]
+            for k in range(strip_rows[strip], strip_rows[strip + 1]):
+                u_start[k] -= shift
+        nnz += ends[strip] - base
+    for strip in range(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for m in range(cstart[lo], cstart[lo] + n_cross[strip]):
+            j = cross_j[m]
+            if cross_i[m] < 0:
+                anchored[j] = 1
+            else:
+                _link(parent, _find(parent, cross_i[m]), _find(parent, j))
+    n_rows = strip_rows[n_strips]
+    for i in range(n):
+        if anchored[i] and row_of[i] >= 0:
+            anchored[_find(parent, i)] = 1
+    unanchored = 0
+    for i in range(n):
+        if row_of[i] >= 0 and not anchored[_find(parent, i)]:
+            unanchored += 1
+    if unanchored > 0:  # rare: redo with the unanchored particles made surface (serial)
+        n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
+                                      anchored)
+        nnz = 0
+        if n_rows > 0:
+            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system)
+    counters[4] += unanchored
+    system.u_start[n_rows] = nnz
+    return n_rows
 
 
 @njit(parallel=True, cache=True)

@@ -39,7 +39,7 @@ from .pressure import (
     poisson_system,
     solve_pressure,
 )
-from .pressure_par import correct_par, number_density_par, solve_pressure_par
+from .pressure_par import correct_par, number_density_par, poisson_system_par, solve_pressure_par
 from .roughness import assign_size_friction, constant_table
 
 # The threaded step meets its threads at a barrier some 100 times a step (2 per CG
@@ -574,8 +574,9 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                        n_strips)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
-    n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
-                            ws.row_of, ws.parent, ws.anchored, system, ws.counters)
+    n_rows = poisson_system_par(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
+                                ws.row_of, ws.parent, ws.anchored, system, ws.counters, pw.rank,
+                                pint[1], pint[2], n_strips)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     # A body the multigrid takes (pressure.solve_pressure, serial) is solved by it, as in
     # `step`: 15 iterations against threaded SSOR's 121 at 10^5 particles, faster on one

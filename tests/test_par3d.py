@@ -69,11 +69,20 @@ def _sphere(dim):
     return Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
 
 
+def _poisson_work(c, m):
+    from mps.pressure import PoissonSystem
+    system = PoissonSystem(np.zeros(c + 1, np.int64), np.zeros(m, np.int64), np.zeros(m),
+                           np.zeros(c), np.zeros(c), np.zeros(c, np.int64), np.zeros(c),
+                           np.zeros((8, c)), ())
+    return (system, np.zeros(c, np.int64), np.zeros(c, np.int64), np.zeros(c, np.int64),
+            np.zeros(12, np.int64))
+
+
 def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
     """The threaded pair sweeps cut the ranks into strips (one a thread in the step); any
     count of strips gives the serial sweep's numbers to the bit, in 2D and 3D. Run here on
     one thread: the strips then run one after the other, which changes nothing."""
-    from mps import collision, forces, pressure, pressure_par
+    from mps import clusters, collision, forces, pressure, pressure_par
     from mps.neighbours import boundary_list
     for dim in (2, 3):
         sim = _sphere(dim)
@@ -100,6 +109,10 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
         pressure.number_density(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on, sim.z_tab, nd_r,
                                 ndf_r, wp_r, cs_r, cn_r)
         m = cs_r[n]
+        sys_r, row_r, par_r, anc_r, cnt_r = _poisson_work(pos.shape[0], m_list)
+        n_rows_r = pressure.poisson_system(cfg, n, order, cs_r, cn_r, nd_r, ndf_r, wp_r, row_r,
+                                           par_r, anc_r, sys_r, cnt_r)
+        roots_r = [clusters._find(par_r, i) for i in range(n)]
         pc_r, vc_r = pos.copy(), vel.copy()
         dvc = np.zeros_like(vel)
         pressure.correct(cfg, pc_r, vc_r, n, order, cs_r, cn_r, wp_r, press, ws.wall_d, ws.wall_nx,
@@ -129,6 +142,21 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             assert np.array_equal(nd[:n], nd_r[:n]) and np.array_equal(ndf[:n], ndf_r[:n])
             assert np.array_equal(cs, cs_r) and np.array_equal(cn[:m], cn_r[:m])
             assert np.array_equal(wp[:m], wp_r[:m])
+            # the Poisson system assembled on the strips: rows, matrix, bodies (roots), anchors
+            sys_p, row_p, par_p, anc_p, cnt_p = _poisson_work(pos.shape[0], m_list)
+            nr = pressure_par.poisson_system_par(cfg, n, order, cs, cn, nd, ndf, wp, row_p, par_p,
+                                                 anc_p, sys_p, cnt_p, pw.rank,
+                                                 np.empty(m_list, np.int64),
+                                                 np.empty(m_list, np.int64), n_strips)
+            assert nr == n_rows_r > 0 and np.array_equal(row_p[:n], row_r[:n])
+            nnz = sys_r.u_start[nr]
+            assert np.array_equal(sys_p.u_start[:nr + 1], sys_r.u_start[:nr + 1])
+            for name in ("u_col", "u_val"):
+                assert np.array_equal(getattr(sys_p, name)[:nnz], getattr(sys_r, name)[:nnz])
+            for name in ("a_diag", "rhs", "particle_of"):
+                assert np.array_equal(getattr(sys_p, name)[:nr], getattr(sys_r, name)[:nr])
+            roots = [clusters._find(par_p, i) for i in range(n)]
+            assert roots == roots_r and np.array_equal(anc_p[roots], anc_r[roots_r])
             pc, vc = pos.copy(), vel.copy()
             pressure_par.correct_par(cfg, pc, vc, n, order, cs, cn, wp, press, ws.wall_d, ws.wall_nx,
                                      ws.wall_ny, ws.wall_nz, ws.wall_on, np.zeros_like(vel),
