@@ -12,6 +12,10 @@ dt_s: 5.0e-5
 sample_dt_s: 0.005
 terminal_window_s: 0.5        # terminal velocity = mean vx over the last 0.5 s
 numerics: {}                  # extra mps Numerics keywords for every run (e.g. relaxation: 0.2)
+# Threads of a flow job that will hold 3000 particles or more (the reference flows from
+# 167 mm^2/s, the regime map's high inflows). 1 here: on 2 cores two one-thread jobs do
+# more than one job on two; 2 on a cluster, where it shortens the study (README "Threads").
+large_flow_threads: 1
 
 # The optimal k of every l0 matches this terminal velocity: the paper's reference
 # droplet (l0 = 0.2 mm, alpha = 50 deg) slides at 0.47 m/s (paper 3.2).

@@ -272,6 +272,12 @@ ALPHA_REFERENCE_DEG = Physics.angle_deg
 FLOW_LINE_MM = 500.0
 FLOW_SAMPLE_DT_S = 0.01
 FLOW_PORTS = 4
+# The threaded step pays from this many particles (README "Threads"; mps/simulation.py).
+PAR_MIN_PARTICLES = 3000
+# A flow holds at most about Q / l0^2 x this many seconds of inflow alive (measured: the
+# 2 s reference at l0 = 0.2 mm, 500 mm^2/s held up to 16,450 particles, 1.3 s of inflow):
+# what the study's rules go by to give a flow job threads (mps.study.flow_threads).
+FLOW_ALIVE_S = 1.3
 FLOW_CLEARANCE_L0 = 1.0
 DT_S = Numerics.dt_s
 RE_L0 = Numerics.re

@@ -50,7 +50,7 @@ _TABLE_CACHE = {}
 # thread costs about 1.8 times the serial step, as in 2D, so 2 threads can at best
 # break even with serial at any size; no 3D size measured (463-7238 particles) made a
 # lower (or a separate) 3D threshold pay.
-PAR_MIN_PARTICLES = 3000
+PAR_MIN_PARTICLES = P.PAR_MIN_PARTICLES  # its home: mps.params (the study's rules ask it too)
 
 
 def set_threads(threads):

@@ -284,3 +284,13 @@ def test_fig8_draws_every_l0_with_several_inflows():
     fl = xr.Dataset({"l0_mm": ("case", l0), "inflow_mm2_s": ("case", q)})
     assert figures.fig8_l0s(fl) == [1.0, 4.254, 0.5, 2.0]
     assert figures.fig8_l0s(fl.isel(case=[0, 3, 4])) == [2.0]
+
+
+def test_flow_threads_go_to_the_large_runs_only():
+    from mps import study
+    cfg = {"large_flow_threads": 2}
+    assert study.flow_threads(cfg, 0.2, 333.0, 2.0) == 2      # ~10,800 particles
+    assert study.flow_threads(cfg, 0.2, 83.3, 2.0) == 1       # ~2,700: the serial step
+    assert study.flow_threads(cfg, 1.0, 1000.0, 2.0) == 1
+    assert study.flow_threads(cfg, 0.2, 333.0, 0.1) == 1      # a short run never grows
+    assert study.flow_threads({}, 0.2, 333.0, 2.0) == 1       # the schema's default

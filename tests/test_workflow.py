@@ -140,6 +140,37 @@ def test_dry_run_of_the_ejection_trace(tmp_path):
     assert all(p.startswith("results/runs/flow_ejections/") for p in inputs["table_flow_ejections"])
 
 
+def _job_threads(text, rule):
+    """[(wildcards, threads)] of a rule's jobs in a dry run's listing (threads 1 unless shown)."""
+    jobs = []
+    for block in re.split(r"\n(?=\[[^\]]+\]\s*\n\s*(?:local)?rule )", text):
+        if re.search(rf"^\s*(?:local)?rule {rule}:", block, re.M):
+            w = re.search(r"^\s*wildcards: (.*)$", block, re.M).group(1)
+            t = re.search(r"^\s*threads: (\d+)$", block, re.M)
+            jobs.append((dict(kv.split("=") for kv in w.split(", ")), int(t.group(1)) if t else 1))
+    return jobs
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_large_flow_jobs_get_the_configs_threads(tmp_path, threads):
+    # large_flow_threads goes to the flow runs that will hold 3000 particles or more (the
+    # reference from 167 mm^2/s, the regime's high inflows), never to a small one
+    rc, out = snakemake(tmp_path, "-n", "reference_flow", "flow_regime", "--cores", "2",
+                        "--configfile", str(FULL), "--config", "results_dir=results",
+                        f"large_flow_threads={threads}")
+    assert rc == 0, out[-3000:]
+    jobs = _job_threads(out, "flow_study_run")
+    assert len(jobs) == job_counts(out)["flow_study_run"] > 0
+    from mps import params as P
+    for w, t in jobs:
+        alive = float(w["q"]) / float(w["l0"]) ** 2 * P.FLOW_ALIVE_S
+        assert t == (threads if alive >= P.PAR_MIN_PARTICLES else 1), (w, t)
+    big = [w for w, t in jobs if float(w["l0"]) == 0.2 and float(w["q"]) >= 167]
+    small = [w for w, t in jobs if float(w["l0"]) >= 1.0 or float(w["q"]) < 100]
+    assert big and small and all(t == threads for w, t in jobs if w in big)
+    assert all(t == 1 for w, t in jobs if w in small)
+
+
 CONFIG3D = ROOT / "config" / "config3d.yaml"
 
 

@@ -246,6 +246,14 @@ def flow_numerics(config):
     return {"dt_s": float(_get(config, "dt_s")), **section_numerics(config, "flow")}
 
 
+def flow_threads(config, l0_mm, inflow_mm2_s, t_end_s):
+    """Threads of a flow job: the config's large_flow_threads for a run that will hold
+    P.PAR_MIN_PARTICLES particles or more (Q / l0^2 over min(t_end, P.FLOW_ALIVE_S) of
+    inflow), where the threaded step pays; 1 for the others, which would not use them."""
+    alive = inflow_mm2_s / l0_mm ** 2 * min(t_end_s, P.FLOW_ALIVE_S)
+    return int(_get(config, "large_flow_threads")) if alive >= P.PAR_MIN_PARTICLES else 1
+
+
 def numerics_problems(config):
     """What is wrong with the config's numerics, checked at the workflow's start (so that a
     typo or a value out of range stops the study before its first job, not in every job):

@@ -78,6 +78,11 @@ def ejection_runs():
             for s in range(ej.get("seeds", 3))]
 
 
+def flow_study_threads(wildcards):
+    # large_flow_threads for a run of 3000 particles or more, else 1 (mps.study.flow_threads)
+    return study.flow_threads(config, float(wildcards.l0), float(wildcards.q), FREF["t_end_s"])
+
+
 def runtime_flow_study(wildcards, attempt):
     # measured: 0.2 mm, 83.3 mm^2/s, 2 s: 355 s (about 2000 particles alive); cost ~ Q / l0^2
     l0, q = float(wildcards.l0), float(wildcards.q)

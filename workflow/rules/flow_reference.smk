@@ -23,7 +23,7 @@ rule flow_study_run:
         t_end_s=FREF["t_end_s"],
         line_mm=FREF["line_mm"],
         angle_deg=FREF["angle_deg"],
-    threads: 1
+    threads: flow_study_threads
     resources:
         runtime=runtime_flow_study,
         mem_mb=2000,

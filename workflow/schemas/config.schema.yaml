@@ -28,6 +28,8 @@ properties:
   sample_dt_s: {$ref: "#/$defs/positive", default: 0.005}
   terminal_window_s: {$ref: "#/$defs/positive", default: 0.5}
   numerics: {type: object, default: {}, description: "extra mps Numerics keywords for every run"}
+  large_flow_threads: {type: integer, minimum: 1, default: 1,
+                       description: "threads of a flow job that will hold 3000 particles or more (the reference flows from 167 mm^2/s, the regime map's high inflows; mps.study.flow_threads). 1 on a 2-core machine, where two one-thread jobs do more; 2 on a cluster, where it shortens the study (README 'Threads')"}
   target_velocity_m_s: {$ref: "#/$defs/positive", default: 0.47}
   reference:
     type: object

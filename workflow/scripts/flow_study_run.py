@@ -12,7 +12,7 @@ w = sm.wildcards
 with study.log_to(sm.log[0]):
     ds = FR.run_case(w.inlet, float(w.l0), float(w.k), float(w.q), int(w.seed), sm.params.t_end_s,
                      sm.params.line_mm, sm.params.angle_deg, progress=True,
-                     **study.flow_numerics(sm.config))  # lines in the log
+                     **{**study.flow_numerics(sm.config), "threads": sm.threads})  # lines in the log
     write_netcdf(ds, sm.output[0])
     log.info(f"{w}: {int(ds.line_count)} crossings, mean vx {float(ds.line_vx_mean):.4f} m/s, "
           f"ejections {int(ds.ejections)}, status {ds.attrs['status']}, {float(ds.wall_time_s):.1f} s")

@@ -19,7 +19,8 @@ jobs: 20                      # SLURM jobs in flight at once
 # them with --jobs 1, each in its own `srun snakemake`), so a width above 1 only
 # holds CPUs idle: with 2 the local test node (2 CPUs) ran one group job at a
 # time, the searches queued behind it. With 1, group jobs and searches share the
-# node two at a time. It also caps a rule's threads (all are 1).
+# node two at a time. It also caps a rule's threads: to give the large flow jobs 2
+# threads (config large_flow_threads: 2, README "Threads"), raise it to 2.
 cores: 1
 latency-wait: 60              # shared file systems can be slow to show outputs
 retries: 1                    # runtime doubles on the retry (rules use `attempt`)
@@ -44,8 +45,8 @@ default-resources:
   mem_mb: 1000
   runtime: 15
 
-# Every job is single-threaded (rules: threads: 1; Numba without parallel), so
-# --cpus-per-task comes from threads (1) or, for a group job, its width.
+# Every job is single-threaded (threads: 1) unless config large_flow_threads > 1 gives
+# the large flow jobs more; --cpus-per-task comes from threads or, for a group job, its width.
 # Measured peak RSS: ~210 MB per droplet run, ~220 MB per flow run (quick and
 # full configs); the rules' 1000/1500 MB keep a margin for the finest l0.
 # Runtime (minutes) of the simulation rules comes from the rules themselves
