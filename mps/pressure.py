@@ -171,9 +171,7 @@ def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
     """
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
-    dt2 = cfg.dt * cfg.dt
-    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
-    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
+    _, diag_c, src = ppe_coefficients(cfg)
     nnz = 0
     for s in range(n):
         i = order[s]
@@ -407,20 +405,8 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
     """
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
-    thresh = cfg.beta * cfg.n0
-    dt2 = cfg.dt * cfg.dt
-    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
-    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
-    n_rows = 0
-    for s in range(n):
-        i = order[s]
-        parent[i] = i
-        anchored[i] = 0
-        if nd[i] < thresh:
-            row_of[i] = -1
-        else:
-            row_of[i] = n_rows
-            n_rows += 1
+    thresh, diag_c, src = ppe_coefficients(cfg)
+    n_rows = number_rows(0, n, order, nd, thresh, row_of, parent, anchored, 0)
     nnz = 0
     for s in range(n):
         i = order[s]
@@ -448,14 +434,7 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
                 ri = _link(parent, ri, _find(parent, j))
         a_diag[k] = diag_c + nd_fluid[i]
         rhs[k] = src * (nd[i] - cfg.n0)
-    for i in range(n):
-        if anchored[i] and row_of[i] >= 0:
-            anchored[_find(parent, i)] = 1
-    unanchored = 0
-    for i in range(n):
-        if row_of[i] >= 0 and not anchored[_find(parent, i)]:
-            unanchored += 1
-    return n_rows, nnz, unanchored
+    return n_rows, nnz, count_unanchored(n, row_of, parent, anchored)
 
 
 @njit(cache=True)
@@ -465,7 +444,17 @@ def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, par
     (0: nothing to solve)."""
     n_rows, nnz, unanchored = classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair,
                                                 row_of, parent, anchored, system)
-    if unanchored > 0:  # rare: redo with the unanchored particles made surface
+    return finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent,
+                         anchored, system, counters, n_rows, nnz, unanchored)
+
+
+@njit(cache=True)
+def finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+                  system, counters, n_rows, nnz, unanchored):
+    """The end of an assembly in one sweep (classify_assemble, or the threaded step's):
+    when a body is unanchored, classify and assemble again with its particles made surface
+    (rare); count them; close the CSR. Returns the number of rows."""
+    if unanchored > 0:
         n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
                                       anchored)
         nnz = 0
@@ -474,6 +463,47 @@ def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, par
     counters[4] += unanchored
     system.u_start[n_rows] = nnz
     return n_rows
+
+
+@njit(cache=True)
+def number_rows(lo, hi, order, nd, thresh, row_of, parent, anchored, first_row):
+    """Rows of ranks lo:hi numbered in list order from first_row (surface: -1), each particle
+    its own union-find root, none anchored yet. Returns the next row."""
+    k = first_row
+    for s in range(lo, hi):
+        i = order[s]
+        parent[i] = i
+        anchored[i] = 0
+        if nd[i] < thresh:
+            row_of[i] = -1
+        else:
+            row_of[i] = k
+            k += 1
+    return k
+
+
+@njit(cache=True)
+def ppe_coefficients(cfg):
+    """(free-surface threshold beta n0 (eq. 5), the diagonal's compressibility term, the
+    source's factor) of the Poisson equation as assemble writes it."""
+    dt2 = cfg.dt * cfg.dt
+    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
+    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
+    return cfg.beta * cfg.n0, diag_c, src
+
+
+@njit(cache=True)
+def count_unanchored(n, row_of, parent, anchored):
+    """Mark every body with an anchored member anchored (at its root); return how many rows
+    are in a body with none."""
+    for i in range(n):
+        if anchored[i] and row_of[i] >= 0:
+            anchored[_find(parent, i)] = 1
+    unanchored = 0
+    for i in range(n):
+        if row_of[i] >= 0 and not anchored[_find(parent, i)]:
+            unanchored += 1
+    return unanchored
 
 
 @njit(cache=True)

@@ -34,7 +34,15 @@ from .bodies import label_bodies
 from .buckets import counting_sort
 from .clusters import _find, _link
 from .neighbours import strip_bounds
-from .pressure import _count_solve, add_wall_push, assemble, classify, pcg
+from .pressure import (
+    _count_solve,
+    add_wall_push,
+    count_unanchored,
+    finish_system,
+    number_rows,
+    pcg,
+    ppe_coefficients,
+)
 from .wall import table_lookup
 
 SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); see README
@@ -149,10 +157,7 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
     the anchor flags too. cross_i, cross_j: scratch as long as the compact list."""
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
-    thresh = cfg.beta * cfg.n0
-    dt2 = cfg.dt * cfg.dt
-    diag_c = cfg.lambda0 * cfg.n0 * cfg.rho * cfg.compressibility / (2.0 * float(cfg.dim) * dt2)
-    src = cfg.relaxation * cfg.lambda0 * cfg.rho / (2.0 * float(cfg.dim) * dt2)
+    thresh, diag_c, src = ppe_coefficients(cfg)
     strip_rows = np.zeros(n_strips + 1, np.int64)  # rows before each strip
     for strip in prange(n_strips):
         lo, hi = strip_bounds(n, n_strips, strip)
@@ -165,16 +170,7 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
         strip_rows[strip + 1] += strip_rows[strip]
     for strip in prange(n_strips):
         lo, hi = strip_bounds(n, n_strips, strip)
-        k = strip_rows[strip]
-        for s in range(lo, hi):
-            i = order[s]
-            parent[i] = i
-            anchored[i] = 0
-            if nd[i] < thresh:
-                row_of[i] = -1
-            else:
-                row_of[i] = k
-                k += 1
+        number_rows(lo, hi, order, nd, thresh, row_of, parent, anchored, strip_rows[strip])
     ends = np.zeros(n_strips, np.int64)      # end of each strip's entries (from cstart[lo])
     n_cross = np.zeros(n_strips, np.int64)   # its left pairs
     for strip in prange(n_strips):
@@ -237,22 +233,9 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
                 anchored[j] = 1
             else:
                 _link(parent, _find(parent, cross_i[m]), _find(parent, j))
-    n_rows = strip_rows[n_strips]
-    for i in range(n):
-        if anchored[i] and row_of[i] >= 0:
-            anchored[_find(parent, i)] = 1
-    unanchored = 0
-    for i in range(n):
-        if row_of[i] >= 0 and not anchored[_find(parent, i)]:
-            unanchored += 1
-    if unanchored > 0:  # rare: redo with the unanchored particles made surface (serial)
-        n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
-                                      anchored)
-        nnz = 0
-        if n_rows > 0:
-            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system)
-    counters[4] += unanchored
-    system.u_start[n_rows] = nnz
+    unanchored = count_unanchored(n, row_of, parent, anchored)
+    n_rows = finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent,
+                           anchored, system, counters, strip_rows[n_strips], nnz, unanchored)
     return n_rows
 
 
