@@ -114,6 +114,15 @@ def test_collision_model_settings_reach_the_run(tmp_path):
         assert ds.attrs["param_collision_distance"] == 0.7 and ds.attrs["param_restitution"] == 0.3
 
 
+def test_cg_per_body_reaches_the_run(tmp_path):
+    out = tmp_path / "f.nc"
+    assert main(["flow", "--l0", "1.0", "--k", "15", "--inflow", "333", "--t-end", "0.2",
+                 "--line-mm", "100", "--no-progress", "--cg-per-body", "--out", str(out)]) == 0
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["param_cg_per_body"] == 1 and ds.attrs["stat_cg_solves"] > 0
+    assert "--cg-per-body" in run_cli("flow", "--help").stdout
+
+
 @pytest.mark.parametrize("argv,word", [
     (["profile", "--steps", "-5", "--k", "14"], "steps"),
     (["profile", "--warmup", "-3", "--k", "14"], "warmup"),

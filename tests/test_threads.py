@@ -53,6 +53,11 @@ h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)
 two, one = threaded(h), threaded(h, one_thread=True)
 assert two.attrs["stat_threaded_steps"] > 0
 same(two, one)
+# one body with a CG a body: cut as above (the same on 1 and 2 threads), not solved whole
+hb = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2, cg_per_body=True)
+two_b, one_b = threaded(hb), threaded(hb, one_thread=True)
+same(two_b, one_b)
+same(two, two_b)
 # and a flow: many bodies, the larger ones cut, in tasks; the same on 1 and 2 threads
 PP.SPLIT_MIN_ROWS = 100
 q = lambda: run_flow(0.5, 19.0, 333.0, 1, t_end_s=0.3, line_mm=60.0, threads=2)
