@@ -399,16 +399,23 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
     for k in range(n_rows):
         if comp_size[comp_of[k]] >= split_min:
             lab[piece_of[k]] = 1
-    # tasks: the main parts dealt largest first to the least loaded task (ties: the lower
-    # task, the lower part), then listed task by task in part order
-    n_tasks = max(1, min(n_tasks_target, n_main))
-    size = np.empty(n_main, np.int64)
-    for p in range(n_main):
+    n_tasks = deal_tasks(pstart, n_main, n_tasks_target, cnt, task_start, task_part)
+    return n_main, n_parts, n_tasks
+
+
+@njit(cache=True)
+def deal_tasks(pstart, n_parts, n_tasks_target, task_of, task_start, task_part):
+    """Parts 0..n_parts-1 (rows pstart[p]:pstart[p + 1]) dealt to n_tasks_target tasks (one a
+    thread), largest first to the least loaded (ties: the lower task, the lower part), then
+    listed task by task in part order: task t's parts are task_part[task_start[t]:task_start[t
+    + 1]]. task_of: scratch of n_parts. Returns the number of tasks."""
+    n_tasks = max(1, min(n_tasks_target, n_parts))
+    size = np.empty(n_parts, np.int64)
+    for p in range(n_parts):
         size[p] = pstart[p] - pstart[p + 1]  # negated: argsort gives the largest first
     by_size = np.argsort(size, kind="mergesort")
     load = np.zeros(n_tasks, np.int64)
-    task_of = cnt  # reused: the task of each main part
-    for a in range(n_main):
+    for a in range(n_parts):
         p = by_size[a]
         best = 0
         for tk in range(1, n_tasks):
@@ -416,8 +423,8 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
                 best = tk
         load[best] += pstart[p + 1] - pstart[p]
         task_of[p] = best
-    counting_sort(task_of, n_main, n_tasks, task_start, load, task_part)  # load: scratch
-    return n_main, n_parts, n_tasks
+    counting_sort(task_of, n_parts, n_tasks, task_start, load, task_part)  # load: scratch
+    return n_tasks
 
 
 # The sweeps of pcg_par over one part, rows lo:hi of the renumbered system. A main
@@ -782,28 +789,20 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
     n_col, g_src = pairs.pint[1], pairs.pint[2]
     n_val, g_val = pairs.pfl[0], pairs.pfl[1]
-    by_body = False
-    if cfg.cg_per_body:  # bodies whole, a pcg each (the serial per-body numbers); one body: as below
-        by_body = label_bodies(n_rows, particle_of, parent, pw.lab, pw.comp_of) > 1
-        if by_body:
-            split_min = n_rows + 1
+    if cfg.cg_per_body:  # one pcg a body on the threads (the serial per-body numbers)
+        n_bodies = label_bodies(n_rows, particle_of, parent, pw.lab, pw.comp_of)
+        if n_bodies > 1:  # one body: cut and solved as below, as without cg_per_body
+            ok = pcg_bodies_par(cfg, n_rows, n_bodies, system, pw, n_col, n_val, n_tasks_target,
+                                counters)
+            if ok:
+                _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
+            return ok
     n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
                                             split_min, n_tasks_target, pw.lab, pw.comp_of,
                                             pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
                                             pw.new_of, pw.pstart, pw.task_start, pw.task_part, pw.cnt,
                                             pw.n_start,
                                             pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
-    if by_body:
-        its_of = pw.cnt  # free after build_pieces: the iterations of each body
-        pcg_bodies_par(cfg, n_rows, system.a_diag, system.rhs, x, pw.vec[0], pw.terms[0],
-                       pw.terms[1], pw.perm, pw.pstart, pw.task_start, pw.task_part, n_tasks,
-                       pw.n_start, n_col, n_val, its_of)
-        for p in range(n_main):
-            if its_of[p] == -2:
-                return False
-            _count_solve(cfg, its_of[p], counters)
-        _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
-        return True
     its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
                   system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
                   pw.task_start, pw.task_part, n_tasks,
@@ -831,36 +830,54 @@ def _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw):
 
 
 @njit(parallel=True, cache=True)
-def pcg_bodies_par(cfg, n_rows, a_diag, b, x, xn, dn, bn, perm, pstart, task_start, task_part,
-                   n_tasks, n_start, n_col, n_val, its_of):
-    """pressure.pcg_by_body on threads: one pcg a body, a task's bodies on one thread, no
-    barrier between. build_pieces made every body one part (rows and entries in their order,
-    columns renumbered); here the columns are counted from the part's first row, as
-    bodies.body_order counts them, so each body's pcg is the serial one, bit for bit.
-    xn, dn, bn: scratch of n_rows (start and answer, diagonal, right-hand side by new row);
-    its_of[p]: pcg's return for part p."""
-    for task in prange(n_tasks):
-        for a in range(task_start[task], task_start[task + 1]):
-            p = task_part[a]
-            lo = pstart[p]
-            for e in range(n_start[lo], n_start[pstart[p + 1]]):
-                n_col[e] -= lo
+def pcg_bodies_par(cfg, n_rows, n_bodies, system, pw, n_col, n_val, n_tasks_target, counters):
+    """pressure.pcg_by_body on threads: one pcg a body, a task's bodies on one thread with no
+    barrier between (pw.comp_of: the body of each row, from bodies.label_bodies). The rows
+    are grouped body by body (bodies.body_order's numbering); each task renumbers its own
+    bodies' blocks, columns counted from the body's first row, and solves them, so each body's
+    pcg is the serial per-body one, bit for bit. Counts the solves; returns False on a
+    non-finite residual. n_col, n_val: scratch as long as the matrix."""
+    u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
+    body_of, bstart, perm, new_of, n_start = pw.comp_of, pw.pstart, pw.perm, pw.new_of, pw.n_start
+    xn, dn, bn = pw.vec[0], pw.terms[0], pw.terms[1]
+    task_start, task_part = pw.task_start, pw.task_part
+    a_diag, rhs, x = system.a_diag, system.rhs, system.x
+    its_of = pw.comp_size  # pcg's return per body
+    counting_sort(body_of, n_rows, n_bodies, bstart, pw.comp_seen, perm)
+    n_tasks = deal_tasks(bstart, n_bodies, n_tasks_target, pw.cnt, task_start, task_part)
     for m in prange(n_rows):
         k = perm[m]
-        dn[m] = a_diag[k]
-        bn[m] = b[k]
-        xn[m] = x[k]
+        new_of[k] = m
+        n_start[m + 1] = u_start[k + 1] - u_start[k]
+    n_start[0] = 0
+    for m in range(n_rows):
+        n_start[m + 1] += n_start[m]
     for task in prange(n_tasks):
         rows = 0
         for a in range(task_start[task], task_start[task + 1]):
-            p = task_part[a]
-            rows = max(rows, pstart[p + 1] - pstart[p])
+            b = task_part[a]
+            rows = max(rows, bstart[b + 1] - bstart[b])
         cg = np.empty((8, rows))
         for a in range(task_start[task], task_start[task + 1]):
-            p = task_part[a]
-            lo = pstart[p]
-            hi = pstart[p + 1]
-            its_of[p] = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, dn[lo:hi], bn[lo:hi],
+            b = task_part[a]
+            lo = bstart[b]
+            hi = bstart[b + 1]
+            for m in range(lo, hi):
+                k = perm[m]
+                e = n_start[m]
+                for c in range(u_start[k], u_start[k + 1]):
+                    n_col[e] = new_of[u_col[c]] - lo
+                    n_val[e] = u_val[c]
+                    e += 1
+                dn[m] = a_diag[k]
+                bn[m] = rhs[k]
+                xn[m] = x[k]
+            its_of[b] = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, dn[lo:hi], bn[lo:hi],
                             xn[lo:hi], cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
+    for b in range(n_bodies):
+        if its_of[b] == -2:
+            return False
+        _count_solve(cfg, its_of[b], counters)
     for m in prange(n_rows):
         x[perm[m]] = xn[m]
+    return True

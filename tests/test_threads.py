@@ -38,6 +38,7 @@ b = lambda th: run_flow(0.5, 19.0, 333.0, 1, t_end_s=0.3, line_mm=60.0, threads=
                         cg_per_body=True)
 serial, par = b(1), threaded(lambda: b(2))
 assert par.attrs["stat_threaded_steps"] > 0 and par.attrs["param_cg_per_body"] == 1
+assert par.attrs["stat_cg_solves"] > par.attrs["stat_steps"]  # several bodies a step, a solve each
 same(serial, par)
 # a body the multigrid takes: the threaded step solves it by the multigrid too (serial code),
 # so the serial numbers; fewer CG iterations than SSOR's show the multigrid ran
