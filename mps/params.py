@@ -238,11 +238,10 @@ def validate(p: Params, z_max: float | None = None) -> None:
         raise ParameterError(f"step_retries = {num.step_retries!r} is outside its valid range: an "
                              f"integer 0 .. {MAX_STEP_RETRIES} (0: no retry)")
     check_count("threads", num.threads, 1)
-    for name in ("collision", "clamp_negative_pressure", "implicit_friction", "cg_per_body",
-                 "check_dt"):
-        flag = getattr(num, name)
-        if not isinstance(flag, (bool, np.bool_)):  # a string "false" would read as true
-            raise ParameterError(f"{name} = {flag!r} is outside its valid range: true or false")
+    for f in dataclasses.fields(Numerics):  # every switch: a string "false" would read as true
+        flag = getattr(num, f.name)
+        if f.type in (bool, "bool") and not isinstance(flag, (bool, np.bool_)):
+            raise ParameterError(f"{f.name} = {flag!r} is outside its valid range: true or false")
     if num.check_dt:
         if z_max is None:
             from .wall import wall_z_direct
