@@ -55,3 +55,23 @@ def test_threaded_build_is_the_serial_list_for_any_strip_count():
                 got = _build(build_list_par, pos, cut, m_given, scratch, n_strips)
                 for a, b in zip(got, ref, strict=True):
                     assert np.array_equal(a, b), (dim, n_strips, m_given)
+
+
+def test_each_row_holds_its_neighbours_in_increasing_rank():
+    # neighbours.boundary_list counts a row's pairs into later strips from the row's end:
+    # it needs every row in increasing rank (2D and 3D, a box and a far, sparse particle)
+    rng = np.random.default_rng(7)
+    for dim in (2, 3):
+        pos = _blob(rng, 500, 1e-3, dim)
+        far = np.vstack([pos, np.full((1, dim), 0.001)])
+        far[-1, 0] = 5.0
+        for p in (pos, far):
+            cut = 3.6e-3 if dim == 2 else 2.6e-3
+            order, _, start, nbr = _build(build_list, p, cut, 64)
+            n = len(p)
+            rank = np.empty(n, np.int64)
+            rank[order] = np.arange(n)
+            assert start[n] > 5 * n
+            for s in range(n):
+                r = rank[nbr[start[s]:start[s + 1]]]
+                assert np.all(r > s) and np.all(np.diff(r) > 0), (dim, s)
