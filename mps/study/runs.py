@@ -15,7 +15,7 @@ import xarray as xr
 from .. import api
 from ..provenance import provenance_attrs, write_netcdf, write_text
 from ..variables import describe
-from .analysis import contact_angles, drop_snapshots, side_view
+from .analysis import contact_angles, drop_snapshots, main_cluster, side_view
 from .cases import DropletCase, FlowCase
 
 logger = logging.getLogger("mps.study")
@@ -64,6 +64,11 @@ def warmup(out=None, flow=True):
     t0 = time.perf_counter()
     ds = api.run_droplet(2.127, 1.0, t_end_s=2.0e-3, sample_dt_s=1.0e-3)
     lines.append(f"droplet: {time.perf_counter() - t0:.1f} s, status {ds.attrs['status']}")
+    # a snapshot's contact angles call the cell list from Python (analysis.main_cluster):
+    # compiled here too, so that two jobs on a cold cache do not compile it at once (once,
+    # after such a start, its cache entry would not load: "'descr' is NULL", a Numba cache race
+    # by the look of it; a clean cache mended it)
+    main_cluster(np.array([0.0, 1.0e-3, 5.0e-3]), np.zeros(3), 2.0e-3)
     if flow:
         t1 = time.perf_counter()
         try:
