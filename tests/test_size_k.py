@@ -358,7 +358,8 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
     update_config(config, {"results_dir": "results", "t_end_s": 0.3, "terminal_window_s": 0.1,
                            "reference": {"l0_mm": 1.0, "k": 15.0},
                            "size_k": {"l0_mm": [1.0, 2.127, 4.254], "diameters_mm": [4.8, 9.6],
-                                      "held_out_diameters_mm": [6.8], "reference_seeds": 1}})
+                                      "held_out_diameters_mm": [6.8], "reference_seeds": 1,
+                                      "held_out_reference_seeds": 2}})
     cfg_path = tmp_path / "tiny.yaml"
     cfg_path.write_text(yaml.safe_dump(config))
     targets = ["results/tables/k_map.nc", "results/runs/size_k/check/k_model=size/diameter_mm=6.8/"
@@ -371,6 +372,10 @@ def test_size_k_workflow_tiny_end_to_end(tmp_path):
     km = xr.open_dataset(tmp_path / "results" / "tables" / "k_map.nc")
     ref = xr.open_dataset(tmp_path / "results" / "tables" / "size_reference.nc")
     assert km.method.sel(l0_mm=1.0, diameter_mm=4.8).item() == "reference"
+    # the held-out size's u_ref from its own count of starts, the calibrated sizes' from theirs
+    starts = np.isfinite(ref.start_velocity)
+    assert [int(starts.sel(diameter_mm=d).sum()) for d in (4.8, 6.8, 9.6)] == [1, 2, 1]
+    assert float(ref.u_ref.sel(diameter_mm=6.8)) == float(ref.start_velocity.sel(diameter_mm=6.8).mean())
     assert float(km.k_opt.sel(l0_mm=1.0, diameter_mm=9.6)) == 15.0
     single = km.sel(l0_mm=4.254, diameter_mm=4.8)
     assert single.method.item() == "single_particle"

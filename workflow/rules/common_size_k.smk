@@ -7,11 +7,15 @@ SIZE_HELD = [study.diameter_str(d) for d in SIZE["held_out_diameters_mm"]]
 SIZE_CURVE = [study.diameter_str(d) for d in SIZE.get("curve_diameters_mm", [])]
 SIZE_L0 = [study.l0_str(v) for v in SIZE["l0_mm"]]
 SIZE_SEEDS = list(range(SIZE["reference_seeds"]))
+# the held-out sizes' u_ref: their scatter is the held-out check's tolerance (README "A size-aware k")
+SIZE_HELD_SEEDS = list(range(SIZE.get("held_out_reference_seeds") or SIZE["reference_seeds"]))
 SIZE_CHECK_SEEDS = list(range(SIZE.get("check_seeds", 1)))
 
 
 def size_reference_files(d):
-    return [run_file("size_reference", d=d, seed=s) for s in SIZE_SEEDS]
+    """The reference starts of diameter d (a diameter_str): held-out sizes have their own count."""
+    seeds = SIZE_HELD_SEEDS if d in SIZE_HELD else SIZE_SEEDS
+    return [run_file("size_reference", d=d, seed=s) for s in seeds]
 
 
 def size_map_inputs(wildcards):

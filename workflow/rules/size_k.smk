@@ -127,24 +127,38 @@ rule size_flow_run:
         "../scripts/size_k_run.py"
 
 
-rule table_size_k_check:
-    """Held-out sizes at every l0 (both k models), and the flow with the size-aware k."""
+rule table_size_check:
+    """Held-out sizes at every l0, with both k models, against their u_ref(D)."""
     input:
         reference=table("size_reference"),
         checks=size_check_files(),
-        flows=size_flow_files(),
-        reference_flow=lambda w: reference_runs(),
-        coarse=lambda w: coarse_runs(),
     output:
         check=table("size_check"),
         check_csv=table("size_check", "csv"),
         check_seed_csv=table("size_check_seed", "csv"),
-        flow=table("flow_size_k"),
-        flow_csv=table("flow_size_k", "csv"),
     log:
         f"{LOGS}/tables/size_check.log",
     params:
         table="size_check",
+    conda:
+        "../envs/mps.yaml"
+    script:
+        "../scripts/size_k_tables.py"
+
+
+rule table_flow_size_k:
+    """The flow with the size-aware k, and the constant-k cases, against the reference flow."""
+    input:
+        flows=size_flow_files(),
+        reference_flow=lambda w: reference_runs(),
+        coarse=lambda w: coarse_runs(),
+    output:
+        flow=table("flow_size_k"),
+        flow_csv=table("flow_size_k", "csv"),
+    log:
+        f"{LOGS}/tables/flow_size_k.log",
+    params:
+        table="flow_size_k",
     conda:
         "../envs/mps.yaml"
     script:

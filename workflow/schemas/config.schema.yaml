@@ -208,6 +208,8 @@ properties:
                            description: "sizes with u_ref(D) at the reference only: the u_ref curve the size model interpolates along"}
       reference_seeds: {type: integer, minimum: 1, default: 3,
                         description: "starts per size at the reference: seed 0 exact, others perturbed"}
+      held_out_reference_seeds: {type: [integer, "null"], minimum: 1, default: null,
+                                 description: "starts per held-out size at the reference (null: reference_seeds); their scatter is the held-out check's tolerance"}
       check_seeds: {type: integer, minimum: 1, default: 1,
                     description: "starts per held-out droplet (and k model, l0): seed 0 exact, others perturbed"}
       perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}

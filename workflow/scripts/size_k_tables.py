@@ -1,5 +1,5 @@
-"""Tables of the size-aware k (mps.study.size_k): size_reference and k_map, or
-size_check and flow_size_k."""
+"""Tables of the size-aware k (mps.study.size_k): size_reference and k_map, size_check, or
+flow_size_k."""
 import logging
 
 import xarray as xr
@@ -53,6 +53,8 @@ with study.log_to(sm.log[0]):
         tab = SK.finish_check(SK.size_check_table(runs, ref), SK.target_tolerance(config))
         write_table(finish(tab, len(runs)), sm.output.check, ("k_model", "diameter_mm", "l0_mm"),
                     declared_csvs=[sm.output.check_csv, sm.output.check_seed_csv])
+        log.info("%s", tab.error_rel.to_dataframe())
+    elif sm.params.table == "flow_size_k":
         # the flow with the size-aware k, and the constant-k cases, against the reference flow
         size_runs = study.load_all(sm.input.flows)
         const_runs = study.load_all(sm.input.coarse)
@@ -63,7 +65,6 @@ with study.log_to(sm.log[0]):
                               FR.versus_reference(size_pool, ref_pool))
         write_table(finish(flow, len(size_runs) + len(const_runs)), sm.output.flow, ("case",),
                     declared_csvs=[sm.output.flow_csv])
-        log.info("%s", tab.error_rel.to_dataframe())
         log.info("%s", flow.to_dataframe())
     else:
         raise ValueError(f"unknown table {sm.params.table}")
