@@ -35,22 +35,33 @@ def label_bodies(n_rows, particle_of, parent, lab, body_of):
 
 
 @njit(cache=True)
-def body_order(n_rows, n_bodies, body_of, u_start, u_col, u_val, bstart, cursor, perm, new_of,
-               n_start, n_col, n_val):
+def body_rows(n_rows, n_bodies, body_of, u_start, bstart, cursor, perm, new_of, n_start):
     """The rows body by body: body b is new rows bstart[b]:bstart[b + 1], perm the old row of
-    each new row and new_of its inverse; (n_start, n_col, n_val) the renumbered upper
-    triangle, a column counted from its body's first new row (entries within a body only:
-    bodies do not couple). cursor: scratch of n_bodies."""
+    each new row and new_of its inverse, n_start[m] where new row m's entries begin (each row
+    keeps its entries, body_block writes them). cursor: scratch of n_bodies."""
     counting_sort(body_of, n_rows, n_bodies, bstart, cursor, perm)
-    for m in range(n_rows):
-        new_of[perm[m]] = m
-    b = 0
+    n_start[0] = 0
     for m in range(n_rows):
         k = perm[m]
-        n_start[m] = b
-        lo = bstart[body_of[k]]
+        new_of[k] = m
+        n_start[m + 1] = n_start[m] + u_start[k + 1] - u_start[k]
+
+
+@njit(cache=True)
+def body_block(lo, hi, perm, new_of, n_start, u_start, u_col, u_val, a_diag, rhs, x, n_col, n_val,
+               dn, bn, xn):
+    """One body's system in body_rows' numbering (new rows lo:hi): its upper triangle in
+    (n_start, n_col, n_val), a column counted from the body's first new row (entries within
+    a body only: bodies do not couple), and its diagonal, right-hand side and start in dn,
+    bn, xn. The serial and the threaded solve (pressure.pcg_by_body,
+    pressure_par.pcg_bodies_par) both build their blocks here."""
+    for m in range(lo, hi):
+        k = perm[m]
+        e = n_start[m]
         for a in range(u_start[k], u_start[k + 1]):
-            n_col[b] = new_of[u_col[a]] - lo
-            n_val[b] = u_val[a]
-            b += 1
-    n_start[n_rows] = b
+            n_col[e] = new_of[u_col[a]] - lo
+            n_val[e] = u_val[a]
+            e += 1
+        dn[m] = a_diag[k]
+        bn[m] = rhs[k]
+        xn[m] = x[k]

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from .bodies import body_order, label_bodies
+from .bodies import body_block, body_rows, label_bodies
 from .clusters import _find, _link
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
 from .wall import table_lookup
@@ -361,17 +361,14 @@ def pcg_by_body(cfg, n_rows, system, parent, counters):
     n_start = np.empty(n_rows + 1, np.int64)
     n_col = np.empty(nnz, np.int64)
     n_val = np.empty(nnz)
-    body_order(n_rows, n_bodies, body_of, u_start, u_col, u_val, bstart,
-               np.empty(n_bodies, np.int64), perm, new_of, n_start, n_col, n_val)
+    body_rows(n_rows, n_bodies, body_of, u_start, bstart, np.empty(n_bodies, np.int64), perm, new_of,
+              n_start)
     vec = np.empty((3, n_rows))
-    for m in range(n_rows):
-        k = perm[m]
-        vec[0, m] = a_diag[k]
-        vec[1, m] = rhs[k]
-        vec[2, m] = x[k]
     for b in range(n_bodies):
         lo = bstart[b]
         hi = bstart[b + 1]
+        body_block(lo, hi, perm, new_of, n_start, u_start, u_col, u_val, a_diag, rhs, x, n_col, n_val,
+                   vec[0], vec[1], vec[2])
         its = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, vec[0, lo:hi], vec[1, lo:hi],
                   vec[2, lo:hi], cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
         if its == -2:

@@ -30,7 +30,7 @@ body alone, never on the number of threads: the result is the same on 1,
 import numpy as np
 from numba import njit, prange
 
-from .bodies import label_bodies
+from .bodies import body_block, body_rows, label_bodies
 from .buckets import counting_sort
 from .clusters import _find, _link
 from .neighbours import strip_bounds
@@ -833,8 +833,8 @@ def _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw):
 def pcg_bodies_par(cfg, n_rows, n_bodies, system, pw, n_col, n_val, n_tasks_target, counters):
     """pressure.pcg_by_body on threads: one pcg a body, a task's bodies on one thread with no
     barrier between (pw.comp_of: the body of each row, from bodies.label_bodies). The rows
-    are grouped body by body (bodies.body_order's numbering); each task renumbers its own
-    bodies' blocks, columns counted from the body's first row, and solves them, so each body's
+    are grouped body by body (bodies.body_rows); each task builds its own bodies' blocks
+    (bodies.body_block, as the serial solve does) and solves them, so each body's
     pcg is the serial per-body one, bit for bit. Counts the solves; returns False on a
     non-finite residual. n_col, n_val: scratch as long as the matrix."""
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
@@ -843,15 +843,8 @@ def pcg_bodies_par(cfg, n_rows, n_bodies, system, pw, n_col, n_val, n_tasks_targ
     task_start, task_part = pw.task_start, pw.task_part
     a_diag, rhs, x = system.a_diag, system.rhs, system.x
     its_of = pw.comp_size  # pcg's return per body
-    counting_sort(body_of, n_rows, n_bodies, bstart, pw.comp_seen, perm)
+    body_rows(n_rows, n_bodies, body_of, u_start, bstart, pw.comp_seen, perm, new_of, n_start)
     n_tasks = deal_tasks(bstart, n_bodies, n_tasks_target, pw.cnt, task_start, task_part)
-    for m in prange(n_rows):
-        k = perm[m]
-        new_of[k] = m
-        n_start[m + 1] = u_start[k + 1] - u_start[k]
-    n_start[0] = 0
-    for m in range(n_rows):
-        n_start[m + 1] += n_start[m]
     for task in prange(n_tasks):
         rows = 0
         for a in range(task_start[task], task_start[task + 1]):
@@ -862,16 +855,8 @@ def pcg_bodies_par(cfg, n_rows, n_bodies, system, pw, n_col, n_val, n_tasks_targ
             b = task_part[a]
             lo = bstart[b]
             hi = bstart[b + 1]
-            for m in range(lo, hi):
-                k = perm[m]
-                e = n_start[m]
-                for c in range(u_start[k], u_start[k + 1]):
-                    n_col[e] = new_of[u_col[c]] - lo
-                    n_val[e] = u_val[c]
-                    e += 1
-                dn[m] = a_diag[k]
-                bn[m] = rhs[k]
-                xn[m] = x[k]
+            body_block(lo, hi, perm, new_of, n_start, u_start, u_col, u_val, a_diag, rhs, x, n_col,
+                       n_val, dn, bn, xn)
             its_of[b] = pcg(hi - lo, n_start[lo:hi + 1], n_col, n_val, dn[lo:hi], bn[lo:hi],
                             xn[lo:hi], cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
     for b in range(n_bodies):

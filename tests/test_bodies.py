@@ -5,7 +5,7 @@ droplet bit for bit the global solve."""
 import numpy as np
 
 from mps.api import make_params, run_droplet
-from mps.bodies import body_order, label_bodies
+from mps.bodies import body_block, body_rows, label_bodies
 from mps.pressure import PoissonSystem, pcg_by_body
 from mps.simulation import make_config, wall_tables
 
@@ -43,10 +43,15 @@ def test_rows_grouped_body_by_body_in_their_order():
     u_start, u_col, u_val = _csr(n, UPPER)
     bstart, perm, new_of = np.empty(3, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
     n_start, n_col, n_val = np.empty(n + 1, np.int64), np.empty(5, np.int64), np.empty(5)
-    body_order(n, 2, body_of, u_start, u_col, u_val, bstart, np.empty(2, np.int64), perm, new_of,
-               n_start, n_col, n_val)
+    body_rows(n, 2, body_of, u_start, bstart, np.empty(2, np.int64), perm, new_of, n_start)
     assert bstart.tolist() == [0, 3, 6] and perm.tolist() == [0, 2, 5, 1, 3, 4]
     assert new_of.tolist() == [0, 3, 1, 4, 5, 2]
+    diag, rhs, x0 = np.arange(n) + 10.0, np.arange(n) + 20.0, np.arange(n) + 30.0
+    dn, bn, xn = np.zeros(n), np.zeros(n), np.zeros(n)
+    for b in (1, 0):  # each body on its own, in any order (the threaded tasks)
+        body_block(bstart[b], bstart[b + 1], perm, new_of, n_start, u_start, u_col, u_val, diag, rhs,
+                   x0, n_col, n_val, dn, bn, xn)
+    assert np.array_equal(dn, diag[perm]) and np.array_equal(bn, rhs[perm]) and np.array_equal(xn, x0[perm])
     # each row's entries in their order, columns counted from the body's first row
     assert n_start.tolist() == [0, 2, 3, 3, 4, 5, 5]
     assert n_col.tolist() == [1, 2, 2, 1, 2]
