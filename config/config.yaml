@@ -163,7 +163,7 @@ size_k:
   curve_diameters_mm: [0.85, 1.7]
   reference_seeds: 3          # seed 0 the exact layout, 1-2 perturbed by perturb_l0 l0
   # u_ref of the held-out sizes from ten starts: its scatter is the held-out check's tolerance,
-  # and three starts misjudge it (6.8 mm: 0.0032 m/s from three, 0.0067 from ten; README)
+  # and three starts misjudge it (6.8 mm: 0.0032 m/s from three, 0.0068 from ten; README)
   held_out_reference_seeds: 10
   check_seeds: 3              # starts of each held-out droplet, the same way (mean and scatter)
   perturb_l0: 0.02
