@@ -6,10 +6,11 @@ pressure.classify*). Different bodies do not couple: the matrix is block
 diagonal, one block a body, and a droplet's pressure is a solve of its own
 block alone. body_rows numbers the rows body by body and body_block builds each
 body's block, so that a CG can run on each block (pressure.pcg_by_body,
-Numerics.cg_per_body): bodies in the order of their first row, rows and each row's entries in their own order,
-columns counted from the body's first row. So a body's block is the same
-numbers, in the same order, wherever the other bodies are: the serial and
-the threaded step (pressure_par.solve_pressure_par) solve it alike.
+Numerics.cg_per_body): bodies in the order of their first row, rows and each
+row's entries in their own order, columns counted from the body's first row.
+So a body's block is the same numbers, in the same order, wherever the other
+bodies are: the serial and the threaded step (pressure_par.solve_pressure_par)
+solve it alike.
 """
 
 from numba import njit
