@@ -125,17 +125,20 @@ def build_list_par(pos, n, cutoff, ref_pos, order, cell_keys, start, nbr, scratc
         grown = np.empty(2 * m + total, dtype=nbr.dtype)
         grown[:ends[0]] = nbr[:ends[0]]
         nbr = grown
-    for k in prange(n_strips - 1):
-        strip = k + 1
-        off = 0
-        for q in range(strip):
-            off += ends[q]
-        lo, hi = strip_bounds(n, n_strips, strip)
-        for s in range(lo, hi):
-            start[s] += off
-        row = scratch[k]
-        for a in range(ends[strip]):
-            nbr[off + a] = row[a]
+    for part in prange(n_strips):
+        # each later strip's rows moved after the strips before it, every strip's copy shared
+        # by all threads (a copy a strip would leave one thread the whole copy of two strips)
+        off = ends[0]
+        for strip in range(1, n_strips):
+            lo, hi = strip_bounds(n, n_strips, strip)
+            r_lo, r_hi = strip_bounds(hi - lo, n_strips, part)
+            for s in range(lo + r_lo, lo + r_hi):
+                start[s] += off
+            a_lo, a_hi = strip_bounds(ends[strip], n_strips, part)
+            row = scratch[strip - 1]
+            for a in range(a_lo, a_hi):
+                nbr[off + a] = row[a]
+            off += ends[strip]
     start[n] = total
     return nbr
 

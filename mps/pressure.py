@@ -59,7 +59,9 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
 
     Also writes the step's compact pair list: the pairs of the half list
     that interact at r* (0 < r < re), in the same order, row s at
-    cstart[s]:cstart[s+1], partner in cnbr, (w, 1/r) in wpair. The Poisson
+    cstart[s]:cstart[s+1], partner in cnbr, (w, 1/r) in wpair. Its readers take
+    row s as cstart[s]:cend[s], since the threaded sweep leaves a gap after each
+    strip's rows (pressure_par.number_density_par); here cend is cstart[1:]. The Poisson
     matrix, its anchor check and the gradient of the same step read it, so
     none of them tests the cut-off again (about a quarter of the list lies
     in the skin).
@@ -109,7 +111,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
 
 
 @njit(cache=True)
-def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
+def classify(cfg, n, order, cstart, cend, cnbr, nd, wpair, row_of, parent, anchored):
     """Free surface (eq. 5) and anchor check. Returns (n_rows, n_unanchored).
 
     row_of[i] = PPE row of particle i (numbered in list order), or -1 for
@@ -126,7 +128,7 @@ def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
         i = order[s]
         surf_i = nd[i] < thresh
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(cstart[s], cstart[s + 1]):
+        for a in range(cstart[s], cend[s]):
             if wpair[a, 0] <= 0.0:
                 continue
             j = cnbr[a]
@@ -157,7 +159,7 @@ def classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent, anchored):
 
 
 @njit(cache=True)
-def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
+def assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, system):
     """Diagonal and strict upper triangle (CSR) of sum_j w_ij (P_i - P_j) + c P_i = b_i.
 
     Multiplying eq. 6 by -lambda0 n0 rho / (2d) (d = cfg.dim) gives a symmetric positive
@@ -180,7 +182,7 @@ def assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system):
             continue
         particle_of[k] = i
         u_start[k] = nnz
-        for a in range(cstart[s], cstart[s + 1]):
+        for a in range(cstart[s], cend[s]):
             kj = row_of[cnbr[a]]
             w = wpair[a, 0]
             # branch-free append of the pairs with w > 0 between two rows
@@ -390,7 +392,7 @@ def _count_solve(cfg, its, counters):
 
 
 @njit(cache=True)
-def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def classify_assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                       system):
     """classify + assemble in one sweep of the list, for the common case.
 
@@ -410,7 +412,7 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
         k = row_of[i]
         if k < 0:
             # a surface particle anchors its interacting non-surface neighbours
-            for a in range(cstart[s], cstart[s + 1]):
+            for a in range(cstart[s], cend[s]):
                 j = cnbr[a]
                 if row_of[j] >= 0:
                     anchored[j] = 1
@@ -418,7 +420,7 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
         particle_of[k] = i
         u_start[k] = nnz
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(cstart[s], cstart[s + 1]):
+        for a in range(cstart[s], cend[s]):
             j = cnbr[a]
             kj = row_of[j]
             # branch-free append of the pairs between two rows (every compact pair has w > 0)
@@ -435,28 +437,28 @@ def classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, 
 
 
 @njit(cache=True)
-def poisson_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def poisson_system(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                    system, counters):
     """Classify and assemble into system (a PoissonSystem); returns the number of rows
     (0: nothing to solve)."""
-    n_rows, nnz, unanchored = classify_assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair,
+    n_rows, nnz, unanchored = classify_assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair,
                                                 row_of, parent, anchored, system)
-    return finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent,
+    return finish_system(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent,
                          anchored, system, counters, n_rows, nnz, unanchored)
 
 
 @njit(cache=True)
-def finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def finish_system(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                   system, counters, n_rows, nnz, unanchored):
     """The end of an assembly in one sweep (classify_assemble, or the threaded step's):
     when a body is unanchored, classify and assemble again with its particles made surface
     (rare); count them; close the CSR. Returns the number of rows."""
     if unanchored > 0:
-        n_rows, unanchored = classify(cfg, n, order, cstart, cnbr, nd, wpair, row_of, parent,
+        n_rows, unanchored = classify(cfg, n, order, cstart, cend, cnbr, nd, wpair, row_of, parent,
                                       anchored)
         nnz = 0
         if n_rows > 0:
-            nnz = assemble(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, system)
+            nnz = assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, system)
     counters[4] += unanchored
     system.u_start[n_rows] = nnz
     return n_rows
@@ -648,7 +650,7 @@ def add_wall_push(n, h, dt, wall_d, wall_nx, wall_ny, wall_nz, wall_on, dvel):
 
 
 @njit(cache=True)
-def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_nz,
+def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, wall_nx, wall_ny, wall_nz,
             wall_on, dvel, grad, pmin):
     """Velocity and position correction from the pressure gradient.
 
@@ -686,7 +688,7 @@ def correct(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx
         cx = 0.0
         cy = 0.0
         cz = 0.0
-        for a in range(cstart[s], cstart[s + 1]):
+        for a in range(cstart[s], cend[s]):
             # branch-free: a pair at r >= re_grad counts with weight 0, and its
             # pressure as +inf in the minima (a select, not a branch)
             inv_r = wpair[a, 1]

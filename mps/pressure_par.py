@@ -50,7 +50,7 @@ SPLIT_MIN_ROWS = 3000  # a body of fewer rows is solved whole (serial numbers); 
 
 @njit(parallel=True, cache=True)
 def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                       cstart, cnbr, acc, rank, bstart, bsrc, n_strips):
+                       cstart, cend, cnbr, acc, rank, bstart, bsrc, n_strips):
     """pressure.number_density on threads, the same numbers and compact list.
 
     A strip of ranks a thread (forces.pair_forces_par says how): the serial
@@ -58,14 +58,15 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
     earlier strips' rows (recomputed from its boundary pairs by the row's
     expressions, the same bits), a weight for a later strip's particle left
     to that strip. Each strip writes its compact rows from its own list
-    position on (a row's compact entries never outrun its list entries), then
-    the strips are moved down to close the gaps. The sums are made in acc by
-    rank (each strip its own block of memory)."""
+    position on (a row's compact entries never outrun its list entries) and
+    leaves them there: row s is cstart[s]:cend[s], with a gap after each
+    strip's last row (moving the strips down to close the gaps cost a serial
+    copy of about half the list, 0.13-0.18 ms a step at 10^4 particles). The
+    sums are made in acc by rank (each strip its own block of memory)."""
     l0 = cfg.l0
     re = cfg.re * l0
     re2 = re * re
     three = cfg.dim == 3
-    ends = np.zeros(n_strips, np.int64)
     for strip in prange(n_strips):
         lo, hi = strip_bounds(n, n_strips, strip)
         for t in range(lo, hi):
@@ -112,22 +113,9 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 wpair[m, 0] = w
                 wpair[m, 1] = inv_r
                 m += inside
+            cend[s] = m
             acc[s] += w_sum
-        ends[strip] = m
-    m = ends[0]
-    for strip in range(1, n_strips):  # close the gaps: forward copies, each moving down
-        lo, hi = strip_bounds(n, n_strips, strip)
-        src = start[lo]
-        shift = src - m
-        if shift > 0:
-            for q in range(ends[strip] - src):
-                cnbr[m + q] = cnbr[src + q]
-                wpair[m + q, 0] = wpair[src + q, 0]
-                wpair[m + q, 1] = wpair[src + q, 1]
-            for s in range(lo, hi):
-                cstart[s] -= shift
-        m += ends[strip] - src
-    cstart[n] = m
+    cstart[n] = cend[n - 1] if n > 0 else 0
     for j in prange(n):  # by particle: each thread writes its own block of nd
         v = acc[rank[j]]
         nd_fluid[j] = v
@@ -139,7 +127,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
 
 
 @njit(parallel=True, cache=True)
-def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
+def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
                        system, counters, rank, cross_i, cross_j, n_strips):
     """pressure.poisson_system on threads: the same rows, matrix, bodies and anchors.
 
@@ -182,7 +170,7 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
             k = row_of[i]
             if k < 0:
                 # a surface particle anchors its interacting non-surface neighbours
-                for a in range(cstart[s], cstart[s + 1]):
+                for a in range(cstart[s], cend[s]):
                     j = cnbr[a]
                     if row_of[j] >= 0:
                         if rank[j] < hi:
@@ -195,7 +183,7 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
             particle_of[k] = i
             u_start[k] = nnz
             ri = _find(parent, i)
-            for a in range(cstart[s], cstart[s + 1]):
+            for a in range(cstart[s], cend[s]):
                 j = cnbr[a]
                 kj = row_of[j]
                 u_col[nnz] = kj
@@ -234,7 +222,7 @@ def poisson_system_par(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of,
             else:
                 _link(parent, _find(parent, cross_i[m]), _find(parent, j))
     unanchored = count_unanchored(n, row_of, parent, anchored)
-    n_rows = finish_system(cfg, n, order, cstart, cnbr, nd, nd_fluid, wpair, row_of, parent,
+    n_rows = finish_system(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent,
                            anchored, system, counters, strip_rows[n_strips], nnz, unanchored)
     return n_rows
 
@@ -631,7 +619,7 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
 
 
 @njit(parallel=True, cache=True)
-def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wall_nx, wall_ny,
+def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, wall_nx, wall_ny,
                 wall_nz, wall_on, dvel, grad, pmin, rank, bstart, bsrc, n_strips):
     """pressure.correct on threads, the same numbers.
 
@@ -718,7 +706,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cnbr, wpair, press, wall_d, wal
             cx = 0.0
             cy = 0.0
             cz = 0.0
-            for a in range(cstart[s], cstart[s + 1]):
+            for a in range(cstart[s], cend[s]):
                 inv_r = wpair[a, 1]
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re

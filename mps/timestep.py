@@ -84,6 +84,7 @@ Work = namedtuple(
         "cell_keys",    # (c) cell key of each particle, the list build's sort keys
         "start",        # (c + 1) row s of the half list is nbr[start[s]:start[s + 1]]
         "cstart",       # (c + 1) row s of the compact list (pairs within re) in wpair, pair_idx[1]
+        "cend",         # (c) ... is cstart[s]:cend[s] (cstart[s + 1] but after a threaded strip)
         "acc",          # (c, d) explicit acceleration of step 1 (viscosity, gravity, tension, wall)
         "gamma",        # (c) wall friction rate fric Z(r_iw) of step 1, 1/s
         "dvel",         # (c, d) velocity change of the collision model / the correction (scratch)
@@ -165,7 +166,8 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
     f = np.zeros
     work = Work(
         ref_pos=f((c, d)) + np.inf, order=f(c, np.int64), cell_keys=f(c, np.int64),
-        start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), acc=f((c, d)), gamma=f(c),
+        start=f(c + 1, np.int64), cstart=f(c + 1, np.int64), cend=f(c, np.int64),
+        acc=f((c, d)), gamma=f(c),
         dvel=f((c, d)), pair_sums=f((c, 2 * d)),
         wall_d=f(c), wall_nx=f(c), wall_ny=f(c), wall_nz=f(c), wall_on=f(c, np.bool_), nd=f(c),
         nd_fluid=f(c), row_of=f(c, np.int64), anchored=f(c, np.int64),
@@ -290,11 +292,12 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
+    cend = ws.cstart[1:]  # the serial compact list has no gaps: row s ends where s + 1 starts
     number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
                    ws.nd_fluid, wpair, ws.cstart, cnbr)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
-    n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
+    n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cend, cnbr, ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, ws.counters)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
@@ -306,8 +309,8 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     if not ok:
         return STATUS_NONFINITE, lists
     # 5. correction
-    correct(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx, ws.wall_ny,
-            ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin)
+    correct(cfg, pos, vel, n, ws.order, ws.cstart, cend, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
+            ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin)
     t = _tick(pf, tm, T_CORRECT, t)
     status = _guard(cfg, pos, vel, press, n, ws)
     t = _tick(pf, tm, T_GUARD, t)
@@ -570,11 +573,11 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                       ws.nd_fluid, wpair, ws.cstart, cnbr, pw.acc1, pw.rank, pw.bstart, pint[0],
+                       ws.nd_fluid, wpair, ws.cstart, ws.cend, cnbr, pw.acc1, pw.rank, pw.bstart, pint[0],
                        n_strips)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
-    n_rows = poisson_system_par(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair,
+    n_rows = poisson_system_par(cfg, n, ws.order, ws.cstart, ws.cend, cnbr, ws.nd, ws.nd_fluid, wpair,
                                 ws.row_of, ws.parent, ws.anchored, system, ws.counters, pw.rank,
                                 pint[1], pint[2], n_strips)
     t = _tick(pf, tm, T_ASSEMBLY, t)
@@ -593,7 +596,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _tick(pf, tm, T_CG, t)
     if not ok:
         return STATUS_NONFINITE, lists, pairs
-    correct_par(cfg, pos, vel, n, ws.order, ws.cstart, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
+    correct_par(cfg, pos, vel, n, ws.order, ws.cstart, ws.cend, cnbr, wpair, press, ws.wall_d, ws.wall_nx,
                 ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin, pw.rank, pw.bstart,
                 pint[0], n_strips)
     t = _tick(pf, tm, T_CORRECT, t)

@@ -244,7 +244,8 @@ def _assemble(sim, cfg):
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, lists.nbr, ws.wall_d, ws.wall_on,
                    sim.z_tab, ws.nd, ws.nd_fluid, lists.wpair, ws.cstart, lists.pair_idx[1])
     counters = np.zeros_like(ws.counters)
-    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, lists.pair_idx[1], ws.nd, ws.nd_fluid,
+    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, ws.cstart[1:],
+                            lists.pair_idx[1], ws.nd, ws.nd_fluid,
                             lists.wpair, ws.row_of, ws.parent, ws.anchored, T._poisson(ws, lists),
                             counters)
     return n_rows, counters

@@ -108,14 +108,14 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
         wp_r, cs_r, cn_r = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
         pressure.number_density(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on, sim.z_tab, nd_r,
                                 ndf_r, wp_r, cs_r, cn_r)
-        m = cs_r[n]
+        ce_r = cs_r[1:]  # the serial compact list has no gaps
         sys_r, row_r, par_r, anc_r, cnt_r = _poisson_work(pos.shape[0], m_list)
-        n_rows_r = pressure.poisson_system(cfg, n, order, cs_r, cn_r, nd_r, ndf_r, wp_r, row_r,
+        n_rows_r = pressure.poisson_system(cfg, n, order, cs_r, ce_r, cn_r, nd_r, ndf_r, wp_r, row_r,
                                            par_r, anc_r, sys_r, cnt_r)
         roots_r = [clusters._find(par_r, i) for i in range(n)]
         pc_r, vc_r = pos.copy(), vel.copy()
         dvc = np.zeros_like(vel)
-        pressure.correct(cfg, pc_r, vc_r, n, order, cs_r, cn_r, wp_r, press, ws.wall_d, ws.wall_nx,
+        pressure.correct(cfg, pc_r, vc_r, n, order, cs_r, ce_r, cn_r, wp_r, press, ws.wall_d, ws.wall_nx,
                          ws.wall_ny, ws.wall_nz, ws.wall_on, dvc, np.zeros((pos.shape[0], w)),
                          np.zeros(pos.shape[0]))
         for n_strips in (1, 2, 3, 7):
@@ -136,15 +136,20 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             assert hits == hits_ref and np.array_equal(pv1, pv0) and np.array_equal(vv1, vv0)
             nd, ndf = np.zeros(pos.shape[0]), np.zeros(pos.shape[0])
             wp, cs, cn = np.zeros((m_list, 2)), np.zeros(n + 1, np.int64), np.zeros(m_list, np.int64)
+            ce = np.zeros(n, np.int64)
             pressure_par.number_density_par(cfg, pos, n, order, start, nbr, ws.wall_d, ws.wall_on,
-                                            sim.z_tab, nd, ndf, wp, cs, cn, pw.acc1, pw.rank,
+                                            sim.z_tab, nd, ndf, wp, cs, ce, cn, pw.acc1, pw.rank,
                                             pw.bstart, bsrc, n_strips)
             assert np.array_equal(nd[:n], nd_r[:n]) and np.array_equal(ndf[:n], ndf_r[:n])
-            assert np.array_equal(cs, cs_r) and np.array_equal(cn[:m], cn_r[:m])
-            assert np.array_equal(wp[:m], wp_r[:m])
+            # row by row the serial compact list; each strip's rows from its list position on
+            for q in range(n):
+                a, b = slice(cs[q], ce[q]), slice(cs_r[q], ce_r[q])
+                assert np.array_equal(cn[a], cn_r[b]) and np.array_equal(wp[a], wp_r[b])
+            for k in range(n_strips):
+                assert cs[n * k // n_strips] == start[n * k // n_strips]
             # the Poisson system assembled on the strips: rows, matrix, bodies (roots), anchors
             sys_p, row_p, par_p, anc_p, cnt_p = _poisson_work(pos.shape[0], m_list)
-            nr = pressure_par.poisson_system_par(cfg, n, order, cs, cn, nd, ndf, wp, row_p, par_p,
+            nr = pressure_par.poisson_system_par(cfg, n, order, cs, ce, cn, nd, ndf, wp, row_p, par_p,
                                                  anc_p, sys_p, cnt_p, pw.rank,
                                                  np.empty(m_list, np.int64),
                                                  np.empty(m_list, np.int64), n_strips)
@@ -158,7 +163,7 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             roots = [clusters._find(par_p, i) for i in range(n)]
             assert roots == roots_r and np.array_equal(anc_p[roots], anc_r[roots_r])
             pc, vc = pos.copy(), vel.copy()
-            pressure_par.correct_par(cfg, pc, vc, n, order, cs, cn, wp, press, ws.wall_d, ws.wall_nx,
+            pressure_par.correct_par(cfg, pc, vc, n, order, cs, ce, cn, wp, press, ws.wall_d, ws.wall_nx,
                                      ws.wall_ny, ws.wall_nz, ws.wall_on, np.zeros_like(vel),
                                      np.zeros((pos.shape[0], w)), np.zeros(pos.shape[0]), pw.rank,
                                      pw.bstart, bsrc, n_strips)

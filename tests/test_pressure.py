@@ -20,11 +20,11 @@ def _assembled_system(l0_mm, steps):
     a_col, cnbr = pair_idx[0], pair_idx[1]
     number_density(cfg, sim.pos, sim.n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, sim.z_tab,
                    ws.nd, ws.nd_fluid, wpair, ws.cstart, cnbr)
-    n_rows, _ = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
+    n_rows, _ = classify(cfg, sim.n, ws.order, ws.cstart, ws.cstart[1:], cnbr, ws.nd, wpair, ws.row_of,
                          ws.parent, ws.anchored)
     system = PoissonSystem(ws.a_start, a_col, a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x, ws.cg,
                            sim.lists.ml)
-    nnz = assemble(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, ws.row_of,
+    nnz = assemble(cfg, sim.n, ws.order, ws.cstart, ws.cstart[1:], cnbr, ws.nd, ws.nd_fluid, wpair, ws.row_of,
                    system)
     ws.a_start[n_rows] = nnz
     rows = np.repeat(np.arange(n_rows), np.diff(ws.a_start[:n_rows + 1]))
@@ -56,7 +56,8 @@ def test_unanchored_cluster_becomes_dirichlet():
     cfg = sim.cfg
     wpair, cnbr = sim.lists[1], sim.lists[2][1]
     ws.nd[:sim.n] = 2 * cfg.n0
-    n_rows2, unanchored = classify(cfg, sim.n, ws.order, ws.cstart, cnbr, ws.nd, wpair, ws.row_of,
+    n_rows2, unanchored = classify(cfg, sim.n, ws.order, ws.cstart, ws.cstart[1:],
+                                   cnbr, ws.nd, wpair, ws.row_of,
                                    ws.parent, ws.anchored)
     assert n_rows2 == 0 and unanchored == sim.n
 
@@ -77,12 +78,14 @@ def _assemble_both_ways(sim):
                                sim.lists.ml)
         if fast:
             n_rows, nnz, unanchored = classify_assemble(
-                cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of, ws.parent,
-                ws.anchored, system)
+                cfg, n, ws.order, ws.cstart, ws.cstart[1:], cnbr, ws.nd, ws.nd_fluid, wpair, row_of,
+                ws.parent, ws.anchored, system)
         else:
-            n_rows, unanchored = classify(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, wpair, row_of,
+            n_rows, unanchored = classify(cfg, n, ws.order, ws.cstart, ws.cstart[1:],
+                                          cnbr, ws.nd, wpair, row_of,
                                           ws.parent, ws.anchored)
-            nnz = assemble(cfg, n, ws.order, ws.cstart, cnbr, ws.nd, ws.nd_fluid, wpair, row_of,
+            nnz = assemble(cfg, n, ws.order, ws.cstart, ws.cstart[1:],
+                           cnbr, ws.nd, ws.nd_fluid, wpair, row_of,
                            system)
         out.append((n_rows, nnz, unanchored, row_of, u_start[:n_rows], u_col[:nnz], u_val[:nnz],
                     diag[:n_rows], rhs[:n_rows], po[:n_rows]))
@@ -120,7 +123,8 @@ def test_unanchored_part_is_found_beside_an_anchored_droplet():
     counters = np.zeros_like(ws.counters)
     system = PoissonSystem(ws.a_start, pair_idx[0], a_val, ws.a_diag, ws.rhs, ws.particle_of, ws.x,
                            ws.cg, sim.lists.ml)
-    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, pair_idx[1], ws.nd, ws.nd_fluid, wpair,
+    n_rows = poisson_system(cfg, sim.n, ws.order, ws.cstart, ws.cstart[1:],
+                            pair_idx[1], ws.nd, ws.nd_fluid, wpair,
                             ws.row_of, ws.parent, ws.anchored, system, counters)
     assert n_rows == ref[0] == rows_alone
     assert counters[4] == m
