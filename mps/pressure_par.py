@@ -115,7 +115,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 m += inside
             cend[s] = m
             acc[s] += w_sum
-    cstart[n] = cend[n - 1] if n > 0 else 0
+    cstart[n] = cend[n - 1] if n > 0 else 0  # the last row's end (with the gaps, not a count)
     for j in prange(n):  # by particle: each thread writes its own block of nd
         v = acc[rank[j]]
         nd_fluid[j] = v

@@ -84,7 +84,8 @@ Work = namedtuple(
         "cell_keys",    # (c) cell key of each particle, the list build's sort keys
         "start",        # (c + 1) row s of the half list is nbr[start[s]:start[s + 1]]
         "cstart",       # (c + 1) row s of the compact list (pairs within re) in wpair, pair_idx[1]
-        "cend",         # (c) ... is cstart[s]:cend[s] (cstart[s + 1] but after a threaded strip)
+        "cend",         # (c) ... is cstart[s]:cend[s]: the threaded step's, with a gap after each
+                        # strip (pressure_par.number_density_par); the serial step's is cstart[1:]
         "acc",          # (c, d) explicit acceleration of step 1 (viscosity, gravity, tension, wall)
         "gamma",        # (c) wall friction rate fric Z(r_iw) of step 1, 1/s
         "dvel",         # (c, d) velocity change of the collision model / the correction (scratch)
