@@ -128,7 +128,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
 
 @njit(parallel=True, cache=True)
 def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, parent, anchored,
-                       system, counters, rank, cross_i, cross_j, n_strips):
+                       system, counters, rank, cross_i, cross_j, s_col, s_val, n_strips):
     """pressure.poisson_system on threads: the same rows, matrix, bodies and anchors.
 
     The ranks are cut into strips (strip_bounds), one a thread. Rows are numbered
@@ -138,11 +138,14 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
     compact pairs), and joins its pairs by union-find; a pair whose later particle
     lies in a later strip, and a surface row's anchoring of such a particle, are
     left in (cross_i, cross_j) at the strip's compact position (cross_i -1: an
-    anchor), so that no thread writes another strip's particles. Then, on this
-    thread, the strips' entries are moved down to close the gaps and the left
-    pairs joined. Every root is its body's smallest particle whatever the order of
-    the unions (clusters._link), so the bodies are the serial ones, root for root;
-    the anchor flags too. cross_i, cross_j: scratch as long as the compact list."""
+    anchor), so that no thread writes another strip's particles. The first strip
+    writes its entries in place, each later one into (s_col, s_val) at the same
+    positions; then every thread copies its share of them after the strips before
+    (moving them down in place on one thread cost 0.21 ms a step at 10^4 particles),
+    and this thread joins the left pairs. Every root is its body's smallest particle
+    whatever the order of the unions (clusters._link), so the bodies are the serial
+    ones, root for root; the anchor flags too. cross_i, cross_j, s_col, s_val:
+    scratch as long as the list."""
     u_start, u_col, u_val = system.u_start, system.u_col, system.u_val
     a_diag, rhs, particle_of = system.a_diag, system.rhs, system.particle_of
     thresh, diag_c, src = ppe_coefficients(cfg)
@@ -165,6 +168,8 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
         lo, hi = strip_bounds(n, n_strips, strip)
         nnz = cstart[lo]
         m = cstart[lo]
+        col = u_col if strip == 0 else s_col
+        val = u_val if strip == 0 else s_val
         for s in range(lo, hi):
             i = order[s]
             k = row_of[i]
@@ -186,8 +191,8 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
             for a in range(cstart[s], cend[s]):
                 j = cnbr[a]
                 kj = row_of[j]
-                u_col[nnz] = kj
-                u_val[nnz] = -wpair[a, 0]
+                col[nnz] = kj
+                val[nnz] = -wpair[a, 0]
                 nnz += kj >= 0
                 if kj < 0:
                     anchored[i] = 1
@@ -201,18 +206,23 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
             rhs[k] = src * (nd[i] - cfg.n0)
         ends[strip] = nnz
         n_cross[strip] = m - cstart[lo]
+    for part in prange(n_strips):  # the later strips' entries after the strips before them
+        off = ends[0]
+        for strip in range(1, n_strips):
+            lo, hi = strip_bounds(n, n_strips, strip)
+            base = cstart[lo]
+            shift = base - off
+            r_lo, r_hi = strip_bounds(strip_rows[strip + 1] - strip_rows[strip], n_strips, part)
+            for k in range(strip_rows[strip] + r_lo, strip_rows[strip] + r_hi):
+                u_start[k] -= shift
+            a_lo, a_hi = strip_bounds(ends[strip] - base, n_strips, part)
+            for a in range(base + a_lo, base + a_hi):
+                u_col[a - shift] = s_col[a]
+                u_val[a - shift] = s_val[a]
+            off += ends[strip] - base
     nnz = ends[0]
     for strip in range(1, n_strips):
-        lo, hi = strip_bounds(n, n_strips, strip)
-        base = cstart[lo]
-        shift = base - nnz
-        if shift > 0:
-            for a in range(base, ends[strip]):
-                u_col[a - shift] = u_col[a]
-                u_val[a - shift] = u_val[a]
-            for k in range(strip_rows[strip], strip_rows[strip + 1]):
-                u_start[k] -= shift
-        nnz += ends[strip] - base
+        nnz += ends[strip] - cstart[strip_bounds(n, n_strips, strip)[0]]
     for strip in range(n_strips):
         lo, hi = strip_bounds(n, n_strips, strip)
         for m in range(cstart[lo], cstart[lo] + n_cross[strip]):

@@ -463,11 +463,13 @@ ParWork = namedtuple(
 ParPairs = namedtuple(
     "ParPairs",
     [
-        "pint",   # (3, m) int: the boundary pairs' earlier particles (neighbours.boundary_list);
+        "pint",   # (4, m) int: the boundary pairs' earlier particles (neighbours.boundary_list);
                   # the renumbered upper triangle's columns and the separators' sources
                   # (pressure_par.build_pieces); the list build's scratch rows before those
-                  # (neighbours.build_list_par)
-        "pfl",    # (2, m) the renumbered upper triangle's values and the separators' (build_pieces)
+                  # (neighbours.build_list_par); the threaded assembly's crossing pairs (1, 2)
+                  # and its later strips' columns (3)
+        "pfl",    # (2, m) the renumbered upper triangle's values and the separators' (build_pieces);
+                  # the threaded assembly's later strips' values (0)
     ],
 )
 
@@ -488,7 +490,7 @@ def make_par_work(capacity, m, dim=2):
         g_start=f(c + 1, np.int64), vec=f((2, c)), terms=f((2, c)),
         list_version=f(2, np.int64) - 1,
     )
-    return pw, ParPairs(pint=f((3, m), np.int64),
+    return pw, ParPairs(pint=f((4, m), np.int64),
                         pfl=f((2, m)))
 
 
@@ -507,7 +509,7 @@ def _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips):
         nbr = lists.nbr
         m = nbr.shape[0]
         if pairs.pint.shape[1] < m:
-            pairs = ParPairs(np.empty((3, m), dtype=np.int64), np.empty((2, m)))
+            pairs = ParPairs(np.empty((4, m), dtype=np.int64), np.empty((2, m)))
         boundary_list(n, ws.order, ws.start, nbr, n_strips, pw.rank, pw.bstart, pairs.pint[0],
                       pw.row_cross)
         pw.list_version[0] = ws.counters[C_REBUILDS]
@@ -580,7 +582,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     system = _poisson(ws, lists)
     n_rows = poisson_system_par(cfg, n, ws.order, ws.cstart, ws.cend, cnbr, ws.nd, ws.nd_fluid, wpair,
                                 ws.row_of, ws.parent, ws.anchored, system, ws.counters, pw.rank,
-                                pint[1], pint[2], n_strips)
+                                pint[1], pint[2], pint[3], pairs.pfl[0], n_strips)
     t = _tick(pf, tm, T_ASSEMBLY, t)
     # A body the multigrid takes (pressure.solve_pressure, serial) is solved by it, as in
     # `step`: 15 iterations against threaded SSOR's 121 at 10^5 particles, faster on one

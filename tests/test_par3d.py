@@ -152,7 +152,9 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             nr = pressure_par.poisson_system_par(cfg, n, order, cs, ce, cn, nd, ndf, wp, row_p, par_p,
                                                  anc_p, sys_p, cnt_p, pw.rank,
                                                  np.empty(m_list, np.int64),
-                                                 np.empty(m_list, np.int64), n_strips)
+                                                 np.empty(m_list, np.int64),
+                                                 np.full(m_list, -7, np.int64),
+                                                 np.full(m_list, np.nan), n_strips)
             assert nr == n_rows_r > 0 and np.array_equal(row_p[:n], row_r[:n])
             nnz = sys_r.u_start[nr]
             assert np.array_equal(sys_p.u_start[:nr + 1], sys_r.u_start[:nr + 1])
