@@ -4,7 +4,12 @@ Re-runs Kushiya, Koshizuka, Koyama & Nakajima, "Simulation of droplet sliding
 and water flow on wall surface using roughness parameter in particle method".
 """
 
+from ._jit_cache import ensure_fresh_cache
 from ._version import __version__
+
+# Numba's cache does not see a change in a called function's module: drop the cache when
+# any source changed (mps/_jit_cache.py), before a compiled module is imported.
+ensure_fresh_cache()
 
 __all__ = ["constants", "run_droplet", "run_flow", "__version__"]
 

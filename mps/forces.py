@@ -22,7 +22,7 @@ def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
     The dimension is tested once, outside the loops, and the loops call the wall
     functions directly: a test per particle, or a helper taking the arrays, made the
     2D loop 3-5 times slower (12-18 against 3.6 us for 452 particles). The threaded
-    step calls this serial loop too: a few ns a particle."""
+    step calls wall_geometry_par."""
     if pos.shape[1] == 3:
         for i in range(n):
             d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
@@ -33,6 +33,28 @@ def wall_geometry(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
             wall_on[i] = found
     else:
         for i in range(n):
+            d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_on[i] = found
+
+
+@njit(parallel=True, cache=True)
+def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_on):
+    """wall_geometry on threads (a particle's wall is its own: the same numbers). Serial, the
+    two calls of a step cost 80 us at 10^4 particles, 85-145 us in the threaded step, whose
+    other phases leave half the positions in the other core's cache."""
+    if pos.shape[1] == 3:
+        for i in prange(n):
+            d, nx, ny, nz, found = nearest_plane(pos[i, 0], pos[i, 1], pos[i, 2], segments)
+            wall_d[i] = d
+            wall_nx[i] = nx
+            wall_ny[i] = ny
+            wall_nz[i] = nz
+            wall_on[i] = found
+    else:
+        for i in prange(n):
             d, nx, ny, found = nearest_wall(pos[i, 0], pos[i, 1], segments)
             wall_d[i] = d
             wall_nx[i] = nx

@@ -14,7 +14,7 @@ import os
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numba.extending import overload
 
 from .clock import cycles
@@ -26,9 +26,10 @@ from .forces import (
     wall_forces,
     wall_forces_update_par,
     wall_geometry,
+    wall_geometry_par,
 )
 from .multilevel import make_ml_work, ml_fits
-from .neighbours import boundary_list, build_list, build_list_par, needs_rebuild
+from .neighbours import boundary_list, build_list, build_list_par, needs_rebuild, strip_bounds
 from .pressure import (
     PoissonSystem,
     correct,
@@ -541,6 +542,52 @@ def _guard(cfg, pos, vel, press, n, ws):
     return STATUS_OK
 
 
+@njit(parallel=True, cache=True)
+def _guard_par(cfg, pos, vel, press, n, ws, n_strips):
+    """_guard on threads, the same status: each strip's first offending particle (by
+    index), and of those the first strip's, which is the one the serial scan stops at."""
+    first = np.full(n_strips, n, np.int64)
+    status = np.zeros(n_strips, np.int64)
+    vmax2 = (cfg.max_step_l0 * cfg.l0 / cfg.dt) ** 2
+    wall_reach = cfg.re * cfg.l0
+    three = cfg.dim == 3
+    for strip in prange(n_strips):
+        lo, hi = strip_bounds(n, n_strips, strip)
+        for i in range(lo, hi):
+            v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+            fin = np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])
+            if three:
+                v2 += vel[i, 2] * vel[i, 2]
+                fin = fin and np.isfinite(pos[i, 2])
+            if not (np.isfinite(v2) and fin and np.isfinite(press[i])):
+                first[strip] = i
+                status[strip] = STATUS_NONFINITE
+                break
+            if v2 > vmax2:
+                near_wall = ws.wall_on[i] and ws.wall_d[i] < wall_reach
+                if near_wall or ws.nd_fluid[i] > 0.0:
+                    first[strip] = i
+                    status[strip] = STATUS_TOO_FAST
+                    break
+    for strip in range(n_strips):
+        if first[strip] < n:
+            return status[strip]
+    return STATUS_OK
+
+
+@njit(parallel=True, cache=True)
+def save_state_par(pos, vel, press, ws, n):
+    """save_state on threads (a copy: the same backup)."""
+    d = pos.shape[1]
+    b = ws.backup
+    for i in prange(n):
+        for c in range(d):
+            b[i, c] = pos[i, c]
+            b[i, d + c] = vel[i, c]
+        b[i, 2 * d] = press[i]
+        b[i, 2 * d + 1] = ws.press_raw[i]
+
+
 @njit(cache=True)
 def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_min, threads, lists,
              pairs):
@@ -553,7 +600,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     t = _now(pf)
     lists, pairs = _ensure_list_par(cfg, pos, n, ws, pw, lists, pairs, n_strips)
     t = _tick(pf, tm, T_LIST, t)
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     pint = pairs.pint
     pair_forces_par(cfg, pos, vel, n, ws.order, ws.start, lists.nbr, ws.pair_sums, pw.acc, pw.rank,
@@ -572,7 +619,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                                                  pw.row_count, pw.acc, pw.rank, pw.bstart, pint[0],
                                                  n_strips)
     t = _tick(pf, tm, T_COLLISION, t)
-    wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
+    wall_geometry_par(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
     cnbr = lists.pair_idx[1]
     number_density_par(cfg, pos, n, ws.order, ws.start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
@@ -603,7 +650,7 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
                 ws.wall_ny, ws.wall_nz, ws.wall_on, ws.dvel, ws.grad, ws.pmin, pw.rank, pw.bstart,
                 pint[0], n_strips)
     t = _tick(pf, tm, T_CORRECT, t)
-    status = _guard(cfg, pos, vel, press, n, ws)
+    status = _guard_par(cfg, pos, vel, press, n, ws, n_strips)
     t = _tick(pf, tm, T_GUARD, t)
     return status, lists, pairs
 
@@ -613,7 +660,7 @@ def counted_step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
                      lists, pairs):
     """counted_step with step_par (and its retry in sub-steps). Returns (ok, lists, pairs)."""
     if cfg.step_retries > 0:
-        save_state(pos, vel, press, ws, n)
+        save_state_par(pos, vel, press, ws, n)
     status, lists, pairs = step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw,
                                     split_min, threads, lists, pairs)
     retake, status = begin_retry(cfg, status, ws.counters)

@@ -172,6 +172,54 @@ def test_strip_sweeps_equal_the_serial_sweeps_for_any_strip_count():
             assert np.array_equal(pc, pc_r) and np.array_equal(vc, vc_r)
 
 
+def test_threaded_guard_wall_and_backup_equal_the_serial_ones():
+    """The threaded step's guard gives the serial guard's status (that of the first offending
+    particle by index: a NaN before a too-fast particle or after it, in any strip), and its
+    wall distances and retry backup are the serial ones, for any strip count."""
+    from mps import forces, timestep
+    sim = _sphere(2)
+    sim.advance(30)
+    ws, cfg, n = sim.work, sim.cfg, sim.n
+    fast = 2.0 * cfg.max_step_l0 * cfg.l0 / cfg.dt
+    for n_strips in (1, 2, 3, 7):
+        pos, vel, press = sim.pos.copy(), sim.vel.copy(), sim.press.copy()
+        assert timestep._guard_par(cfg, pos, vel, press, n, ws, n_strips) == timestep.STATUS_OK
+        interacting = [i for i in range(n) if ws.nd_fluid[i] > 0.0]
+        cases = [(interacting[-1], None), (None, n - 1), (interacting[3], n // 2),
+                 (interacting[n // 2], 2), (interacting[-2], interacting[-2])]
+        for i_fast, i_nan in cases:
+            v, p = vel.copy(), press.copy()
+            if i_fast is not None:
+                v[i_fast, 0] = fast
+            if i_nan is not None:
+                p[i_nan] = np.nan
+            want = timestep._guard(cfg, pos, v, p, n, ws)
+            assert want != timestep.STATUS_OK
+            assert timestep._guard_par(cfg, pos, v, p, n, ws, n_strips) == want
+        v = vel.copy()
+        v[interacting[0], 1] = fast
+        v[n - 1, 0] = np.nan  # the serial scan meets the fast particle first
+        assert (timestep._guard_par(cfg, pos, v, press, n, ws, n_strips)
+                == timestep._guard(cfg, pos, v, press, n, ws) == timestep.STATUS_TOO_FAST)
+    backup = ws.backup.copy()
+    timestep.save_state(sim.pos, sim.vel, sim.press, ws, n)
+    serial_backup = ws.backup.copy()
+    ws.backup[:] = backup
+    timestep.save_state_par(sim.pos, sim.vel, sim.press, ws, n)
+    assert np.array_equal(ws.backup[:n], serial_backup[:n])
+    for dim in (2, 3):  # wall_nz is written in 3D only
+        sim = _sphere(dim)
+        sim.advance(5)
+        c = sim.pos.shape[0]
+        w_s = [np.zeros(c) for _ in range(4)] + [np.zeros(c, np.bool_)]
+        w_p = [a + 9.0 for a in w_s[:3]] + [w_s[3].copy(), np.ones(c, np.bool_)]
+        forces.wall_geometry(sim.pos, sim.n, sim.segments, *w_s)
+        forces.wall_geometry_par(sim.pos, sim.n, sim.segments, *w_p)
+        assert w_s[4][:sim.n].any()
+        for a, b in zip(w_s, w_p, strict=True):
+            assert np.array_equal(a[:sim.n], b[:sim.n])
+
+
 def test_bench_scaling_3d_runs(capsys):
     from mps.cli import main
     assert main(["bench", "--scaling", "--dim", "3", "--l0", "2.127", "--k", "60", "--steps", "2",
