@@ -31,7 +31,7 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
             dvel[i, c] = 0.0
     for s in range(n):
         i = order[s]
-        for a in range(start[s], start[s + 1]):
+        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             j = nbr[a]
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
@@ -94,7 +94,7 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, bstart
             gx = 0.0
             gy = 0.0
             gz = 0.0
-            for b in range(bstart[t], bstart[t + 1]):
+            for b in range(np.uint64(bstart[t]), np.uint64(bstart[t + 1])):
                 i = np.uint64(bsrc[b])
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
@@ -125,7 +125,7 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, bstart
         for s in range(lo, hi):
             i = order[s]
             h = 0
-            for a in range(start[s], start[s + 1]):
+            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                 j = nbr[a]
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]

@@ -95,7 +95,7 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
         fx = 0.0
         fy = 0.0
         fz = 0.0
-        for a in range(start[s], start[s + 1]):
+        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = xi - pos[j, 0]
             dy = yi - pos[j, 1]
@@ -240,7 +240,7 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, b
             g3 = 0.0
             g4 = 0.0
             g5 = 0.0
-            for b in range(bstart[t], bstart[t + 1]):
+            for b in range(np.uint64(bstart[t]), np.uint64(bstart[t + 1])):
                 i = np.uint64(bsrc[b])
                 dx = pos[i, 0] - pos[j, 0]
                 dy = pos[i, 1] - pos[j, 1]
@@ -282,7 +282,7 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, b
             fx = 0.0
             fy = 0.0
             fz = 0.0
-            for a in range(start[s], start[s + 1]):
+            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                 j = np.uint64(nbr[a])
                 dx = xi - pos[j, 0]
                 dy = yi - pos[j, 1]

@@ -80,7 +80,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
         zi = pos[i, 2] if three else 0.0
         w_sum = 0.0
         cstart[s] = m
-        for a in range(start[s], start[s + 1]):
+        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
             j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
@@ -128,7 +128,7 @@ def classify(cfg, n, order, cstart, cend, cnbr, nd, wpair, row_of, parent, ancho
         i = order[s]
         surf_i = nd[i] < thresh
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(cstart[s], cend[s]):
+        for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
             if wpair[a, 0] <= 0.0:
                 continue
             j = cnbr[a]
@@ -182,7 +182,7 @@ def assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, sys
             continue
         particle_of[k] = i
         u_start[k] = nnz
-        for a in range(cstart[s], cend[s]):
+        for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
             kj = row_of[cnbr[a]]
             w = wpair[a, 0]
             # branch-free append of the pairs with w > 0 between two rows
@@ -194,12 +194,20 @@ def assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, row_of, sys
     return nnz
 
 
+# The CG's sweeps index the matrix entries by unsigned integers: a signed index from a
+# run-time bound (u_start[k]) cannot be proved >= 0, so every access was tested for a
+# negative (wraparound) index. Unsigned: 274 -> 229 us an iteration on a 9,698-row body,
+# 11.4 -> 9.9 us on the 452-particle reference droplet's 393 rows, the same bits (README).
+ONE = np.uint64(1)
+TWO = np.uint64(2)
+
+
 @njit(cache=True)
 def _upper_solve(n_rows, u_start, u_col, u_val, inv_dt, v, t):
     """t = (Dt + U)^-1 v, a backward sweep (rows in descending order)."""
     for k in range(n_rows - 1, -1, -1):
         s = v[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
             s -= u_val[a] * t[np.uint64(u_col[a])]
         t[k] = s * inv_dt[k]
 
@@ -211,7 +219,7 @@ def _lower_solve(n_rows, u_start, u_col, u_val, inv_dt, v, y):
     for k in range(n_rows):
         yk = v[k] * inv_dt[k]
         y[k] = yk
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
             v[np.uint64(u_col[a])] -= u_val[a] * yk
 
 
@@ -249,7 +257,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
     for k in range(n_rows):
         s = 0.0
         xk = x[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
             j = np.uint64(u_col[a])
             s += u_val[a] * x[j]
             r[j] -= u_val[a] * xk
@@ -264,7 +272,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
     for k in range(n_rows):
         rk = r[k] * inv_dt[k]
         bk = t[k] * inv_dt[k]
-        for a in range(u_start[k], u_start[k + 1]):
+        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
             j = np.uint64(u_col[a])
             r[j] -= u_val[a] * rk
             t[j] -= u_val[a] * bk
@@ -287,12 +295,12 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
                 # two partial sums: half the dependent-add chain per row
                 s0 = pk
                 s1 = 0.0
-                a = u_start[k]
-                e = u_start[k + 1]
-                while a + 1 < e:
+                a = np.uint64(u_start[k])
+                e = np.uint64(u_start[k + 1])
+                while a + ONE < e:
                     s0 -= u_val[a] * t[np.uint64(u_col[a])]
-                    s1 -= u_val[a + 1] * t[np.uint64(u_col[a + 1])]
-                    a += 2
+                    s1 -= u_val[a + ONE] * t[np.uint64(u_col[a + ONE])]
+                    a += TWO
                 if a < e:
                     s0 -= u_val[a] * t[np.uint64(u_col[a])]
                 tk = (s0 + s1) * inv_dt[k]
@@ -302,7 +310,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
             pq = 0.0
             for k in range(n_rows):
                 yk = q[k] * inv_dt[k]
-                for a in range(u_start[k], u_start[k + 1]):
+                for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
                     q[np.uint64(u_col[a])] -= u_val[a] * yk
                 qk = yk + t[k]
                 q[k] = qk
@@ -412,7 +420,7 @@ def classify_assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, ro
         k = row_of[i]
         if k < 0:
             # a surface particle anchors its interacting non-surface neighbours
-            for a in range(cstart[s], cend[s]):
+            for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
                 j = cnbr[a]
                 if row_of[j] >= 0:
                     anchored[j] = 1
@@ -420,7 +428,7 @@ def classify_assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, ro
         particle_of[k] = i
         u_start[k] = nnz
         ri = _find(parent, i)  # i's root, kept current through the row's unions
-        for a in range(cstart[s], cend[s]):
+        for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
             j = cnbr[a]
             kj = row_of[j]
             # branch-free append of the pairs between two rows (every compact pair has w > 0)
@@ -688,7 +696,7 @@ def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, w
         cx = 0.0
         cy = 0.0
         cz = 0.0
-        for a in range(cstart[s], cend[s]):
+        for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
             # branch-free: a pair at r >= re_grad counts with weight 0, and its
             # pressure as +inf in the minima (a select, not a branch)
             inv_r = wpair[a, 1]

@@ -35,6 +35,8 @@ from .buckets import counting_sort
 from .clusters import _find, _link
 from .neighbours import strip_bounds
 from .pressure import (
+    ONE,
+    TWO,
     _count_solve,
     add_wall_push,
     count_unanchored,
@@ -72,7 +74,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
         for t in range(lo, hi):
             j = order[t]
             g = 0.0
-            for b in range(bstart[t], bstart[t + 1]):
+            for b in range(np.uint64(bstart[t]), np.uint64(bstart[t + 1])):
                 i = np.uint64(bsrc[b])
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
@@ -92,7 +94,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
             zi = pos[i, 2] if three else 0.0
             w_sum = 0.0
             cstart[s] = m
-            for a in range(start[s], start[s + 1]):
+            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
                 j = np.uint64(nbr[a])
                 dx = pos[j, 0] - xi
                 dy = pos[j, 1] - yi
@@ -175,7 +177,7 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
             k = row_of[i]
             if k < 0:
                 # a surface particle anchors its interacting non-surface neighbours
-                for a in range(cstart[s], cend[s]):
+                for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
                     j = cnbr[a]
                     if row_of[j] >= 0:
                         if rank[j] < hi:
@@ -188,7 +190,7 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
             particle_of[k] = i
             u_start[k] = nnz
             ri = _find(parent, i)
-            for a in range(cstart[s], cend[s]):
+            for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
                 j = cnbr[a]
                 kj = row_of[j]
                 col[nnz] = kj
@@ -432,15 +434,21 @@ def deal_tasks(pstart, n_parts, n_tasks_target, task_of, task_start, task_part):
 
 @njit(cache=True)
 def _part_residual(lo, hi, n_start, n_mid, n_col, n_val, dtl, x, r, xh):
-    """r -= (U + U^T) x within the part (scatter in row order), xhat = (Dt + U) x."""
-    for m in range(lo, hi):
+    """r -= (U + U^T) x within the part (scatter in row order), xhat = (Dt + U) x.
+
+    The part helpers index rows and entries by unsigned integers (m = np.uint64(row)), as
+    pressure.pcg does its entries: with a run-time bound the compiler cannot prove a signed
+    index >= 0 and tests every access for a negative one (the threaded CG 356-368 -> 314-321
+    us an iteration on one thread on a 9,698-row body, README)."""
+    for row in range(lo, hi):
+        m = np.uint64(row)
         s = 0.0
         xm = x[m]
-        for a in range(n_start[m], n_mid[m]):
+        for a in range(np.uint64(n_start[m]), np.uint64(n_mid[m])):
             j = np.uint64(n_col[a])
             s += n_val[a] * x[j]
             r[j] -= n_val[a] * xm
-        for a in range(n_mid[m], n_start[m + 1]):
+        for a in range(np.uint64(n_mid[m]), np.uint64(n_start[m + ONE])):
             s += n_val[a] * x[np.uint64(n_col[a])]
         r[m] -= s
         xh[m] = dtl[m] * xm + s
@@ -449,9 +457,10 @@ def _part_residual(lo, hi, n_start, n_mid, n_col, n_val, dtl, x, r, xh):
 @njit(cache=True)
 def _gather(lo, hi, g_start, g_src, g_val, v, out):
     """out[s] -= sum of the entries from main rows into separator rows s, times v."""
-    for s in range(lo, hi):
+    for row in range(lo, hi):
+        s = np.uint64(row)
         acc = out[s]
-        for b in range(g_start[s], g_start[s + 1]):
+        for b in range(np.uint64(g_start[s]), np.uint64(g_start[s + ONE])):
             acc -= g_val[b] * v[np.uint64(g_src[b])]
         out[s] = acc
 
@@ -459,10 +468,11 @@ def _gather(lo, hi, g_start, g_src, g_val, v, out):
 @njit(cache=True)
 def _part_forward_setup(lo, hi, n_start, n_mid, n_col, n_val, inv_dt, dtl, r, t, pv, e1, e2):
     """rhat = (Dt+L)^-1 r and bhat (into t) over the part; terms of rz and |bhat|^2."""
-    for m in range(lo, hi):
+    for row in range(lo, hi):
+        m = np.uint64(row)
         rk = r[m] * inv_dt[m]
         bk = t[m] * inv_dt[m]
-        for a in range(n_start[m], n_mid[m]):
+        for a in range(np.uint64(n_start[m]), np.uint64(n_mid[m])):
             j = np.uint64(n_col[a])
             r[j] -= n_val[a] * rk
             t[j] -= n_val[a] * bk
@@ -477,18 +487,19 @@ def _part_forward_setup(lo, hi, n_start, n_mid, n_col, n_val, inv_dt, dtl, r, t,
 @njit(cache=True)
 def _part_backward(lo, hi, it, beta, n_start, n_col, n_val, inv_dt, dtl, kk, r, pv, t, q):
     """p = Dt rhat + beta p, t = (Dt+U)^-1 p, q = p + (D - 2 Dt) t, rows of the part down."""
-    for m in range(hi - 1, lo - 1, -1):
+    for row in range(hi - 1, lo - 1, -1):
+        m = np.uint64(row)
         pk = pv[m] if it == 1 else dtl[m] * r[m] + beta * pv[m]
         pv[m] = pk
         s0 = pk
         s1 = 0.0
-        a = n_start[m]
-        e = n_start[m + 1]
+        a = np.uint64(n_start[m])
+        e = np.uint64(n_start[m + ONE])
         # the serial sweep's two partial sums: the same numbers for a whole body
-        while a + 1 < e:
+        while a + ONE < e:
             s0 -= n_val[a] * t[np.uint64(n_col[a])]
-            s1 -= n_val[a + 1] * t[np.uint64(n_col[a + 1])]
-            a += 2
+            s1 -= n_val[a + ONE] * t[np.uint64(n_col[a + ONE])]
+            a += TWO
         if a < e:
             s0 -= n_val[a] * t[np.uint64(n_col[a])]
         tk = (s0 + s1) * inv_dt[m]
@@ -500,9 +511,10 @@ def _part_backward(lo, hi, it, beta, n_start, n_col, n_val, inv_dt, dtl, kk, r, 
 def _part_forward(lo, hi, keep_y, n_start, n_mid, n_col, n_val, inv_dt, pv, t, q, y, e1):
     """q <- (Dt+L)^-1 q + t = Ahat p over the part (y keeps (Dt+L)^-1 q for the
     separator when keep_y); terms of p.q."""
-    for m in range(lo, hi):
+    for row in range(lo, hi):
+        m = np.uint64(row)
         yk = q[m] * inv_dt[m]
-        for a in range(n_start[m], n_mid[m]):
+        for a in range(np.uint64(n_start[m]), np.uint64(n_mid[m])):
             q[np.uint64(n_col[a])] -= n_val[a] * yk
         if keep_y:
             y[m] = yk
@@ -513,9 +525,10 @@ def _part_forward(lo, hi, keep_y, n_start, n_mid, n_col, n_val, inv_dt, pv, t, q
 
 @njit(cache=True)
 def _part_upper_solve(lo, hi, n_start, n_col, n_val, inv_dt, v, out):
-    for m in range(hi - 1, lo - 1, -1):
+    for row in range(hi - 1, lo - 1, -1):
+        m = np.uint64(row)
         s = v[m]
-        for a in range(n_start[m], n_start[m + 1]):
+        for a in range(np.uint64(n_start[m]), np.uint64(n_start[m + ONE])):
             s -= n_val[a] * out[np.uint64(n_col[a])]
         out[m] = s * inv_dt[m]
 
@@ -668,7 +681,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
             g4 = 0.0
             g5 = 0.0
             pm = press[j]
-            for b in range(bstart[t], bstart[t + 1]):
+            for b in range(np.uint64(bstart[t]), np.uint64(bstart[t + 1])):
                 i = np.uint64(bsrc[b])
                 dx = xj - pos[i, 0]
                 dy = yj - pos[i, 1]
@@ -716,7 +729,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
             cx = 0.0
             cy = 0.0
             cz = 0.0
-            for a in range(cstart[s], cend[s]):
+            for a in range(np.uint64(cstart[s]), np.uint64(cend[s])):
                 inv_r = wpair[a, 1]
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re
