@@ -253,7 +253,7 @@ def _fill_rows(pos, keys, buf, offs, n_runs, cut2, s_lo, s_hi, start, nbr, curso
         yi = pos[i, 1]
         if three:
             zi = pos[i, 2]
-            for a in range(s + 1, own_end):
+            for a in range(np.uint64(s + 1), np.uint64(own_end)):
                 j = buf[a]
                 dx = pos[np.uint64(j), 0] - xi
                 dy = pos[np.uint64(j), 1] - yi
@@ -261,7 +261,7 @@ def _fill_rows(pos, keys, buf, offs, n_runs, cut2, s_lo, s_hi, start, nbr, curso
                 nbr[cursor] = j
                 cursor += dx * dx + dy * dy + dz * dz < cut2
             for r in range(n_runs):
-                for a in range(lo[r], hi[r]):
+                for a in range(np.uint64(lo[r]), np.uint64(hi[r])):
                     j = buf[a]
                     dx = pos[np.uint64(j), 0] - xi
                     dy = pos[np.uint64(j), 1] - yi
@@ -269,14 +269,15 @@ def _fill_rows(pos, keys, buf, offs, n_runs, cut2, s_lo, s_hi, start, nbr, curso
                     nbr[cursor] = j
                     cursor += dx * dx + dy * dy + dz * dz < cut2
             continue
-        for a in range(s + 1, own_end):
-            # branch-free append: write always, advance only for a pair
+        for a in range(np.uint64(s + 1), np.uint64(own_end)):
+            # branch-free append: write always, advance only for a pair (a unsigned: no
+            # wraparound test on buf[a], as in the pair loops, pressure.py)
             j = buf[a]
             dx = pos[np.uint64(j), 0] - xi
             dy = pos[np.uint64(j), 1] - yi
             nbr[cursor] = j
             cursor += dx * dx + dy * dy < cut2
-        for a in range(lo[0], hi[0]):
+        for a in range(np.uint64(lo[0]), np.uint64(hi[0])):
             j = buf[a]
             dx = pos[np.uint64(j), 0] - xi
             dy = pos[np.uint64(j), 1] - yi
