@@ -32,7 +32,7 @@ def collide(cfg, pos, vel, n, order, start, nbr, dvel):
     for s in range(n):
         i = order[s]
         for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            j = nbr[a]
+            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
             dx = pos[j, 0] - pos[i, 0]
             dy = pos[j, 1] - pos[i, 1]
             r2 = dx * dx + dy * dy
@@ -126,7 +126,7 @@ def collide_par(cfg, pos, vel, n, order, start, nbr, row_hits, acc, rank, bstart
             i = order[s]
             h = 0
             for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-                j = nbr[a]
+                j = np.uint64(nbr[a])
                 dx = pos[j, 0] - pos[i, 0]
                 dy = pos[j, 1] - pos[i, 1]
                 r2 = dx * dx + dy * dy

@@ -72,7 +72,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
     three = pos.shape[1] == 3
     for i in range(n):
         nd_fluid[i] = 0.0
-    m = 0
+    m = np.uint64(0)  # unsigned: the compact list's stores need no wraparound test
     for s in range(n):
         i = order[s]
         xi = pos[i, 0]
@@ -88,8 +88,10 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
             if three:
                 dz = pos[j, 2] - zi
                 r2 += dz * dz
-            inside = r2 < re2 and r2 > 0.0
-            r = r2 ** 0.5 if inside else re  # outside: r = re, w = 0 exactly (see forces.py)
+            inside = (r2 < re2) & (r2 > 0.0)
+            # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
+            # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
+            r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
             inv_r = 1.0 / r
             w = re * inv_r - 1.0
             w_sum += w
@@ -98,7 +100,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
             cnbr[m] = j
             wpair[m, 0] = w
             wpair[m, 1] = inv_r
-            m += inside
+            m += np.uint64(inside)
         nd_fluid[i] += w_sum
     cstart[n] = m
     for i in range(n):
@@ -702,6 +704,9 @@ def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, w
             inv_r = wpair[a, 1]
             inside = inv_r > inv_re
             inv_r = inv_r if inside else inv_re
+            # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
+            # arithmetic, as about half the compact list's pairs lie beyond re_grad
+            lim = (1.0 - 2.0 * inside) * np.inf
             j = np.uint64(cnbr[a])
             pj = press[j]
             f = (re * inv_r - 1.0) * inv_r * inv_r
@@ -721,8 +726,8 @@ def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, w
                 cz += ez
                 grad[j, 4] -= pi * ez
                 grad[j, 5] -= ez
-            pmin_i = min(pmin_i, pj if inside else np.inf)
-            pmin[j] = min(pmin[j], pi if inside else np.inf)
+            pmin_i = min(pmin_i, max(pj, lim))
+            pmin[j] = min(pmin[j], max(pi, lim))
         grad[i, 0] += sx
         grad[i, 1] += sy
         grad[i, 2] += cx

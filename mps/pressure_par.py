@@ -82,11 +82,12 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 if three:
                     dz = pos[j, 2] - pos[i, 2]
                     r2 += dz * dz
-                inside = r2 < re2 and r2 > 0.0
-                r = r2 ** 0.5 if inside else re
+                # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
+                # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
+                r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
                 g += re * (1.0 / r) - 1.0
             acc[t] = g
-        m = start[lo]
+        m = np.uint64(start[lo])  # unsigned, as the serial sweep
         for s in range(lo, hi):
             i = order[s]
             xi = pos[i, 0]
@@ -102,8 +103,10 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 if three:
                     dz = pos[j, 2] - zi
                     r2 += dz * dz
-                inside = r2 < re2 and r2 > 0.0
-                r = r2 ** 0.5 if inside else re
+                inside = (r2 < re2) & (r2 > 0.0)
+                # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
+                # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
+                r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
                 inv_r = 1.0 / r
                 w = re * inv_r - 1.0
                 w_sum += w
@@ -114,7 +117,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 cnbr[m] = j
                 wpair[m, 0] = w
                 wpair[m, 1] = inv_r
-                m += inside
+                m += np.uint64(inside)
             cend[s] = m
             acc[s] += w_sum
     cstart[n] = cend[n - 1] if n > 0 else 0  # the last row's end (with the gaps, not a count)
@@ -695,6 +698,9 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                 inv_r = 1.0 / r2 ** 0.5
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re
+                # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
+                # arithmetic, as about half the compact list's pairs lie beyond re_grad
+                lim = (1.0 - 2.0 * inside) * np.inf
                 pi = press[i]
                 f = (re * inv_r - 1.0) * inv_r * inv_r
                 ex = f * dx
@@ -707,7 +713,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     ez = f * dz
                     g4 -= pi * ez
                     g5 -= ez
-                pm = min(pm, pi if inside else np.inf)
+                pm = min(pm, max(pi, lim))
             grad[t, 0] = g0
             grad[t, 1] = g1
             grad[t, 2] = g2
@@ -733,6 +739,9 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                 inv_r = wpair[a, 1]
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re
+                # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
+                # arithmetic, as about half the compact list's pairs lie beyond re_grad
+                lim = (1.0 - 2.0 * inside) * np.inf
                 j = np.uint64(cnbr[a])
                 pj = press[j]
                 f = (re * inv_r - 1.0) * inv_r * inv_r
@@ -747,7 +756,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     ez = f * (pos[j, 2] - zi)
                     sz += pj * ez
                     cz += ez
-                pmin_i = min(pmin_i, pj if inside else np.inf)
+                pmin_i = min(pmin_i, max(pj, lim))
                 tj = rank[j]
                 if tj < hi:
                     grad[tj, 0] -= pi * ex
@@ -757,7 +766,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     if three:
                         grad[tj, 4] -= pi * ez
                         grad[tj, 5] -= ez
-                    pmin[tj] = min(pmin[tj], pi if inside else np.inf)
+                    pmin[tj] = min(pmin[tj], max(pi, lim))
             grad[s, 0] += sx
             grad[s, 1] += sy
             grad[s, 2] += cx
