@@ -44,6 +44,23 @@ def weight(r, re):
 
 
 @njit(cache=True)
+def cutoff_distance(r2, re2):
+    """r = sqrt(r2) for 0 < r2 < re2, else re: a pair outside (0, re) is evaluated at r = re,
+    where w (eq. 4) vanishes. By arithmetic, not a branch, which would be mispredicted on
+    the quarter of a half list's pairs that lie in its skin; sqrt(re*re) == re exactly in
+    binary floating point, so the bits are those of the branch."""
+    return np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
+
+
+@njit(cache=True)
+def within_or_inf(p, inside):
+    """p if inside, else +inf (a pressure that does not count in a minimum), by arithmetic:
+    max(p, -inf) = p, max(p, +inf) = +inf; about half of the compact list's pairs lie
+    beyond re_grad, so a branch here is a coin toss."""
+    return max(p, (1.0 - 2.0 * inside) * np.inf)
+
+
+@njit(cache=True)
 def potential_force_factor(r, l0, re):
     """dP/dr divided by the potential constant: (r - l0)(r - re) (eq. 9).
 

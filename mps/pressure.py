@@ -28,6 +28,7 @@ from numba.extending import overload
 
 from .bodies import body_block, body_rows, label_bodies
 from .clusters import _find, _link
+from .kernels import cutoff_distance, within_or_inf
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
 from .wall import table_lookup
 
@@ -89,9 +90,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
                 dz = pos[j, 2] - zi
                 r2 += dz * dz
             inside = (r2 < re2) & (r2 > 0.0)
-            # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
-            # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
-            r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
+            r = cutoff_distance(r2, re2)  # r = re outside (0, re), branch-free
             inv_r = 1.0 / r
             w = re * inv_r - 1.0
             w_sum += w
@@ -704,9 +703,6 @@ def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, w
             inv_r = wpair[a, 1]
             inside = inv_r > inv_re
             inv_r = inv_r if inside else inv_re
-            # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
-            # arithmetic, as about half the compact list's pairs lie beyond re_grad
-            lim = (1.0 - 2.0 * inside) * np.inf
             j = np.uint64(cnbr[a])
             pj = press[j]
             f = (re * inv_r - 1.0) * inv_r * inv_r
@@ -726,8 +722,8 @@ def correct(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_d, w
                 cz += ez
                 grad[j, 4] -= pi * ez
                 grad[j, 5] -= ez
-            pmin_i = min(pmin_i, max(pj, lim))
-            pmin[j] = min(pmin[j], max(pi, lim))
+            pmin_i = min(pmin_i, within_or_inf(pj, inside))
+            pmin[j] = min(pmin[j], within_or_inf(pi, inside))
         grad[i, 0] += sx
         grad[i, 1] += sy
         grad[i, 2] += cx

@@ -33,6 +33,7 @@ from numba import njit, prange
 from .bodies import body_block, body_rows, label_bodies
 from .buckets import counting_sort
 from .clusters import _find, _link
+from .kernels import cutoff_distance, within_or_inf
 from .neighbours import strip_bounds
 from .pressure import (
     ONE,
@@ -82,9 +83,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 if three:
                     dz = pos[j, 2] - pos[i, 2]
                     r2 += dz * dz
-                # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
-                # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
-                r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
+                r = cutoff_distance(r2, re2)  # r = re outside (0, re), branch-free
                 g += re * (1.0 / r) - 1.0
             acc[t] = g
         m = np.uint64(start[lo])  # unsigned, as the serial sweep
@@ -104,9 +103,7 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                     dz = pos[j, 2] - zi
                     r2 += dz * dz
                 inside = (r2 < re2) & (r2 > 0.0)
-                # outside (0, re): r = re, w = 0 (see forces.py), by arithmetic, not a branch
-                # (mispredicted on about a quarter of the pairs); sqrt(re*re) == re exactly
-                r = np.sqrt(min(r2, re2) + (r2 == 0.0) * re2)
+                r = cutoff_distance(r2, re2)  # r = re outside (0, re), branch-free
                 inv_r = 1.0 / r
                 w = re * inv_r - 1.0
                 w_sum += w
@@ -698,9 +695,6 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                 inv_r = 1.0 / r2 ** 0.5
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re
-                # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
-                # arithmetic, as about half the compact list's pairs lie beyond re_grad
-                lim = (1.0 - 2.0 * inside) * np.inf
                 pi = press[i]
                 f = (re * inv_r - 1.0) * inv_r * inv_r
                 ex = f * dx
@@ -713,7 +707,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     ez = f * dz
                     g4 -= pi * ez
                     g5 -= ez
-                pm = min(pm, max(pi, lim))
+                pm = min(pm, within_or_inf(pi, inside))
             grad[t, 0] = g0
             grad[t, 1] = g1
             grad[t, 2] = g2
@@ -739,9 +733,6 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                 inv_r = wpair[a, 1]
                 inside = inv_r > inv_re
                 inv_r = inv_r if inside else inv_re
-                # -inf within re_grad (the partner's P counts in the minimum), +inf beyond:
-                # arithmetic, as about half the compact list's pairs lie beyond re_grad
-                lim = (1.0 - 2.0 * inside) * np.inf
                 j = np.uint64(cnbr[a])
                 pj = press[j]
                 f = (re * inv_r - 1.0) * inv_r * inv_r
@@ -756,7 +747,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     ez = f * (pos[j, 2] - zi)
                     sz += pj * ez
                     cz += ez
-                pmin_i = min(pmin_i, max(pj, lim))
+                pmin_i = min(pmin_i, within_or_inf(pj, inside))
                 tj = rank[j]
                 if tj < hi:
                     grad[tj, 0] -= pi * ex
@@ -766,7 +757,7 @@ def correct_par(cfg, pos, vel, n, order, cstart, cend, cnbr, wpair, press, wall_
                     if three:
                         grad[tj, 4] -= pi * ez
                         grad[tj, 5] -= ez
-                    pmin[tj] = min(pmin[tj], max(pi, lim))
+                    pmin[tj] = min(pmin[tj], within_or_inf(pi, inside))
             grad[s, 0] += sx
             grad[s, 1] += sy
             grad[s, 2] += cx
