@@ -54,9 +54,11 @@ def stable_params(l0_mm, k=K_DEFAULT):
     raise P.ParameterError(f"no time step of {DT_CHOICES_S} is stable at l0 = {l0_mm} mm")
 
 
-def droplet_systems(l0_mm, systems=3, warmup=50, gap=10):
+def droplet_systems(l0_mm, systems=3, warmup=50, gap=10, keep_positions=False):
     """(n_particles, [system]) with system = dict(us, uc, uv, d, b, x0, cfg) copied out
-    of the droplet's work arrays after the step that assembled it."""
+    of the droplet's work arrays after the step that assembled it; keep_positions: also
+    each row's position after that step (x_m down the slope, y_m off the wall), its
+    neighbour-list cell (cell_key) and l0_m, for mps.tools.cg_row_order."""
     p = stable_params(l0_mm)
     sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
     sim.advance(warmup - 1)
@@ -74,6 +76,12 @@ def droplet_systems(l0_mm, systems=3, warmup=50, gap=10):
                         uv=sim.lists.a_val[:nnz].copy(), d=w.a_diag[:n_rows].copy(),
                         b=w.rhs[:n_rows].copy(), x0=prev[w.particle_of[:n_rows]].copy(),
                         cfg=sim.cfg))
+        if keep_positions:
+            rank_of = np.empty(n, np.int64)
+            rank_of[w.order[:n]] = np.arange(n)
+            rows = w.particle_of[:n_rows]
+            out[-1].update(x_m=sim.pos[rows, 0].copy(), y_m=sim.pos[rows, 1].copy(),
+                           cell_key=w.cell_keys[rank_of[rows]].copy(), l0_m=sim.cfg.l0)
     return sim.n, out
 
 
