@@ -499,7 +499,9 @@ def build_parser():
     b.add_argument("--scaling", action="store_true",
                    help="time one state of the droplet by the serial step and the threaded step on "
                         "1 and on --threads (default 2) threads, in turn (README 'Threads'); "
-                        "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles")
+                        "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles. On a shared "
+                        "host the threaded runs vary most: read the pairs, and ask the host first "
+                        "(python -m mps.tools.host_scaling)")
     b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
     b.add_argument("--steps", type=int, default=20,
                    help="timed steps per run with --scaling (default %(default)d)")
