@@ -290,18 +290,40 @@ def cmd_bench_scaling(a):
     n, times, iters, phases = thread_scaling(a.l0, a.k, a.dt, steps=a.steps, repeats=a.repeats,
                                      threads=threads, dim=a.dim, inflow_mm2_s=a.flow_inflow,
                                      flow_warm_s=a.flow_warm, cg_per_body=a.cg_per_body)
+    from .timestep import PHASES
+    two = np.array(times[f"threaded_{threads}"])
+    ratios = {ref: np.array(times[ref]) / two for ref in ("serial", "threaded_1")}
+    if a.json:
+        res = {
+            "l0_mm": a.l0, "k": a.k, "dt_s": a.dt, "dim": a.dim, "flow_inflow_mm2_s": a.flow_inflow,
+            "cg_per_body": bool(a.cg_per_body), "n_particles": n, "steps_per_run": a.steps,
+            "threads": threads,
+            "modes": {mode: {"ms_per_step_runs": [1e3 * t for t in ts],
+                             "ms_per_step_median": 1e3 * float(np.median(ts)),
+                             "particle_steps_per_s_median": n / float(np.median(ts)),
+                             "cg_iterations_per_solve": float(iters[mode]),
+                             "phase_us_per_step_median": {
+                                 name: 1e6 * float(np.median([t[k] for t in phases[mode]]))
+                                 for k, name in enumerate(PHASES)}}
+                      for mode, ts in times.items()},
+            # pair by pair (runs alternated), and the ratio of the medians of the pairs
+            "ratios": {f"{ref}/threaded_{threads}": {"pairs": [float(x) for x in r],
+                                                      "median": float(np.median(r)),
+                                                      "best_against_best": float(min(times[ref])
+                                                                                 / two.min())}
+                       for ref, r in ratios.items()},
+        }
+        print(json.dumps(res, indent=2))
+        return 0
     for mode, ts in times.items():
         med = float(np.median(ts))
         # the best run too: on a shared host the median carries the neighbours' load
         print(f"{mode:<12} N={n}: median {1e3 * med:.2f} ms/step, {n / med / 1e6:.3f} M particle-steps/s "
               f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms; best {1e3 * min(ts):.2f}), "
               f"CG {iters[mode]:.1f} it/solve")
-    two = np.array(times[f"threaded_{threads}"])
-    for ref in ("serial", "threaded_1"):
-        r = np.array(times[ref]) / two
+    for ref, r in ratios.items():
         print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
               f"median {np.median(r):.2f}; best against best {min(times[ref]) / two.min():.2f}")
-    from .timestep import PHASES
     print("phase (us/step, median of the runs)" + "".join(f"{m:>14}" for m in phases))
     for k, name in enumerate(PHASES):
         print(f"{name:<34}" + "".join(f"{1e6 * np.median([t[k] for t in ph]):14.1f}"
@@ -319,6 +341,10 @@ def cmd_bench(a):
         if not (math.isfinite(a.flow_warm) and 0.0 < a.flow_warm <= 10.0):
             raise ParameterError(f"--flow-warm = {a.flow_warm!r} s is outside its valid range (0, 10] s")
     if a.scaling:
+        if a.threads is not None and a.threads < 2:
+            # the threaded step on 1 thread is always one of the modes: N is the second count
+            raise ParameterError(f"--threads = {a.threads} is outside its valid range with --scaling, "
+                                 ">= 2 (1 thread is always one of its modes)")
         return cmd_bench_scaling(a)
     if a.dim != 2:
         raise ParameterError(f"dim = {a.dim}: mps bench times the 2D droplet; --dim is for "

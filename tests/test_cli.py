@@ -133,6 +133,7 @@ def test_cg_per_body_reaches_the_run(tmp_path):
     (["bench", "--l0", "-1", "--k", "3"], "l0"),
     (["bench", "--scaling", "--k", "14", "--flow-inflow", "-3"], "inflow"),
     (["bench", "--scaling", "--k", "14", "--flow-inflow", "333", "--flow-warm", "0"], "flow-warm"),
+    (["bench", "--scaling", "--k", "14", "--threads", "1"], "threads"),
     (["stability", "--jobs", "0"], "jobs"),
 ])
 def test_timing_commands_refuse_bad_counts(argv, word, capsys):
@@ -169,3 +170,25 @@ def test_short_droplet_samples_at_t_end(tmp_path):
         assert ds.time.size >= 1 and float(ds.time[-1]) == pytest.approx(0.002)
     assert main(["droplet", "--l0", "2.127", "--k", "61.7", "--t-end", "0.002", "--sample-dt", "0.01",
                  "--out", str(tmp_path / "e.nc")]) == 2   # an explicit one still has to fit
+
+
+def test_bench_scaling_json_gives_every_mode_and_the_pairs():
+    # a child with two numba threads (the test session keeps one): the droplet of a few
+    # particles at l0 = 2.127 mm, 2 steps a run, 2 alternated repeats
+    import json
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    out = subprocess.run([sys.executable, "-c", "import sys; from mps.cli import main; "
+                          "sys.exit(main(sys.argv[1:]))", "bench", "--scaling", "--l0", "2.127",
+                          "--k", "60", "--steps", "2", "--repeats", "2", "--json"],
+                         env=env, capture_output=True, text=True, timeout=900, check=True).stdout
+    res = json.loads(out)
+    assert res["n_particles"] > 0 and res["threads"] == 2 and res["steps_per_run"] == 2
+    assert set(res["modes"]) == {"serial", "threaded_1", "threaded_2"}
+    for m in res["modes"].values():
+        assert len(m["ms_per_step_runs"]) == 2 and all(t > 0 for t in m["ms_per_step_runs"])
+        assert "conjugate_gradient" in m["phase_us_per_step_median"]
+    for r in res["ratios"].values():
+        assert len(r["pairs"]) == 2 and all(x > 0 for x in r["pairs"])
