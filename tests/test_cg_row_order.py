@@ -51,3 +51,11 @@ def test_every_order_solves_to_the_same_pressure(system):
 def test_an_unknown_order_is_refused(system):
     with pytest.raises(ValueError, match="unknown order"):
         T.row_order("by colour", system)
+
+
+@pytest.mark.parametrize("args,word", [(["--systems", "0"], "systems"), (["--repeats", "0"], "repeats"),
+                                       (["--gap", "0"], "gap"), (["--l0", "0"], "l0")])
+def test_bad_counts_are_refused_before_any_run(args, word, capsys):
+    with pytest.raises(SystemExit) as e:
+        T.main(args)
+    assert e.value.code == 2 and word in capsys.readouterr().err

@@ -17,8 +17,9 @@ systems, as a ratio to the list order's), and the true relative residual.
 Orders: the list's; within each cell by x (the list's cells kept); by x alone
 (downhill first, the rows' lexicographic order along the slope); the list's
 layout of cells with cells of l0 instead of (re + skin) l0 (columns down the
-slope, each from the wall up); reverse Cuthill-McKee (scipy). This is a measurement for a future change of the
-step's order, which would change every run's bits (README "Speed").
+slope, each from the wall up); reverse Cuthill-McKee (scipy). This is a
+measurement for a future change of the step's order, which would change every
+run's bits (README "Speed").
 """
 
 import argparse
@@ -111,6 +112,11 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=2000, help="steps before the first system")
     ap.add_argument("--gap", type=int, default=37, help="steps between systems")
     a = ap.parse_args(argv)
+    for name in ("systems", "repeats", "warmup", "gap"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if not a.l0 > 0:
+        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
     stable_params(a.l0)  # a clear error for an l0 with no stable time step
     n, k, rec = measure(a.l0, a.systems, a.repeats, a.warmup, a.gap)
     base_t = np.array(rec["list"]["t"])
