@@ -292,7 +292,11 @@ def cmd_bench_scaling(a):
                                      flow_warm_s=a.flow_warm, cg_per_body=a.cg_per_body)
     from .timestep import PHASES
     two = np.array(times[f"threaded_{threads}"])
-    ratios = {ref: np.array(times[ref]) / two for ref in ("serial", "threaded_1")}
+    # pair by pair (runs alternated), their median, and the fastest run against the fastest
+    ratios = {ref: {"pairs": [float(x) for x in np.array(times[ref]) / two],
+                    "median": float(np.median(np.array(times[ref]) / two)),
+                    "best_against_best": float(min(times[ref]) / two.min())}
+              for ref in ("serial", "threaded_1")}
     if a.json:
         res = {
             "l0_mm": a.l0, "k": a.k, "dt_s": a.dt, "dim": a.dim, "flow_inflow_mm2_s": a.flow_inflow,
@@ -306,12 +310,7 @@ def cmd_bench_scaling(a):
                                  name: 1e6 * float(np.median([t[k] for t in phases[mode]]))
                                  for k, name in enumerate(PHASES)}}
                       for mode, ts in times.items()},
-            # pair by pair (runs alternated), and the ratio of the medians of the pairs
-            "ratios": {f"{ref}/threaded_{threads}": {"pairs": [float(x) for x in r],
-                                                      "median": float(np.median(r)),
-                                                      "best_against_best": float(min(times[ref])
-                                                                                 / two.min())}
-                       for ref, r in ratios.items()},
+            "ratios": {f"{ref}/threaded_{threads}": r for ref, r in ratios.items()},
         }
         print(json.dumps(res, indent=2))
         return 0
@@ -322,8 +321,8 @@ def cmd_bench_scaling(a):
               f"(runs {', '.join(f'{1e3 * t:.1f}' for t in ts)} ms; best {1e3 * min(ts):.2f}), "
               f"CG {iters[mode]:.1f} it/solve")
     for ref, r in ratios.items():
-        print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r)}; "
-              f"median {np.median(r):.2f}; best against best {min(times[ref]) / two.min():.2f}")
+        print(f"{ref} / threaded_{threads}, pair by pair: {', '.join(f'{x:.2f}' for x in r['pairs'])}; "
+              f"median {r['median']:.2f}; best against best {r['best_against_best']:.2f}")
     print("phase (us/step, median of the runs)" + "".join(f"{m:>14}" for m in phases))
     for k, name in enumerate(PHASES):
         print(f"{name:<34}" + "".join(f"{1e6 * np.median([t[k] for t in ph]):14.1f}"

@@ -30,22 +30,17 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..pressure import pcg
-from .preconditioner_scaling import droplet_systems, stable_params
+from .preconditioner_scaling import droplet_systems, full_matrix, stable_params, true_residual
+
+__all__ = ["ORDERS", "full_matrix", "measure", "permuted", "row_order"]
 
 ORDERS = ("list", "cells, within by x", "by x", "cells of l0, by column", "RCM")
 
 
-def full_matrix(s):
-    """A = D + U + U^T of a system from droplet_systems, as a scipy CSR matrix."""
-    n = len(s["d"])
-    rows = np.repeat(np.arange(n), np.diff(s["us"]))
-    u = sp.csr_matrix((s["uv"], (rows, s["uc"])), shape=(n, n))
-    return (u + u.T + sp.diags(s["d"])).tocsr()
-
-
-def row_order(name, s):
+def row_order(name, s, a=None):
     """The new row order (old row of each new row) of system s (droplet_systems with
-    keep_positions: x_m, the rows' positions down the slope, and cell_key, their list cells)."""
+    keep_positions: x_m, the rows' positions down the slope, and cell_key, their list cells);
+    a: its full_matrix, if already made."""
     n = len(s["d"])
     x = s["x_m"]
     if name == "list":
@@ -61,14 +56,16 @@ def row_order(name, s):
         cy = np.floor(s["y_m"] / s["l0_m"])
         return np.lexsort((cy, -cx))
     if name == "RCM":
-        return reverse_cuthill_mckee(full_matrix(s), symmetric_mode=True).astype(np.int64)
+        a = full_matrix(s) if a is None else a
+        return reverse_cuthill_mckee(a, symmetric_mode=True).astype(np.int64)
     raise ValueError(f"unknown order {name!r}; one of {ORDERS}")
 
 
-def permuted(s, order):
+def permuted(s, order, a=None):
     """(us, uc, uv, d, b, x0) of P A P^T, P b, P x0: rows renumbered so that new row m is
-    old row order[m]; the upper triangle in CSR with sorted columns, as assemble writes it."""
-    a = full_matrix(s)[order][:, order]
+    old row order[m]; the upper triangle in CSR with sorted columns, as assemble writes it.
+    a: the system's full_matrix, if already made."""
+    a = (full_matrix(s) if a is None else a)[order][:, order]
     u = sp.triu(a, 1).tocsr()
     u.sort_indices()
     return (u.indptr.astype(np.int64), u.indices.astype(np.int64), u.data.copy(),
@@ -84,8 +81,8 @@ def measure(l0_mm=0.2, systems=6, repeats=5, warmup=2000, gap=37):
         cfg = s["cfg"]
         a = full_matrix(s)
         for name in ORDERS:
-            o = row_order(name, s)
-            us, uc, uv, d, b, x0 = permuted(s, o)
+            o = row_order(name, s, a)
+            us, uc, uv, d, b, x0 = permuted(s, o, a)
             m = len(d)
             cg = np.zeros((8, m))
             best = np.inf
@@ -100,7 +97,7 @@ def measure(l0_mm=0.2, systems=6, repeats=5, warmup=2000, gap=37):
             back[o] = x  # the answer by old row
             rec[name]["it"].append(its)
             rec[name]["t"].append(best)
-            rec[name]["res"].append(float(np.linalg.norm(s["b"] - a @ back) / np.linalg.norm(s["b"])))
+            rec[name]["res"].append(true_residual(s, back, a))
     return n, len(sys_list), rec
 
 

@@ -85,11 +85,18 @@ def droplet_systems(l0_mm, systems=3, warmup=50, gap=10, keep_positions=False):
     return sim.n, out
 
 
-def true_residual(s, x):
+def full_matrix(s):
+    """A = D + U + U^T of a system from droplet_systems (its upper CSR and diagonal), as a
+    scipy CSR matrix."""
     n = len(s["d"])
     rows = np.repeat(np.arange(n), np.diff(s["us"]))
     u = sp.csr_matrix((s["uv"], (rows, s["uc"])), shape=(n, n))
-    a = u + u.T + sp.diags(s["d"])
+    return (u + u.T + sp.diags(s["d"])).tocsr()
+
+
+def true_residual(s, x, a=None):
+    """||b - A x|| / ||b|| of system s (a: its full_matrix, if already made)."""
+    a = full_matrix(s) if a is None else a
     return float(np.linalg.norm(s["b"] - a @ x) / np.linalg.norm(s["b"]))
 
 
