@@ -55,7 +55,14 @@ def _add_numerics(p):
                    help=f"PPE compressibility in 1/Pa (default {_NU.compressibility_1_pa:g})")
     g.add_argument("--relaxation", type=float, default=None,
                    help=f"factor on the PPE source term, in (0, 1] "
-                        f"(default {_NU.relaxation}, the textbook value)")
+                        f"(default {_NU.relaxation}, the textbook value), at the reference step "
+                        f"below")
+    g.add_argument("--relaxation-reference-dt", type=float, default=None, metavar="S",
+                   help=f"below this time step the relaxation is scaled by (dt / S)^2, so that a "
+                        f"density error makes the same pressure at every smaller dt: give "
+                        f"{P.TABLE1_DT_S:g} (Table 1's step) when running at a smaller --dt "
+                        f"(default {_NU.relaxation_reference_dt_s:g}: the same factor at every "
+                        f"dt, the paper's scheme; README 'Time step')")
     g.add_argument("--explicit-friction", action="store_true",
                    help="treat wall friction explicitly (default: implicit, stable for any k dt)")
     g.add_argument("--cg-tol", type=float, default=None,
@@ -117,6 +124,8 @@ def _numerics(a):
         out["compressibility_1_pa"] = a.compressibility
     if a.relaxation is not None:
         out["relaxation"] = a.relaxation
+    if a.relaxation_reference_dt is not None:
+        out["relaxation_reference_dt_s"] = a.relaxation_reference_dt
     if a.explicit_friction:
         out["implicit_friction"] = False
     if a.cg_tol is not None:
@@ -129,6 +138,11 @@ def _numerics(a):
         out["step_retries"] = a.step_retries
     if a.threads is not None:
         out["threads"] = a.threads
+    if a.dt < P.TABLE1_DT_S and out.get("relaxation_reference_dt_s", _NU.relaxation_reference_dt_s) == 0:
+        print(f"note: at --dt {a.dt:g} < {P.TABLE1_DT_S:g} s the Poisson relaxation per step makes "
+              f"the pressure of a density error grow as 1/dt^2 (droplets can shed particles); "
+              f"--relaxation-reference-dt {P.TABLE1_DT_S:g} keeps Table 1's (README 'Time step')",
+              file=sys.stderr)
     return out
 
 
@@ -190,6 +204,10 @@ def cmd_droplet(a):
                      dim=a.dim, **numerics)
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
+    if not math.isfinite(float(ds.terminal_velocity)):
+        print(f"note: the terminal window {w['window_start_s']:g}-{w['window_end_s']:g} s holds fewer "
+              f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
+              file=sys.stderr)
     k_text = (f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size"
               else f"{a.k:g}")
     print(f"droplet{'' if a.dim == 2 else f' {a.dim}D'} D={a.diameter_mm:g}mm l0={a.l0:g}mm "

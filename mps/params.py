@@ -22,6 +22,7 @@ INLETS = ("column", "rest", "film", "droplet")
 DEFAULT_INLET = "column"
 DROPLET_DIAMETER_MM = 4.8         # the droplet study's size (paper 3, Table 2)
 INLET_DROPLET_DIAMETER_MM = DROPLET_DIAMETER_MM
+TABLE1_DT_S = 5.0e-5              # the paper's time step (Table 1)
 
 
 
@@ -39,7 +40,7 @@ class Physics:
 
 @dataclass(frozen=True)
 class Numerics:
-    dt_s: float = 5.0e-5
+    dt_s: float = TABLE1_DT_S
     beta: float = 0.97               # free-surface threshold (eq. 5)
     re_grad: float = 2.1             # in units of l0
     re: float = 3.1                  # number density, Laplacian, surface tension
@@ -51,6 +52,11 @@ class Numerics:
     clamp_negative_pressure: bool = True
     compressibility_1_pa: float = 0.45e-9
     relaxation: float = 0.2          # factor on the PPE source term (textbook value)
+    # > 0: below this step the factor is scaled by (dt / it)^2, so that a density error makes
+    # the same pressure at every smaller dt (effective_relaxation, README "Time step"; for
+    # studies of dt at one l0: TABLE1_DT_S). 0 (default, the paper's scheme): the textbook's
+    # factor at every dt, under which droplets shed particles as dt falls (at 1e-5 s).
+    relaxation_reference_dt_s: float = 0.0
     implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
     # Linear solver and neighbour list
     cg_tol: float = 1.0e-6           # on the SSOR-preconditioned residual; README "CG tolerance"
@@ -111,6 +117,7 @@ class Params:
             for f in dataclasses.fields(group):
                 v = getattr(group, f.name)
                 out[f.name] = int(v) if isinstance(v, bool) else v
+        out["relaxation_effective"] = effective_relaxation(self.numerics)  # what the PPE used
         return out
 
 
@@ -156,6 +163,24 @@ def derive(p: Params) -> Derived:
         gy=g_normal if dim == 2 else 0.0,
         gz=0.0 if dim == 2 else g_normal,
     )
+
+
+def effective_relaxation(num: Numerics) -> float:
+    """The factor on the Poisson source term (eq. 6) a run uses: relaxation, times
+    (dt / relaxation_reference_dt_s)^2 when dt is the smaller.
+
+    Why: the source is relaxation rho (n0 - n*) / (dt^2 n0), so a fixed factor makes the
+    pressure that a density error (particle disorder: always there) produces grow as 1/dt^2
+    and its velocity kick as 1/dt; at dt = 1e-5 s the l0 = 0.5 mm droplet sheds 10-25 of its
+    72 particles and slides 18 % slower (README "Time step"). Scaled, the stiffness is the
+    reference step's at every smaller dt and that droplet stays whole, within its scatter of
+    the dt = 5e-5 s velocity. At dt >= the reference step the factor is the textbook's per step
+    (a larger one would stiffen the large steps the stability limits were measured with); a
+    step retry's sub-steps keep the run's factor. Default 0: the paper's scheme, unscaled."""
+    ref = num.relaxation_reference_dt_s
+    if ref > 0.0 and num.dt_s < ref:
+        return num.relaxation * (num.dt_s / ref) ** 2
+    return num.relaxation
 
 
 def stability_limits(p: Params, z_max: float) -> dict:
@@ -227,6 +252,7 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("restitution", num.restitution, lo=0.0, hi=1.0)
     _check_range("compressibility", num.compressibility_1_pa, lo=0.0)
     _check_range("relaxation", num.relaxation, lo=0.0, hi=1.0, lo_open=True)
+    _check_range("relaxation_reference_dt", num.relaxation_reference_dt_s, lo=0.0, unit=" s")
     _check_range("cg_tol", num.cg_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     _check_range("cg_max_iter", num.cg_max_iter, lo=1)
     _check_range("ssor_omega", num.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)

@@ -86,7 +86,7 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
         table_r0=table_r0, table_dr=table_dr,
         collision=bool(num.collision), collision_distance=num.collision_distance,
         restitution=num.restitution, clamp_negative_pressure=bool(num.clamp_negative_pressure),
-        compressibility=num.compressibility_1_pa, relaxation=num.relaxation,
+        compressibility=num.compressibility_1_pa, relaxation=P.effective_relaxation(num),
         implicit_friction=bool(num.implicit_friction), cg_tol=num.cg_tol,
         cg_max_iter=int(num.cg_max_iter), ssor_omega=num.ssor_omega,
         cg_per_body=bool(num.cg_per_body),

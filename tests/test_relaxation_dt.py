@@ -1,0 +1,100 @@
+"""The Poisson source's relaxation held at a fixed stiffness below the reference step
+(params.effective_relaxation, README "Time step"): the factor itself, its validation, the
+run files' record of it, and what it does to a droplet at a small dt."""
+
+import numpy as np
+import pytest
+
+from mps import params as P
+from mps import run_droplet
+from mps.api import make_params
+
+
+def test_default_is_the_papers_factor_at_every_dt():
+    num = P.Numerics()
+    assert num.relaxation_reference_dt_s == 0.0 and num.dt_s == P.TABLE1_DT_S
+    for dt in (1e-5, 5e-5, 2.6e-4):
+        assert P.effective_relaxation(P.Numerics(dt_s=dt)) == num.relaxation
+
+
+def test_scaled_factor_is_the_textbook_one_at_and_above_the_reference_step():
+    ref = dict(relaxation_reference_dt_s=P.TABLE1_DT_S)
+    # bit for bit the factor every run at Table 1's step has always used
+    assert P.effective_relaxation(P.Numerics(**ref)) == 0.2
+    for dt in (1e-4, 2.6e-4):
+        assert P.effective_relaxation(P.Numerics(dt_s=dt, **ref)) == 0.2
+
+
+@pytest.mark.parametrize("dt", [4e-5, 2.5e-5, 1e-5])
+def test_scaled_factor_goes_as_dt_squared_below_it(dt):
+    eff = P.effective_relaxation(P.Numerics(dt_s=dt, relaxation_reference_dt_s=5e-5))
+    assert eff == pytest.approx(0.2 * (dt / 5e-5) ** 2, rel=1e-15)
+    # the stiffness relaxation / dt^2 (the source's factor) is the reference step's
+    assert eff / dt ** 2 == pytest.approx(0.2 / 5e-5 ** 2, rel=1e-12)
+
+
+def test_reference_step_validated_and_recorded():
+    with pytest.raises(P.ParameterError, match="relaxation_reference_dt"):
+        P.validate(make_params(0.5, 17.6, relaxation_reference_dt_s=-1e-5))
+    with pytest.raises(P.ParameterError, match="relaxation_reference_dt"):
+        P.validate(make_params(0.5, 17.6, relaxation_reference_dt_s="5e-5"))
+    attrs = make_params(0.5, 17.6, dt_s=2.5e-5, relaxation_reference_dt_s=5e-5).as_attrs()
+    assert attrs["relaxation_reference_dt_s"] == 5e-5
+    assert attrs["relaxation_effective"] == pytest.approx(0.05)
+    assert make_params(0.5, 17.6, dt_s=2.5e-5).as_attrs()["relaxation_effective"] == 0.2
+
+
+def test_small_step_droplet_stays_whole_and_matches_the_table1_step():
+    """l0 = 0.5 mm (72 particles) at dt = 1e-5 s, 0.6 s: with the per-step factor the
+    droplet sheds particles (the pressure of its disorder grows as 1/dt^2); at the reference
+    step's stiffness it stays whole and slides with the dt = 5e-5 run (measured over
+    0.4-0.6 s: 0.447 against 0.481 m/s, the droplet still speeding up; the per-step factor
+    0.297; over 2 s from four starts 0.461 +- 0.011 against 0.467 +- 0.008, README)."""
+    kw = dict(l0_mm=0.5, k=17.611, t_end_s=0.6, sample_dt_s=0.01, terminal_window_s=0.2)
+    scaled = run_droplet(dt_s=1e-5, relaxation_reference_dt_s=5e-5, **kw)
+    per_step = run_droplet(dt_s=1e-5, **kw)
+    table1 = run_droplet(**kw)
+    assert scaled.attrs["param_relaxation_effective"] == pytest.approx(0.008)
+    assert per_step.attrs["param_relaxation_effective"] == 0.2
+    assert int(scaled["n_detached_max"]) == 0
+    assert int(per_step["n_detached_max"]) > 0
+    u_scaled, u_table1 = float(scaled["terminal_velocity"]), float(table1["terminal_velocity"])
+    assert np.isfinite(u_scaled) and abs(u_scaled - u_table1) < 0.1 * u_table1
+    u_per_step = float(per_step["terminal_velocity"])
+    assert abs(u_per_step - u_table1) > 2 * abs(u_scaled - u_table1)
+
+
+def test_dt_convergence_tool_plans_summarises_and_refuses(capsys):
+    from mps.tools import dt_convergence as T
+    runs = T.plan([1e-4, 5e-5, 2.5e-5], ["per-step", "scaled"], 2)
+    # at and above the reference step the modes are one run: made once
+    assert [(dt, m) for dt, m, s in runs if s == 0] == [(1e-4, "per-step"), (5e-5, "per-step"),
+                                                        (2.5e-5, "per-step"), (2.5e-5, "scaled")]
+    rows = [dict(dt_s=2.5e-5, mode="scaled", start=s, relaxation_effective=0.05,
+                 terminal_velocity_m_s=u, detached_max=d, contact_fraction=0.5, status="ok")
+            for s, u, d in ((0, 0.46, 0), (1, 0.48, 3))]
+    (s,) = T.summarise(rows)
+    assert s["mean_m_s"] == pytest.approx(0.47) and s["std_m_s"] == pytest.approx(0.02 / 2 ** 0.5)
+    assert s["detached_max"] == 3 and s["velocities_m_s"] == [0.46, 0.48]
+    for bad in (["--dt", "0,5e-5"], ["--modes", "fixed"], ["--starts", "0"], ["--perturb", "0.5"],
+                ["--dt", "1e-2"]):   # the last past the capillary limit at l0 = 2.127 mm (2.3e-3 s)
+        with pytest.raises(SystemExit):
+            T.main(["--l0", "2.127", "--k", "60"] + bad)
+        assert "error" in capsys.readouterr().err
+
+
+def test_dt_convergence_tool_runs(capsys):
+    """Two particles (l0 = 3.008 mm): all free surface, no Poisson system, so the relaxation changes nothing
+    and both modes give the same velocity at the small step."""
+    import json
+
+    from mps.tools import dt_convergence as T
+    assert T.main(["--l0", "3.008", "--k", "122", "--dt", "5e-5,2.5e-5", "--starts", "1",
+                   "--t-end", "0.1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    rows = {(r["dt_s"], r["mode"]): r for r in out["runs"]}
+    assert set(rows) == {(5e-5, "per-step"), (2.5e-5, "scaled"), (2.5e-5, "per-step")}
+    assert rows[(2.5e-5, "scaled")]["relaxation_effective"] == pytest.approx(0.05)
+    assert rows[(2.5e-5, "per-step")]["relaxation_effective"] == 0.2
+    assert (rows[(2.5e-5, "scaled")]["terminal_velocity_m_s"]
+            == rows[(2.5e-5, "per-step")]["terminal_velocity_m_s"])
