@@ -54,8 +54,8 @@ class Numerics:
     relaxation: float = 0.2          # factor on the PPE source term (textbook value)
     # > 0: below this step the factor is scaled by (dt / it)^2, so that a density error makes
     # the same pressure at every smaller dt (effective_relaxation, README "Time step"; for
-    # studies of dt at one l0: TABLE1_DT_S). 0 (default, the paper's scheme): the textbook's
-    # factor at every dt, under which droplets shed particles as dt falls (at 1e-5 s).
+    # studies of dt at one l0: TABLE1_DT_S; at most the l0's capillary limit). 0 (default, the
+    # paper's scheme): the textbook's factor at every dt; droplets shed particles at 1e-5 s.
     relaxation_reference_dt_s: float = 0.0
     implicit_friction: bool = True   # wall friction u/(1 + dt*gamma), else explicit
     # Linear solver and neighbour list
@@ -274,6 +274,14 @@ def validate(p: Params, z_max: float | None = None) -> None:
             # particles sit at >= h after every step (eq. 13): Z(h) is the largest seen
             z_max = wall_z_direct(num.h_wall, num.re, p.dim)
         lim = stability_limits(p, z_max)
+        if num.relaxation_reference_dt_s > lim["capillary"]:
+            # its stiffness is that of a step this l0 cannot take: too soft (0.07 mm, 5e-5 s
+            # as the reference at dt = 1e-5 s: diverged within 0.02 s)
+            raise ParameterError(
+                f"relaxation_reference_dt = {num.relaxation_reference_dt_s:.4g} s is outside its "
+                f"valid range [0, {lim['capillary']:.4g}] s: past the capillary stability limit at "
+                f"l0 = {p.l0_m * 1e3:g} mm, so its stiffness is a step's this l0 cannot take "
+                "(give this l0's own stable step, or 0; --allow-unstable-dt to run it anyway)")
         names = ["capillary", "viscous"] + ([] if num.implicit_friction else ["friction_explicit"])
         for name in names:
             if num.dt_s > lim[name]:

@@ -98,3 +98,13 @@ def test_dt_convergence_tool_runs(capsys):
     assert rows[(2.5e-5, "per-step")]["relaxation_effective"] == 0.2
     assert (rows[(2.5e-5, "scaled")]["terminal_velocity_m_s"]
             == rows[(2.5e-5, "per-step")]["terminal_velocity_m_s"])
+
+
+def test_reference_step_past_the_capillary_limit_refused():
+    """At l0 = 0.07 mm Table 1's step is past the capillary limit (1.37e-5 s): as a reference
+    its stiffness is too soft (measured: dt = 1e-5 s diverged within 0.02 s), so refused,
+    naming the range; the l0's own stable step is taken."""
+    with pytest.raises(P.ParameterError, match=r"relaxation_reference_dt = 5e-05 s is outside"):
+        P.validate(make_params(0.07, 14.2, dt_s=1e-5, relaxation_reference_dt_s=5e-5))
+    P.validate(make_params(0.07, 14.2, dt_s=1e-5, relaxation_reference_dt_s=1.2e-5))
+    P.validate(make_params(0.07, 14.2, dt_s=1e-5, relaxation_reference_dt_s=5e-5, check_dt=False))
