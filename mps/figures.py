@@ -422,7 +422,11 @@ def fig8(tables, stem, l0s=None):
     ax.set_ylabel("x-velocity at the line [m/s]")
     ax.set_title("Flow velocity against inflow (mean ± std, numbers: N_m; ringed: not in Table 3)")
     ax.grid(alpha=0.3)
-    ax.legend(**({} if ref is None else {"fontsize": 6, "loc": "lower center", "ncol": 2}))
+    if labels[0]:
+        ax.legend(**({} if ref is None else {"fontsize": 6, "loc": "lower center", "ncol": 2}))
+    else:   # a config whose flow cases give no l0 two inflows: say so rather than draw nothing
+        ax.text(0.5, 0.5, "no l0 with two or more inflows among the flow cases", ha="center",
+                va="center", transform=ax.transAxes, fontsize=8)
     _footer(fig, fl)
     _save(fig, stem)
 
@@ -455,6 +459,13 @@ def fig_drift(tables, stem):
 SE_KINDS = {"opt": ("o", "optimal k"), "theory": ("s", "eq. 18 k"), "refk": ("*", "reference k")}
 
 
+def _no_pairs(ax, text):
+    """A speed-against-error panel with nothing to compare (its log axes would be empty):
+    linear axes, no ticks, the reason in the middle."""
+    ax.set(xscale="linear", yscale="linear", xticks=[], yticks=[])
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=7, wrap=True)
+
+
 def _se_droplets(ax, ds):
     xs, ys, texts, colors = [], [], [], []
     for kind, (marker, label) in SE_KINDS.items():
@@ -473,11 +484,15 @@ def _se_droplets(ax, ds):
            ylabel="|terminal velocity error| vs finest (%)",
            title=f"droplets vs l0 = {ds.attrs['finest_l0_mm']:g} mm "
                  f"({ds.attrs['finest_terminal_velocity_m_s']:.3f} m/s); labels: l0 (mm)")
-    ax.legend()
+    if xs:
+        ax.legend()
+    else:
+        _no_pairs(ax, "no droplet run besides the finest")
     return xs, ys, texts, colors
 
 
 def _se_dt(ax, ds):
+    drawn = 0
     for l0 in np.unique(ds.dt_l0_mm.values):
         sel = ds.dt_l0_mm.values == l0
         dt = ds.dt_dt_s.values[sel]
@@ -487,9 +502,13 @@ def _se_dt(ax, ds):
         bad = ~ds.dt_stable.values[sel].astype(bool)
         if bad.any():
             ax.plot(dt[bad], np.full(bad.sum(), 1e2), "x", color="k")
+        drawn += int(st.sum() + bad.sum())
     ax.set(xscale="log", yscale="log", xlabel="dt (s)", ylabel="|error| vs smallest dt (%)",
            title="time step (x: diverged)")
-    ax.legend()
+    if drawn:
+        ax.legend()
+    else:
+        _no_pairs(ax, "needs two time steps at one l0 (speed_error.dt_s)")
 
 
 def _se_flow(ax, ds):
@@ -509,7 +528,10 @@ def _se_flow(ax, ds):
         colors += [pts.get_facecolor()[0]] * int(sel.sum())
     ax.set(xscale="log", yscale="log", xlabel="wall time of one flow run (s)",
            ylabel="|mean line velocity deviation| vs finest l0 (%)", title="flow; labels: l0 (mm)")
-    ax.legend()
+    if xs:
+        ax.legend()
+    else:
+        _no_pairs(ax, "needs two flow cases of different l0 at one inflow")
     return xs, ys, texts, colors
 
 

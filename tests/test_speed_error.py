@@ -48,3 +48,18 @@ def test_speed_error_table_logic():
     assert ds.flow_rel_deviation.values == pytest.approx([0.0, -0.1, 0.0])
     assert ds.droplet_wall_time_s.attrs["units"] == "s" and "git_commit" in ds.attrs
     assert droplet_k("theory", 2.0, None, None, 13.63) == pytest.approx(54.52)
+
+
+def test_speed_error_figure_with_nothing_to_compare(tmp_path):
+    """A config whose flow cases share no inflow, and one time step: the figure is still made,
+    the empty panels saying what they need (their log axes would fail to draw)."""
+    from mps import figures
+    drops = [_fake_run(0.15, 14.0, 4e-5, 0.50, kind="refk"), _fake_run(0.2, 14.0, 5e-5, 0.47)]
+    dts = [_fake_run(0.5, 17.0, 5e-5, 0.42)]
+    fs = xr.Dataset({"l0_mm": ("case", [0.5, 1.0]), "inflow_mm2_s": ("case", [83.3, 333.0]),
+                     "vx_mean": ("case", [0.5, 0.45])})
+    ds = speed_error_table(drops, dts, fs, [], 0.15)
+    nc = tmp_path / "speed_error.nc"
+    ds.to_netcdf(nc)
+    figures.make("fig_speed_error", {"speed_error": str(nc)}, tmp_path / "fig")
+    assert (tmp_path / "fig.png").stat().st_size > 0 and (tmp_path / "fig.pdf").exists()

@@ -294,3 +294,15 @@ def test_flow_threads_go_to_the_large_runs_only():
     assert study.flow_threads(cfg, 1.0, 1000.0, 2.0) == 1
     assert study.flow_threads(cfg, 0.2, 333.0, 0.1) == 1      # a short run never grows
     assert study.flow_threads({}, 0.2, 333.0, 2.0) == 1       # the schema's default
+
+
+def test_fig8_without_an_l0_of_two_inflows(tmp_path):
+    from mps import figures
+    fs = xr.Dataset({"l0_mm": ("case", [0.5, 1.0]), "inflow_mm2_s": ("case", [83.3, 333.0]),
+                     "vx_mean": ("case", [0.5, 0.45]), "vx_std": ("case", [0.1, 0.1]),
+                     "n_m": ("case", [10, 12]), "hard_case": ("case", [0, 0])})
+    assert figures.fig8_l0s(fs) == []
+    nc = tmp_path / "flow_stats.nc"
+    fs.to_netcdf(nc)
+    figures.make("fig8", {"flow_stats": str(nc)}, tmp_path / "fig8")
+    assert (tmp_path / "fig8.png").stat().st_size > 0

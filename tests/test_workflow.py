@@ -220,6 +220,18 @@ def test_bad_config_is_refused(tmp_path):
     assert rc != 0 and "bracket_points" in out
 
 
+def test_fig7_inflow_without_a_case_is_refused(tmp_path):
+    # Fig. 7 is drawn at one inflow: flow cases all at other inflows would leave it empty at
+    # the end of the study, so the config is refused before any job, naming the inflows
+    bad = load_config(QUICK)
+    for c in bad["flow"]["cases"] + bad["flow"]["hard_cases"]:
+        c["inflow_mm2_s"] = 120 if c["inflow_mm2_s"] < 100 else c["inflow_mm2_s"]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0 and "flow.fig7_inflow_mm2_s = 83.3 is not the inflow of any flow case (120, 167)" in out
+
+
 @pytest.mark.parametrize("numerics,flow_numerics,word", [
     ({"collision_distance": -0.5}, {}, "numerics: collision_distance = -0.5 is outside"),
     ({"no_such_key": 1}, {}, "unknown parameter 'no_such_key'"),

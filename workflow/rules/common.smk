@@ -59,6 +59,12 @@ def _check_config():
     keys = [(study.l0_str(l0), study.inflow_str(q)) for _n, l0, _k, q, _h in FLOW_SPECS]
     if len(set(keys)) != len(keys):
         problems.append("two flow cases share l0 and inflow")
+    inflows = sorted({float(q) for _n, _l0, _k, q, _h in FLOW_SPECS})
+    fig7_q = float(FLOW["fig7_inflow_mm2_s"])
+    if inflows and not any(abs(q - fig7_q) <= 1e-3 * fig7_q for q in inflows):
+        # Fig. 7 is the velocity against l0 at this inflow: with no case there it is empty
+        problems.append(f"flow.fig7_inflow_mm2_s = {fig7_q:g} is not the inflow of any flow case "
+                        f"({', '.join(f'{q:g}' for q in inflows)}): set it to one of them")
     if DIM == 3 and FLOW_SPECS:
         problems.append("dim = 3: the flow scene is 2D only (set flow.cases and flow.hard_cases to [])")
     if DIM == 3 and SHAPE_L0:

@@ -1,5 +1,6 @@
 """One figure of the registry mps.figures.FIGURES, from the tables alone."""
 import json
+import traceback
 from pathlib import Path
 
 from mps import figures
@@ -15,4 +16,8 @@ if name in ("fig7", "fig7_reference"):
     kwargs = {"inflow": float(sm.config["flow"]["fig7_inflow_mm2_s"])}
 with open(sm.log[0], "w") as log:
     print(json.dumps({"figure": name, "tables": tables}), file=log)
-    figures.make(name, tables, stem, **kwargs)
+    try:
+        figures.make(name, tables, stem, **kwargs)
+    except Exception:
+        traceback.print_exc(file=log)   # the log Snakemake shows on failure says why
+        raise
