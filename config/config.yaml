@@ -89,6 +89,21 @@ speed_error:
   dt_l0_mm: [0.500, 1.000]
   dt_s: [2.5e-5, 5.0e-5, 1.0e-4, 2.0e-4]
 
+# Beyond the paper: the terminal velocity against the time step, 4 starts each, with the
+# Poisson relaxation per step (the paper's scheme) and scaled below reference_dt_s
+# (snakemake dt_convergence; not in the default target: about 10 min on 2 cores; README
+# "Time step"). Each l0 with its optimal k (results/tables/optimal_k.nc); a dt past an
+# l0's stability limits is left out (0.2 mm: 1e-4 s).
+dt_convergence:
+  cases:
+    - {l0_mm: 0.200, k: 14.208}
+    - {l0_mm: 0.500, k: 17.611}
+    - {l0_mm: 1.000, k: 14.737}
+  dt_s: [1.0e-4, 5.0e-5, 2.5e-5, 1.0e-5]
+  starts: 4
+  perturb_l0: 0.02
+  reference_dt_s: 5.0e-5
+
 # Beyond the paper: the water flow against a fine-resolution reference
 # (snakemake reference_flow, flow_regime, flow_inlets, or flow_reference_all;
 # not in the default target: about 2 h on 2 cores of a quiet host for this budget, README

@@ -552,6 +552,50 @@ def fig_speed_error(tables, stem):
     _save(fig, stem)
 
 
+DTC_STYLE = {"either": dict(marker="o", color="k"), "per-step": dict(marker="s", color="tab:red"),
+             "scaled": dict(marker="^", color="tab:blue")}
+
+
+def fig_dt_convergence(tables, stem):
+    """Terminal velocity against dt per l0: mean ± std over the starts, the relaxation per
+    step and scaled (joined to the runs at and above the reference step); numbers: the
+    most particles detached from the main cluster, where any."""
+    from .study.dt_convergence import summarise, table_rows
+    ds = _open(tables["dt_convergence"])
+    summary = summarise(table_rows(ds))
+    l0s = sorted({s["l0_mm"] for s in summary})
+    fig, axes = _figure("double" if len(l0s) > 1 else "single", 0.75, ncols=max(len(l0s), 1),
+                        sharey=True, squeeze=False)
+    axes = axes[0]
+    for ax, l0 in zip(axes, l0s, strict=False):
+        sub = [s for s in summary if s["l0_mm"] == l0]
+        both = [s for s in sub if s["relaxation"] == "either"]
+        for mode, off in (("per-step", 0.97), ("scaled", 1.03)):
+            pts = sorted(both + [s for s in sub if s["relaxation"] == mode], key=lambda s: s["dt_s"])
+            dt = np.array([s["dt_s"] for s in pts])
+            ax.errorbar(dt * np.where([s["relaxation"] == "either" for s in pts], 1.0, off),
+                        [s["mean_m_s"] for s in pts], yerr=[s["std_m_s"] for s in pts], capsize=3,
+                        ls="-", lw=1, label=f"relaxation {mode}", **DTC_STYLE[mode])
+            for s in pts:
+                if s["detached_max"] > 0 and s["relaxation"] == mode:
+                    ax.annotate(f"{s['detached_max']}", (s["dt_s"] * off, s["mean_m_s"]), fontsize=6,
+                                xytext=(3, -9), textcoords="offset points", color=DTC_STYLE[mode]["color"])
+        e = [s for s in both]
+        ax.plot([s["dt_s"] for s in e], [s["mean_m_s"] for s in e], ls="none", **DTC_STYLE["either"])
+        ax.axvline(float(ds.attrs.get("reference_dt_s", np.nan)), color="0.6", ls=":", lw=1)
+        ax.set_xscale("log")
+        decimal_log_ticks(ax, "x")
+        ax.set_xlabel("time step dt [s]")
+        ax.set_title(f"l0 = {l0:g} mm, k = {sub[0]['k']:g}, {len(sub[0]['velocities_m_s'])} starts")
+    axes[0].set_ylabel("terminal velocity [m/s] (mean ± std over starts)")
+    axes[0].legend(fontsize=6, title="numbers: most detached", title_fontsize=6)
+    fig.suptitle("Terminal velocity against the time step (dotted: the reference step of the "
+                 "scaled relaxation)")
+    fig.tight_layout()
+    _footer(fig, ds)
+    _save(fig, stem)
+
+
 DIM_STYLE = {2: dict(marker="o", color="tab:blue"), 3: dict(marker="^", color="tab:green")}
 
 
@@ -625,6 +669,8 @@ FIGURES = {
     "fig8_reference": Figure(fig8, ("flow_stats", "reference_flow"), "Flow", "flow against the reference",
                              needs="flow", target="reference_flow"),
     "fig_speed_error": Figure(fig_speed_error, ("speed_error",), "Speed against error", target="speed_error"),
+    "fig_dt_convergence": Figure(fig_dt_convergence, ("dt_convergence",), "Speed against error",
+                                 "time step", target="dt_convergence"),
 }
 
 

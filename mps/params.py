@@ -183,6 +183,13 @@ def effective_relaxation(num: Numerics) -> float:
     return num.relaxation
 
 
+def capillary_limit_s(l0_m, physics=Physics()):
+    """CAPILLARY_SAFETY times Brackbill's sqrt(rho l0^3 / (2 pi sigma)) (stability_limits);
+    plain arithmetic, so a Snakefile can ask it without loading the solver."""
+    return CAPILLARY_SAFETY * math.sqrt(
+        physics.rho_kg_m3 * l0_m ** 3 / (2.0 * math.pi * max(physics.sigma_n_m, 1e-300)))
+
+
 def stability_limits(p: Params, z_max: float) -> dict:
     """Time-step limits (s) for the explicit parts of the step.
 
@@ -197,10 +204,8 @@ def stability_limits(p: Params, z_max: float) -> dict:
     from . import kernels
     ph = p.physics
     d = derive(p)
-    l0 = p.l0_m
     out = {
-        "capillary": CAPILLARY_SAFETY * math.sqrt(
-            ph.rho_kg_m3 * l0 ** 3 / (2.0 * math.pi * max(ph.sigma_n_m, 1e-300))),
+        "capillary": capillary_limit_s(p.l0_m, ph),
         "viscous": d.lambda0_m2 / (4.0 * kernels.check_dim(p.dim) * ph.nu_m2_s),
     }
     gamma = d.friction_per_z_1_s * z_max

@@ -266,6 +266,16 @@ CONTEXT["dims_compare"] = {
     "fit_n": ("1", "points in the mode's fit"),
 }
 
+CONTEXT["dt_convergence"] = {
+    "dt_s": ("s", "time step"),
+    "relaxation": (NONE, "Poisson relaxation below the reference step: per-step (the paper's "
+                         "factor at every dt), scaled ((dt / reference step)^2), either (dt at or "
+                         "above the reference step: the two are one run)"),
+    "start": ("1", "start of the run: 0 the exact Table 2 layout, 1.. displaced (seed = start)"),
+    "relaxation_effective": ("1", "the factor on the Poisson source term the run used "
+                                  "(params.effective_relaxation)"),
+}
+
 CONTEXT["stability"] = {
     "case": (NONE, "case of the stability suite"),
     "name": (NONE, "what the case tries"),

@@ -64,40 +64,64 @@ def test_small_step_droplet_stays_whole_and_matches_the_table1_step():
     assert abs(u_per_step - u_table1) > 2 * abs(u_scaled - u_table1)
 
 
-def test_dt_convergence_tool_plans_summarises_and_refuses(capsys):
+def test_dt_convergence_plans_summarises_and_refuses(capsys):
+    from mps.study import dt_convergence as D
     from mps.tools import dt_convergence as T
-    runs = T.plan([1e-4, 5e-5, 2.5e-5], ["per-step", "scaled"], 2)
-    # at and above the reference step the modes are one run: made once
-    assert [(dt, m) for dt, m, s in runs if s == 0] == [(1e-4, "per-step"), (5e-5, "per-step"),
+    runs = D.plan([1e-4, 5e-5, 2.5e-5], ["per-step", "scaled"], 2)
+    # at and above the reference step the two relaxations are one run: made once
+    assert [(dt, m) for dt, m, s in runs if s == 0] == [(1e-4, "either"), (5e-5, "either"),
                                                         (2.5e-5, "per-step"), (2.5e-5, "scaled")]
-    rows = [dict(dt_s=2.5e-5, mode="scaled", start=s, relaxation_effective=0.05,
-                 terminal_velocity_m_s=u, detached_max=d, contact_fraction=0.5, status="ok")
-            for s, u, d in ((0, 0.46, 0), (1, 0.48, 3))]
-    (s,) = T.summarise(rows)
+    assert D.relaxation_reference("either", 5e-5) == 0.0 == D.relaxation_reference("per-step", 5e-5)
+    assert D.stable_dts(2.127, [1e-2, 1e-4, 5e-5]) == [1e-4, 5e-5]   # 2.3e-3 s capillary limit
+    assert D.stable_dts(0.2, [1e-4, 5e-5]) == [5e-5]   # 6.6e-5 s
+    rows = [dict(l0_mm=0.5, k=17.6, dt_s=2.5e-5, relaxation="scaled", start=s, relaxation_effective=0.05,
+                 terminal_velocity=u, n_detached_max=d, contact_fraction_terminal=0.5, status="ok")
+            for s, u, d in ((1, 0.48, 3), (0, 0.46, 0))]
+    (s,) = D.summarise(rows)
     assert s["mean_m_s"] == pytest.approx(0.47) and s["std_m_s"] == pytest.approx(0.02 / 2 ** 0.5)
-    assert s["detached_max"] == 3 and s["velocities_m_s"] == [0.46, 0.48]
+    assert s["detached_max"] == 3 and s["velocities_m_s"] == [0.46, 0.48]   # by start
+    assert "| 2.5e-05 | scaled | 0.05 | 0.4600 / 0.4800 | 0.4700 ± 0.0141 | 3 | 0.50 |" in D.markdown([s])
     for bad in (["--dt", "0,5e-5"], ["--modes", "fixed"], ["--starts", "0"], ["--perturb", "0.5"],
                 ["--dt", "1e-2"]):   # the last past the capillary limit at l0 = 2.127 mm (2.3e-3 s)
         with pytest.raises(SystemExit):
             T.main(["--l0", "2.127", "--k", "60"] + bad)
         assert "error" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        T.main(["--dt", "5e-5"])   # no --l0 / --k and no --table
+    assert "--l0 and --k are required" in capsys.readouterr().err
 
 
-def test_dt_convergence_tool_runs(capsys):
-    """Two particles (l0 = 3.008 mm): all free surface, no Poisson system, so the relaxation changes nothing
-    and both modes give the same velocity at the small step."""
+def test_dt_convergence_runs_table_and_tool(capsys, tmp_path):
+    """Two particles (l0 = 3.008 mm): all free surface, no Poisson system, so the relaxation
+    changes nothing and both ways give the same velocity at the small step; the table of the
+    runs summarised by the tool is the tool's own summary."""
     import json
 
+    import xarray as xr
+
+    from mps.study import dt_convergence as D
     from mps.tools import dt_convergence as T
     assert T.main(["--l0", "3.008", "--k", "122", "--dt", "5e-5,2.5e-5", "--starts", "1",
                    "--t-end", "0.1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    rows = {(r["dt_s"], r["mode"]): r for r in out["runs"]}
-    assert set(rows) == {(5e-5, "per-step"), (2.5e-5, "scaled"), (2.5e-5, "per-step")}
+    rows = {(r["dt_s"], r["relaxation"]): r for r in out["runs"]}
+    assert set(rows) == {(5e-5, "either"), (2.5e-5, "scaled"), (2.5e-5, "per-step")}
     assert rows[(2.5e-5, "scaled")]["relaxation_effective"] == pytest.approx(0.05)
     assert rows[(2.5e-5, "per-step")]["relaxation_effective"] == 0.2
-    assert (rows[(2.5e-5, "scaled")]["terminal_velocity_m_s"]
-            == rows[(2.5e-5, "per-step")]["terminal_velocity_m_s"])
+    assert rows[(2.5e-5, "scaled")]["terminal_velocity"] == rows[(2.5e-5, "per-step")]["terminal_velocity"]
+    runs = [D.run(3.008, 122, dt, m, s, 0.02, 0.1) for dt, m, s in D.plan([5e-5, 2.5e-5], D.MODES, 1)]
+    table = D.dt_convergence_table(runs, {"dt_convergence": {"reference_dt_s": 5e-5}})
+    assert table.sizes["run"] == 3 and table.terminal_velocity.attrs["units"] == "m s-1"
+    assert list(table.relaxation.values) == ["either", "per-step", "scaled"]   # dt large to small
+    nc = tmp_path / "dt_convergence.nc"
+    table.to_netcdf(nc)
+    with xr.open_dataset(nc) as back:
+        assert D.summarise(D.table_rows(back.load())) == out["summary"]
+    assert T.main(["--table", str(nc)]) == 0
+    assert "| 2.5e-05 | scaled | 0.05 |" in capsys.readouterr().out
+    from mps import figures
+    figures.make("fig_dt_convergence", {"dt_convergence": str(nc)}, tmp_path / "fig")
+    assert (tmp_path / "fig.png").stat().st_size > 0 and (tmp_path / "fig.pdf").exists()
 
 
 def test_reference_step_past_the_capillary_limit_refused():

@@ -510,3 +510,21 @@ def test_search_reports_not_bracketed(monkeypatch):
     ds = study.run_search(study.SearchCase(0.8), log=None)
     assert ds.attrs["search_status"] == "not_bracketed" and np.isnan(float(ds.k_opt))
     assert study.best_k(ds) > 0
+
+
+def test_dt_convergence_target_leaves_out_unstable_steps(tmp_path):
+    """snakemake dt_convergence: a run per (l0, dt, relaxation, start), one per start at and
+    above the reference step, none past an l0's capillary limit (0.2 mm: 6.6e-5 s)."""
+    cfg = load_config(QUICK)
+    cfg["results_dir"] = str(tmp_path / "res")
+    cfg["dt_convergence"] = {"cases": [{"l0_mm": 2.127, "k": 60.0}, {"l0_mm": 0.2, "k": 14.2}],
+                             "dt_s": [1e-4, 5e-5, 2.5e-5], "starts": 2}
+    path = tmp_path / "dtc.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    rc, out = snakemake(tmp_path, "-n", "dt_convergence", "--configfile", str(path))
+    assert rc == 0, out[-2000:]
+    counts = job_counts(out)
+    # 2.127 mm: 1e-4 and 5e-5 one run a start (2 + 2), 2.5e-5 both ways (4); 0.2 mm: 5e-5 (2), 2.5e-5 (4)
+    assert counts["dt_convergence_run"] == 14
+    assert counts["table_dt_convergence"] == 1 and counts["figure"] == 1
+    assert "relaxation=scaled/start=1.nc" in out and "l0_mm=0.200/k=14.200/dt_s=1.00e-04" not in out

@@ -112,6 +112,8 @@ RUN_FILES = {
     "size_search_cache": "size_k/search/diameter_mm={d}/l0_mm={l0}/runs",
     "size_check": "size_k/check/k_model={model}/diameter_mm={d}/l0_mm={l0}/seed={seed}.nc",
     "size_flow": "size_k/flow/l0_mm={l0}/inflow_mm2_s={q}/seed={seed}.nc",
+    # the terminal velocity against dt (mps.study.dt_convergence)
+    "dt_convergence": "dt_convergence/l0_mm={l0}/k={k}/dt_s={dt}/relaxation={relax}/start={seed}.nc",
 }
 WILDCARD_PATTERNS = {
     "l0": r"\d+\.\d{3}",
@@ -123,6 +125,7 @@ WILDCARD_PATTERNS = {
     "dt": r"\d\.\d{2}e-\d{2}",
     "d": r"\d+(\.\d{1,3})?",
     "model": "constant|size",
+    "relax": "per-step|scaled|either",
 }
 
 

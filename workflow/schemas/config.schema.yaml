@@ -236,5 +236,25 @@ properties:
       dt_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: []}
       dt_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
     additionalProperties: false
+  dt_convergence:
+    type: object
+    default: {}
+    description: "the terminal velocity against dt from several starts, the Poisson relaxation per step and scaled below reference_dt_s (snakemake dt_convergence; README 'Time step'); a dt past an l0's stability limits is left out"
+    properties:
+      cases:
+        type: array
+        default: []
+        items:
+          type: object
+          properties:
+            l0_mm: {$ref: "#/$defs/l0"}
+            k: {type: number, minimum: 0}
+          required: [l0_mm, k]
+          additionalProperties: false
+      dt_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
+      starts: {type: integer, minimum: 1, default: 4}
+      perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
+      reference_dt_s: {$ref: "#/$defs/positive", default: 5.0e-5}
+    additionalProperties: false
 required: [angle_k, optimal_k]
 additionalProperties: false

@@ -54,5 +54,10 @@ with study.log_to(sm.log[0]):
         ds = study.dims_compare_table(opt2, fits2, opt3, fits3, config)
         write(ds, name)
         log.info(ds[["k_opt", "theory_ratio"]].to_dataframe())
+    elif name == "dt_convergence":
+        from mps.study.dt_convergence import dt_convergence_table
+        ds = dt_convergence_table(load(sm.input), config)
+        write(ds, name)
+        log.info(ds[["l0_mm", "dt_s", "relaxation", "start", "terminal_velocity"]].to_dataframe())
     else:
         raise ValueError(f"unknown table {name}")

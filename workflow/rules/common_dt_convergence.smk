@@ -1,0 +1,19 @@
+# Helpers of workflow/rules/dt_convergence.smk (the terminal velocity against dt).
+
+DTC = config["dt_convergence"]
+
+
+def dtc_runs():
+    """(l0, k, dt, relaxation, start) wildcards of every run: each case's stable dts."""
+    from mps.study import dt_convergence as D
+    out = []
+    for case in DTC["cases"]:
+        l0, k = float(case["l0_mm"]), float(case["k"])
+        for dt, mode, start in D.plan(D.stable_dts(l0, DTC["dt_s"]), D.MODES, DTC["starts"],
+                                      DTC["reference_dt_s"]):
+            out.append((study.l0_str(l0), study.k_str(k), study.dt_str(dt), mode, str(start)))
+    return out
+
+
+def dtc_file(l0, k, dt, relax, seed):
+    return run_file("dt_convergence", l0=l0, k=k, dt=dt, relax=relax, seed=seed)
