@@ -545,7 +545,8 @@ def build_parser():
                         "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles. On a shared "
                         "host the threaded runs vary most: read the pairs, and ask the host first "
                         "(python -m mps.tools.host_scaling)")
-    b.add_argument("--dt", type=float, default=5.0e-5, help="time step with --scaling (default 5e-5)")
+    b.add_argument("--dt", type=float, default=_NU.dt_s,
+                   help="time step with --scaling (default %(default)g)")
     b.add_argument("--steps", type=int, default=20,
                    help="timed steps per run with --scaling (default %(default)d)")
     b.add_argument("--dim", type=int, default=2,
@@ -585,7 +586,7 @@ def build_parser():
                     help="steps run before the timing starts, so that the droplet has its "
                          "sliding shape (default %(default)d)")
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")
-    pr.add_argument("--dt", type=float, default=None, help="time step in s (default 5e-5)")
+    pr.add_argument("--dt", type=float, default=None, help=f"time step in s (default {_NU.dt_s:g})")
     _add_threads(pr)
     pr.add_argument("--size-k-overhead", action="store_true",
                     help="time the droplet with the constant k and with the size-aware k (a map "
