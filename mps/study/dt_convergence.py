@@ -46,13 +46,13 @@ def stable_dts(l0_mm, dts):
 
 def run(l0_mm, k, dt_s, mode, start, perturb_l0=0.02, t_end_s=P.T_END_S,
         reference_dt_s=P.TABLE1_DT_S, sample_dt_s=P.SAMPLE_DT_S,
-        terminal_window_s=P.TERMINAL_WINDOW_S, numerics=None):
+        terminal_window_s=P.TERMINAL_WINDOW_S, numerics=None, dim=2):
     """One droplet of the study: the run_droplet Dataset, with its relaxation and start."""
     from ..api import run_droplet
     num = dict(numerics or {}, relaxation_reference_dt_s=relaxation_reference(mode, reference_dt_s))
     ds = run_droplet(l0_mm, k, t_end_s=t_end_s, dt_s=dt_s, sample_dt_s=sample_dt_s,
                      terminal_window_s=terminal_window_s,
-                     perturb_l0=perturb_l0 if start else 0.0, seed=int(start), **num)
+                     perturb_l0=perturb_l0 if start else 0.0, seed=int(start), dim=dim, **num)
     ds.attrs.update({"relaxation_mode": mode, "start": int(start),
                      "reference_dt_s": float(reference_dt_s)})
     return ds

@@ -15,7 +15,7 @@ with study.log_to(sm.log[0]):
     kw = study.run_kwargs(config)
     ds = D.run(float(w.l0), float(w.k), float(w.dt), w.relax, int(w.seed), perturb_l0=sec["perturb_l0"],
                t_end_s=kw["t_end_s"], reference_dt_s=sec["reference_dt_s"], sample_dt_s=kw["sample_dt_s"],
-               terminal_window_s=kw["terminal_window_s"], numerics=kw["numerics"])
+               terminal_window_s=kw["terminal_window_s"], numerics=kw["numerics"], dim=kw["dim"])
     write_netcdf(ds, sm.output[0])
     log.info(f"u = {float(ds.terminal_velocity):.4f} m/s, detached max {int(ds.n_detached_max)}, "
              f"factor {ds.attrs['param_relaxation_effective']:g}, status {ds.attrs['status']}, "
