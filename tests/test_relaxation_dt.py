@@ -82,7 +82,7 @@ def test_dt_convergence_plans_summarises_and_refuses(capsys):
     assert s["detached_max"] == 3 and s["velocities_m_s"] == [0.46, 0.48]   # by start
     assert "| 2.5e-05 | scaled | 0.05 | 0.4600 / 0.4800 | 0.4700 ± 0.0141 | 3 | 0.50 |" in D.markdown([s])
     for bad in (["--dt", "0,5e-5"], ["--modes", "fixed"], ["--starts", "0"], ["--perturb", "0.5"],
-                ["--dt", "1e-2"]):   # the last past the capillary limit at l0 = 2.127 mm (2.3e-3 s)
+                ["--dim", "4"], ["--dt", "1e-2"]):   # the last past the 2.3e-3 s capillary limit at 2.127 mm
         with pytest.raises(SystemExit):
             T.main(["--l0", "2.127", "--k", "60"] + bad)
         assert "error" in capsys.readouterr().err

@@ -3,7 +3,7 @@ Poisson source's relaxation per step or scaled below a reference step.
 
     python -m mps.tools.dt_convergence --l0 0.5 --k 17.611 [--dt 5e-5,2.5e-5,1e-5]
         [--starts 4] [--perturb 0.02] [--t-end 2] [--modes per-step,scaled]
-        [--reference-dt 5e-5] [--jobs 2] [--json]
+        [--reference-dt 5e-5] [--dim 2] [--jobs 2] [--json]
     python -m mps.tools.dt_convergence --table results/tables/dt_convergence.nc
 
 The runs are mps.study.dt_convergence's (the Snakemake target `dt_convergence` makes the
@@ -25,8 +25,8 @@ from .. import params as P
 from ..study import dt_convergence as D
 
 
-def _one(l0, k, dt, mode, start, perturb, t_end, reference_dt):
-    return D.row(D.run(l0, k, dt, mode, start, perturb, t_end, reference_dt))
+def _one(l0, k, dt, mode, start, perturb, t_end, reference_dt, dim):
+    return D.row(D.run(l0, k, dt, mode, start, perturb, t_end, reference_dt, dim=dim))
 
 
 def main(argv=None):
@@ -44,6 +44,7 @@ def main(argv=None):
     ap.add_argument("--reference-dt", type=float, default=P.TABLE1_DT_S, help="the scaled "
                     "mode's reference step in s (default Table 1's 5e-5; at most the l0's "
                     "capillary limit, so below l0 = 0.166 mm give a smaller one)")
+    ap.add_argument("--dim", type=int, default=2, help="2 (default) or 3 (a sphere on the plane)")
     ap.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
     ap.add_argument("--table", default=None, metavar="FILE",
                     help="summarise this dt_convergence table instead of running")
@@ -76,15 +77,15 @@ def main(argv=None):
     try:   # every parameter checked before any run
         from ..api import make_params
         for dt, mode, _s in runs:
-            P.validate(make_params(a.l0, a.k, dt_s=dt, relaxation_reference_dt_s=D.relaxation_reference(
-                mode, a.reference_dt)))
+            P.validate(make_params(a.l0, a.k, dt_s=dt, dim=a.dim,
+                                   relaxation_reference_dt_s=D.relaxation_reference(mode, a.reference_dt)))
         if not 0.0 <= a.perturb <= 0.3:
             raise P.ParameterError(f"perturb = {a.perturb!r} l0 is outside its valid range [0, 0.3] l0")
         if not a.t_end > 0:
             raise P.ParameterError(f"t_end = {a.t_end!r} s is outside its valid range (0, inf) s")
     except P.ParameterError as e:
         ap.error(str(e))
-    args = (a.perturb, a.t_end, a.reference_dt)
+    args = (a.perturb, a.t_end, a.reference_dt, a.dim)
     if a.jobs > 1:
         from joblib import Parallel, delayed
         rows = Parallel(n_jobs=a.jobs)(delayed(_one)(a.l0, a.k, dt, m, s, *args) for dt, m, s in runs)
