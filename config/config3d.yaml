@@ -36,6 +36,13 @@ optimal_k:
 shapes:
   l0_mm: []
 
+# the terminal velocity against dt (snakemake ... --configfile config/config3d.yaml
+# dt_convergence; README "Time step"): 1.0 mm (58 particles) at its 3D optimal k
+dt_convergence:
+  cases:
+    - {l0_mm: 1.000, k: 12.995}
+  dt_s: [5.0e-5, 2.5e-5, 1.0e-5]
+
 flow:
   cases: []
   hard_cases: []
