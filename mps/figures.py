@@ -425,8 +425,7 @@ def fig8(tables, stem, l0s=None):
     if labels[0]:
         ax.legend(**({} if ref is None else {"fontsize": 6, "loc": "lower center", "ncol": 2}))
     else:   # a config whose flow cases give no l0 two inflows: say so rather than draw nothing
-        ax.text(0.5, 0.5, "no l0 with two or more inflows among the flow cases", ha="center",
-                va="center", transform=ax.transAxes, fontsize=8)
+        _centre_note(ax, "no l0 with two or more inflows among the flow cases", fontsize=8)
     _footer(fig, fl)
     _save(fig, stem)
 
@@ -459,11 +458,17 @@ def fig_drift(tables, stem):
 SE_KINDS = {"opt": ("o", "optimal k"), "theory": ("s", "eq. 18 k"), "refk": ("*", "reference k")}
 
 
+def _centre_note(ax, text, fontsize=7):
+    """A panel with nothing to draw says why, in its middle."""
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=fontsize,
+            wrap=True)
+
+
 def _no_pairs(ax, text):
     """A speed-against-error panel with nothing to compare (its log axes would be empty):
     linear axes, no ticks, the reason in the middle."""
     ax.set(xscale="linear", yscale="linear", xticks=[], yticks=[])
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=7, wrap=True)
+    _centre_note(ax, text)
 
 
 def _se_droplets(ax, ds):
@@ -580,8 +585,8 @@ def fig_dt_convergence(tables, stem):
                 if s["detached_max"] > 0 and s["relaxation"] == mode:
                     ax.annotate(f"{s['detached_max']}", (s["dt_s"] * off, s["mean_m_s"]), fontsize=6,
                                 xytext=(3, -9), textcoords="offset points", color=DTC_STYLE[mode]["color"])
-        e = [s for s in both]
-        ax.plot([s["dt_s"] for s in e], [s["mean_m_s"] for s in e], ls="none", **DTC_STYLE["either"])
+        ax.plot([s["dt_s"] for s in both], [s["mean_m_s"] for s in both], ls="none",
+                **DTC_STYLE["either"])
         ax.axvline(float(ds.attrs.get("reference_dt_s", np.nan)), color="0.6", ls=":", lw=1)
         ax.set_xscale("log")
         decimal_log_ticks(ax, "x")

@@ -76,7 +76,7 @@ def main(argv=None):
     runs = D.plan(dts, modes, a.starts, a.reference_dt)
     try:   # every parameter checked before any run
         from ..api import make_params
-        for dt, mode, _s in runs:
+        for dt, mode in {(dt, mode) for dt, mode, _s in runs}:   # once per (dt, mode), not per start
             P.validate(make_params(a.l0, a.k, dt_s=dt, dim=a.dim,
                                    relaxation_reference_dt_s=D.relaxation_reference(mode, a.reference_dt)))
         if not 0.0 <= a.perturb <= 0.3:
