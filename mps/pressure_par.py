@@ -11,14 +11,15 @@ which no two threads can share within one connected body. Different
 bodies are independent blocks of the matrix, so each body's sweeps run on
 one thread, in the serial order: same numbers. The system is renumbered
 part by part (build_pieces) so that every sweep runs over a range of
-consecutive rows. A body of split_min rows or more is cut at its middle
-row (list order: strips across the slope) into A and B; the rows of B
-coupled to A form a separator S, numbered after both. A and B minus S do
-not touch, so two threads sweep them at once, and S follows them going
-down and precedes them going up: this is SSOR on the renumbered matrix (a
-nested-dissection order with one separator), and its iterations stay
-within a few per cent of the serial order's (45.1 against 44.4 on the 10^4
-droplet; block Jacobi between two strips, the previous form, took 55.4).
+consecutive rows. A body of split_min rows or more is cut (list order:
+strips across the slope) into A and B; the rows of B coupled to A form a
+separator S, numbered after both. A and B minus S do not touch, so two
+threads sweep them at once, and S follows them going down and precedes
+them going up: this is SSOR on the renumbered matrix (a nested-dissection
+order with one separator), and its iterations stay within a few per cent
+of the serial order's (45.1 against 44.4 on the 10^4 droplet; block Jacobi
+between two strips, an earlier form, took 55.4). The cut gives A as many
+rows as B minus S, not half the body: S is swept by one thread alone.
 The iteration, its stopping test (the same relative tolerance on the
 preconditioned residual) and the matrix are unchanged; only the row order
 of such a body's preconditioner differs, so its pressure agrees with the
@@ -248,10 +249,10 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
 
     parent is the union-find of the step's anchor check (pressure.classify*),
     whose roots are the bodies. A body of fewer than split_min rows is one
-    part. A larger body is cut at its middle row (list order, i.e. strips
-    across the slope) into A and B; the rows of B coupled to A are its
+    part. A larger body is cut (list order, i.e. strips across the slope)
+    into A, its first rows, and B; the rows of B coupled to A are its
     separator S, and the body's parts are A, B \\ S (no coupling between the
-    two) and S. Rows are renumbered part by part, keeping their order within
+    two) and S; the cut makes A as large as B \\ S (below). Rows are renumbered part by part, keeping their order within
     a part (perm: old row of each new row, new_of its inverse): first every
     body's A, B \\ S or whole body, body by body (the main parts), then the
     separators. In that order the matrix's upper triangle is (n_start,
@@ -301,99 +302,182 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
         if comp_size[c] >= split_min:
             s_of[c] = sp
             sp += 1
+    # Each row's place in its body (idx_in_body, in row order); the rows of split bodies
+    # (split_rows), and of the first halves of them (a_rows), each cut into n_chunks runs of
+    # consecutive ones: the passes over their entries run a chunk a thread (in 3D such a
+    # body has ~50 upper entries a row; five serial passes over them took 2.6 ms a solve at
+    # 7,238 particles, 0.55 of the serial pcg there). The chunks change no number: every
+    # array is written as one pass over the rows in order writes it, whatever the number of
+    # chunks (tests/test_threads.py).
+    idx_in_body = np.empty(n_rows, np.int64)
+    split_rows = np.empty(n_rows, np.int64)
+    a_rows = np.empty(n_rows, np.int64)
+    n_split_rows = 0
+    n_a_rows = 0
     for c in range(n_comp):
         lab[c] = 0  # reused: rows of body c seen so far
     for k in range(n_rows):
         c = comp_of[k]
         size = comp_size[c]
-        local = 0
+        idx_in_body[k] = lab[c]
         if size >= split_min:
-            local = 2 * lab[c] // size  # 0: A, 1: B
+            split_rows[n_split_rows] = k
+            n_split_rows += 1
+            if 2 * lab[c] < size:
+                a_rows[n_a_rows] = k
+                n_a_rows += 1
         lab[c] += 1
-        piece_of[k] = comp_seen[c] + local
-    # S: the rows of B that a row of A couples to (A's rows come first: the entry is A's)
+    n_chunks = max(1, min(n_tasks_target, n_split_rows))
+    # The cut. B's rows coupled to A make the separator S, swept by one thread after A and
+    # B \ S have been swept side by side; so A is cut to as many rows as B \ S, not to half
+    # the body (a sphere's S in 3D is a fifth of its rows: at the middle row the thread of A
+    # would sweep 0.5 of the rows while the other sweeps 0.3). first[j]: the first row of the
+    # body's first half coupled to row j (its place in the body), found a chunk a thread, so
+    # that the size of S is known for any cut within that half: S(cut) is the rows j >= cut
+    # with first[j] < cut. Two corrections from the middle, cut = (size - |S(cut)| + 1) // 2.
+    big = np.int64(1) << 62
+    work = np.empty((n_chunks, n_rows + 1), np.int64)  # first touches here; cross counts below
+    for ch in prange(n_chunks):
+        for q in range(n_split_rows):
+            work[ch, split_rows[q]] = big
+        q_lo, q_hi = strip_bounds(n_a_rows, n_chunks, ch)
+        for q in range(q_lo, q_hi):
+            k = a_rows[q]
+            ik = idx_in_body[k]
+            for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):  # unsigned: no
+                j = np.uint64(u_col[a])  # wraparound test (README "Speed")
+                if work[ch, j] == big:  # rows come in order: the first touch is the least
+                    work[ch, j] = ik
+    first = np.empty(n_rows, np.int64)
+    for q in prange(n_split_rows):
+        k = split_rows[q]
+        f = big
+        for ch in range(n_chunks):
+            f = min(f, work[ch, k])
+        first[k] = f
+    cut = np.empty(n_comp, np.int64)
+    n_sep = np.zeros(n_comp, np.int64)
+    for c in range(n_comp):
+        cut[c] = (comp_size[c] + 1) // 2
+    for _ in range(2):
+        for c in range(n_comp):
+            n_sep[c] = 0
+        for q in range(n_split_rows):
+            k = split_rows[q]
+            c = comp_of[k]
+            if idx_in_body[k] >= cut[c] and first[k] < cut[c]:
+                n_sep[c] += 1
+        for c in range(n_comp):
+            if comp_size[c] >= split_min:
+                cut[c] = max(np.int64(1), (comp_size[c] - n_sep[c] + 1) // 2)
     for k in range(n_rows):
         c = comp_of[k]
-        if comp_size[c] >= split_min and piece_of[k] == comp_seen[c]:
-            for a in range(u_start[k], u_start[k + 1]):
-                j = u_col[a]
-                if piece_of[j] == comp_seen[c] + 1:
-                    piece_of[j] = -1 - s_of[c]  # marked: (a row of A may meet j again)
-    for k in range(n_rows):
-        if piece_of[k] < 0:
-            piece_of[k] = -1 - piece_of[k]
+        if comp_size[c] < split_min:
+            piece_of[k] = comp_seen[c]
+        elif idx_in_body[k] < cut[c]:
+            piece_of[k] = comp_seen[c]      # A
+        elif first[k] < cut[c]:
+            piece_of[k] = s_of[c]           # S
+        else:
+            piece_of[k] = comp_seen[c] + 1  # B \ S
     counting_sort(piece_of, n_rows, n_parts, pstart, comp_seen, perm)  # comp_seen: scratch
     for m in range(n_rows):
         new_of[perm[m]] = m
-    # the renumbered upper triangle: per new row, entries in its part, then to a separator.
-    # A row's entries in its part are its own (in order) and are counted and copied on
-    # threads; the few across a cut (a main row and its separator's) on this thread.
-    for m in prange(n_rows + 1):
-        cnt[m] = 0    # count to a separator (main rows)
+    # The renumbered upper triangle: per new row, entries in its part (n_mid of them), then
+    # those to a separator. A whole body's rows keep their entries (a row a thread). In a
+    # split body an entry across the cut (a main row and its separator's) belongs to the
+    # main row, which for a separator row's entry is another row: counted a chunk a thread
+    # into the chunk's own row of cross_cnt, so that a row's cross entries from chunk ch
+    # follow those from the chunks before it, the order of one pass over the rows.
     for k in prange(n_rows):
-        mk = new_of[k]
         if comp_size[comp_of[k]] < split_min:
-            n_mid[mk] = u_start[k + 1] - u_start[k]
-        else:
-            c = 0
-            for a in range(u_start[k], u_start[k + 1]):
-                c += piece_of[k] == piece_of[u_col[a]]
-            n_mid[mk] = c
+            n_mid[new_of[k]] = u_start[k + 1] - u_start[k]
     n_mid[n_rows] = 0
-    for k in range(n_rows):
-        if comp_size[comp_of[k]] >= split_min:
+    cross_cnt = work
+    cross_cnt[:, :] = 0
+    for ch in prange(n_chunks):
+        q_lo, q_hi = strip_bounds(n_split_rows, n_chunks, ch)
+        for q in range(q_lo, q_hi):
+            k = split_rows[q]
             mk = new_of[k]
-            for a in range(u_start[k], u_start[k + 1]):
-                if piece_of[k] != piece_of[u_col[a]]:  # the entry is the main row's
-                    cnt[min(mk, new_of[u_col[a]])] += 1
+            pk = piece_of[k]
+            c_in = 0
+            for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
+                j = np.uint64(u_col[a])
+                if pk == piece_of[j]:
+                    c_in += 1
+                else:  # the entry is the main row's
+                    cross_cnt[ch, min(mk, new_of[j])] += 1
+            n_mid[mk] = c_in
     n_start[0] = 0
     for m in range(n_rows):
-        n_start[m + 1] = n_start[m] + n_mid[m] + cnt[m]
-        cnt[m] = n_start[m + 1] - cnt[m]  # fill cursor of the cross entries
+        c_m = 0
+        for ch in range(n_chunks):
+            c_m += cross_cnt[ch, m]
+        n_start[m + 1] = n_start[m] + n_mid[m] + c_m
+        b = n_start[m + 1] - c_m  # fill cursor of the cross entries, chunk by chunk
+        for ch in range(n_chunks):
+            c_ch = cross_cnt[ch, m]
+            cross_cnt[ch, m] = b
+            b += c_ch
     for k in prange(n_rows):
-        mk = new_of[k]
-        b = n_start[mk]
         if comp_size[comp_of[k]] < split_min:
+            mk = new_of[k]
+            b = n_start[mk]
             for a in range(u_start[k], u_start[k + 1]):
                 n_col[b] = new_of[u_col[a]]
                 n_val[b] = u_val[a]
                 b += 1
-        else:
-            for a in range(u_start[k], u_start[k + 1]):
-                if piece_of[k] == piece_of[u_col[a]]:
-                    n_col[b] = new_of[u_col[a]]
+            n_mid[mk] = b
+    for ch in prange(n_chunks):
+        q_lo, q_hi = strip_bounds(n_split_rows, n_chunks, ch)
+        for q in range(q_lo, q_hi):
+            k = split_rows[q]
+            mk = new_of[k]
+            pk = piece_of[k]
+            b = n_start[mk]
+            for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
+                j = np.uint64(u_col[a])
+                mj = new_of[j]
+                if pk == piece_of[j]:
+                    n_col[b] = mj
                     n_val[b] = u_val[a]
                     b += 1
-        n_mid[mk] = b
-    for k in range(n_rows):
-        if comp_size[comp_of[k]] >= split_min:
-            mk = new_of[k]
-            for a in range(u_start[k], u_start[k + 1]):
-                if piece_of[k] != piece_of[u_col[a]]:
-                    mj = new_of[u_col[a]]
+                else:
                     lo = min(mk, mj)
-                    b = cnt[lo]
-                    n_col[b] = max(mk, mj)
-                    n_val[b] = u_val[a]
-                    cnt[lo] = b + 1
+                    e = cross_cnt[ch, lo]
+                    n_col[e] = max(mk, mj)
+                    n_val[e] = u_val[a]
+                    cross_cnt[ch, lo] = e + 1
+            n_mid[mk] = b
     # n_mid is now each row's end of the in-part entries (fill cursor); g: cross entries by
     # their separator row, in main-row order
-    for m in range(n_rows + 1):
-        g_start[m] = 0
-    for m in range(pstart[n_main]):
-        for a in range(n_mid[m], n_start[m + 1]):
-            g_start[n_col[a] + 1] += 1
-    for m in range(n_rows):
-        g_start[m + 1] += g_start[m]
-    for m in range(n_rows):
-        cnt[m] = g_start[m]
-    for m in range(pstart[n_main]):
-        for a in range(n_mid[m], n_start[m + 1]):
-            s = n_col[a]
-            b = cnt[s]
-            g_src[b] = m
-            g_val[b] = n_val[a]
-            cnt[s] = b + 1
+    # (main rows a chunk a thread, as above: chunk ch's entries of a separator row after
+    # those of the chunks before it, i.e. in main-row order)
+    n_main_rows = pstart[n_main]
+    cross_cnt[:, :] = 0
+    for ch in prange(n_chunks):
+        m_lo, m_hi = strip_bounds(n_main_rows, n_chunks, ch)
+        for m in range(m_lo, m_hi):
+            for a in range(np.uint64(n_mid[m]), np.uint64(n_start[m + 1])):
+                cross_cnt[ch, n_col[a]] += 1
+    g_start[0] = 0
+    for s in range(n_rows):
+        b = g_start[s]
+        for ch in range(n_chunks):
+            c_ch = cross_cnt[ch, s]
+            cross_cnt[ch, s] = b
+            b += c_ch
+        g_start[s + 1] = b
+    for ch in prange(n_chunks):
+        m_lo, m_hi = strip_bounds(n_main_rows, n_chunks, ch)
+        for m in range(m_lo, m_hi):
+            for a in range(np.uint64(n_mid[m]), np.uint64(n_start[m + 1])):
+                s = n_col[a]
+                b = cross_cnt[ch, s]
+                g_src[b] = m
+                g_val[b] = n_val[a]
+                cross_cnt[ch, s] = b + 1
     for p in range(n_parts):  # lab, reused: 1 for a part of a split body
         lab[p] = 0
     for k in range(n_rows):
@@ -533,6 +617,29 @@ def _part_upper_solve(lo, hi, n_start, n_col, n_val, inv_dt, v, out):
         out[m] = s * inv_dt[m]
 
 
+@njit(cache=True)
+def _part_sum(lo, hi, v):
+    """v[lo:hi] summed in order."""
+    s = 0.0
+    for m in range(lo, hi):
+        s += v[m]
+    return s
+
+
+@njit(cache=True)
+def _part_update(lo, hi, alpha, xh, pv, r, q, dtl, e2):
+    """x_hat += alpha p, r -= alpha q over the part; returns the sum of its r Dt r terms."""
+    s = 0.0
+    for m in range(lo, hi):
+        xh[m] += alpha * pv[m]
+        r0 = r[m] - alpha * q[m]
+        r[m] = r0
+        e = r0 * dtl[m] * r0
+        e2[m] = e
+        s += e
+    return s
+
+
 @njit(parallel=True, cache=True)
 def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, pstart, split_part,
             n_main, n_parts, task_start, task_part, n_tasks, n_start, n_mid, n_col, n_val, g_start,
@@ -542,6 +649,15 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
     are by old row; the vectors inside, and the dot products' terms, by new row; the
     terms are summed in old row order, as pcg sums them. split_part[p]: part p belongs
     to a split body (its sweep keeps y for the separator)."""
+    # With a body cut into parts (any_split) the numbers differ from pcg's anyway (another
+    # row order for that body's SSOR), so the dot products are summed part by part, each
+    # part's terms in its row order by the thread that made them, then the parts in order:
+    # still the same on any number of threads, and no serial pass over every row while the
+    # other threads wait (a wait past GOMP_SPINCOUNT puts them to sleep; woken, a thread
+    # swept its part 1.5 times slower, on the 10^4 droplet's system). With no cut body the
+    # sums are pcg's, in its row order: the serial numbers.
+    any_split = n_parts > n_main
+    part_sum = np.zeros(n_parts)
     dtl = cg[0]
     inv_dt = cg[1]
     kk = cg[2]
@@ -602,27 +718,44 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
                                    inv_dt, dtl, kk, r, pv, t, q)
                     _part_forward(pstart[p], pstart[p + 1], split_part[p] != 0, n_start, n_mid,
                                   n_col, n_val, inv_dt, pv, t, q, y, e1)
+                    if any_split:
+                        part_sum[p] = _part_sum(pstart[p], pstart[p + 1], e1)
             for p in range(n_main, n_parts):
                 _gather(pstart[p], pstart[p + 1], g_start, g_src, g_val, y, q)
                 _part_forward(pstart[p], pstart[p + 1], False, n_start, n_mid, n_col, n_val, inv_dt,
                               pv, t, q, y, e1)
-            pq = 0.0
-            for k in range(n_rows):
-                pq += e1[new_of[k]]
+                part_sum[p] = _part_sum(pstart[p], pstart[p + 1], e1)
+            if any_split:
+                pq = _part_sum(0, n_parts, part_sum)
+            else:
+                pq = 0.0
+                for k in range(n_rows):
+                    pq += e1[new_of[k]]
             alpha = rz / pq
-            for m in prange(n_rows):
-                xh[m] += alpha * pv[m]
-                r0 = r[m] - alpha * q[m]
-                r[m] = r0
-                e2[m] = r0 * dtl[m] * r0
-            rz0 = 0.0
-            rz1 = 0.0
-            for k in range(0, n_rows - 1, 2):
-                rz0 += e2[new_of[k]]
-                rz1 += e2[new_of[k + 1]]
-            if n_rows % 2:
-                rz0 += e2[new_of[n_rows - 1]]
-            rz_new = rz0 + rz1
+            if any_split:  # each part's rows by the thread that swept them, its sum by part
+                for task in prange(n_tasks):
+                    for a in range(task_start[task], task_start[task + 1]):
+                        p = task_part[a]
+                        part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q,
+                                                   dtl, e2)
+                for p in range(n_main, n_parts):
+                    part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q, dtl,
+                                               e2)
+                rz_new = _part_sum(0, n_parts, part_sum)
+            else:
+                for m in prange(n_rows):
+                    xh[m] += alpha * pv[m]
+                    r0 = r[m] - alpha * q[m]
+                    r[m] = r0
+                    e2[m] = r0 * dtl[m] * r0
+                rz0 = 0.0
+                rz1 = 0.0
+                for k in range(0, n_rows - 1, 2):
+                    rz0 += e2[new_of[k]]
+                    rz1 += e2[new_of[k + 1]]
+                if n_rows % 2:
+                    rz0 += e2[new_of[n_rows - 1]]
+                rz_new = rz0 + rz1
             if not np.isfinite(rz_new):
                 return -2
             if rz_new <= lim2:

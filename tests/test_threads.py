@@ -151,3 +151,57 @@ def test_bench_scaling_runs(capsys):
                  "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "serial" in out and "threaded_1" in out and "threaded_2" in out and "median" in out
+
+
+def _pieces(sim, n_rows, split_min, n_tasks):
+    """build_pieces on the droplet's system; returns (n_main, n_parts, n_tasks) and copies of
+    every array it writes that the CG reads (task lists aside: they follow n_tasks)."""
+    ws = sim.work
+    nbr, _, pidx, a_val, _ml = sim.lists
+    pw, pairs = make_par_work(sim.pos.shape[0], nbr.shape[0])
+    (n_col, g_src), (n_val, g_val) = pairs.pint[1:3], pairs.pfl
+    r = pressure_par.build_pieces(
+        n_rows, ws.particle_of, ws.parent, ws.a_start, pidx[0], a_val, split_min, n_tasks, pw.lab,
+        pw.comp_of, pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm, pw.new_of, pw.pstart,
+        pw.task_start, pw.task_part, pw.cnt, pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src,
+        g_val)
+    nnz, ng = pw.n_start[n_rows], pw.g_start[n_rows]
+    arrays = [pw.perm[:n_rows], pw.pstart[:r[1] + 1], pw.n_start[:n_rows + 1],
+              pw.n_mid[:n_rows + 1], n_col[:nnz], n_val[:nnz], pw.g_start[:n_rows + 1],
+              g_src[:ng], g_val[:ng], pw.lab[:r[1]]]
+    return r, [a.copy() for a in arrays]
+
+
+def test_pieces_cut_balanced_and_the_same_in_any_chunks():
+    """A split body's A has as many rows as B \\ S (the two swept side by side; S, swept
+    after them by one thread, is every row of B coupled to A and no other), the renumbered
+    matrix is P A P^T, and the arrays do not depend on how many chunks the passes run in."""
+    p = make_params(0.2, 14.208)
+    sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+    sim.advance(100)
+    ws = sim.work
+    n_rows = int(np.sum(ws.row_of[:sim.n] >= 0))
+    us, uc, a_val = ws.a_start, sim.lists[2][0], sim.lists[3]
+    nnz = us[n_rows]
+    rows = np.repeat(np.arange(n_rows), np.diff(us[:n_rows + 1]))
+    upper = sp.csr_matrix((a_val[:nnz], (rows, uc[:nnz])), shape=(n_rows, n_rows))
+    r1, a1 = _pieces(sim, n_rows, 50, 1)
+    for n_tasks in (2, 3, 7):
+        r, a = _pieces(sim, n_rows, 50, n_tasks)
+        assert r[:2] == r1[:2]
+        assert all(np.array_equal(x, y) for x, y in zip(a, a1))
+    assert r1[:2] == (2, 3)  # one body: A, B \ S, S
+    perm, pstart, n_start, _, n_col, n_val = a1[:6]
+    n_a, n_b, n_s = np.diff(pstart)
+    assert 0 < n_s < n_rows // 4
+    assert abs(int(n_a) - int(n_b)) <= max(2, n_rows // 50)  # balanced, not cut at the middle
+    new_rows = np.repeat(np.arange(n_rows), np.diff(n_start))
+    renumbered = sp.csr_matrix((n_val, (new_rows, n_col)), shape=(n_rows, n_rows))
+    assert np.all(n_col > new_rows)  # still an upper triangle
+    perm_m = sp.csr_matrix((np.ones(n_rows), (np.arange(n_rows), perm)), shape=(n_rows, n_rows))
+    full, full_new = upper + upper.T, renumbered + renumbered.T
+    assert abs(perm_m @ full @ perm_m.T - full_new).max() == 0
+    a_part, b_part, s_part = (slice(pstart[q], pstart[q + 1]) for q in range(3))
+    assert full_new[a_part, b_part].nnz == 0                     # A and B \ S do not touch
+    assert np.all(np.diff(full_new[s_part, a_part].indptr) > 0)   # every row of S touches A
+    assert np.all(np.sort(perm[a_part]) == np.arange(n_a))        # A: the body's first rows
