@@ -941,6 +941,17 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
             if ok:
                 _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
             return ok
+    if n_rows < split_min and _one_body(n_rows, particle_of, parent):
+        # one body, whole: pcg_par would sweep it on one thread in pcg's order, after a copy
+        # of the matrix part by part (0.3 ms a solve for the 3D sphere of 3,706 particles);
+        # pcg itself gives the same numbers
+        its = pcg(n_rows, u_start, u_col, u_val, system.a_diag, system.rhs, x, cfg.ssor_omega,
+                  cfg.cg_tol, cfg.cg_max_iter, system.cg)
+        if its == -2:
+            return False
+        _count_solve(cfg, its, counters)
+        _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
+        return True
     n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
                                             split_min, n_tasks_target, pw.lab, pw.comp_of,
                                             pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
@@ -956,6 +967,18 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
         return False
     _count_solve(cfg, its, counters)
     _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
+    return True
+
+
+@njit(cache=True)
+def _one_body(n_rows, particle_of, parent):
+    """Whether every row has one union-find root (the step's anchor check: one body)."""
+    if n_rows == 0:
+        return False
+    root = _find(parent, particle_of[0])
+    for k in range(1, n_rows):
+        if _find(parent, particle_of[k]) != root:
+            return False
     return True
 
 
