@@ -205,3 +205,16 @@ def test_pieces_cut_balanced_and_the_same_in_any_chunks():
     assert full_new[a_part, b_part].nnz == 0                     # A and B \ S do not touch
     assert np.all(np.diff(full_new[s_part, a_part].indptr) > 0)   # every row of S touches A
     assert np.all(np.sort(perm[a_part]) == np.arange(n_a))        # A: the body's first rows
+
+
+def test_threaded_cg_tool_runs():
+    """python -m mps.tools.threaded_cg (README "Threads"): runs, and refuses one thread."""
+    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    out = subprocess.run([sys.executable, "-m", "mps.tools.threaded_cg", "--l0", "0.5", "--dim", "2",
+                          "--repeats", "1"], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "serial / new_2" in out.stdout and "CG iterations" in out.stdout
+    one = subprocess.run([sys.executable, "-m", "mps.tools.threaded_cg", "--l0", "0.5", "--dim", "2"],
+                         env=dict(os.environ, NUMBA_NUM_THREADS="1"), capture_output=True,
+                         text=True, timeout=600)
+    assert one.returncode == 2 and "NUMBA_NUM_THREADS=2" in one.stderr
