@@ -252,8 +252,9 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
     part. A larger body is cut (list order, i.e. strips across the slope)
     into A, its first rows, and B; the rows of B coupled to A are its
     separator S, and the body's parts are A, B \\ S (no coupling between the
-    two) and S; the cut makes A as large as B \\ S (below). Rows are renumbered part by part, keeping their order within
-    a part (perm: old row of each new row, new_of its inverse): first every
+    two) and S; the cut makes A as large as B \\ S (below). Rows are
+    renumbered part by part, keeping their order within a part (perm: old
+    row of each new row, new_of its inverse): first every
     body's A, B \\ S or whole body, body by body (the main parts), then the
     separators. In that order the matrix's upper triangle is (n_start,
     n_col, n_val): a row's entries within its part first (in the old order,

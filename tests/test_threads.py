@@ -189,7 +189,7 @@ def test_pieces_cut_balanced_and_the_same_in_any_chunks():
     for n_tasks in (2, 3, 7):
         r, a = _pieces(sim, n_rows, 50, n_tasks)
         assert r[:2] == r1[:2]
-        assert all(np.array_equal(x, y) for x, y in zip(a, a1))
+        assert all(np.array_equal(x, y) for x, y in zip(a, a1, strict=True))
     assert r1[:2] == (2, 3)  # one body: A, B \ S, S
     perm, pstart, n_start, _, n_col, n_val = a1[:6]
     n_a, n_b, n_s = np.diff(pstart)
