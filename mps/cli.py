@@ -83,7 +83,8 @@ def _add_numerics(p):
 def _add_threads(g):
     g.add_argument("--threads", type=int, default=None, metavar="N",
                    help="threads of the step (default 1). Only runs of 3000 particles or more "
-                        "use them; give a large run 2 on this 2-core host (README 'Threads')")
+                        "(900 in 3D) use them; give a large run 2 on this 2-core host "
+                        "(README 'Threads')")
 
 
 def _add_run(p):

@@ -310,8 +310,12 @@ ALPHA_REFERENCE_DEG = Physics.angle_deg
 FLOW_LINE_MM = 500.0
 FLOW_SAMPLE_DT_S = 0.01
 FLOW_PORTS = 4
-# The threaded step pays from this many particles (README "Threads"; mps/simulation.py).
+# The threaded step pays from this many particles (README "Threads"; mps/simulation.py);
+# in 3D from fewer: a 3D particle has about four times the pairs (re = 3.1 l0 in a sphere),
+# which amortise the threaded step's fixed cost sooner (measured 2026-12-24: 2 threads /
+# serial 1.04 at 463 particles, 1.33 at 905, 1.31 at 2,145; 2D 0.82 at 1,071, 1.06 at 3,217).
 PAR_MIN_PARTICLES = 3000
+PAR_MIN_PARTICLES_3D = 900
 # A flow holds at most about Q / l0^2 x this many seconds of inflow alive (measured: the
 # 2 s reference at l0 = 0.2 mm, 500 mm^2/s held up to 16,450 particles, 1.3 s of inflow):
 # what the study's rules go by to give a flow job threads (mps.study.flow_threads).

@@ -46,11 +46,22 @@ _TABLE_CACHE = {}
 # has pressure_par.SPLIT_MIN_ROWS (= 3000) rows; a 1000-particle droplet's step
 # (about 1 ms on a quiet core) would gain nothing. Not larger than SPLIT_MIN_ROWS,
 # so the threaded step's numbers are the serial ones whenever no body is split.
-# The same in 3D (README "Three dimensions: threads"): there the threaded step on one
-# thread costs about 1.8 times the serial step, as in 2D, so 2 threads can at best
-# break even with serial at any size; no 3D size measured (463-7238 particles) made a
-# lower (or a separate) 3D threshold pay.
+# In 3D from PAR_MIN_PARTICLES_3D (= 900) on (README "Three dimensions: threads"): a 3D
+# particle has about four times the pairs, and since a cut body's CG was balanced
+# (2026-12-24) the threaded step on one thread costs about the serial step's time; 2
+# threads gave 1.33x at 905 particles, 1.04x at 463. A 3D body below 3000 rows is not
+# cut, so there too the threaded numbers are the serial ones.
 PAR_MIN_PARTICLES = P.PAR_MIN_PARTICLES  # its home: mps.params (the study's rules ask it too)
+PAR_MIN_PARTICLES_3D = P.PAR_MIN_PARTICLES_3D
+
+
+def par_min_particles(dim):
+    """Particles from which a run that may use threads takes the threaded step; 3D's own
+    threshold, never above the general one (tools that lower PAR_MIN_PARTICLES to force the
+    threaded step force it in 3D too)."""
+    if dim == 3:
+        return min(PAR_MIN_PARTICLES, PAR_MIN_PARTICLES_3D)
+    return PAR_MIN_PARTICLES
 
 
 def set_threads(threads):
@@ -146,7 +157,7 @@ class Simulation:
 
     def use_threads(self):
         """The threaded step for the next block: threads asked for, and enough particles."""
-        return self.threads > 1 and self.n >= PAR_MIN_PARTICLES
+        return self.threads > 1 and self.n >= par_min_particles(self.cfg.dim)
 
     def call_step_loop(self, serial_loop, par_loop, head, tail):
         """Run a compiled step loop, serial_loop(*head, lists, *tail) or its threaded

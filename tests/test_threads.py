@@ -218,3 +218,29 @@ def test_threaded_cg_tool_runs():
                          env=dict(os.environ, NUMBA_NUM_THREADS="1"), capture_output=True,
                          text=True, timeout=600)
     assert one.returncode == 2 and "NUMBA_NUM_THREADS=2" in one.stderr
+
+
+def test_threaded_step_threshold_by_dimension():
+    """A run that may use threads takes the threaded step from PAR_MIN_PARTICLES particles in
+    2D and from PAR_MIN_PARTICLES_3D (fewer) in 3D (mps.params: where each was measured to pay)."""
+    from mps import params as P
+    from mps import simulation as S
+    from mps.scenes.droplet import droplet_positions_3d
+    from mps.wall import plane_wall
+    assert P.PAR_MIN_PARTICLES_3D < P.PAR_MIN_PARTICLES
+    assert S.par_min_particles(2) == P.PAR_MIN_PARTICLES
+    assert S.par_min_particles(3) == P.PAR_MIN_PARTICLES_3D
+
+    def sim(l0_mm, dim):
+        p = make_params(l0_mm, 15.0, dt_s=1.5e-5, dim=dim, threads=2)
+        if dim == 3:
+            return Simulation(p, droplet_positions_3d(p.l0_m), plane_wall())
+        return Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+
+    s3 = sim(0.4, 3)      # 905 particles
+    assert P.PAR_MIN_PARTICLES_3D <= s3.n < P.PAR_MIN_PARTICLES and s3.use_threads()
+    assert not sim(0.5, 3).use_threads()   # 463 particles
+    s2 = sim(0.13, 2)     # 1,071 particles
+    assert s2.n >= P.PAR_MIN_PARTICLES_3D and not s2.use_threads()
+    s3.threads = 1
+    assert not s3.use_threads()
