@@ -297,7 +297,7 @@ def build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val, split_min, 
         else:
             n_main += 1
     n_parts = n_main + n_split
-    s_of = cnt  # reused below as a counter; here: the separator part of each split body
+    s_of = cnt  # the separator part of each split body (cnt: deal_tasks' scratch at the end)
     sp = n_main
     for c in range(n_comp):
         if comp_size[c] >= split_min:
@@ -733,22 +733,18 @@ def pcg_par(n_rows, a_diag, b, x, omega, tol, max_iter, cg, vec, perm, new_of, p
                 for k in range(n_rows):
                     pq += e1[new_of[k]]
             alpha = rz / pq
-            if any_split:  # each part's rows by the thread that swept them, its sum by part
-                for task in prange(n_tasks):
-                    for a in range(task_start[task], task_start[task + 1]):
-                        p = task_part[a]
-                        part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q,
-                                                   dtl, e2)
-                for p in range(n_main, n_parts):
-                    part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q, dtl,
-                                               e2)
+            # each part's rows updated by the thread that swept them (element by element: the
+            # same numbers on any thread), with its sum of r Dt r
+            for task in prange(n_tasks):
+                for a in range(task_start[task], task_start[task + 1]):
+                    p = task_part[a]
+                    part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q,
+                                               dtl, e2)
+            for p in range(n_main, n_parts):
+                part_sum[p] = _part_update(pstart[p], pstart[p + 1], alpha, xh, pv, r, q, dtl, e2)
+            if any_split:
                 rz_new = _part_sum(0, n_parts, part_sum)
             else:
-                for m in prange(n_rows):
-                    xh[m] += alpha * pv[m]
-                    r0 = r[m] - alpha * q[m]
-                    r[m] = r0
-                    e2[m] = r0 * dtl[m] * r0
                 rz0 = 0.0
                 rz1 = 0.0
                 for k in range(0, n_rows - 1, 2):
@@ -942,44 +938,27 @@ def solve_pressure_par(cfg, n, n_rows, system, press, press_raw, counters, paren
             if ok:
                 _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
             return ok
-    if n_rows < split_min and _one_body(n_rows, particle_of, parent):
+    if n_rows < split_min and label_bodies(n_rows, particle_of, parent, pw.lab, pw.comp_of) == 1:
         # one body, whole: pcg_par would sweep it on one thread in pcg's order, after a copy
         # of the matrix part by part (0.3 ms a solve for the 3D sphere of 3,706 particles);
         # pcg itself gives the same numbers
         its = pcg(n_rows, u_start, u_col, u_val, system.a_diag, system.rhs, x, cfg.ssor_omega,
                   cfg.cg_tol, cfg.cg_max_iter, system.cg)
-        if its == -2:
-            return False
-        _count_solve(cfg, its, counters)
-        _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
-        return True
-    n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
-                                            split_min, n_tasks_target, pw.lab, pw.comp_of,
-                                            pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
-                                            pw.new_of, pw.pstart, pw.task_start, pw.task_part, pw.cnt,
-                                            pw.n_start,
-                                            pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val)
-    its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
-                  system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab, n_main, n_parts,
-                  pw.task_start, pw.task_part, n_tasks,
-                  pw.n_start, pw.n_mid, n_col, n_val, pw.g_start, g_src, g_val, pw.terms[0],
-                  pw.terms[1])
+    else:
+        n_main, n_parts, n_tasks = build_pieces(n_rows, particle_of, parent, u_start, u_col, u_val,
+                                                split_min, n_tasks_target, pw.lab, pw.comp_of,
+                                                pw.comp_size, pw.comp_seen, pw.piece_of, pw.perm,
+                                                pw.new_of, pw.pstart, pw.task_start, pw.task_part,
+                                                pw.cnt, pw.n_start, pw.n_mid, n_col, n_val,
+                                                pw.g_start, g_src, g_val)
+        its = pcg_par(n_rows, system.a_diag, system.rhs, x, cfg.ssor_omega, cfg.cg_tol,
+                      cfg.cg_max_iter, system.cg, pw.vec, pw.perm, pw.new_of, pw.pstart, pw.lab,
+                      n_main, n_parts, pw.task_start, pw.task_part, n_tasks, pw.n_start, pw.n_mid,
+                      n_col, n_val, pw.g_start, g_src, g_val, pw.terms[0], pw.terms[1])
     if its == -2:
         return False
     _count_solve(cfg, its, counters)
     _write_pressure(cfg, n, n_rows, x, particle_of, press, press_raw)
-    return True
-
-
-@njit(cache=True)
-def _one_body(n_rows, particle_of, parent):
-    """Whether every row has one union-find root (the step's anchor check: one body)."""
-    if n_rows == 0:
-        return False
-    root = _find(parent, particle_of[0])
-    for k in range(1, n_rows):
-        if _find(parent, particle_of[k]) != root:
-            return False
     return True
 
 
