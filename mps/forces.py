@@ -9,6 +9,7 @@ friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 import numpy as np
 from numba import njit, prange
 
+from .blocks import block_capacity, block_end
 from .neighbours import strip_bounds
 from .wall import nearest_plane, nearest_wall, table_lookup
 
@@ -63,6 +64,74 @@ def wall_geometry_par(pos, n, segments, wall_d, wall_nx, wall_ny, wall_nz, wall_
 
 
 @njit(cache=True)
+def _gather_differences(pos, vel, order, start, nbr, s0, s1, three, b):
+    """Block rows s0..s1-1 into b (mps/blocks.py): entry a at a - start[s0] holds
+    x_i - x_j, y_i - y_j, u_j - u_i, v_j - v_i (and z_i - z_j, w_j - w_i in rows 4, 5)."""
+    a0 = np.uint64(start[s0])
+    for s in range(s0, s1):
+        i = order[s]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        uxi = vel[i, 0]
+        uyi = vel[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        uzi = vel[i, 2] if three else 0.0
+        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
+            k = a - a0
+            b[0, k] = xi - pos[j, 0]
+            b[1, k] = yi - pos[j, 1]
+            b[2, k] = vel[j, 0] - uxi
+            b[3, k] = vel[j, 1] - uyi
+            if three:
+                b[4, k] = zi - pos[j, 2]
+                b[5, k] = vel[j, 2] - uzi
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_terms(cnt, re, l0, c_ff, three, b):
+    """The pair terms of cnt entries, vectorised (mps/blocks.py): b holds per entry dx, dy,
+    du, dv (and dz, dw in rows 4, 5 in 3D), with dx = x_i - x_j and du = u_j - u_i; they are
+    replaced by f dx, f dy, w du, w dv (f dz, w dw): Kondo's force (eq. 9) and the viscous
+    Laplacian's term (eq. 7). The expressions of the one-loop form, so the same bits."""
+    re2 = re * re
+    if three:
+        for k in range(cnt):
+            dx = b[0, k]
+            dy = b[1, k]
+            dz = b[4, k]
+            r2 = dx * dx + dy * dy
+            r2 += dz * dz
+            # Branch-free cut-off: a pair outside (0, re) is evaluated at r = re,
+            # where the weight and the potential force both vanish.
+            inside = (r2 < re2) & (r2 > 0.0)
+            r = r2 ** 0.5 if inside else re   # a select, not a branch
+            inv_r = 1.0 / r
+            w = re * inv_r - 1.0
+            f = c_ff * (r - l0) * (r - re) * inv_r
+            b[0, k] = f * dx
+            b[1, k] = f * dy
+            b[4, k] = f * dz
+            b[2, k] = w * b[2, k]
+            b[3, k] = w * b[3, k]
+            b[5, k] = w * b[5, k]
+    else:
+        for k in range(cnt):
+            dx = b[0, k]
+            dy = b[1, k]
+            r2 = dx * dx + dy * dy
+            inside = (r2 < re2) & (r2 > 0.0)
+            r = r2 ** 0.5 if inside else re
+            inv_r = 1.0 / r
+            w = re * inv_r - 1.0
+            f = c_ff * (r - l0) * (r - re) * inv_r
+            b[0, k] = f * dx
+            b[1, k] = f * dy
+            b[2, k] = w * b[2, k]
+            b[3, k] = w * b[3, k]
+
+
+@njit(cache=True)
 def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
     """Fluid pair terms: the viscous Laplacian sums and Kondo's potential force.
 
@@ -71,71 +140,63 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
     pair_sums is a work array (n, 4) for the viscous and the potential sums (one
     cache line per particle for the scatter). In 3D (cfg.dim == 3) pair_sums is
     (n, 6): slots 4 and 5 hold the z components (viscous, potential), each sum
-    the 2D expression with its z term added last.
+    the 2D expression with its z term added last. By blocks of rows (mps/blocks.py):
+    gather the differences, compute the terms vectorised, scatter in the list's order.
     """
     l0 = cfg.l0
     re = cfg.re * l0
-    re2 = re * re
     c_ff = cfg.c_ff
     three = cfg.dim == 3
     for i in range(n):
         for c in range(pair_sums.shape[1]):
             pair_sums[i, c] = 0.0
-    for s in range(n):
-        i = order[s]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        uxi = vel[i, 0]
-        uyi = vel[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        uzi = vel[i, 2] if three else 0.0
-        lap_x = 0.0
-        lap_y = 0.0
-        lap_z = 0.0
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            r2 = dx * dx + dy * dy
-            dz = 0.0
+    cap = block_capacity(0, n, start)
+    b = np.empty((6 if three else 4, cap))
+    s0 = 0
+    while s0 < n:
+        s1 = block_end(start, s0, n, cap)
+        a0 = np.uint64(start[s0])
+        _gather_differences(pos, vel, order, start, nbr, s0, s1, three, b)
+        _pair_terms(np.uint64(start[s1]) - a0, re, l0, c_ff, three, b)
+        # the sums, in the list's order
+        for s in range(s0, s1):
+            i = order[s]
+            lap_x = 0.0
+            lap_y = 0.0
+            lap_z = 0.0
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+                j = np.uint64(nbr[a])
+                k = a - a0
+                vx = b[2, k]
+                vy = b[3, k]
+                lap_x += vx
+                lap_y += vy
+                pair_sums[j, 0] -= vx
+                pair_sums[j, 1] -= vy
+                gx = b[0, k]
+                gy = b[1, k]
+                fx += gx
+                fy += gy
+                pair_sums[j, 2] -= gx
+                pair_sums[j, 3] -= gy
+                if three:
+                    vz = b[5, k]
+                    lap_z += vz
+                    pair_sums[j, 4] -= vz
+                    gz = b[4, k]
+                    fz += gz
+                    pair_sums[j, 5] -= gz
+            pair_sums[i, 0] += lap_x
+            pair_sums[i, 1] += lap_y
+            pair_sums[i, 2] += fx
+            pair_sums[i, 3] += fy
             if three:
-                dz = zi - pos[j, 2]
-                r2 += dz * dz
-            # Branch-free cut-off: a pair outside (0, re) is evaluated at r = re,
-            # where the weight and the potential force both vanish. (A branch
-            # here is mispredicted about a quarter of the time.)
-            inside = r2 < re2 and r2 > 0.0
-            r = r2 ** 0.5 if inside else re   # a select, not a branch
-            inv_r = 1.0 / r
-            w = re * inv_r - 1.0
-            vx = w * (vel[j, 0] - uxi)
-            vy = w * (vel[j, 1] - uyi)
-            lap_x += vx
-            lap_y += vy
-            pair_sums[j, 0] -= vx
-            pair_sums[j, 1] -= vy
-            # Kondo pair force c (r - l0)(r - re) (r_i - r_j)/r  (eq. 9)
-            f = c_ff * (r - l0) * (r - re) * inv_r
-            fx += f * dx
-            fy += f * dy
-            pair_sums[j, 2] -= f * dx
-            pair_sums[j, 3] -= f * dy
-            if three:
-                vz = w * (vel[j, 2] - uzi)
-                lap_z += vz
-                pair_sums[j, 4] -= vz
-                fz += f * dz
-                pair_sums[j, 5] -= f * dz
-        pair_sums[i, 0] += lap_x
-        pair_sums[i, 1] += lap_y
-        pair_sums[i, 2] += fx
-        pair_sums[i, 3] += fy
-        if three:
-            pair_sums[i, 4] += lap_z
-            pair_sums[i, 5] += fz
+                pair_sums[i, 4] += lap_z
+                pair_sums[i, 5] += fz
+        s0 = s1
 
 
 @njit(cache=True)
@@ -268,63 +329,56 @@ def pair_forces_par(cfg, pos, vel, n, order, start, nbr, pair_sums, acc, rank, b
             if three:
                 acc[t, 4] = g4
                 acc[t, 5] = g5
-        for s in range(lo, hi):
-            i = order[s]
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            uxi = vel[i, 0]
-            uyi = vel[i, 1]
-            zi = pos[i, 2] if three else 0.0
-            uzi = vel[i, 2] if three else 0.0
-            lap_x = 0.0
-            lap_y = 0.0
-            lap_z = 0.0
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-                j = np.uint64(nbr[a])
-                dx = xi - pos[j, 0]
-                dy = yi - pos[j, 1]
-                r2 = dx * dx + dy * dy
-                dz = 0.0
-                if three:
-                    dz = zi - pos[j, 2]
-                    r2 += dz * dz
-                inside = r2 < re2 and r2 > 0.0
-                r = r2 ** 0.5 if inside else re
-                inv_r = 1.0 / r
-                w = re * inv_r - 1.0
-                vx = w * (vel[j, 0] - uxi)
-                vy = w * (vel[j, 1] - uyi)
-                lap_x += vx
-                lap_y += vy
-                f = c_ff * (r - l0) * (r - re) * inv_r
-                fdx = f * dx
-                fdy = f * dy
-                fx += fdx
-                fy += fdy
-                if three:
-                    vz = w * (vel[j, 2] - uzi)
-                    fdz = f * dz
-                    lap_z += vz
-                    fz += fdz
-                tj = rank[j]
-                if tj < hi:
-                    acc[tj, 0] -= vx
-                    acc[tj, 1] -= vy
-                    acc[tj, 2] -= fdx
-                    acc[tj, 3] -= fdy
+        cap = block_capacity(lo, hi, start)  # the serial sweep's blocks, within the strip
+        blk = np.empty((6 if three else 4, cap))
+        s0 = lo
+        while s0 < hi:
+            s1 = block_end(start, s0, hi, cap)
+            a0 = np.uint64(start[s0])
+            _gather_differences(pos, vel, order, start, nbr, s0, s1, three, blk)
+            _pair_terms(np.uint64(start[s1]) - a0, re, l0, c_ff, three, blk)
+            for s in range(s0, s1):
+                lap_x = 0.0
+                lap_y = 0.0
+                lap_z = 0.0
+                fx = 0.0
+                fy = 0.0
+                fz = 0.0
+                for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+                    j = np.uint64(nbr[a])
+                    k = a - a0
+                    vx = blk[2, k]
+                    vy = blk[3, k]
+                    lap_x += vx
+                    lap_y += vy
+                    fdx = blk[0, k]
+                    fdy = blk[1, k]
+                    fx += fdx
+                    fy += fdy
+                    vz = 0.0
+                    fdz = 0.0
                     if three:
-                        acc[tj, 4] -= vz
-                        acc[tj, 5] -= fdz
-            acc[s, 0] += lap_x
-            acc[s, 1] += lap_y
-            acc[s, 2] += fx
-            acc[s, 3] += fy
-            if three:
-                acc[s, 4] += lap_z
-                acc[s, 5] += fz
+                        vz = blk[5, k]
+                        fdz = blk[4, k]
+                        lap_z += vz
+                        fz += fdz
+                    tj = rank[j]
+                    if tj < hi:
+                        acc[tj, 0] -= vx
+                        acc[tj, 1] -= vy
+                        acc[tj, 2] -= fdx
+                        acc[tj, 3] -= fdy
+                        if three:
+                            acc[tj, 4] -= vz
+                            acc[tj, 5] -= fdz
+                acc[s, 0] += lap_x
+                acc[s, 1] += lap_y
+                acc[s, 2] += fx
+                acc[s, 3] += fy
+                if three:
+                    acc[s, 4] += lap_z
+                    acc[s, 5] += fz
+            s0 = s1
     w = pair_sums.shape[1]
     for i in prange(n):  # by particle: each thread writes its own block of pair_sums
         t = rank[i]

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
+from .blocks import block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .clusters import _find, _link
 from .kernels import cutoff_distance, within_or_inf
@@ -54,6 +55,39 @@ PoissonSystem = namedtuple(
 
 
 @njit(cache=True)
+def _gather_r2(pos, order, start, nbr, s0, s1, three, b):
+    """Block rows s0..s1-1 into b[0] (mps/blocks.py): entry a at a - start[s0] holds r_ij^2,
+    from x_j - x_i, y_j - y_i (and z_j - z_i, added last)."""
+    a0 = np.uint64(start[s0])
+    for s in range(s0, s1):
+        i = order[s]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            r2 = dx * dx + dy * dy
+            if three:
+                dz = pos[j, 2] - zi
+                r2 += dz * dz
+            b[0, a - a0] = r2
+
+
+@njit(cache=True, error_model="numpy")
+def _weights(cnt, re, b):
+    """w (eq. 4) and 1/r of cnt entries from their r^2 in b[0], into b[1] and b[2],
+    vectorised (mps/blocks.py); r = re outside (0, re), where w vanishes."""
+    re2 = re * re
+    for k in range(cnt):
+        r = cutoff_distance(b[0, k], re2)  # r = re outside (0, re), branch-free
+        inv_r = 1.0 / r
+        b[1, k] = re * inv_r - 1.0
+        b[2, k] = inv_r
+
+
+@njit(cache=True)
 def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
                    cstart, cnbr):
     """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12); nd_fluid[i] = the fluid part alone.
@@ -74,33 +108,33 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
     for i in range(n):
         nd_fluid[i] = 0.0
     m = np.uint64(0)  # unsigned: the compact list's stores need no wraparound test
-    for s in range(n):
-        i = order[s]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        w_sum = 0.0
-        cstart[s] = m
-        for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-            j = np.uint64(nbr[a])  # unsigned: no wraparound test per access
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            r2 = dx * dx + dy * dy
-            if three:
-                dz = pos[j, 2] - zi
-                r2 += dz * dz
-            inside = (r2 < re2) & (r2 > 0.0)
-            r = cutoff_distance(r2, re2)  # r = re outside (0, re), branch-free
-            inv_r = 1.0 / r
-            w = re * inv_r - 1.0
-            w_sum += w
-            nd_fluid[j] += w  # symmetric weight: the pair counts for both
-            # branch-free append to the compact list
-            cnbr[m] = j
-            wpair[m, 0] = w
-            wpair[m, 1] = inv_r
-            m += np.uint64(inside)
-        nd_fluid[i] += w_sum
+    cap = block_capacity(0, n, start)
+    b = np.empty((3, cap))
+    s0 = 0
+    while s0 < n:  # by blocks of rows (mps/blocks.py): gather r^2, w and 1/r vectorised, scatter
+        s1 = block_end(start, s0, n, cap)
+        a0 = np.uint64(start[s0])
+        _gather_r2(pos, order, start, nbr, s0, s1, three, b)
+        _weights(np.uint64(start[s1]) - a0, re, b)
+        for s in range(s0, s1):
+            i = order[s]
+            w_sum = 0.0
+            cstart[s] = m
+            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+                j = np.uint64(nbr[a])
+                k = a - a0
+                r2 = b[0, k]
+                inside = (r2 < re2) & (r2 > 0.0)
+                w = b[1, k]
+                w_sum += w
+                nd_fluid[j] += w  # symmetric weight: the pair counts for both
+                # branch-free append to the compact list
+                cnbr[m] = j
+                wpair[m, 0] = w
+                wpair[m, 1] = b[2, k]
+                m += np.uint64(inside)
+            nd_fluid[i] += w_sum
+        s0 = s1
     cstart[n] = m
     for i in range(n):
         v = nd_fluid[i]

@@ -31,6 +31,7 @@ body alone, never on the number of threads: the result is the same on 1,
 import numpy as np
 from numba import njit, prange
 
+from .blocks import block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .buckets import counting_sort
 from .clusters import _find, _link
@@ -40,6 +41,8 @@ from .pressure import (
     ONE,
     TWO,
     _count_solve,
+    _gather_r2,
+    _weights,
     add_wall_push,
     count_unanchored,
     finish_system,
@@ -88,36 +91,35 @@ def number_density_par(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, n
                 g += re * (1.0 / r) - 1.0
             acc[t] = g
         m = np.uint64(start[lo])  # unsigned, as the serial sweep
-        for s in range(lo, hi):
-            i = order[s]
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            zi = pos[i, 2] if three else 0.0
-            w_sum = 0.0
-            cstart[s] = m
-            for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
-                j = np.uint64(nbr[a])
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
-                r2 = dx * dx + dy * dy
-                if three:
-                    dz = pos[j, 2] - zi
-                    r2 += dz * dz
-                inside = (r2 < re2) & (r2 > 0.0)
-                r = cutoff_distance(r2, re2)  # r = re outside (0, re), branch-free
-                inv_r = 1.0 / r
-                w = re * inv_r - 1.0
-                w_sum += w
-                tj = rank[j]
-                if tj < hi:
-                    acc[tj] += w
-                # branch-free append, as the serial sweep (m <= a: within the strip's entries)
-                cnbr[m] = j
-                wpair[m, 0] = w
-                wpair[m, 1] = inv_r
-                m += np.uint64(inside)
-            cend[s] = m
-            acc[s] += w_sum
+        cap = block_capacity(lo, hi, start)  # the serial sweep's blocks, within the strip
+        blk = np.empty((3, cap))
+        s0 = lo
+        while s0 < hi:
+            s1 = block_end(start, s0, hi, cap)
+            a0 = np.uint64(start[s0])
+            _gather_r2(pos, order, start, nbr, s0, s1, three, blk)
+            _weights(np.uint64(start[s1]) - a0, re, blk)
+            for s in range(s0, s1):
+                w_sum = 0.0
+                cstart[s] = m
+                for a in range(np.uint64(start[s]), np.uint64(start[s + 1])):
+                    j = np.uint64(nbr[a])
+                    k = a - a0
+                    r2 = blk[0, k]
+                    inside = (r2 < re2) & (r2 > 0.0)
+                    w = blk[1, k]
+                    w_sum += w
+                    tj = rank[j]
+                    if tj < hi:
+                        acc[tj] += w
+                    # branch-free append, as the serial sweep (m <= a: within the strip's entries)
+                    cnbr[m] = j
+                    wpair[m, 0] = w
+                    wpair[m, 1] = blk[2, k]
+                    m += np.uint64(inside)
+                cend[s] = m
+                acc[s] += w_sum
+            s0 = s1
     cstart[n] = cend[n - 1] if n > 0 else 0  # the last row's end (with the gaps, not a count)
     for j in prange(n):  # by particle: each thread writes its own block of nd
         v = acc[rank[j]]
