@@ -21,6 +21,7 @@ most `PAIR_BLOCK` entries (or one row, if a row is longer), so its buffers stay 
 the first-level cache whatever the size of the run.
 """
 
+import numpy as np
 from numba import njit
 
 # Entries a block holds: six buffers of 512 doubles (24 KiB) fit a 32-48 KiB L1 cache.
@@ -46,3 +47,14 @@ def block_end(start, s0, hi, cap):
     while s1 < hi and start[s1 + 1] <= limit:
         s1 += 1
     return s1
+
+
+@njit(cache=True)
+def block_buffer(buf, rows, cap):
+    """A (rows, >= cap) block buffer: buf (the step's work array, no allocation a call) when
+    it is large enough, else a new one (a row longer than PAIR_BLOCK, or no buf given)."""
+    if buf is None:
+        return np.empty((rows, cap))
+    if buf.shape[0] >= rows and buf.shape[1] >= cap:
+        return buf
+    return np.empty((rows, cap))

@@ -9,7 +9,7 @@ friction -gamma u_i with gamma = 4 d nu k Z(r_iw) / (lambda0 n0) (eq. 16).
 import numpy as np
 from numba import njit, prange
 
-from .blocks import block_capacity, block_end
+from .blocks import block_buffer, block_capacity, block_end
 from .neighbours import strip_bounds
 from .wall import nearest_plane, nearest_wall, table_lookup
 
@@ -132,7 +132,7 @@ def _pair_terms(cnt, re, l0, c_ff, three, b):
 
 
 @njit(cache=True)
-def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
+def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums, blk=None):
     """Fluid pair terms: the viscous Laplacian sums and Kondo's potential force.
 
     Both pair terms are antisymmetric, so each pair
@@ -141,7 +141,8 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
     cache line per particle for the scatter). In 3D (cfg.dim == 3) pair_sums is
     (n, 6): slots 4 and 5 hold the z components (viscous, potential), each sum
     the 2D expression with its z term added last. By blocks of rows (mps/blocks.py):
-    gather the differences, compute the terms vectorised, scatter in the list's order.
+    gather the differences, compute the terms vectorised, scatter in the list's order;
+    blk (optional) a (6, PAIR_BLOCK) work array for the block (else one is allocated).
     """
     l0 = cfg.l0
     re = cfg.re * l0
@@ -151,7 +152,7 @@ def pair_forces(cfg, pos, vel, n, order, start, nbr, pair_sums):
         for c in range(pair_sums.shape[1]):
             pair_sums[i, c] = 0.0
     cap = block_capacity(0, n, start)
-    b = np.empty((6 if three else 4, cap))
+    b = block_buffer(blk, 6 if three else 4, cap)
     s0 = 0
     while s0 < n:
         s1 = block_end(start, s0, n, cap)

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from .blocks import block_capacity, block_end
+from .blocks import block_buffer, block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .clusters import _find, _link
 from .kernels import cutoff_distance, within_or_inf
@@ -89,7 +89,7 @@ def _weights(cnt, re, b):
 
 @njit(cache=True)
 def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, nd_fluid, wpair,
-                   cstart, cnbr):
+                   cstart, cnbr, blk=None):
     """n*_i = sum_j w(r_ij) + Z(r_iw) (eq. 12); nd_fluid[i] = the fluid part alone.
 
     Also writes the step's compact pair list: the pairs of the half list
@@ -109,7 +109,7 @@ def number_density(cfg, pos, n, order, start, nbr, wall_d, wall_on, z_tab, nd, n
         nd_fluid[i] = 0.0
     m = np.uint64(0)  # unsigned: the compact list's stores need no wraparound test
     cap = block_capacity(0, n, start)
-    b = np.empty((3, cap))
+    b = block_buffer(blk, 3, cap)  # blk: an optional work array for the block
     s0 = 0
     while s0 < n:  # by blocks of rows (mps/blocks.py): gather r^2, w and 1/r vectorised, scatter
         s1 = block_end(start, s0, n, cap)

@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit, prange
 from numba.extending import overload
 
+from .blocks import PAIR_BLOCK
 from .clock import cycles
 from .collision import collide, collide_par
 from .forces import (
@@ -117,6 +118,7 @@ Work = namedtuple(
         "fric",         # (c) friction rate per unit Z, 4 d nu k_i / (lambda0 n0) (eq. 16), 1/s
         "k_table",      # the size model's (log N, log k, k) nodes (mps/roughness.py)
         "backup",       # (c, 2 d + 2) the state before a step (pos, vel, press, press_raw): retries
+        "pair_block",   # (6, PAIR_BLOCK) the serial pair loops' block buffer (mps/blocks.py)
     ],
 )
 
@@ -179,7 +181,7 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
         counters=f(N_COUNTERS, np.int64), press_raw=f(c), timers=f(len(PHASES)),
         fric=np.full(c, float(friction_per_z)),
         k_table=constant_table() if k_table is None else np.ascontiguousarray(k_table, float),
-        backup=f((c, 2 * d + 2)),
+        backup=f((c, 2 * d + 2)), pair_block=f((6, PAIR_BLOCK)),
     )
     m = max(c * nbr_per_particle, 64)
     return work, Lists(nbr=f(m, np.int64), wpair=f((m, 2)), pair_idx=f((2, m), np.int64), a_val=f(m),
@@ -275,7 +277,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     # 1. explicit terms at r^n
     wall_geometry(pos, n, segments, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on)
     t = _tick(pf, tm, T_WALL, t)
-    pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.pair_sums)
+    pair_forces(cfg, pos, vel, n, ws.order, start, nbr, ws.pair_sums, ws.pair_block)
     t = _tick(pf, tm, T_PAIRS, t)
     wall_forces(cfg, n, ws.wall_d, ws.wall_nx, ws.wall_ny, ws.wall_nz, ws.wall_on, z_tab, fwet_tab,
                 ws.pair_sums, ws.fric, ws.acc, ws.gamma)
@@ -296,7 +298,7 @@ def step(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, lists):
     cnbr = lists.pair_idx[1]
     cend = ws.cstart[1:]  # the serial compact list has no gaps: row s ends where s + 1 starts
     number_density(cfg, pos, n, ws.order, start, nbr, ws.wall_d, ws.wall_on, z_tab, ws.nd,
-                   ws.nd_fluid, wpair, ws.cstart, cnbr)
+                   ws.nd_fluid, wpair, ws.cstart, cnbr, ws.pair_block)
     t = _tick(pf, tm, T_DENSITY, t)
     system = _poisson(ws, lists)
     n_rows = poisson_system(cfg, n, ws.order, ws.cstart, cend, cnbr, ws.nd, ws.nd_fluid, wpair,

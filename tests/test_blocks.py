@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mps.api import make_params
-from mps.blocks import PAIR_BLOCK, block_capacity, block_end
+from mps.blocks import PAIR_BLOCK, block_buffer, block_capacity, block_end
 from mps.forces import pair_forces
 from mps.neighbours import build_list
 from mps.pressure import number_density
@@ -34,7 +34,7 @@ def test_blocks_cover_the_rows_and_fit_their_buffer():
         cap, blocks = _blocks(start, lo, hi)
         assert cap == (PAIR_BLOCK + 40 if lo <= 17 < hi else PAIR_BLOCK)
         assert blocks[0][0] == lo and blocks[-1][1] == hi
-        assert all(b[1] == c[0] for b, c in zip(blocks, blocks[1:]))      # consecutive, no gap
+        assert all(b[1] == c[0] for b, c in zip(blocks[:-1], blocks[1:], strict=True))  # no gap
         for s0, s1 in blocks:
             assert s1 > s0
             assert start[s1] - start[s0] <= cap
@@ -116,9 +116,11 @@ def test_blocked_pair_loops_equal_the_one_loop_form(dim, n):
     cfg = sim.cfg
     _, blocks = _blocks(start, 0, n)
     assert len(blocks) > 3, "the case must span several blocks"
-    sums = np.full((n, 2 * dim), np.nan)
-    pair_forces(cfg, sim.pos, sim.vel, n, order, start, nbr, sums)
-    assert np.array_equal(sums, _pair_forces_one_loop(cfg, sim.pos, sim.vel, n, order, start, nbr))
+    ref = _pair_forces_one_loop(cfg, sim.pos, sim.vel, n, order, start, nbr)
+    for blk in (None, sim.work.pair_block):   # a buffer of its own, or the step's work array
+        sums = np.full((n, 2 * dim), np.nan)
+        pair_forces(cfg, sim.pos, sim.vel, n, order, start, nbr, sums, blk)
+        assert np.array_equal(sums, ref)
 
     nd, nd_fluid = np.zeros(n), np.zeros(n)
     wpair, cstart, cnbr = np.zeros((len(nbr), 2)), np.zeros(n + 1, np.int64), np.zeros(len(nbr), np.int64)
@@ -134,3 +136,11 @@ def test_blocked_pair_loops_equal_the_one_loop_form(dim, n):
     assert np.array_equal(cnbr[:m], [c[1] for c in compact])
     assert np.array_equal(wpair[:m, 0], [c[2] for c in compact])
     assert np.array_equal(wpair[:m, 1], [c[3] for c in compact])
+
+
+def test_the_block_buffer_is_the_work_array_when_it_fits():
+    work = np.zeros((6, PAIR_BLOCK))
+    assert block_buffer(work, 4, PAIR_BLOCK) is work
+    bigger = block_buffer(work, 6, PAIR_BLOCK + 1)   # a row longer than a block: its own buffer
+    assert bigger is not work and bigger.shape == (6, PAIR_BLOCK + 1)
+    assert block_buffer(None, 3, 10).shape == (3, 10)
