@@ -188,14 +188,14 @@ def make_work(capacity, nbr_per_particle=24, friction_per_z=0.0, k_table=None, d
                        ml=make_ml_work(0, 0) if multilevel else NO_MULTILEVEL)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _now(profile):
     if not profile:
         return 0.0
     return cycles()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tick(profile, timers, k, t_prev):
     """Add the cycles since t_prev to timers[k] when profiling; returns now."""
     if not profile:
@@ -205,7 +205,7 @@ def _tick(profile, timers, k, t_prev):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _ensure_list(cfg, pos, n, ws, lists):
     """Rebuild the Verlet list if needed; keep the pair arrays as long as it. Returns the Lists."""
     if needs_rebuild(pos, n, ws.ref_pos, cfg.skin * cfg.l0):
@@ -229,7 +229,7 @@ def _rebuilt(cfg, pos, n, ws, lists, nbr):
     return Lists(nbr, lists.wpair, lists.pair_idx, lists.a_val, lists.ml)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _poisson(ws, lists):
     """The step's Poisson system (pressure.PoissonSystem): views of ws and lists."""
     return PoissonSystem(ws.a_start, lists.pair_idx[0], lists.a_val, ws.a_diag, ws.rhs,
