@@ -609,5 +609,18 @@ def main(argv=None):
         return 2
 
 
+def console_main():
+    """The `mps` command: main() in a process of its own, which ends with the command."""
+    from .process import freeze_long_lived
+    freeze_long_lived()
+    try:
+        return main()
+    except BrokenPipeError:
+        # the reader left early (`mps constants | head`): no traceback; the Python docs' recipe
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

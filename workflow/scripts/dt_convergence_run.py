@@ -2,8 +2,11 @@
 import logging
 
 from mps import study
+from mps.process import freeze_long_lived
 from mps.provenance import write_netcdf
 from mps.study import dt_convergence as D
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -4,6 +4,9 @@ import traceback
 from pathlib import Path
 
 from mps import figures
+from mps.process import freeze_long_lived
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 sm = snakemake  # noqa: F821
 name = sm.wildcards.name

@@ -4,6 +4,9 @@ import json
 import xarray as xr
 
 from mps.animation import render_gif
+from mps.process import freeze_long_lived
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 sm = snakemake  # noqa: F821
 with open(sm.log[0], "w") as log, xr.open_dataset(sm.input.frames) as ds:

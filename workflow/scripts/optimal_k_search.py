@@ -2,7 +2,10 @@
 import logging
 
 from mps import study
+from mps.process import freeze_long_lived
 from mps.provenance import write_netcdf
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -6,8 +6,11 @@ import xarray as xr
 
 from mps import flow_reference as FR
 from mps import study
+from mps.process import freeze_long_lived
 from mps.study import size_k as SK
 from mps.study.archive import write_table
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 sm = snakemake  # noqa: F821
 config = sm.config

@@ -4,8 +4,11 @@ import logging
 import xarray as xr
 
 from mps import study
+from mps.process import freeze_long_lived
 from mps.provenance import write_netcdf
 from mps.study.speed_error import droplet_k
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

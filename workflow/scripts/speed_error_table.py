@@ -3,6 +3,9 @@ import logging
 from pathlib import Path
 
 from mps import study
+from mps.process import freeze_long_lived
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -2,6 +2,9 @@
 import logging
 
 from mps import study
+from mps.process import freeze_long_lived
+
+freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
 log = logging.getLogger("mps.workflow")
 
