@@ -607,6 +607,12 @@ def main(argv=None):
     except ParameterError as e:
         print(f"mps {a.command}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # held until the compiled step returned (mps/interrupts.py); outputs are written
+        # whole or not at all (provenance.write_netcdf), so nothing is left half-written
+        print(f"\nmps {a.command}: interrupted; no output written for the unfinished run",
+              file=sys.stderr)
+        return 130
 
 
 def console_main():

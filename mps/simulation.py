@@ -13,6 +13,7 @@ import numpy as np
 from . import kernels
 from . import params as P
 from .errors import ParameterError
+from .interrupts import CALL_PARTICLE_STEPS, deferred_interrupts
 from .scenes.droplet_observables import CONTACT_DISTANCE_L0, SAMPLE_FIELDS, SAMPLE_FIELDS_3D, sample
 from .timestep import (
     C_CG_FAILED,
@@ -163,17 +164,18 @@ class Simulation:
         """Run a compiled step loop, serial_loop(*head, lists, *tail) or its threaded
         twin par_loop(*head, par_work, split_min, threads, lists, par_pairs, *tail)
         when use_threads(); keeps the grown arrays they return."""
-        if not self.use_threads():
-            self.lists = serial_loop(*head, self.lists, *tail)
-            return
-        from .pressure_par import SPLIT_MIN_ROWS
-        k = set_threads(getattr(self, "set_threads_to", self.threads))
-        if self.par_work is None:
-            self.par_work, self.par_pairs = make_par_work(self.pos.shape[0], self.lists.nbr.shape[0],
-                                                          self.cfg.dim)
-        split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
-        self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), k,
-                                              self.lists, self.par_pairs, *tail)
+        with deferred_interrupts():  # Ctrl-C waits for the call's return (mps/interrupts.py)
+            if not self.use_threads():
+                self.lists = serial_loop(*head, self.lists, *tail)
+                return
+            from .pressure_par import SPLIT_MIN_ROWS
+            k = set_threads(getattr(self, "set_threads_to", self.threads))
+            if self.par_work is None:
+                self.par_work, self.par_pairs = make_par_work(self.pos.shape[0],
+                                                              self.lists.nbr.shape[0], self.cfg.dim)
+            split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
+            self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), k,
+                                                  self.lists, self.par_pairs, *tail)
 
     def advance(self, n_steps):
         self.call_step_loop(advance, advance_par,
@@ -239,10 +241,21 @@ class Simulation:
         if on_frame is not None:
             on_frame(self, 0.0)
         self.wall_time_s = 0.0
+        with deferred_interrupts() as interrupts:
+            self._run_blocks(n_total, n_block, frame_every, snap_steps, snapshots, times, rows,
+                             on_frame, progress, interrupts)
+        return np.array(times), np.array(rows), snapshots
+
+    def _run_blocks(self, n_total, n_block, frame_every, snap_steps, snapshots, times, rows,
+                    on_frame, progress, interrupts):
+        """run()'s loop: the blocks, their samples, frames, snapshots and progress."""
+        dt = self.cfg.dt
         done = 0
         next_frame = frame_every
         while done < n_total:
-            todo = min(n_block, n_total - done)
+            # a block ends at a sample, a frame or a snapshot, and after CALL_PARTICLE_STEPS at
+            # most, where a Ctrl-C is delivered (the state between two steps: nothing changes)
+            todo = min(n_block, n_total - done, max(1, CALL_PARTICLE_STEPS // max(self.n, 1)))
             if frame_every is not None:
                 todo = min(todo, next_frame - done)
             if snap_steps:
@@ -265,4 +278,4 @@ class Simulation:
                 snap_steps.pop(0)
             if progress is not None:
                 progress.update(done, f"t={done * dt:.3f}s")
-        return np.array(times), np.array(rows), snapshots
+            interrupts.deliver()
