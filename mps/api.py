@@ -89,6 +89,7 @@ def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigm
     ParameterError.
     """
     dim = kernels.check_dim(dim)
+    P.check_range("l0", l0_mm, lo=0.0, lo_open=True, hi=100.0, unit=" mm")
     l0 = l0_mm * 1e-3
     n0 = kernels.lattice_n0(re, dim)
     lam = kernels.lattice_lambda0(re, dim)
@@ -203,10 +204,9 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     P.validate(p)
     three = p.dim == 3
     ctx = "droplet3d" if three else None
-    if not (isinstance(t_end_s, (int, float)) and t_end_s > 0):
-        raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range (0, inf) s")
-    if not (isinstance(sample_dt_s, (int, float)) and 0 < sample_dt_s <= t_end_s):
-        raise P.ParameterError(f"sample_dt = {sample_dt_s!r} s is outside its valid range (0, t_end]")
+    P.check_run_times(t_end_s, dt_s, sample_dt_s)
+    P.check_range("terminal_window", terminal_window_s, lo=0.0, lo_open=True, unit=" s")
+    P.check_seed(seed)
     if not 0.0 <= perturb_l0 <= 0.3:
         raise P.ParameterError(f"perturb = {perturb_l0!r} l0 is outside its valid range [0, 0.3] l0")
     snaps = sorted(float(t) for t in snapshot_times_s)
@@ -218,6 +218,11 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     layout = droplet_positions_3d if three else droplet_positions
     pos0 = (layout(p.l0_m, diameter_mm * 1e-3) if positions is None
             else np.asarray(positions, float))
+    if pos0.ndim != 2 or pos0.shape[0] < 1 or pos0.shape[1] != p.dim or not np.isfinite(pos0).all():
+        raise P.ParameterError(f"positions: an (N, {p.dim}) array of finite coordinates in m with "
+                               f"N >= 1 is needed (got shape {pos0.shape})")
+    if vtk_dir is not None:
+        P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
     if perturb_l0 > 0.0:
         rng = np.random.default_rng(seed)
         pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
@@ -237,6 +242,12 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                      "diameter_mm": float(diameter_mm)})
     if k_table is not None:
         ds.attrs.update(k_attrs)
+        n_lo, n_hi = (int(round(math.exp(v))) for v in (k_table[0].min(), k_table[0].max()))
+        if not n_lo <= len(pos0) <= n_hi:
+            # the solver holds a cluster past the map's sizes at the nearest node's k (roughness)
+            ds.attrs["k_map_note"] = (f"the droplet's {len(pos0)} particles lie outside the map's "
+                                      f"sizes at this l0 ({n_lo} .. {n_hi} particles): it slides "
+                                      "with the nearest size's k, not a calibrated one")
         ds["k_main_cluster"] = ((), main_cluster_k(sim))
         describe(ds, ctx)
     if snaps:
@@ -275,9 +286,10 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
-    P.check_count("seed", seed, 0)
+    P.check_seed(seed)
+    P.check_run_times(t_end_s, dt_s, sample_dt_s)
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
-                  inlet_droplet_diameter_mm, inlet_velocity_m_s)
+                  inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
                          n_ports=n_ports, clearance_l0=clearance_l0,
                          inlet_velocity_m_s=inlet_velocity_m_s, inlet=inlet,

@@ -139,7 +139,7 @@ def _numerics(a):
         out["step_retries"] = a.step_retries
     if a.threads is not None:
         out["threads"] = a.threads
-    if a.dt < P.TABLE1_DT_S and out.get("relaxation_reference_dt_s", _NU.relaxation_reference_dt_s) == 0:
+    if 0 < a.dt < P.TABLE1_DT_S and out.get("relaxation_reference_dt_s", _NU.relaxation_reference_dt_s) == 0:
         print(f"note: at --dt {a.dt:g} < {P.TABLE1_DT_S:g} s the Poisson relaxation per step makes "
               f"the pressure of a density error grow as 1/dt^2 (droplets can shed particles); "
               f"--relaxation-reference-dt {P.TABLE1_DT_S:g} keeps Table 1's (README 'Time step')",
@@ -183,6 +183,16 @@ def _check_k(a):
         raise ParameterError("--k is required with --k-model constant")
     if a.k_model == "size" and a.k is not None:
         raise ParameterError("--k-model size takes each particle's k from --k-map: drop --k")
+    if a.k_model == "constant" and a.k_map is not None:
+        raise ParameterError("--k-map is the size model's map: give --k-model size with it")
+
+
+def _check_outputs(a, out):
+    """--out and --vtk writable before the run (provenance.check_writable)."""
+    from .provenance import check_writable
+    check_writable(out)
+    if a.vtk is not None:
+        check_writable(a.vtk, "directory")
 
 
 def _default_out(a):
@@ -198,6 +208,7 @@ def cmd_droplet(a):
     _check_k(a)
     # run_droplet validates every input before any work; the file is written only at the end
     out = a.out or _default_out(a)
+    _check_outputs(a, out)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=_sample_dt(a), terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
@@ -209,6 +220,8 @@ def cmd_droplet(a):
         print(f"note: the terminal window {w['window_start_s']:g}-{w['window_end_s']:g} s holds fewer "
               f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
               file=sys.stderr)
+    if "k_map_note" in ds.attrs:
+        print(f"note: {ds.attrs['k_map_note']}", file=sys.stderr)
     k_text = (f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size"
               else f"{a.k:g}")
     print(f"droplet{'' if a.dim == 2 else f' {a.dim}D'} D={a.diameter_mm:g}mm l0={a.l0:g}mm "
@@ -228,10 +241,15 @@ def cmd_flow(a):
     numerics = _numerics(a)
     _check_k(a)
     out = a.out or f"flow_l0_mm={a.l0:.3f}_k={_k_label(a)}_inflow_mm2_s={a.inflow:g}_seed={a.seed}.nc"
+    _check_outputs(a, out)
+    if a.inlet_diameter_mm is not None and a.inlet != "droplet":
+        raise ParameterError(f"--inlet-diameter-mm is the droplet inlet's: give --inlet droplet "
+                             f"with it (the inlet is {a.inlet})")
+    inlet_diameter_mm = INLET_DROPLET_DIAMETER_MM if a.inlet_diameter_mm is None else a.inlet_diameter_mm
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
-                  inlet=a.inlet, inlet_droplet_diameter_mm=a.inlet_diameter_mm,
+                  inlet=a.inlet, inlet_droplet_diameter_mm=inlet_diameter_mm,
                   progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
                   **numerics)
     write_netcdf(ds, out)
@@ -358,7 +376,11 @@ def cmd_bench(a):
         validate_flow(a.l0, a.flow_inflow, 500.0, 4, 1.0, max(2.0, a.flow_warm + 0.2))
         if not (math.isfinite(a.flow_warm) and 0.0 < a.flow_warm <= 10.0):
             raise ParameterError(f"--flow-warm = {a.flow_warm!r} s is outside its valid range (0, 10] s")
+    if a.dt is not None and not a.scaling:
+        raise ParameterError("--dt is the time step of --scaling only (the reference droplet "
+                             "runs at Table 1's step)")
     if a.scaling:
+        a.dt = _NU.dt_s if a.dt is None else a.dt
         if a.threads is not None and a.threads < 2:
             # the threaded step on 1 thread is always one of the modes: N is the second count
             raise ParameterError(f"--threads = {a.threads} is outside its valid range with --scaling, "
@@ -440,7 +462,8 @@ def cmd_profile(a):
     st = sim.stats()
     print(f"  CG solves {st['cg_solves']} ({st['cg_iterations_mean']:.1f} it/solve), "
           f"neighbour rebuilds {st['neighbour_rebuilds']} of {st['steps']} steps, "
-          f"threaded steps {st['threaded_steps']} (threads {st['threads']})")
+          f"threaded steps {st['threaded_steps']} (threads {st['threads']}); counts over the "
+          f"warm-up and the timed steps")
     return 0
 
 
@@ -480,12 +503,14 @@ def build_parser():
     d.add_argument("--sample-dt", type=float, default=None,
                    help=f"sampling interval in s (default {P.SAMPLE_DT_S:g}, or T_END if that is shorter)")
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
-                   help="terminal-velocity window at the end of the run, s (default %(default)g)")
+                   help="terminal-velocity window at the end of the run, s, > 0 (default "
+                        "%(default)g; at most half of T_END is used)")
     _add_outputs(d, "droplet_l0_mm=..._k=..._angle_deg=....nc")
     d.add_argument("--perturb", type=float, default=0.0, metavar="L0S",
                    help="displace every start position by up to this many l0 in x and y, "
                         "uniformly at random, 0-0.3 (default 0: the exact layout)")
-    d.add_argument("--seed", type=int, default=0, help="seed of the start perturbation (default 0)")
+    d.add_argument("--seed", type=int, default=0,
+                   help="seed of the start perturbation, 0 .. 2^63-1 (default 0)")
     _add_numerics(d)
     d.set_defaults(func=cmd_droplet)
 
@@ -494,27 +519,30 @@ def build_parser():
                                    "(paper 4, Table 3); a measurement line LINE_MM down the "
                                    "slope records every crossing. Writes a netCDF file.")
     _add_run(f)
-    f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s (> 0)")
+    f.add_argument("--inflow", type=float, required=True, help="inflow Q in mm^2/s, (0, 10000]")
     f.add_argument("--seed", type=int, default=0,
-                   help="seed of the random port schedule, >= 0 (default 0; the study runs 10 "
-                   "seeds per case)")
+                   help="seed of the random port schedule, 0 .. 2^63-1 (default 0; the study "
+                   "runs 10 seeds per case)")
     f.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,
-                   help="distance of the measurement line down the slope, mm (default %(default)g)")
+                   help="distance of the measurement line down the slope, mm, past the inlet "
+                        "and at most 10000 (default %(default)g)")
     f.add_argument("--ports", type=int, default=P.FLOW_PORTS,
-                   help="inflow ports in the inlet column, drawn at random (default "
+                   help="inflow ports in the inlet column, drawn at random, 1-64 (default "
                    "%(default)d); the column inlet adds overflow ports above them, used only "
                    "when every drawn port is blocked, until the column carries twice Q at the "
                    "creation speed")
     f.add_argument("--clearance", type=float, default=P.FLOW_CLEARANCE_L0,
-                   help="no creation closer than this to a particle, in l0 (default %(default)g)")
+                   help="no creation closer than this to a particle, in l0, 0.5-3 (default "
+                        "%(default)g)")
     f.add_argument("--inlet", choices=INLETS, default=DEFAULT_INLET,
                    help="inlet family (default %(default)s): column = single particles at "
                         "random ports of a column, moving at 0.47 m/s; rest = the same created at "
                         "rest; film = a column of round(Nusselt thickness / l0) particles moving "
                         "at Q / (layers l0); droplet = whole droplets of --inlet-diameter-mm on "
                         "the wall moving at 0.47 m/s, at random intervals of mean N l0^2 / Q")
-    f.add_argument("--inlet-diameter-mm", type=float, default=INLET_DROPLET_DIAMETER_MM,
-                   help="diameter of the droplet inlet's droplets, mm (default %(default)s)")
+    f.add_argument("--inlet-diameter-mm", type=float, default=None,
+                   help="diameter of the droplet inlet's droplets, mm, at least one particle "
+                        f"(--inlet droplet only; default {INLET_DROPLET_DIAMETER_MM:g})")
     f.add_argument("--inlet-velocity", type=float, default=None,
                    help="initial down-slope velocity of created particles, m/s (default: the "
                         "inlet's own: column and droplet 0.47, rest 0, film Q / (layers l0))")
@@ -546,8 +574,8 @@ def build_parser():
                         "e.g. --scaling --l0 0.0425 --dt 5e-6 for 10^4 particles. On a shared "
                         "host the threaded runs vary most: read the pairs, and ask the host first "
                         "(python -m mps.tools.host_scaling)")
-    b.add_argument("--dt", type=float, default=_NU.dt_s,
-                   help="time step with --scaling (default %(default)g)")
+    b.add_argument("--dt", type=float, default=None,
+                   help=f"time step with --scaling (default {_NU.dt_s:g})")
     b.add_argument("--steps", type=int, default=20,
                    help="timed steps per run with --scaling (default %(default)d)")
     b.add_argument("--dim", type=int, default=2,

@@ -107,7 +107,7 @@ class KMap:
                 k = self.k_opt[i, j]
                 if n >= 1 and not (np.isfinite(k) and k > 0):
                     raise ParameterError(
-                        f"k map {self.source}: k_opt = {k!r} at l0 = {l0:g} mm, D = {d:g} mm "
+                        f"k map {self.source}: k_opt = {float(k)!r} at l0 = {l0:g} mm, D = {d:g} mm "
                         f"(a droplet of {n} particles) must be finite and > 0")
             if not np.any(np.isfinite(self.k_opt[i])):
                 raise ParameterError(f"k map {self.source}: no finite k_opt at l0 = {l0:g} mm")
@@ -170,7 +170,8 @@ class KMap:
         if x < lo * (1 - 1e-9) or x > hi * (1 + 1e-9):
             if not extrapolate:
                 raise ParameterError(f"{name} = {x:g} mm is outside the k map's range "
-                                     f"[{lo:g}, {hi:g}] mm ({self.source}; extrapolate=True clamps)")
+                                     f"[{lo:g}, {hi:g}] mm ({self.source}; the API's "
+                                     "extrapolate=True clamps to it)")
             x = min(max(x, lo), hi)
         j = int(np.searchsorted(axis, x * (1 - 1e-12)))
         j = min(max(j, 0), axis.size - 1)

@@ -219,6 +219,30 @@ def check_count(name, value, lo, note=""):
         raise ParameterError(f"{name} = {value!r} is outside its valid range: an integer >= {lo}{note}")
 
 
+# A seed is written as a signed 64-bit netCDF attribute: 0 .. 2**63 - 1
+SEED_MAX = 2 ** 63 - 1
+
+
+def check_seed(value):
+    """Raise ParameterError unless value is an integer seed in [0, SEED_MAX]."""
+    if (isinstance(value, bool) or not isinstance(value, numbers.Integral)
+            or not 0 <= value <= SEED_MAX):
+        raise ParameterError(f"seed = {value!r} is outside its valid range: an integer 0 .. 2**63 - 1")
+
+
+def check_run_times(t_end_s, dt_s, sample_dt_s):
+    """t_end, and the sample interval, each at least one step dt: a run shorter than a step
+    takes none, a sample interval shorter than one is not what the samples are."""
+    _check_range("t_end", t_end_s, lo=0.0, lo_open=True, unit=" s")
+    if t_end_s < dt_s * (1 - 1e-9):
+        raise ParameterError(f"t_end = {t_end_s!r} s is outside its valid range: at least one "
+                             f"step, dt = {dt_s:g} s")
+    _check_range("sample_dt", sample_dt_s, lo=0.0, lo_open=True, hi=t_end_s, unit=" s")
+    if sample_dt_s < dt_s * (1 - 1e-9):
+        raise ParameterError(f"sample_dt = {sample_dt_s!r} s is outside its valid range: at least "
+                             f"one step, dt = {dt_s:g} s (samples are taken between steps)")
+
+
 def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         # e.g. a config value that YAML read as a string ('0.7' from --config a={b: 0.7})
@@ -233,6 +257,9 @@ def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, un
         hi_s = "inf" if hi is None else f"{hi:g}"
         rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"
         raise ParameterError(f"{name} = {value!r}{unit} is outside its valid range {rng}{unit}")
+
+
+check_range = _check_range  # for the scenes and the API: the same checks, the same words
 
 
 def validate(p: Params, z_max: float | None = None) -> None:

@@ -40,6 +40,25 @@ def provenance_attrs():
     }
 
 
+def check_writable(path, kind="file"):
+    """Raise ParameterError (naming what is wrong) when a `kind` ("file" or "directory")
+    cannot be made at path: a file where a directory is, or a parent that is a file or not
+    writable. Called before a run, so that its result is not lost at the write."""
+    from .errors import ParameterError
+    p = Path(path)
+    if kind == "file" and p.is_dir():
+        raise ParameterError(f"output {path} is a directory: give a file name")
+    if kind == "directory" and p.exists() and not p.is_dir():
+        raise ParameterError(f"output directory {path} is an existing file")
+    for parent in p.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ParameterError(f"output {path}: {parent} is a file, not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ParameterError(f"output {path}: {parent} is not writable")
+            return
+
+
 def atomic_path(path):
     """A temporary path beside `path`; rename it over `path` when complete."""
     path = Path(path)

@@ -145,6 +145,7 @@ class Simulation:
                                           k_table=k_table, dim=dim, multilevel=multilevel)
         self.threads = int(params.numerics.threads)
         self.par_work = None   # the threaded step's work (timestep.ParWork), made when first used
+        self._loops_ready = set()  # step loops (serial False, threaded True) compiled or loaded
         self.par_pairs = None  # and its list-sized arrays (timestep.ParPairs)
         self.time_s = 0.0
 
@@ -176,6 +177,15 @@ class Simulation:
             split_min = getattr(self, "split_min_rows", SPLIT_MIN_ROWS)
             self.lists, self.par_pairs = par_loop(*head, self.par_work, int(split_min), k,
                                                   self.lists, self.par_pairs, *tail)
+
+    def ready_step_loop(self):
+        """Compile (or load from the cache) the step loop the next block takes, by a call of
+        0 steps: the state does not change, and the first block's timing (wall_time_s) holds
+        steps only, not the threaded step's 1-2 min compile (the serial one's, cold: ~1 min)."""
+        threaded = self.use_threads()
+        if threaded not in self._loops_ready:
+            self._loops_ready.add(threaded)
+            self.advance(0)
 
     def advance(self, n_steps):
         self.call_step_loop(advance, advance_par,
@@ -260,6 +270,7 @@ class Simulation:
                 todo = min(todo, next_frame - done)
             if snap_steps:
                 todo = min(todo, snap_steps[0] - done)
+            self.ready_step_loop()
             t0 = time.perf_counter()
             ok = self.advance(todo)
             done = int(self.counters[C_STEPS])

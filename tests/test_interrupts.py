@@ -92,7 +92,8 @@ def test_blocks_cut_at_the_call_budget_give_the_same_numbers(monkeypatch):
         advance = sim.advance
         sim.advance = lambda n: calls.append(n) or advance(n)
         times, rows, _ = sim.run(0.02, 0.02)       # one sample block of 400 steps
-        return sim.pos[:sim.n].copy(), sim.vel[:sim.n].copy(), rows, calls
+        stepping = [c for c in calls if c]             # not the 0-step load (ready_step_loop)
+        return sim.pos[:sim.n].copy(), sim.vel[:sim.n].copy(), rows, stepping
 
     pos_a, vel_a, rows_a, calls_a = final_state()
     monkeypatch.setattr(simulation, "CALL_PARTICLE_STEPS", 18 * 50)   # 50 steps a call

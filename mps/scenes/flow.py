@@ -266,18 +266,23 @@ class FlowSimulation(Simulation):
 
 def validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s,
                   inlet=DEFAULT_INLET, inlet_droplet_diameter_mm=INLET_DROPLET_DIAMETER_MM,
-                  inlet_velocity_m_s=None):
-    for name, v, lo, hi, unit in (("inflow", inflow_mm2_s, 0.0, 1.0e4, " mm2/s"),
-                                  ("line", line_mm, 0.0, 1.0e4, " mm"),
-                                  ("t_end", t_end_s, 0.0, 100.0, " s")):
+                  inlet_velocity_m_s=None, angle_deg=None):
+    for name, v, lo, hi, unit in (("inflow (--inflow)", inflow_mm2_s, 0.0, 1.0e4, " mm2/s"),
+                                  ("line_mm (--line-mm)", line_mm, 0.0, 1.0e4, " mm"),
+                                  ("t_end (--t-end)", t_end_s, 0.0, 100.0, " s")):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and lo < v <= hi):
             raise ParameterError(f"{name} = {v!r}{unit} is outside its valid range ({lo:g}, {hi:g}]{unit}")
     if not (isinstance(n_ports, int) and 1 <= n_ports <= 64):
-        raise ParameterError(f"n_ports = {n_ports!r} is outside its valid range [1, 64]")
+        raise ParameterError(f"n_ports (--ports) = {n_ports!r} is outside its valid range [1, 64]")
     if not (0.5 <= clearance_l0 <= 3.0):
-        raise ParameterError(f"clearance = {clearance_l0!r} l0 is outside its valid range [0.5, 3] l0")
+        raise ParameterError(f"clearance_l0 (--clearance) = {clearance_l0!r} l0 is outside its valid "
+                             "range [0.5, 3] l0")
     if inlet not in INLETS:
         raise ParameterError(f"inlet = {inlet!r} is not one of {', '.join(INLETS)}")
+    if inlet == "film" and angle_deg is not None and not angle_deg > 0.0:
+        # the Nusselt film's thickness (nusselt_film) grows without bound as sin(angle) -> 0
+        raise ParameterError(f"angle = {angle_deg!r} deg is outside the film inlet's range "
+                             "(0, 90] deg: a horizontal wall has no falling film (use another inlet)")
     if inlet_velocity_m_s is not None and not (math.isfinite(inlet_velocity_m_s)
                                                and 0.0 <= inlet_velocity_m_s <= 5.0):
         raise ParameterError(f"inlet velocity = {inlet_velocity_m_s!r} m/s is outside its valid "
@@ -292,5 +297,5 @@ def validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s,
     else:
         reach_mm = 3.1 * l0_mm * n_ports
     if line_mm <= reach_mm:
-        raise ParameterError(f"line = {line_mm!r} mm is outside its valid range: it must lie past the "
-                             f"inlet ports ({reach_mm:.3g} mm)")
+        raise ParameterError(f"line_mm (--line-mm) = {line_mm!r} mm is outside its valid range: it "
+                             f"must lie past the inlet ports ({reach_mm:.3g} mm)")

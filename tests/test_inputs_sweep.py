@@ -1,0 +1,119 @@
+"""Inputs a new user tried (a sweep of odd but plausible ones, 2026-12-24): each is refused
+before any work with a message naming the parameter, or run with the numbers it asks for."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mps.errors import ParameterError
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "mps.cli", *args], capture_output=True, text=True)
+
+
+D = ["droplet", "--l0", "1.0", "--k", "15", "--no-progress"]
+F = ["flow", "--l0", "1.0", "--k", "15", "--inflow", "333", "--line-mm", "100", "--no-progress"]
+
+
+@pytest.mark.parametrize("argv,words", [
+    (D + ["--seed=-1"], ["seed", "2**63"]),
+    (D + ["--seed", "99999999999999999999"], ["seed", "2**63"]),
+    (F + ["--seed", "99999999999999999999"], ["seed", "2**63"]),
+    (D + ["--t-end", "0.05", "--dt", "0.1", "--allow-unstable-dt"], ["t_end", "one step"]),
+    (F + ["--t-end", "0.1", "--dt", "0.2", "--allow-unstable-dt"], ["t_end", "one step"]),
+    (D + ["--t-end", "0.05", "--sample-dt", "1e-7"], ["sample_dt", "one step"]),
+    (D + ["--t-end", "0.05", "--window=-1"], ["terminal_window", "(0, inf)"]),
+    (D + ["--t-end", "0.05", "--window", "0"], ["terminal_window", "(0, inf)"]),
+    (F + ["--angle", "0", "--inlet", "film", "--t-end", "0.05"], ["angle", "film"]),
+    (F + ["--inlet-diameter-mm", "2.4", "--t-end", "0.05"], ["--inlet-diameter-mm", "--inlet droplet"]),
+    (D + ["--k-map", "/nonexistent/k_map.nc", "--t-end", "0.05"], ["--k-map", "--k-model size"]),
+    (["constants", "--l0", "0"], ["l0", "(0, 100]"]),
+    (["constants", "--l0", "-1"], ["l0", "(0, 100]"]),
+    (["constants", "--l0", "nan"], ["l0", "(0, 100]"]),
+    (["bench", "--k", "14", "--dt", "1e-5"], ["--dt", "--scaling"]),
+])
+def test_refused_before_any_work(tmp_path, argv, words):
+    out = tmp_path / "x.nc"
+    argv = argv + (["--out", str(out)] if argv[0] in ("droplet", "flow") else [])
+    r = run_cli(*argv)
+    assert r.returncode == 2, r.stderr[-1500:]
+    assert "Traceback" not in r.stderr
+    for w in words:
+        assert w in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_paths_checked_before_the_run(tmp_path):
+    a_file = tmp_path / "afile"
+    a_file.write_text("not a directory")
+    for args in (["--out", str(tmp_path)],                       # a directory
+                 ["--out", str(a_file / "x.nc")],                # under a file
+                 ["--out", str(tmp_path / "ok.nc"), "--vtk", str(a_file)]):
+        r = run_cli(*D, "--t-end", "30", *args)                 # 30 s: it must not run
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-1500:]
+        assert "output" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_api_refuses_the_same(tmp_path):
+    from mps.api import constants, run_droplet, run_flow
+    with pytest.raises(ParameterError, match="seed"):
+        run_droplet(1.0, 15.0, t_end_s=0.01, seed=-1)
+    with pytest.raises(ParameterError, match="sample_dt"):
+        run_flow(1.0, 15.0, 333.0, 0, t_end_s=0.05, line_mm=100.0, sample_dt_s=0.0)
+    with pytest.raises(ParameterError, match="l0"):
+        constants(l0_mm=0.0)
+
+
+def test_first_block_times_steps_not_the_compile(tmp_path):
+    # the step loop is loaded (or compiled) by a call of 0 steps before the timing starts:
+    # the same numbers as before, and wall_time_s of a run of a few steps stays small even
+    # in a fresh process (where the load alone takes ~0.3 s, a compile ~1 min)
+    script = ("import sys; from mps.api import run_droplet; "
+              "ds = run_droplet(2.127, 60.0, t_end_s=0.001, sample_dt_s=0.001); "
+              "print(float(ds.wall_time_s), int(ds.steps))")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    wall, steps = out.stdout.split()
+    assert int(steps) == 20 and float(wall) < 0.1
+
+
+def test_zero_step_calls_leave_the_numbers():
+    from mps.api import make_params
+    from mps.scenes.droplet import droplet_positions
+    from mps.simulation import Simulation
+    from mps.wall import flat_wall
+    p = make_params(1.0, 15.0)
+
+    def final(zero_calls):
+        sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
+        for _ in range(10):
+            for _ in range(zero_calls):
+                sim.advance(0)             # no step, no change
+            sim.advance(50)
+        return sim.pos[:sim.n].copy(), sim.vel[:sim.n].copy(), int(sim.counters[0])
+
+    pos_a, vel_a, steps_a = final(0)
+    pos_b, vel_b, steps_b = final(3)
+    assert steps_a == steps_b == 500
+    assert np.array_equal(pos_a, pos_b) and np.array_equal(vel_a, vel_b)
+
+
+def test_size_model_says_when_the_droplet_is_past_the_map():
+    # the archive's map reaches 9.6 mm: a 30 mm droplet slides at the largest size's k, and
+    # its file says so (mps droplet prints it); a calibrated size has no such note
+    from mps.api import run_droplet
+    big = run_droplet(4.254, None, t_end_s=0.005, sample_dt_s=0.005, diameter_mm=30.0,
+                      k_model="size")
+    assert "outside the map's sizes" in big.attrs["k_map_note"]
+    ok = run_droplet(4.254, None, t_end_s=0.005, sample_dt_s=0.005, diameter_mm=4.8,
+                     k_model="size")
+    assert "k_map_note" not in ok.attrs
+
+
+def test_api_droplet_positions_checked():
+    from mps.api import run_droplet
+    for bad in (np.zeros((0, 2)), np.array([[0.0, np.nan]]), np.zeros((3, 3))):
+        with pytest.raises(ParameterError, match="positions"):
+            run_droplet(1.0, 15.0, t_end_s=0.01, positions=bad)
