@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -214,6 +215,7 @@ def cmd_droplet(a):
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
                      seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
                      dim=a.dim, **numerics)
+    ds.attrs["command"] = a.command_line
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
     if not math.isfinite(float(ds.terminal_velocity)):
@@ -252,6 +254,7 @@ def cmd_flow(a):
                   inlet=a.inlet, inlet_droplet_diameter_mm=inlet_diameter_mm,
                   progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
                   **numerics)
+    ds.attrs["command"] = a.command_line
     write_netcdf(ds, out)
     if int(ds.line_count) > 0:
         line = (f"line velocity {float(ds.line_vx_mean):.4f} +- {float(ds.line_vx_std):.4f} m/s over "
@@ -630,6 +633,8 @@ def build_parser():
 def main(argv=None):
     ap = build_parser()
     a = ap.parse_args(argv)
+    # the command as given, for the output file's provenance (attribute "command")
+    a.command_line = shlex.join(["mps", *(sys.argv[1:] if argv is None else argv)])
     try:
         return a.func(a)
     except ParameterError as e:

@@ -117,3 +117,13 @@ def test_api_droplet_positions_checked():
     for bad in (np.zeros((0, 2)), np.array([[0.0, np.nan]]), np.zeros((3, 3))):
         with pytest.raises(ParameterError, match="positions"):
             run_droplet(1.0, 15.0, t_end_s=0.01, positions=bad)
+
+
+def test_output_file_records_the_command(tmp_path):
+    from mps.cli import main
+    out = tmp_path / "d.nc"
+    assert main(D + ["--t-end", "0.01", "--out", str(out)]) == 0
+    import xarray as xr
+    with xr.open_dataset(out) as ds:
+        assert ds.attrs["command"].startswith("mps droplet --l0 1.0 --k 15")
+        assert str(out) in ds.attrs["command"]
