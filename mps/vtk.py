@@ -25,6 +25,10 @@ class VTKSeries:
     def __init__(self, directory):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
+        # an earlier run's series in the same directory would outlive this one's shorter one
+        # (ParaView opening a directory of frames sees them all): remove only our own names
+        for old in (*self.dir.glob("frame_[0-9][0-9][0-9][0-9][0-9].vtu"), self.dir / "series.pvd"):
+            old.unlink(missing_ok=True)
         self.entries = []
 
     def frame(self, sim, time_s):

@@ -127,3 +127,17 @@ def test_output_file_records_the_command(tmp_path):
     with xr.open_dataset(out) as ds:
         assert ds.attrs["command"].startswith("mps droplet --l0 1.0 --k 15")
         assert str(out) in ds.attrs["command"]
+
+
+def test_vtk_series_replaces_an_earlier_one(tmp_path):
+    from mps.cli import main
+    vtk = tmp_path / "vtk"
+    vtk.mkdir()
+    (vtk / "notes.txt").write_text("mine")               # not ours: kept
+    assert main(D + ["--t-end", "0.05", "--out", str(tmp_path / "a.nc"), "--vtk", str(vtk)]) == 0
+    long_run = len(list(vtk.glob("frame_*.vtu")))
+    assert main(D + ["--t-end", "0.02", "--out", str(tmp_path / "b.nc"), "--vtk", str(vtk)]) == 0
+    short_run = len(list(vtk.glob("frame_*.vtu")))
+    assert short_run < long_run
+    assert short_run == (vtk / "series.pvd").read_text().count("<DataSet")
+    assert (vtk / "notes.txt").read_text() == "mine"
