@@ -528,3 +528,39 @@ def test_dt_convergence_target_leaves_out_unstable_steps(tmp_path):
     assert counts["dt_convergence_run"] == 14
     assert counts["table_dt_convergence"] == 1 and counts["figure"] == 1
     assert "relaxation=scaled/start=1.nc" in out and "l0_mm=0.200/k=14.200/dt_s=1.00e-04" not in out
+
+
+def _set(config, dotted, value):
+    *path, last = dotted.split(".")
+    node = config
+    for key in path:
+        node = node[key]
+    node[last] = value
+
+
+@pytest.mark.parametrize("changes,word", [
+    ({"numerics": {"l0_m": 0.002}}, "numerics: l0_m is the study's own setting"),
+    ({"numerics": {"k": 500}}, "numerics: k is the study's own setting"),
+    ({"flow.numerics": {"dt_s": 1e-4}}, "flow.numerics: dt_s is the study's own setting"),
+    ({"optimal_k.angle_deg": 30.0}, "differs from optimal_k.angle_deg = 30"),
+    ({"optimal_k.l0_mm": [2.127, 2.1271, 4.254]}, "share the run name 2.127"),
+    ({"angle_k.angles_deg": [50, 50.0001]}, "angle_k.angles_deg: 50, 50.0001 share"),
+    ({"optimal_k.l0_mm": [0.0004, 1.0, 2.127, 4.254]}, "0.0004 is less than the minimum of 0.001"),
+    ({"t_end_s": float("inf")}, "inf is greater than the maximum"),
+])
+def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
+    # a sweep of user configs (2026-12-24): each of these ran, wrote wrong tables or failed
+    # deep in a job; now the start refuses them, naming the key
+    bad = load_config(QUICK)
+    for dotted, value in changes.items():
+        _set(bad, dotted, value)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0 and word in out, out[-3000:]
+    assert "Traceback" not in out or "ValueError: config:" in out or "ValidationError" in out
+
+
+def test_name_problems_on_a_good_config():
+    assert study.name_problems(load_config(QUICK)) == []
+    assert study.name_problems(load_config(FULL)) == []

@@ -257,6 +257,36 @@ def flow_threads(config, l0_mm, inflow_mm2_s, t_end_s):
     return int(_get(config, "large_flow_threads")) if alive >= P.PAR_MIN_PARTICLES else 1
 
 
+# study-level settings a `numerics` block must not override: the study's own keys set them
+_NOT_NUMERICS = {"dt_s": "the top-level dt_s", "l0_m": "the sections' l0_mm",
+                 "dim": "the top-level dim", "k": "the sections' k (or the optimal k)",
+                 "angle_deg": "the sections' angle_deg"}
+
+
+def name_problems(config):
+    """Values that would share a run file's name (l0 and k are named to 3 decimals, angles to
+    3 significant digits): two of them would write one file, and the tables would fail at
+    the end. Also flow cases sharing a case number. A list of messages."""
+    problems = []
+    lists = (("optimal_k.l0_mm", ("optimal_k", "l0_mm"), l0_str),
+             ("shapes.l0_mm", ("shapes", "l0_mm"), l0_str),
+             ("angle_k.angles_deg", ("angle_k", "angles_deg"), angle_str),
+             ("angle_k.k", ("angle_k", "k"), k_str))
+    for label, (sec, key), name in lists:
+        values = (config.get(sec) or {}).get(key) or []
+        seen = {}
+        for v in values:
+            seen.setdefault(name(v), []).append(v)
+        for n, vs in seen.items():
+            if len(vs) > 1:
+                problems.append(f"{label}: {', '.join(f'{v!r}' for v in vs)} share the run name {n} "
+                                "(values are named to 3 decimals): give distinct values")
+    numbers = [num for num, _l0, _k, _q, _h in flow_case_specs(config)]
+    for num in sorted({n for n in numbers if numbers.count(n) > 1}):
+        problems.append(f"flow: case number {num} is given to more than one case")
+    return problems
+
+
 def numerics_problems(config):
     """What is wrong with the config's numerics, checked at the workflow's start (so that a
     typo or a value out of range stops the study before its first job, not in every job):
@@ -265,8 +295,17 @@ def numerics_problems(config):
     the runs). A list of messages, empty when all is well."""
     from .. import params as P
     problems = []
+    own = {"numerics": config.get("numerics") or {},
+           "flow.numerics": (config.get("flow") or {}).get("numerics") or {}}
     for label, numerics in (("numerics", section_numerics(config)),
                             ("flow.numerics", section_numerics(config, "flow"))):
+        # a setting the study makes itself would be overridden behind its back (a run file
+        # named l0_mm=0.800 holding l0 = 2 mm): refused, naming the key that sets it
+        wrong = [k for k in own[label] if k in _NOT_NUMERICS]
+        for k in wrong:
+            problems.append(f"{label}: {k} is the study's own setting: set it with {_NOT_NUMERICS[k]}")
+        if wrong or any(k in _NOT_NUMERICS for k in numerics):
+            continue
         try:
             p = P.Params(l0_m=1.0e-3).replace(dt_s=float(_get(config, "dt_s")),
                                               **dict(numerics, check_dt=False))

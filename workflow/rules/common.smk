@@ -71,6 +71,12 @@ def _check_config():
         problems.append("dim = 3: the Fig. 4 shapes table is 2D only (set shapes.l0_mm to [])")
     if config["compare_2d_dir"] and DIM != 3:
         problems.append("compare_2d_dir is for a 3D study (dim = 3)")
+    if REF["k"] is None and float(REF["angle_deg"]) != float(OPT["angle_deg"]):
+        # the optimal k is the k of optimal_k.angle_deg: at another angle it is not the reference's
+        problems.append(f"reference.k is null (the optimal k) but reference.angle_deg = "
+                        f"{REF['angle_deg']:g} differs from optimal_k.angle_deg = "
+                        f"{OPT['angle_deg']:g}, where that k was found: set them equal or give reference.k")
+    problems += study.name_problems(config)
     problems += study.numerics_problems(config)
     if problems:
         raise ValueError("config: " + "; ".join(problems))

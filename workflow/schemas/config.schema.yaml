@@ -5,8 +5,8 @@ description: >
   what a config leaves out.
 type: object
 $defs:
-  positive: {type: number, exclusiveMinimum: 0}
-  l0: {type: number, exclusiveMinimum: 0, maximum: 6.0}
+  positive: {type: number, exclusiveMinimum: 0, maximum: 1.0e+9}      # finite (.inf refused)
+  l0: {type: number, minimum: 0.001, maximum: 6.0}   # run files name l0 to 3 decimals (mm)
   angle: {type: number, exclusiveMinimum: 0, maximum: 90}
   flow_case:
     type: object
