@@ -547,6 +547,7 @@ def _set(config, dotted, value):
     ({"angle_k.angles_deg": [50, 50.0001]}, "angle_k.angles_deg: 50, 50.0001 share"),
     ({"optimal_k.l0_mm": [0.0004, 1.0, 2.127, 4.254]}, "0.0004 is less than the minimum of 0.001"),
     ({"t_end_s": float("inf")}, "inf is greater than the maximum"),
+    ({"optimal_k.k_min": 100.0, "optimal_k.k_max": 10.0}, "k_min = 100 must be below"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
     # a sweep of user configs (2026-12-24): each of these ran, wrote wrong tables or failed

@@ -76,6 +76,9 @@ def _check_config():
         problems.append(f"reference.k is null (the optimal k) but reference.angle_deg = "
                         f"{REF['angle_deg']:g} differs from optimal_k.angle_deg = "
                         f"{OPT['angle_deg']:g}, where that k was found: set them equal or give reference.k")
+    if not float(OPT["k_min"]) < float(OPT["k_max"]):
+        problems.append(f"optimal_k.k_min = {OPT['k_min']:g} must be below optimal_k.k_max = "
+                        f"{OPT['k_max']:g} (the search's bounds on k)")
     problems += study.name_problems(config)
     problems += study.numerics_problems(config)
     if problems:
