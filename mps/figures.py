@@ -142,6 +142,10 @@ def place_labels(ax, xs, ys, texts, colors=None, **kw):
 def _optimal_k_axes(ax, opt, fits, with_theory=False):
     l0 = opt.l0_mm.values
     k = opt.k_opt.values
+    if not (np.isfinite(k) & (k > 0)).any():   # every search failed: log axes would be empty
+        states = ", ".join(sorted(set(opt.search_status.values.astype(str))))
+        _no_pairs(ax, f"no optimal k was found (search status: {states}; optimal_k table)")
+        return
     kerr = np.nan_to_num(opt.k_opt_std.values, nan=0.0)
     modes = opt["mode"].values.astype(str)
     status = opt.search_status.values.astype(str)
@@ -191,8 +195,11 @@ def fig3(tables, stem):
     fig, ax = _figure()
     _optimal_k_axes(ax, opt, fits)
     agree = "agrees" if int(fits.split_agrees_with_paper) else "does not agree"
+    n_small = int(fits.split_n_small)
+    split = (f"best split: {n_small} smallest l0 ({agree} with the paper)" if n_small >= 0
+             else "no Mode F / C split (too few l0 with a k)")
     ax.set_title(f"{_dim_tag(opt)}Optimal k against l0 (target {opt.attrs['target_velocity_m_s']:.3g} m/s); "
-                 f"best split: {int(fits.split_n_small)} smallest l0 ({agree} with the paper)")
+                 f"{split}")
     _footer(fig, opt)
     _save(fig, stem)
 
@@ -226,6 +233,14 @@ def fig_search(tables, stem):
         ko = float(opt.k_opt.sel(l0_mm=l0))
         if np.isfinite(ko):
             ax.plot([ko], [float(opt.velocity_at_k_opt.sel(l0_mm=l0))], "*", ms=10, color=col, mec="k")
+    u_all = runs.terminal_velocity.values
+    if not (np.isfinite(u_all) & (u_all > 0)).any():   # no run gave a terminal velocity
+        _no_pairs(ax, "no search run gave a terminal velocity (runs too short for the terminal "
+                      "window, or diverged: optimal_k_runs table)")
+        ax.set_title("Optimal-k searches: every run")
+        _footer(fig, opt)
+        _save(fig, stem)
+        return
     ax.axhline(target, color="k", ls="--", lw=1, label=f"target {target:.3g} m/s")
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -350,6 +365,14 @@ def fig7(tables, stem, inflow=None):
             xs += list(rl0)
             ys += list(np.where(np.isfinite(rm), rm, 0) + rs)
             texts += [f"reference, N_m = {int(n)}" for n in rn]
+    means = np.concatenate([m, rm]) if ref is not None and rsel.any() else np.asarray(m)
+    if not np.isfinite(means).any():
+        _no_pairs(ax, f"no particle crossed the line at inflow {inflow:g} mm²/s in any case "
+                      "(N_m = 0: flow.t_end_s too short, or flow.line_mm too far)")
+        ax.set_title(f"Flow velocity at the line, inflow {inflow:g} mm²/s")
+        _footer(fig, fl)
+        _save(fig, stem)
+        return
     ax.axhline(U_F_REFERENCE_M_S, color="0.5", ls=":", lw=1,
                label=f"{U_F_REFERENCE_M_S:g} m/s (droplet reference)")
     ax.set_xscale("log")

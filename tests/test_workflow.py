@@ -565,3 +565,24 @@ def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
 def test_name_problems_on_a_good_config():
     assert study.name_problems(load_config(QUICK)) == []
     assert study.name_problems(load_config(FULL)) == []
+
+
+@pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)
+def test_figures_of_empty_tables_say_so(quick_run, tmp_path):
+    # every search failed, no run had a terminal velocity, nothing reached the line (a config
+    # sweep, 2026-12-24: fig3, fig5, fig_search and fig7 raised "Data cannot be log-scaled")
+    res, _config, _out, _wall = quick_run
+    tables = tmp_path / "tables"
+    shutil.copytree(res / "tables", tables)
+    for name, variables in (("optimal_k", ("k_opt", "velocity_at_k_opt")),
+                            ("optimal_k_runs", ("terminal_velocity",)),
+                            ("flow_stats", ("vx_mean", "vx_std"))):
+        with xr.open_dataset(tables / f"{name}.nc") as ds:
+            ds = ds.load()
+        for v in variables:
+            ds[v] = ds[v] * np.nan
+        ds.to_netcdf(tables / f"{name}.nc")
+    for n in ("fig3", "fig5", "fig_search", "fig7"):
+        need = {t: str(tables / f"{t}.nc") for t in figures.FIGURES[n].tables}
+        figures.make(n, need, tmp_path / "figs" / n)
+        assert (tmp_path / "figs" / f"{n}.png").stat().st_size > 1000
