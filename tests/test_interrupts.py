@@ -24,7 +24,8 @@ from mps.simulation import Simulation
 from mps.wall import flat_wall
 p = make_params(1.0, 15.0)
 sim = Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
-sim.advance(1)                       # compiled (or loaded) before the clock starts; 1 step
+sim.run(0.0001, 0.0001)              # 2 steps: step loop and sampling compiled (or loaded)
+                                     # before the clock starts (a compile may swallow it)
 threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
 try:
     sim.run(30.0, 0.005)             # 600,000 steps: far longer than 0.3 s
@@ -32,7 +33,7 @@ try:
 except KeyboardInterrupt:
     steps = int(sim.counters[0])
     ok = bool(np.isfinite(sim.pos[:sim.n]).all()) and sim.advance(10)
-    print("interrupted", steps, steps % 100 == 1, ok, int(sim.counters[0]) == steps + 10)
+    print("interrupted", steps, steps % 100 == 2, ok, int(sim.counters[0]) == steps + 10)
 """
 
 
