@@ -252,41 +252,34 @@ class Simulation:
             on_frame(self, 0.0)
         self.wall_time_s = 0.0
         with deferred_interrupts() as interrupts:
-            self._run_blocks(n_total, n_block, frame_every, snap_steps, snapshots, times, rows,
-                             on_frame, progress, interrupts)
+            done = 0
+            next_frame = frame_every
+            while done < n_total:
+                # a block ends at a sample, a frame or a snapshot, and after CALL_PARTICLE_STEPS at
+                # most, where a Ctrl-C is delivered (the state between two steps: nothing changes)
+                todo = min(n_block, n_total - done, max(1, CALL_PARTICLE_STEPS // max(self.n, 1)))
+                if frame_every is not None:
+                    todo = min(todo, next_frame - done)
+                if snap_steps:
+                    todo = min(todo, snap_steps[0] - done)
+                self.ready_step_loop()
+                t0 = time.perf_counter()
+                ok = self.advance(todo)
+                done = int(self.counters[C_STEPS])
+                if not ok:
+                    self.wall_time_s += time.perf_counter() - t0
+                    break
+                if done % n_block == 0 or done == n_total:
+                    times.append(done * dt)
+                    rows.append(self.sample())
+                self.wall_time_s += time.perf_counter() - t0  # frames and progress excluded
+                if frame_every is not None and done >= next_frame:
+                    on_frame(self, done * dt)
+                    next_frame += frame_every
+                while snap_steps and done >= snap_steps[0]:
+                    snapshots.append((done * dt, self.snapshot()))
+                    snap_steps.pop(0)
+                if progress is not None:
+                    progress.update(done, f"t={done * dt:.3f}s")
+                interrupts.deliver()
         return np.array(times), np.array(rows), snapshots
-
-    def _run_blocks(self, n_total, n_block, frame_every, snap_steps, snapshots, times, rows,
-                    on_frame, progress, interrupts):
-        """run()'s loop: the blocks, their samples, frames, snapshots and progress."""
-        dt = self.cfg.dt
-        done = 0
-        next_frame = frame_every
-        while done < n_total:
-            # a block ends at a sample, a frame or a snapshot, and after CALL_PARTICLE_STEPS at
-            # most, where a Ctrl-C is delivered (the state between two steps: nothing changes)
-            todo = min(n_block, n_total - done, max(1, CALL_PARTICLE_STEPS // max(self.n, 1)))
-            if frame_every is not None:
-                todo = min(todo, next_frame - done)
-            if snap_steps:
-                todo = min(todo, snap_steps[0] - done)
-            self.ready_step_loop()
-            t0 = time.perf_counter()
-            ok = self.advance(todo)
-            done = int(self.counters[C_STEPS])
-            if not ok:
-                self.wall_time_s += time.perf_counter() - t0
-                break
-            if done % n_block == 0 or done == n_total:
-                times.append(done * dt)
-                rows.append(self.sample())
-            self.wall_time_s += time.perf_counter() - t0  # frames and progress excluded
-            if frame_every is not None and done >= next_frame:
-                on_frame(self, done * dt)
-                next_frame += frame_every
-            while snap_steps and done >= snap_steps[0]:
-                snapshots.append((done * dt, self.snapshot()))
-                snap_steps.pop(0)
-            if progress is not None:
-                progress.update(done, f"t={done * dt:.3f}s")
-            interrupts.deliver()
