@@ -414,6 +414,59 @@ def test_quick_rerun_is_a_no_op(quick_run):
     assert rc == 0 and "Nothing to be done" in out, out[-2000:]
 
 
+def test_settings_key_is_canonical():
+    a = study.FlowCase(1.0, 15.0, 83.3, numerics={"collision_distance": 0.5, "relaxation": 0.2})
+    b = study.FlowCase(1.0, 15.0, 83.3, numerics={"relaxation": 0.2, "collision_distance": 0.5})
+    assert study.settings_key(a) == study.settings_key(b)           # dict order is not a setting
+    assert study.settings_key(a) != study.settings_key(study.FlowCase(1.0, 15.0, 83.3, t_end_s=1.0))
+    assert study.settings_key(a, drop=("k",)) == study.settings_key(study.FlowCase(
+        1.0, 16.0, 83.3, numerics={"collision_distance": 0.5, "relaxation": 0.2}), drop=("k",))
+    assert study.settings_key(a) != study.settings_key(study.FlowCase(
+        1.0, 15.0 + 1e-12, 83.3, numerics={"collision_distance": 0.5, "relaxation": 0.2}))
+
+
+def _changed_config_jobs(res, config, change):
+    """Job counts of a dry run of the finished quick study with `change` applied to its config."""
+    changed = yaml.safe_load(yaml.safe_dump(config))
+    change(changed)
+    path = res.parent / "changed.yaml"
+    path.write_text(yaml.safe_dump(changed))
+    rc, out = snakemake(res.parent, "-n", "--configfile", str(path))
+    assert rc == 0, out[-3000:]
+    return job_counts(out), out
+
+
+def test_quick_changed_settings_rerun_exactly_their_runs(quick_run):
+    """The run files' names carry l0, k, angle, inflow and seed only: a changed setting they
+    do not name (flow.t_end_s, numerics, one flow case's k, the angle x k snapshot) re-runs
+    the runs that read it, and only those (the params trigger, common.smk)."""
+    res, config, _out, _wall = quick_run
+    n_flow = sum(len(study.flow_seeds(config, hard)) for *_x, hard in study.flow_case_specs(config))
+    droplet_rules = ("angle_k_run", "optimal_k_search", "reference", "shape", "speed_error_run")
+
+    if n_flow:
+        counts, _ = _changed_config_jobs(res, config, lambda c: c["flow"].update(t_end_s=0.3))
+        assert counts.get("flow_run") == n_flow, counts
+        assert not any(counts.get(r) for r in droplet_rules), counts
+
+        def new_k(c):
+            c["flow"]["cases"][1]["k"] = float(c["flow"]["cases"][1]["k"]) + 1.0
+        counts, out = _changed_config_jobs(res, config, new_k)
+        assert counts.get("flow_run") == config["flow"]["seeds"], counts
+        assert not any(counts.get(r) for r in droplet_rules), counts
+        case = config["flow"]["cases"][1]
+        run = f"l0_mm={study.l0_str(case['l0_mm'])}/inflow_mm2_s={study.inflow_str(case['inflow_mm2_s'])}"
+        assert run in out
+
+    counts, _ = _changed_config_jobs(res, config, lambda c: c["angle_k"].update(snapshot_time_s=0.4))
+    assert counts.get("angle_k_run") == len(config["angle_k"]["angles_deg"]) * len(config["angle_k"]["k"])
+    assert not any(counts.get(r) for r in ("optimal_k_search", "reference", "shape", "flow_run")), counts
+
+    counts, _ = _changed_config_jobs(res, config, lambda c: c.update(numerics={"collision_distance": 0.55}))
+    assert counts.get("optimal_k_search") == len(config["optimal_k"]["l0_mm"]), counts
+    assert counts.get("flow_run", 0) == n_flow, counts
+
+
 def test_quick_report(quick_run):
     res, _config, _out, _wall = quick_run
     report = res.parent / "report.html"

@@ -220,6 +220,35 @@ class FlowCase:
         return [param_l0(self.l0_mm), param_inflow(self.inflow_mm2_s), param_seed(self.seed)]
 
 
+# --------------------------------------------------------------------------- what a run reads
+
+def _plain(x):
+    """Cases, settings and dicts as plain JSON values (floats by repr: exact)."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    return x
+
+
+def settings_key(*parts, drop=()):
+    """One canonical string of what a run reads beyond its file name: its case (or the
+    config values it reads), fields named in `drop` left out (a k read from an input
+    file: the input's own change re-runs it). The workflow gives it to each run rule as
+    a param, so that Snakemake's params trigger re-runs a run whose settings changed
+    (t_end_s, dt_s, numerics, a flow case's k) instead of keeping the file it finds."""
+    import json
+    plain = []
+    for part in parts:
+        p = _plain(part)
+        if isinstance(p, dict):
+            p = {k: v for k, v in p.items() if k not in drop}
+        plain.append(p)
+    return json.dumps(plain, sort_keys=True, separators=(",", ":"))
+
+
 # --------------------------------------------------------------------------- config -> cases
 
 def _get(config, *keys):

@@ -207,6 +207,44 @@ def flow_inputs(wildcards):
     return [search_file(wildcards.l0)] if FLOW["use_optimal_k"] else []
 
 
+
+# ------------------------------------------------------------------ what a run reads
+# Every simulation job has `params: settings=...`, the run's case (or the config values its
+# script reads) as one string (mps.study.settings_key): the file names carry l0, k,
+# angle, inflow and seed only, so without it a changed t_end_s, dt_s, numerics or a
+# flow case's k would keep the runs already made. With it Snakemake's params trigger
+# (on by default) re-runs exactly the runs whose settings changed.
+DROPLET_SETTINGS = study.settings_key(study.run_kwargs(config))
+FLOW_SETTINGS = study.settings_key(study.flow_numerics(config))
+
+
+def angle_k_run_settings(wildcards):
+    return study.settings_key(study.angle_k_case(config, float(wildcards.angle), float(wildcards.k)))
+
+
+def search_run_settings(wildcards):
+    return study.settings_key(study.search_case(config, float(wildcards.l0)))
+
+
+def reference_run_settings(wildcards):
+    # k: reference.k, or the search table's (an input: its change re-runs this)
+    return study.settings_key(study.reference_case(config, 0.0), REF["k"], drop=("k",))
+
+
+def shape_run_settings(wildcards):
+    return study.settings_key(study.shape_case(config, float(wildcards.l0), 0.0), drop=("k",))
+
+
+def flow_run_settings(wildcards):
+    case = study.flow_case(config, float(wildcards.l0), float(wildcards.q), int(wildcards.seed),
+                           k=0.0 if FLOW["use_optimal_k"] else None)
+    return study.settings_key(case, FLOW["use_optimal_k"], drop=("k",) if FLOW["use_optimal_k"] else ())
+
+
+# the speed-error droplets: the study's run settings, and what their eq. 18 k reads
+SPEED_ERROR_SETTINGS = study.settings_key(study.run_kwargs(config), config["target_velocity_m_s"],
+                                          OPT["angle_deg"])
+
 # ------------------------------------------------------------------ resources
 # Measured: a 2 s droplet costs about 0.07 s per particle in 2D (31 s at 452
 # particles) and 0.21 s in 3D (188 s at 905, l0 = 0.4 mm); runtime is in

@@ -17,3 +17,8 @@ def dtc_runs():
 
 def dtc_file(l0, k, dt, relax, seed):
     return run_file("dt_convergence", l0=l0, k=k, dt=dt, relax=relax, seed=seed)
+
+
+# what a time-step run reads beyond its file name (common.smk, "what a run reads")
+DT_CONVERGENCE_SETTINGS = study.settings_key(study.run_kwargs(config), config["dt_convergence"]["perturb_l0"],
+                                             config["dt_convergence"]["reference_dt_s"])

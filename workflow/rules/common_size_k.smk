@@ -45,3 +45,12 @@ def runtime_size_droplet(wildcards, attempt):
 
 def size_reference_k():
     return float(REF["k"]) if REF["k"] is not None else archived_k(REF["l0_mm"])
+
+
+# what each size-k run reads beyond its file name (common.smk, "what a run reads")
+SIZE_REFERENCE_SETTINGS = study.settings_key(study.run_kwargs(config), REF, SIZE["perturb_l0"])
+SIZE_SEARCH_SETTINGS = study.settings_key(study.run_kwargs(config), study.search_settings(config),
+                                          OPT["angle_deg"])
+SIZE_CHECK_SETTINGS = study.settings_key(study.run_kwargs(config), OPT["angle_deg"], SIZE["perturb_l0"])
+SIZE_FLOW_SETTINGS = study.settings_key(study.flow_numerics(config), FREF["angle_deg"], FREF["t_end_s"],
+                                        FREF["line_mm"], FREF["inlet"])

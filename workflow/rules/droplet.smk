@@ -33,6 +33,7 @@ rule angle_k_run:
     benchmark:
         bench_file("angle_k_run", "angle_k", l0=ANGLE_K_L0, angle="{angle}", k="{k}")
     params:
+        settings=angle_k_run_settings,
         kind="angle_k",
     threads: 1
     resources:
@@ -61,6 +62,7 @@ rule optimal_k_search:
     benchmark:
         bench_file("optimal_k_search", "search", l0="{l0}")
     params:
+        settings=search_run_settings,
         cache_dir=lambda wildcards: run_file("search_cache", l0=wildcards.l0),
     # first in the queue: the searches are sequential chains (the l0 = 0.2 mm one,
     # an ensemble of 2 s runs, is the study's longest job) and the speed-error runs,
@@ -89,6 +91,7 @@ rule reference:
     benchmark:
         bench_file("reference", "reference")
     params:
+        settings=reference_run_settings,
         kind="reference",
     threads: 1
     resources:
@@ -115,6 +118,7 @@ rule shape:
     benchmark:
         bench_file("shape", "shape", l0="{l0}")
     params:
+        settings=shape_run_settings,
         kind="shape",
     threads: 1
     resources:

@@ -15,6 +15,8 @@ rule dt_convergence_run:
     benchmark:
         bench_file("dt_convergence_run", "dt_convergence", l0="{l0}", k="{k}", dt="{dt}",
                    relax="{relax}", seed="{seed}")
+    params:
+        settings=DT_CONVERGENCE_SETTINGS,
     threads: 1
     resources:
         # minutes: 2 s / dt steps of 18 / l0^2 particles at about 1.5 us a particle-step, 4x

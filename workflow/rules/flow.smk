@@ -12,6 +12,8 @@ rule flow_run:
         log_file("flow_run", "flow", l0="{l0}", q="{q}", seed="{seed}"),
     benchmark:
         bench_file("flow_run", "flow", l0="{l0}", q="{q}", seed="{seed}")
+    params:
+        settings=flow_run_settings,
     threads: 1
     resources:
         runtime=runtime_flow,

@@ -18,6 +18,7 @@ rule flow_frames_run:
     benchmark:
         bench_file("flow_frames_run", "flow_frames", l0="{l0}", k="{k}", q="{q}", seed="{seed}")
     params:
+        settings=FLOW_SETTINGS,
         inlet=ANIM["inlet"],
         t_end_s=ANIM["t_end_s"],
         line_mm=ANIM["line_mm"],

@@ -20,6 +20,7 @@ rule flow_study_run:
     wildcard_constraints:
         inlet="|".join(INLETS),
     params:
+        settings=FLOW_SETTINGS,
         t_end_s=FREF["t_end_s"],
         line_mm=FREF["line_mm"],
         angle_deg=FREF["angle_deg"],
@@ -106,6 +107,7 @@ rule flow_ejection_trace:
     benchmark:
         bench_file("flow_ejection_trace", "flow_ejections", l0="{l0}", k="{k}", q="{q}", seed="{seed}")
     params:
+        settings=FLOW_SETTINGS,
         t_end_s=FREF["t_end_s"],
         line_mm=FREF["line_mm"],
         angle_deg=FREF["angle_deg"],

@@ -18,6 +18,7 @@ rule size_reference_run:
     benchmark:
         bench_file("size_reference_run", "size_reference", d="{d}", seed="{seed}")
     params:
+        settings=SIZE_REFERENCE_SETTINGS,
         kind="size_reference",
         k=lambda w: size_reference_k(),
     threads: 1
@@ -42,6 +43,7 @@ rule size_k_search:
     benchmark:
         bench_file("size_k_search", "size_search", d="{d}", l0="{l0}")
     params:
+        settings=SIZE_SEARCH_SETTINGS,
         kind="search",
         cache_dir=lambda w: run_file("size_search_cache", d=w.d, l0=w.l0),
     priority: 5
@@ -92,6 +94,7 @@ rule size_check_run:
     benchmark:
         bench_file("size_check_run", "size_check", model="{model}", d="{d}", l0="{l0}", seed="{seed}")
     params:
+        settings=SIZE_CHECK_SETTINGS,
         kind="check",
         k=lambda w: archived_k(w.l0) if w.model == "constant" else None,
     threads: 1
@@ -116,6 +119,7 @@ rule size_flow_run:
     benchmark:
         bench_file("size_flow_run", "size_flow", l0="{l0}", q="{q}", seed="{seed}")
     params:
+        settings=SIZE_FLOW_SETTINGS,
         kind="flow",
     threads: 1
     resources:

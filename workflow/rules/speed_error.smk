@@ -13,6 +13,8 @@ rule speed_error_run:
         log_file("speed_error_run", "speed_error", l0="{l0}", kind="{kind}", dt="{dt}"),
     benchmark:
         bench_file("speed_error_run", "speed_error", l0="{l0}", kind="{kind}", dt="{dt}")
+    params:
+        settings=SPEED_ERROR_SETTINGS,
     threads: 1
     resources:
         runtime=runtime_droplet,
