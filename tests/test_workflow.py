@@ -334,6 +334,7 @@ def test_quick_end_to_end_tables(quick_run):
 
     ref = xr.open_dataset(tables / "reference.nc")
     assert float(ref.k) == pytest.approx(float(opt.k_opt.sel(l0_mm=config["reference"]["l0_mm"])))
+    assert ref.attrs["k_source"] == "k_opt"          # a search that found none would say so
 
     runs = xr.open_dataset(tables / "optimal_k_runs.nc")
     assert runs.sizes["run"] == int(opt.n_runs.sum())
@@ -563,6 +564,15 @@ def test_search_reports_not_bracketed(monkeypatch):
     ds = study.run_search(study.SearchCase(0.8), log=None)
     assert ds.attrs["search_status"] == "not_bracketed" and np.isnan(float(ds.k_opt))
     assert study.best_k(ds) > 0
+    # a run that takes this k says so (its attribute k_source; the reference table copies it)
+    note = study.k_source(ds)
+    assert note.startswith("no k_opt (search status not_bracketed)") and "0.1000 m/s" in note
+
+
+def test_k_source_of_a_search_that_found_its_k(monkeypatch):
+    monkeypatch.setattr(study.search, "run_droplet_cached", _fake_runner(lambda k, s: 60.0 / k / 10.0))
+    ds = study.run_search(study.SearchCase(1.345), log=None)
+    assert np.isfinite(float(ds.k_opt)) and study.k_source(ds) == "k_opt"
 
 
 def test_dt_convergence_target_leaves_out_unstable_steps(tmp_path):

@@ -64,7 +64,7 @@ _MODULES = {
         "load_all", "log_to", "run_droplet_cached", "run_droplet_case", "run_flow_case", "warmup",
     ),
     "search": (
-        "SearchState", "best_k", "crossings", "first_guess_k", "loglog_root", "run_search",
+        "SearchState", "best_k", "crossings", "first_guess_k", "k_source", "loglog_root", "run_search",
     ),
     "speed_error": (
         "speed_error_table",

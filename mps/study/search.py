@@ -401,6 +401,20 @@ def best_k(search_ds):
     return float(search_ds.run_k.values[int(np.argmin(d))])
 
 
+def k_source(search_ds):
+    """What `best_k` took, for the attributes of a run that uses it: "k_opt" when the search
+    found one, else a sentence saying that it found none and which run's k stands in (a
+    reference, shape or flow run on such a k is not at the target velocity)."""
+    if np.isfinite(float(search_ds.k_opt)):
+        return "k_opt"
+    k = best_k(search_ds)
+    u = search_ds.run_terminal_velocity.values[search_ds.run_k.values == k]
+    u = u[np.isfinite(u)]
+    u_txt = f"{float(u[0]):.4f} m/s" if u.size else "no terminal velocity"
+    return (f"no k_opt (search status {search_ds.attrs.get('search_status', '?')}): the k of its run "
+            f"closest to the target {float(search_ds.target_velocity):.4f} m/s ({u_txt})")
+
+
 def closest_mean_k(search_ds):
     """(k, mean velocity, mean contact fraction) at the k of a search whose starts' mean
     terminal velocity is closest to the target: for a search that found no k_opt, as a

@@ -127,6 +127,8 @@ def reference_table(ds, target=TARGET_VELOCITY_M_S, config=None):
             "n_particles": int(ds.n_particles), "wall_time_s": float(ds.wall_time_s)}
     out = xr.Dataset({name: ((), v) for name, v in vals.items()})
     out.attrs["status"] = ds.attrs.get("status", "unknown")
+    if "k_source" in ds.attrs:       # "k_opt", the config's reference.k, or the search's fallback
+        out.attrs["k_source"] = ds.attrs["k_source"]
     title = f"reference droplet (l0 = {vals['l0_mm']:g} mm, alpha = {vals['angle_deg']:g} deg)"
     return finish_dataset(out, title,
                           config, [ds], context="reference")

@@ -21,7 +21,10 @@ with study.log_to(sm.log[0]):
     k_search = None
     if sm.input.search:
         with xr.open_dataset(sm.input.search[0]) as s:
-            k_search = study.best_k(s.load())
+            search = s.load()
+        k_search = study.best_k(search)
+        if study.k_source(search) != "k_opt":
+            log.warning(f"speed_error {kind}: the optimal-k search found {study.k_source(search)}")
     coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"],
                                    config["dim"])
     k = droplet_k(kind, l0, k_search, k_search, coef)
