@@ -163,9 +163,9 @@ def _optimal_k_axes(ax, opt, fits, with_theory=False):
         if len(members) < 2 or not np.isfinite(float(f.slope)):
             continue
         x = np.geomspace(min(members) / 1.15, max(members) * 1.15, 50)
+        r2 = f"R² = {float(f.r_squared):.3f}" if len(members) > 2 else "2 points: no R²"
         ax.plot(x, float(f.prefactor) * x ** float(f.slope), color=MODE_STYLE[m]["color"], lw=1.2,
-                label=f"fit {m}: k = {float(f.prefactor):.3g} l0^{float(f.slope):.2f}, "
-                      f"R² = {float(f.r_squared):.3f}")
+                label=f"fit {m}: k = {float(f.prefactor):.3g} l0^{float(f.slope):.2f}, {r2}")
     if with_theory:
         coef = float(fits.theory_coefficient)
         x = np.geomspace(l0.min() / 1.2, l0.max() * 1.2, 50)

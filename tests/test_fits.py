@@ -112,3 +112,18 @@ def test_mode_fits_table_units_and_values():
     for name in ("slope", "intercept", "r_squared", "residual_std", "theory_coefficient"):
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
     assert ds.attrs["Conventions"] == "CF-1.8" and "git_commit" in ds.attrs
+
+
+def test_a_fit_of_two_points_says_its_r_squared_means_nothing():
+    """Three l0 with mode_f_count 2: Mode F is a line through two points (R^2 = 1 whatever
+    k does) and the table says so; ten l0 with 4 / 6 say nothing."""
+    l0 = np.array([0.8, 1.0, 2.127])
+    opt = xr.Dataset({"k_opt": ("l0_mm", np.array([15.0, 31.0, 61.7]), {"units": "1"})},
+                     coords={"l0_mm": l0})
+    ds = fits.mode_fits_table(opt, 2, 0.47)
+    assert float(ds.r_squared.sel(mode="F")) == pytest.approx(1.0)
+    note = ds.r_squared.attrs["note"]
+    assert "Mode F: 2 points" in note and "Mode C: 1 point:" in note
+    full = fits.mode_fits_table(xr.Dataset({"k_opt": ("l0_mm", synthetic_two_modes())},
+                                           coords={"l0_mm": TABLE2_L0}), 4, 0.47)
+    assert "note" not in full.r_squared.attrs

@@ -112,6 +112,12 @@ def mode_fits_table(optimal_k, n_f=None, target_velocity_m_s=None, angle_deg=P.A
     for name in ("slope", "intercept", "prefactor", "r_squared", "residual_std", "n"):
         ds[name] = ("mode", np.array([fits[m][name] for m in modes]))
     ds["n"] = ds["n"].astype(int)
+    # two points fix a line: its R^2 is 1 and its residuals 0 whatever k does, so say so
+    few = [f"Mode {m}: {fits[m]['n']} point{'s' if fits[m]['n'] != 1 else ''}" for m in modes
+           if fits[m]["n"] <= 2]
+    if few:
+        ds["r_squared"].attrs["note"] = ("; ".join(few) + ": a line through two points or fewer, "
+                                         "its R^2 (1 or NaN) says nothing of the fit")
     for name in ("members", "excluded"):
         ds[name] = ("mode", np.array([",".join(f"{v:.3f}" for v in fits[m][name]) for m in modes]))
     dim = int(optimal_k.attrs.get("dim", 2))
