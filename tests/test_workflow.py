@@ -220,6 +220,24 @@ def test_bad_config_is_refused(tmp_path):
     assert rc != 0 and "bracket_points" in out
 
 
+def test_every_schema_problem_is_named_in_one_line(tmp_path):
+    """Three mistakes at once: each named where it is, and the schema itself not printed."""
+    bad = load_config(QUICK)
+    bad["optimal_k"]["bracket_pointz"] = 3
+    bad["flow"]["t_end_s"] = -1
+    bad["flow"]["cases"][0].pop("inflow_mm2_s")
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0
+    for line in ("flow.cases.0: 'inflow_mm2_s' is a required property",
+                 "flow.t_end_s: -1 is less than or equal to the minimum of 0",
+                 "optimal_k: Additional properties are not allowed ('bracket_pointz' was unexpected)"):
+        assert line in out, out[-3000:]
+    assert "'properties'" not in out and "$ref" not in out, out[-3000:]
+    assert study.defaults.schema_problems(load_config(QUICK)) == []
+
+
 def test_fig7_inflow_without_a_case_is_refused(tmp_path):
     # Fig. 7 is drawn at one inflow: flow cases all at other inflows would leave it empty at
     # the end of the study, so the config is refused before any job, naming the inflows

@@ -34,3 +34,16 @@ def section_defaults(section):
     """{key: default} of every key of a config section that has one."""
     props = schema()["properties"][section]["properties"]
     return {k: v["default"] for k, v in props.items() if "default" in v}
+
+
+def schema_problems(config):
+    """What in a config the schema refuses, one line each: where ('flow.cases.0') and what
+    (jsonschema's message), not the schema itself, which Snakemake's own error prints
+    whole. Every problem at once, so that one run of the workflow lists them all."""
+    import jsonschema
+    validator = jsonschema.Draft202012Validator(schema())
+    out = []
+    for e in sorted(validator.iter_errors(config), key=lambda e: [str(p) for p in e.absolute_path]):
+        where = ".".join(str(p) for p in e.absolute_path) or "(top level)"
+        out.append(f"{where}: {e.message}")
+    return out

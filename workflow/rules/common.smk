@@ -11,6 +11,10 @@ from mps.figures import FIGURES as FIGURE_REGISTRY
 from mps.scenes.droplet import droplet_particle_count, droplet_particle_count_3d
 
 
+# the schema's complaints first, each as where + what (Snakemake's own error prints the schema)
+_schema_problems = study.defaults.schema_problems(config)
+if _schema_problems:
+    raise ValueError("config refused by workflow/schemas/config.schema.yaml:\n  " + "\n  ".join(_schema_problems))
 validate(config, "../schemas/config.schema.yaml", set_default=True)
 
 R = config["results_dir"].rstrip("/")
