@@ -629,6 +629,10 @@ def _set(config, dotted, value):
     ({"optimal_k.l0_mm": [0.0004, 1.0, 2.127, 4.254]}, "0.0004 is less than the minimum of 0.001"),
     ({"t_end_s": float("inf")}, "inf is greater than the maximum"),
     ({"optimal_k.k_min": 100.0, "optimal_k.k_max": 10.0}, "k_min = 100 must be below"),
+    # what each job checked before its run, now checked at the start for every l0 and case
+    ({"dt_s": 1.0e-3}, "droplets at l0 = 0.8 mm (dt_s 0.001 s): dt = 0.001 s is outside its valid range"),
+    ({"flow.line_mm": 20.0}, "flow case 6 (l0 = 4.254 mm, 83.3 mm2/s): line_mm (--line-mm) = 20.0 mm"),
+    ({"flow.t_end_s": 1.0e-5}, "flow (flow.t_end_s): t_end = 1e-05 s is outside its valid range"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
     # a sweep of user configs (2026-12-24): each of these ran, wrote wrong tables or failed
@@ -646,6 +650,11 @@ def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
 def test_name_problems_on_a_good_config():
     assert study.name_problems(load_config(QUICK)) == []
     assert study.name_problems(load_config(FULL)) == []
+
+
+def test_run_problems_on_good_configs():
+    for path in (QUICK, FULL, CONFIG3D):
+        assert study.run_problems(load_config(path)) == [], path
 
 
 @pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)

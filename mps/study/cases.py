@@ -344,6 +344,50 @@ def numerics_problems(config):
     return problems
 
 
+def run_problems(config):
+    """The checks every run makes before it starts, made once at the workflow's start for
+    every l0 the study runs: the time step's stability limits at that l0 (the capillary one
+    bites first at the finest spacing), t_end and sample_dt against dt, and each flow
+    case's scene (ranges, the measurement line past the inlet ports). Without them a dt too
+    large for l0 = 0.2 mm failed in every job of that l0, after the others had started. A
+    list of messages; the numerics' own problems are numerics_problems'."""
+    from .. import params as P
+    from ..scenes.flow_inputs import validate_flow
+    if numerics_problems(config):
+        return []
+    problems = []
+    dt, dim = float(_get(config, "dt_s")), int(_get(config, "dim"))
+
+    def check(label, f, *args, **kwargs):
+        try:
+            f(*args, **kwargs)
+        except (P.ParameterError, TypeError, ValueError) as e:
+            problems.append(f"{label}: {e}")
+
+    def step_limits(l0_mm, numerics):
+        p = P.Params(l0_m=float(l0_mm) * 1e-3, dim=dim).replace(dt_s=dt, **numerics)
+        P.validate(p)
+
+    kw = run_kwargs(config)
+    droplet_l0 = {float(_get(config, "angle_k", "l0_mm")), float(_get(config, "reference", "l0_mm"))}
+    for sec in ("optimal_k", "shapes"):
+        droplet_l0 |= {float(v) for v in (config.get(sec) or {}).get("l0_mm") or []}
+    for l0 in sorted(droplet_l0):
+        check(f"droplets at l0 = {l0:g} mm (dt_s {dt:g} s)", step_limits, l0, kw["numerics"])
+    check("droplets (t_end_s, sample_dt_s)", P.check_run_times, kw["t_end_s"], dt, kw["sample_dt_s"])
+    specs = flow_case_specs(config)
+    if specs:
+        t_end = float(_get(config, "flow", "t_end_s"))
+        check("flow (flow.t_end_s)", P.check_run_times, t_end, dt, min(P.FLOW_SAMPLE_DT_S, t_end))
+        numerics = section_numerics(config, "flow")
+        for num, l0, _k, q, _hard in specs:
+            label = f"flow case {num} (l0 = {l0:g} mm, {q:g} mm2/s)"
+            check(label, step_limits, l0, numerics)
+            check(label, validate_flow, l0, q, float(_get(config, "flow", "line_mm")), P.FLOW_PORTS,
+                  P.FLOW_CLEARANCE_L0, t_end, angle_deg=float(_get(config, "flow", "angle_deg")))
+    return problems
+
+
 def run_kwargs(config, section=None):
     """The run settings every droplet of the study shares (t_end, dt, sampling, window, numerics)."""
     sec = (config.get(section) or {}) if section else {}

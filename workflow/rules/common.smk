@@ -85,8 +85,9 @@ def _check_config():
                         f"{OPT['k_max']:g} (the search's bounds on k)")
     problems += study.name_problems(config)
     problems += study.numerics_problems(config)
+    problems += study.run_problems(config)
     if problems:
-        raise ValueError("config: " + "; ".join(problems))
+        raise ValueError("config:\n  " + "\n  ".join(problems))
 
 
 _check_config()
