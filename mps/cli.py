@@ -13,6 +13,8 @@ from ._version import __version__
 from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 
 # The study's archive: the reference k is the optimal k it found at the reference l0.
+# a terminal velocity whose vx still changes by more than this across its window gets a note
+TERMINAL_CHANGE_NOTE = 0.02
 OPTIMAL_K_TABLE = Path(__file__).resolve().parents[1] / "results" / "tables" / "optimal_k.nc"
 REFERENCE_L0_MM = 0.2
 _PH, _NU = P.Physics, P.Numerics
@@ -234,6 +236,12 @@ def cmd_droplet(a):
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
           f"contact {float(ds.contact_fraction_terminal):.2f}, status {ds.attrs['status']}, "
           f"{int(ds.steps)} steps in {float(ds.wall_time_s):.1f} s -> {out}")
+    change = float(ds.terminal_velocity.attrs.get("change_over_window", math.nan))
+    if abs(change) > TERMINAL_CHANGE_NOTE:
+        why = ds.terminal_velocity.attrs.get("window_note")
+        print(f"note: not yet terminal: vx changes by {100 * change:+.1f} % across the window "
+              f"(drift x window / u){f'; {why}' if why else ''}: a longer --t-end tells",
+              file=sys.stderr)
     return 0 if ds.attrs["status"] == "ok" else 3
 
 

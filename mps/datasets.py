@@ -56,8 +56,14 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     stats = sim.stats()
     data = {name: ("time", rows[:, idx]) for idx, name in enumerate(fields)}
     ds = xr.Dataset(data, coords={"time": ("time", times)})
+    w_end = float(times[-1]) if len(times) else 0.0
+    # how far from terminal: the change of vx across the window the drift implies, over u
+    change = drift * (w_end - w_start) / u_term if np.isfinite(u_term) and u_term != 0 else float("nan")
     ds["terminal_velocity"] = ((), u_term, {
-        "window_start_s": w_start, "window_end_s": float(times[-1]) if len(times) else 0.0})
+        "window_start_s": w_start, "window_end_s": w_end, "change_over_window": float(change)})
+    if window < terminal_window_s:
+        ds["terminal_velocity"].attrs["window_note"] = (
+            f"the terminal window {terminal_window_s:g} s was cut to half the run ({window:g} s)")
     ds["terminal_drift"] = ((), drift)
     ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan)
     ds["n_particles"] = ((), sim.n)

@@ -192,3 +192,20 @@ def test_bench_scaling_json_gives_every_mode_and_the_pairs():
         assert "conjugate_gradient" in m["phase_us_per_step_median"]
     for r in res["ratios"].values():
         assert len(r["pairs"]) == 2 and all(x > 0 for x in r["pairs"])
+
+
+def test_a_droplet_not_yet_terminal_says_so(tmp_path):
+    """0.3 s at l0 = 2.127 mm: the 0.5 s window is cut to 0.15 s and vx still grows across
+    it; the file says by how much (change_over_window = drift x window / u) and the command
+    prints a note. The same droplet over 2 s is terminal (archive: drift table, 0.0 %)."""
+    out = tmp_path / "short.nc"
+    r = run_cli("droplet", "--l0", "2.127", "--k", "60", "--t-end", "0.3", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    with xr.open_dataset(out) as ds:
+        tv = ds.terminal_velocity
+        span = tv.attrs["window_end_s"] - tv.attrs["window_start_s"]
+        expect = float(ds.terminal_drift) * span / float(tv)
+        assert tv.attrs["change_over_window"] == pytest.approx(expect, rel=1e-12)
+        assert tv.attrs["change_over_window"] > 0.02
+        assert "cut to half the run" in tv.attrs["window_note"]
+    assert "note: not yet terminal: vx changes by +" in r.stderr
