@@ -633,6 +633,7 @@ def _set(config, dotted, value):
     ({"dt_s": 1.0e-3}, "droplets at l0 = 0.8 mm (dt_s 0.001 s): dt = 0.001 s is outside its valid range"),
     ({"flow.line_mm": 20.0}, "flow case 6 (l0 = 4.254 mm, 83.3 mm2/s): line_mm (--line-mm) = 20.0 mm"),
     ({"flow.t_end_s": 1.0e-5}, "flow (flow.t_end_s): t_end = 1e-05 s is outside its valid range"),
+    ({"flow.t_end_s": 0.005}, "t_end = 0.005 s is outside its valid range: at least the flow's sample"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
     # a sweep of user configs (2026-12-24): each of these ran, wrote wrong tables or failed

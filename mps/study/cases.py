@@ -378,7 +378,11 @@ def run_problems(config):
     specs = flow_case_specs(config)
     if specs:
         t_end = float(_get(config, "flow", "t_end_s"))
-        check("flow (flow.t_end_s)", P.check_run_times, t_end, dt, min(P.FLOW_SAMPLE_DT_S, t_end))
+        check("flow (flow.t_end_s)", P.check_run_times, t_end, dt, t_end)
+        if t_end < P.FLOW_SAMPLE_DT_S:
+            # a flow run samples every FLOW_SAMPLE_DT_S (mps.api.run_flow), and refuses a shorter run
+            problems.append(f"flow (flow.t_end_s): t_end = {t_end!r} s is outside its valid range: at "
+                            f"least the flow's sample interval, {P.FLOW_SAMPLE_DT_S:g} s")
         numerics = section_numerics(config, "flow")
         for num, l0, _k, q, _hard in specs:
             label = f"flow case {num} (l0 = {l0:g} mm, {q:g} mm2/s)"
