@@ -48,6 +48,11 @@ def check_writable(path, kind="file"):
     p = Path(path)
     if kind == "file" and p.is_dir():
         raise ParameterError(f"output {path} is a directory: give a file name")
+    if kind == "file" and (p.exists() or p.is_symlink()) and not p.is_file():
+        # the write renames a finished temporary file over the path: it would replace a
+        # device, a FIFO or a socket (/dev/null, /dev/stdout) with a regular file
+        raise ParameterError(f"output {path} exists and is not a regular file (a device, FIFO or "
+                             "socket): give a file name")
     if kind == "directory" and p.exists() and not p.is_dir():
         raise ParameterError(f"output directory {path} is an existing file")
     for parent in p.absolute().parents:
@@ -60,8 +65,12 @@ def check_writable(path, kind="file"):
 
 
 def atomic_path(path):
-    """A temporary path beside `path`; rename it over `path` when complete."""
+    """A temporary path beside `path`; rename it over `path` when complete. Refuses a path
+    that exists and is not a regular file: the rename would replace a device or a FIFO."""
     path = Path(path)
+    if (path.exists() or path.is_symlink()) and not path.is_file():
+        raise OSError(f"{path} exists and is not a regular file (a device, FIFO, socket or "
+                      "directory): not replaced")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)

@@ -57,6 +57,25 @@ def test_output_paths_checked_before_the_run(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
+def test_output_onto_a_fifo_is_refused_and_the_fifo_kept(tmp_path):
+    """The write renames a finished temporary file over --out: over a FIFO or a device
+    (--out /dev/null) it replaced the node with a regular file. Refused before the run."""
+    import os
+    import stat
+
+    import xarray as xr
+
+    from mps.provenance import write_netcdf
+    fifo = tmp_path / "pipe.nc"
+    os.mkfifo(fifo)
+    r = run_cli(*D, "--t-end", "30", "--out", str(fifo))
+    assert r.returncode == 2 and "not a regular file" in r.stderr, r.stderr[-1500:]
+    with pytest.raises(OSError, match="not a regular file"):
+        write_netcdf(xr.Dataset({"a": ((), 1.0)}), fifo)
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe.nc"]     # no temporary left
+
+
 def test_api_refuses_the_same(tmp_path):
     from mps.api import constants, run_droplet, run_flow
     with pytest.raises(ParameterError, match="seed"):
