@@ -124,15 +124,23 @@ def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigm
     }
 
 
+def _frame_steps(dt, intervals):
+    """(steps between frames, [steps of each output]) for outputs every intervals[name]
+    seconds; ParameterError unless each is a multiple of the smallest (one frame clock)."""
+    every = {name: max(1, int(round(d / dt))) for name, d in intervals.items()}
+    base = min(every.values())
+    if any(e % base for e in every.values()):
+        given = ", ".join(f"{name} = {d:g} s" for name, d in intervals.items())
+        raise P.ParameterError(f"frame intervals {given} are outside their valid range: each must "
+                               "be a multiple of the smallest")
+    return base, list(every.values())
+
+
 def _frame_callback(sim, outputs):
     """One on_frame for several (callback, dt_s) outputs: called every min(dt_s) of
     simulated time, each output at the frames on (a multiple of) its own dt_s."""
     dt = sim.cfg.dt
-    base = min(max(1, int(round(d / dt))) for _f, d in outputs)
-    every = [max(1, int(round(d / dt))) for _f, d in outputs]
-    if any(e % base for e in every):
-        raise ValueError(f"frame intervals {[d for _f, d in outputs]} s: each must be a multiple "
-                         "of the smallest")
+    base, every = _frame_steps(dt, {f"output {i}": d for i, (_f, d) in enumerate(outputs)})
 
     def on_frame(s, time_s):
         step = int(round(time_s / dt))
@@ -153,6 +161,11 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
                        enabled=None if progress == "auto" else bool(progress))
     writer = None
     outputs = []
+    # the intervals checked before anything is written (names as the API's keywords)
+    intervals = {**({"vtk_dt_s": vtk_dt_s} if vtk_dir is not None else {}),
+                 **({"frame_dt_s": frame_dt_s} if frames is not None else {})}
+    if intervals:
+        _frame_steps(sim.cfg.dt, intervals)
     if vtk_dir is not None:
         from .vtk import VTKSeries
         writer = VTKSeries(vtk_dir)
@@ -161,13 +174,18 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
         outputs.append((frames.frame, frame_dt_s))
     on_frame, every_s = _frame_callback(sim, outputs) if outputs else (None, None)
     try:
-        return sim.run(t_end_s, sample_dt_s, progress=bar, on_frame=on_frame,
-                       frame_dt_s=every_s, snapshot_times_s=snaps)
+        result = sim.run(t_end_s, sample_dt_s, progress=bar, on_frame=on_frame,
+                         frame_dt_s=every_s, snapshot_times_s=snaps)
+    except BaseException:
+        if writer is not None:
+            writer.discard()        # an unfinished run leaves no frames (Ctrl-C, an error)
+        raise
     finally:
         if bar is not None:
             bar.close()
-        if writer is not None:
-            writer.close()
+    if writer is not None:
+        writer.close()
+    return result
 
 
 def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s=_NU.dt_s,

@@ -72,8 +72,17 @@ def test_frame_callback_serves_outputs_at_their_own_intervals():
     for i in range(5):
         on_frame(Sim, i * every)
     assert len(calls["a"]) == 5 and calls["b"] == pytest.approx([0.0, 0.02, 0.04])
-    with pytest.raises(ValueError):
+    with pytest.raises(ParameterError, match="multiple of the smallest"):
         _frame_callback(Sim, [(print, 0.01), (print, 0.015)])
+
+
+def test_frame_intervals_refused_before_an_earlier_series_is_touched(tmp_path):
+    vtk = tmp_path / "vtk"
+    vtk.mkdir()
+    (vtk / "frame_00000.vtu").write_text("an earlier run's frame")
+    with pytest.raises(ParameterError, match="vtk_dt_s = 0.02 s, frame_dt_s = 0.03 s"):
+        run_flow(**TINY, vtk_dir=str(vtk), vtk_dt_s=0.02, frame_dt_s=0.03)
+    assert [p.name for p in vtk.iterdir()] == ["frame_00000.vtu"]
 
 
 def test_gif_from_the_run_file(tiny_frames, tmp_path):

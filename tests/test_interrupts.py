@@ -53,18 +53,25 @@ import mps.api
 from mps.cli import main
 threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
 sys.exit(main(["droplet", "--l0", "1.0", "--k", "15", "--t-end", "30", "--no-progress",
-               "--out", sys.argv[1]]))
+               "--out", sys.argv[1], "--vtk", sys.argv[2]]))
 """
 
 
 def test_mps_command_interrupted_exits_130_and_writes_nothing(tmp_path):
+    """Nor frames: the run's VTK frames are staged and dropped, an earlier series kept."""
     out_file = tmp_path / "run.nc"
-    out = subprocess.run([sys.executable, "-c", CLI_SCRIPT, str(out_file)], capture_output=True,
-                         text=True, timeout=600)
+    vtk = tmp_path / "vtk"
+    vtk.mkdir()
+    earlier = {"frame_00000.vtu": "an earlier run's frame", "series.pvd": "its series"}
+    for name, text in earlier.items():
+        (vtk / name).write_text(text)
+    out = subprocess.run([sys.executable, "-c", CLI_SCRIPT, str(out_file), str(vtk)],
+                         capture_output=True, text=True, timeout=600)
     assert out.returncode == 130, out.stderr[-2000:]
     assert "interrupted" in out.stderr
     assert not out_file.exists()
-    assert list(tmp_path.iterdir()) == []          # no temporary file left either
+    assert [p.name for p in tmp_path.iterdir()] == ["vtk"]          # no temporary file left either
+    assert {p.name: p.read_text() for p in vtk.iterdir()} == earlier
 
 
 def test_deferral_holds_then_delivers_and_restores_the_handler():

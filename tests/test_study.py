@@ -198,10 +198,17 @@ def test_vtu_series_opens_with_meshio(tmp_path):
         vel = np.ones((9, 2))
         press = np.arange(9.0)
 
+    dropped = VTKSeries(tmp_path)       # a run that does not end leaves nothing
+    dropped.frame(Sim, 0.0)
+    dropped.discard()
+    assert list(tmp_path.iterdir()) == []
     series = VTKSeries(tmp_path)
     for t in (0.0, 0.01, 0.02):
         series.frame(Sim, t)
+    assert not list(tmp_path.glob("*.vtu"))     # staged until the run ends
     series.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu", "series.pvd"]
     files = [e.attrib["file"] for e in __import__("xml.etree.ElementTree").etree.ElementTree.parse(
         tmp_path / "series.pvd").getroot().iter("DataSet")]
     assert files == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu"]
