@@ -7,6 +7,7 @@ Units at this edge are the paper's: l0 in mm, angles in degrees, inflow in
 mm^2/s; everything inside is SI.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -33,6 +34,28 @@ _PH, _NU = P.Physics, P.Numerics               # the defaults of every argument 
 K_MODELS = ("constant", "size")
 
 
+def _plain(value):
+    """A numpy scalar as the Python number it holds (np.float32(15) -> 15.0, np.int64(333)
+    -> 333, np.False_ -> False); anything else as it is."""
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def plain_numbers(f):
+    """The API's entries take numpy scalars (from a pandas or numpy table of parameters)
+    as the numbers they are: the checks and the netCDF attributes see Python numbers (an
+    np.int64 k was refused as "not a number", an np.False_ switch ran and could not be saved)."""
+    @functools.wraps(f)
+    def entry(*args, **kwargs):
+        return f(*map(_plain, args), **{key: _plain(v) for key, v in kwargs.items()})
+    return entry
+
+
 def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
     """(k for Params, the solver's size table or None, attributes) of a roughness model.
 
@@ -57,6 +80,7 @@ def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
     return float(table[2].max()), table, attrs
 
 
+@plain_numbers
 def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, dim=2,
                 **numerics):
     """Params from the paper's units; unknown keywords raise ParameterError. dim: 2 (the
@@ -72,6 +96,7 @@ def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_de
                      theta_deg=float(theta_deg), **numerics)
 
 
+@plain_numbers
 def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigma_n_m=_PH.sigma_n_m,
               theta_deg=_PH.theta_deg, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
               g_m_s2=_PH.g_m_s2, nu_m2_s=_PH.nu_m2_s, dim=2):
@@ -188,6 +213,7 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
     return result
 
 
+@plain_numbers
 def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s=_NU.dt_s,
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
                 progress=False, vtk_dir=None,
@@ -280,6 +306,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     return ds
 
 
+@plain_numbers
 def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S,
              line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,

@@ -160,3 +160,20 @@ def test_vtk_series_replaces_an_earlier_one(tmp_path):
     assert short_run < long_run
     assert short_run == (vtk / "series.pvd").read_text().count("<DataSet")
     assert (vtk / "notes.txt").read_text() == "mine"
+
+
+def test_numpy_scalars_are_the_numbers_they_hold(tmp_path):
+    """Parameters read from a numpy or pandas table arrive as numpy scalars: an np.int64 k
+    was refused as "not a number", an np.False_ switch ran and then could not be saved."""
+    import mps
+    from mps.provenance import write_netcdf
+    ds = mps.run_droplet(2.127, np.int64(60), t_end_s=np.float32(0.05), collision=np.False_,
+                         diameter_mm=np.int64(5))
+    ref = mps.run_droplet(2.127, 60.0, t_end_s=float(np.float32(0.05)), collision=False, diameter_mm=5.0)
+    assert float(ds.terminal_velocity) == float(ref.terminal_velocity)
+    assert ds.attrs["param_collision"] == ref.attrs["param_collision"]
+    write_netcdf(ds, tmp_path / "x.nc")
+    fl = mps.run_flow(1.0, 15, np.int64(333), np.int64(0), t_end_s=0.05, line_mm=50.0,
+                      n_ports=np.int64(4))
+    assert int(fl.created) > 0
+    assert mps.constants(np.float64(1.0))["n0"] == mps.constants(1.0)["n0"]
