@@ -481,6 +481,12 @@ def test_quick_changed_settings_rerun_exactly_their_runs(quick_run):
     assert counts.get("angle_k_run") == len(config["angle_k"]["angles_deg"]) * len(config["angle_k"]["k"])
     assert not any(counts.get(r) for r in ("optimal_k_search", "reference", "shape", "flow_run")), counts
 
+    # what only tables and figures read (optimal_k.mode_f_count: the fits' split) re-makes
+    # them, no run
+    counts, _ = _changed_config_jobs(res, config, lambda c: c["optimal_k"].update(mode_f_count=2))
+    assert counts.get("table_mode_fits") == 1 and counts.get("figure"), counts
+    assert not any(counts.get(r) for r in droplet_rules + ("flow_run",)), counts
+
     counts, _ = _changed_config_jobs(res, config, lambda c: c.update(numerics={"collision_distance": 0.55}))
     assert counts.get("optimal_k_search") == len(config["optimal_k"]["l0_mm"]), counts
     assert counts.get("flow_run", 0) == n_flow, counts

@@ -220,6 +220,9 @@ def flow_inputs(wildcards):
 # flow case's k would keep the runs already made. With it Snakemake's params trigger
 # (on by default) re-runs exactly the runs whose settings changed.
 DROPLET_SETTINGS = study.settings_key(study.run_kwargs(config))
+# tables and figures (seconds each) read config values of every section and keep the whole
+# config in their attributes: any change of the config re-makes them
+CONFIG_SETTINGS = study.settings_key({key: v for key, v in config.items() if key != "results_dir"})
 FLOW_SETTINGS = study.settings_key(study.flow_numerics(config))
 
 

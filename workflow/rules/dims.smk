@@ -11,6 +11,7 @@ rule table_dims_compare:
     log:
         f"{LOGS}/tables/dims_compare.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="dims_compare",
     conda:
         "../envs/mps.yaml"

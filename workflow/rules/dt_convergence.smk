@@ -38,6 +38,7 @@ rule table_dt_convergence:
     log:
         f"{LOGS}/tables/dt_convergence.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="dt_convergence",
     conda:
         "../envs/mps.yaml"

@@ -19,6 +19,7 @@ rule figure:
     wildcard_constraints:
         name="|".join(FIGURE_REGISTRY),
     params:
+        settings=CONFIG_SETTINGS,
         caption=figure_caption,
     conda:
         "../envs/mps.yaml"

@@ -44,6 +44,7 @@ rule flow_animation_gif:
     log:
         f"{LOGS}/figures/flow_animation_l0_{{l0}}mm.log",
     params:
+        settings=CONFIG_SETTINGS,
         windows_mm=ANIM["windows_mm"],
         vmax_m_s=ANIM["vmax_m_s"],
         fps=ANIM["fps"],

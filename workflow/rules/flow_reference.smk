@@ -48,6 +48,7 @@ rule table_reference_flow:
     log:
         f"{LOGS}/tables/reference_flow.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="reference_flow",
     conda:
         "../envs/mps.yaml"
@@ -69,6 +70,7 @@ rule table_flow_regime:
     log:
         f"{LOGS}/tables/flow_regime.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="flow_regime",
     conda:
         "../envs/mps.yaml"
@@ -89,6 +91,7 @@ rule table_flow_inlets:
     log:
         f"{LOGS}/tables/flow_inlets.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="flow_inlets",
     conda:
         "../envs/mps.yaml"
@@ -129,6 +132,8 @@ rule table_flow_ejections:
         csv=table("flow_ejections", "csv"),
     log:
         f"{LOGS}/tables/flow_ejections.log",
+    params:
+        settings=CONFIG_SETTINGS,
     conda:
         "../envs/mps.yaml"
     script:
@@ -148,6 +153,8 @@ rule fig_flow_reference:
         regime_pdf=figure("fig_flow_regime", "pdf"),
     log:
         f"{LOGS}/figures/fig_flow_reference.log",
+    params:
+        settings=CONFIG_SETTINGS,
     conda:
         "../envs/mps.yaml"
     script:

@@ -72,6 +72,7 @@ rule table_size_k:
     log:
         f"{LOGS}/tables/size_k.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="k_map",
         k_ref=lambda w: size_reference_k(),
     conda:
@@ -143,6 +144,7 @@ rule table_size_check:
     log:
         f"{LOGS}/tables/size_check.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="size_check",
     conda:
         "../envs/mps.yaml"
@@ -162,6 +164,7 @@ rule table_flow_size_k:
     log:
         f"{LOGS}/tables/flow_size_k.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="flow_size_k",
     conda:
         "../envs/mps.yaml"
@@ -184,6 +187,8 @@ rule fig_size_k:
         check_pdf=figure("fig_size_check", "pdf"),
     log:
         f"{LOGS}/figures/fig_size_k.log",
+    params:
+        settings=CONFIG_SETTINGS,
     conda:
         "../envs/mps.yaml"
     script:

@@ -37,6 +37,8 @@ rule table_speed_error:
         **table_outputs("speed_error"),
     log:
         f"{LOGS}/tables/speed_error.log",
+    params:
+        settings=CONFIG_SETTINGS,
     conda:
         "../envs/mps.yaml"
     script:
@@ -60,6 +62,7 @@ rule table_drift:
     log:
         f"{LOGS}/tables/drift.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="drift",
     conda:
         "../envs/mps.yaml"

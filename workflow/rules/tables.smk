@@ -12,6 +12,7 @@ rule table_angle_k:
     log:
         f"{LOGS}/tables/angle_k.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="angle_k",
     conda:
         "../envs/mps.yaml"
@@ -28,6 +29,7 @@ rule table_optimal_k:
     log:
         f"{LOGS}/tables/optimal_k.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="optimal_k",
     conda:
         "../envs/mps.yaml"
@@ -45,6 +47,7 @@ rule table_mode_fits:
     log:
         f"{LOGS}/tables/mode_fits.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="mode_fits",
     conda:
         "../envs/mps.yaml"
@@ -60,6 +63,7 @@ rule table_reference:
     log:
         f"{LOGS}/tables/reference.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="reference",
     conda:
         "../envs/mps.yaml"
@@ -75,6 +79,7 @@ rule table_shapes:
     log:
         f"{LOGS}/tables/shapes.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="shapes",
     conda:
         "../envs/mps.yaml"
@@ -90,6 +95,7 @@ rule table_flow:
     log:
         f"{LOGS}/tables/flow_stats.log",
     params:
+        settings=CONFIG_SETTINGS,
         table="flow_stats",
     conda:
         "../envs/mps.yaml"
