@@ -492,6 +492,22 @@ def test_quick_changed_settings_rerun_exactly_their_runs(quick_run):
     assert counts.get("flow_run", 0) == n_flow, counts
 
 
+def test_a_null_reference_k_that_no_table_holds_names_its_key(quick_run):
+    """The quick study's optimal_k table has no l0 = 0.2 mm: the flow reference's k (null:
+    the optimal k there) cannot be found, and the error says which key to give."""
+    res, _config, _out, _wall = quick_run
+    rc, out = snakemake(res.parent, "-n", "reference_flow", "--configfile", str(res.parent / "quick.yaml"))
+    assert rc != 0
+    assert "config: flow_reference.k is null, so it is the optimal k at l0 = 0.2 mm" in out, out[-3000:]
+    assert "pass --k" not in out
+
+
+@pytest.mark.parametrize("target", ["reference_flow", "flow_regime", "flow_inlets", "size_k", "flow_animation"])
+def test_2d_only_targets_refuse_a_3d_config(tmp_path, target):
+    rc, out = snakemake(tmp_path, "-n", target, "--configfile", str(CONFIG3D), "--config", "results_dir=r3")
+    assert rc != 0 and f"dim = 3, but the {target} target is 2D only" in out, out[-3000:]
+
+
 def test_quick_report(quick_run):
     res, _config, _out, _wall = quick_run
     report = res.parent / "report.html"

@@ -186,13 +186,32 @@ def all_targets():
     return table_targets() + [figure(n, e) for n in FIGURE_NAMES for e in ("png", "pdf")]
 
 
-def archived_k(l0_mm):
+def archived_k(l0_mm, key="reference.k"):
     """The optimal k at l0_mm from this run's optimal_k table, else from the project's
     archive (mps.cli.reference_k), read when the DAG is built: for the studies beyond
-    the paper, which start from the paper study's finished table."""
+    the paper, which start from the paper study's finished table. `key`: the config key
+    whose null asked for it, named in the error when neither table has that k."""
     from mps.cli import reference_k
+    from mps.errors import ParameterError
+    if DIM == 3:
+        raise ValueError(f"config: {key} is null (the optimal k of the 2D study) but dim = 3: this "
+                         "target is 2D only (the flow scene and the size-aware k are 2D)")
     path = Path(table("optimal_k"))
-    return reference_k(path if path.exists() else None, float(l0_mm))
+    try:
+        return reference_k(path if path.exists() else None, float(l0_mm))
+    except ParameterError as e:
+        why = str(e).replace(" (pass --k)", "")        # the CLI's advice, not the workflow's
+        raise ValueError(f"config: {key} is null, so it is the optimal k at l0 = {float(l0_mm):g} mm, "
+                         f"but none is found ({why}): give {key}, or run the default target "
+                         f"with {float(l0_mm):g} in optimal_k.l0_mm first") from None
+
+
+def require_2d(target):
+    """The flow scene and the size-aware k are 2D: their targets refuse a 3D config (its
+    runs would be 2D runs in the 3D study's results)."""
+    if DIM == 3:
+        raise ValueError(f"config: dim = 3, but the {target} target is 2D only (the flow scene and "
+                         "the size-aware k are 2D): run it with a 2D config")
 
 
 def dims_compare_inputs(wildcards):

@@ -11,7 +11,7 @@ def reference_flow_k():
     targets never need it."""
     if FREF["k"] is not None:
         return float(FREF["k"])
-    return archived_k(FREF["l0_mm"])
+    return archived_k(FREF["l0_mm"], "flow_reference.k")
 
 
 def flow_study_file(inlet, l0, k, q, seed):
@@ -30,6 +30,7 @@ def _table3_runs(l0, k, q):
 
 
 def reference_runs(inlet=None, inflows=None):
+    require_2d("reference_flow")
     inlet = inlet or FREF["inlet"]
     inflows = FREF["inflow_mm2_s"] if inflows is None else inflows
     return [flow_study_file(inlet, FREF["l0_mm"], reference_flow_k(), q, s)
@@ -47,6 +48,7 @@ def coarse_runs():
 def regime_runs():
     """The coarse cases at every regime inflow, and the reference above its own inflows
     (regime.reference_inflow_mm2_s, regime.reference_seeds)."""
+    require_2d("flow_regime")
     reg = FREF["regime"]
     out = []
     for case in reg["cases"]:
@@ -60,6 +62,7 @@ def regime_runs():
 
 
 def inlet_runs():
+    require_2d("flow_inlets")
     ins = FREF["inlets"]
     out = []
     for case in ins["cases"]:
@@ -71,6 +74,7 @@ def inlet_runs():
 
 def ejection_runs():
     """The traced flows of flow_reference.ejections (mps.ejections): cases x inflows x seeds."""
+    require_2d("flow_ejections")
     ej = FREF.get("ejections", {})
     return [run_file("flow_ejections", l0=study.l0_str(c["l0_mm"]), k=study.k_str(c["k"]),
                      q=study.inflow_str(q), seed=s)

@@ -20,6 +20,7 @@ def size_reference_files(d):
 
 def size_map_inputs(wildcards):
     """The k_map table's inputs: a search where the map needs one (mps.study.size_k.map_method)."""
+    require_2d("size_k")
     from mps.study.size_k import map_method   # here: size_k imports the solver (numba, xarray)
     return [run_file("size_search", d=d, l0=l0) for d in SIZE_D for l0 in SIZE_L0
             if map_method(config, float(l0), float(d)) == "search"]

@@ -97,7 +97,7 @@ rule size_check_run:
     params:
         settings=SIZE_CHECK_SETTINGS,
         kind="check",
-        k=lambda w: archived_k(w.l0) if w.model == "constant" else None,
+        k=lambda w: archived_k(w.l0, "size_k (the constant k of each l0)") if w.model == "constant" else None,
     threads: 1
     resources:
         runtime=runtime_size_droplet,
