@@ -502,6 +502,29 @@ def test_a_null_reference_k_that_no_table_holds_names_its_key(quick_run):
     assert "pass --k" not in out
 
 
+@pytest.mark.parametrize("target,change,word", [
+    ("flow_inlets", {"flow_reference.line_mm": 10.0},
+     "flow_reference.inlets (film inlet) (l0 = 1 mm, 83.3 mm2/s): line_mm (--line-mm) = 10.0 mm"),
+    ("flow_animation", {"flow_animation.t_end_s": 0.005},
+     "flow_animation (flow_animation.t_end_s): t_end = 0.005 s is outside its valid range"),
+    ("reference_flow", {"dt_s": 2.0e-4, "flow_reference.k": 14.2},
+     "flow_reference (l0 = 0.2 mm, 83.3 mm2/s): dt = 0.0002 s is outside its valid range"),
+])
+def test_flow_targets_beyond_the_paper_check_their_runs_when_asked_for(tmp_path, target, change, word):
+    """Not at the start (the default target never runs these sections) but when the target's
+    jobs enter the DAG: before, each of these failed inside its jobs. (The quick config: its
+    droplets and Table 3 flows, all at l0 >= 0.5 mm, run at dt = 2e-4 s.)"""
+    config = load_config(QUICK)
+    for dotted, value in change.items():
+        _set(config, dotted, value)
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(config))
+    rc, out = snakemake(tmp_path, "-n", target, "--configfile", str(path))
+    assert rc != 0 and word in out, out[-3000:]
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))     # the default target runs
+    assert rc == 0, out[-3000:]
+
+
 @pytest.mark.parametrize("target", ["reference_flow", "flow_regime", "flow_inlets", "size_k", "flow_animation"])
 def test_2d_only_targets_refuse_a_3d_config(tmp_path, target):
     rc, out = snakemake(tmp_path, "-n", target, "--configfile", str(CONFIG3D), "--config", "results_dir=r3")

@@ -377,18 +377,41 @@ def run_problems(config):
     check("droplets (t_end_s, sample_dt_s)", P.check_run_times, kw["t_end_s"], dt, kw["sample_dt_s"])
     specs = flow_case_specs(config)
     if specs:
-        t_end = float(_get(config, "flow", "t_end_s"))
-        check("flow (flow.t_end_s)", P.check_run_times, t_end, dt, t_end)
-        if t_end < P.FLOW_SAMPLE_DT_S:
+        problems += flow_problems(
+            config, "flow", [(f"flow case {num}", l0, q) for num, l0, _k, q, _hard in specs],
+            float(_get(config, "flow", "t_end_s")), float(_get(config, "flow", "line_mm")),
+            float(_get(config, "flow", "angle_deg")))
+    return problems
+
+
+def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.DEFAULT_INLET):
+    """The checks a flow run makes before it starts (mps.api.run_flow), for cases
+    [(label, l0_mm, inflow_mm2_s)] of a config section run with these settings: the time
+    step's limits at l0 (the config's dt_s and the flow numerics), t_end against dt and the
+    sample interval, the scene (the line past the inlet, the inlet's own ranges). Called at
+    the start for Table 3's flows and, for the targets beyond the paper, when their jobs
+    enter the DAG. A list of messages."""
+    from .. import params as P
+    from ..scenes.flow_inputs import validate_flow
+    problems = []
+    dt, dim = float(_get(config, "dt_s")), int(_get(config, "dim"))
+    numerics = section_numerics(config, "flow")
+    try:
+        P.check_run_times(t_end_s, dt, t_end_s)
+        if t_end_s < P.FLOW_SAMPLE_DT_S:
             # a flow run samples every FLOW_SAMPLE_DT_S (mps.api.run_flow), and refuses a shorter run
-            problems.append(f"flow (flow.t_end_s): t_end = {t_end!r} s is outside its valid range: at "
-                            f"least the flow's sample interval, {P.FLOW_SAMPLE_DT_S:g} s")
-        numerics = section_numerics(config, "flow")
-        for num, l0, _k, q, _hard in specs:
-            label = f"flow case {num} (l0 = {l0:g} mm, {q:g} mm2/s)"
-            check(label, step_limits, l0, numerics)
-            check(label, validate_flow, l0, q, float(_get(config, "flow", "line_mm")), P.FLOW_PORTS,
-                  P.FLOW_CLEARANCE_L0, t_end, angle_deg=float(_get(config, "flow", "angle_deg")))
+            raise P.ParameterError(f"t_end = {t_end_s!r} s is outside its valid range: at least the "
+                                   f"flow's sample interval, {P.FLOW_SAMPLE_DT_S:g} s")
+    except P.ParameterError as e:
+        problems.append(f"{section} ({section}.t_end_s): {e}")
+    for label, l0, q in cases:
+        where = f"{label} (l0 = {float(l0):g} mm, {float(q):g} mm2/s)"
+        try:
+            P.validate(P.Params(l0_m=float(l0) * 1e-3, dim=dim).replace(dt_s=dt, **numerics))
+            validate_flow(float(l0), float(q), float(line_mm), P.FLOW_PORTS, P.FLOW_CLEARANCE_L0,
+                          t_end_s, inlet=inlet, angle_deg=float(angle_deg))
+        except (P.ParameterError, TypeError, ValueError) as e:
+            problems.append(f"{where}: {e}")
     return problems
 
 

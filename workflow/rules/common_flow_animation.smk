@@ -13,6 +13,7 @@ def animation_k(l0):
 
 def animation_frames(wildcards):
     require_2d("flow_animation")
+    check_flows("flow_animation")
     return run_file("flow_frames", l0=wildcards.l0, k=animation_k(wildcards.l0),
                     q=study.inflow_str(ANIM["inflow_mm2_s"]), seed=ANIM["seed"])
 

@@ -1,8 +1,44 @@
 # Helpers of workflow/rules/flow_reference.smk: the reference k, run-file lists
 # of the reference, regime and inlet studies, their runtimes.
+import functools
+
 from mps.params import INLETS
 
 FREF = config["flow_reference"]
+
+
+@functools.cache
+def check_flows(target):
+    """The checks each flow run of a target beyond the paper makes before it starts
+    (mps.study.flow_problems), made once when the target's jobs enter the DAG: not at the
+    workflow's start, where they would refuse the default target for a section it never runs."""
+    ref, reg, ins = FREF["l0_mm"], FREF["regime"], FREF["inlets"]
+    ej = FREF.get("ejections", {})
+    section, settings, inlets = "flow_reference", (FREF["t_end_s"], FREF["line_mm"], FREF["angle_deg"]), [FREF["inlet"]]
+    if target == "reference_flow":
+        runs = [("flow_reference", ref, q) for q in FREF["inflow_mm2_s"]]
+    elif target == "flow_regime":
+        runs = [("flow_reference.regime", c["l0_mm"], q) for c in reg["cases"] for q in reg["inflow_mm2_s"]]
+        runs += [("flow_reference.regime (reference)", ref, q) for q in reg.get("reference_inflow_mm2_s", [])]
+    elif target == "flow_inlets":
+        runs = [("flow_reference.inlets", c["l0_mm"], q) for c in ins["cases"] for q in ins["inflow_mm2_s"]]
+        inlets = ins["families"]
+    elif target == "flow_ejections":
+        runs = [("flow_reference.ejections", c["l0_mm"], q) for c in ej.get("cases", [])
+                for q in ej.get("inflow_mm2_s", [])]
+    elif target == "size_k":
+        runs = [("size_k.flow_cases", c["l0_mm"], q) for c in SIZE["flow_cases"] for q in SIZE["flow_inflow_mm2_s"]]
+    elif target == "flow_animation":
+        runs = [("flow_animation", c["l0_mm"], ANIM["inflow_mm2_s"]) for c in ANIM["cases"]]
+        section, settings, inlets = "flow_animation", (ANIM["t_end_s"], ANIM["line_mm"], ANIM["angle_deg"]), [ANIM["inlet"]]
+    problems = []
+    for inlet in inlets:
+        label = [(f"{lab} ({inlet} inlet)" if len(inlets) > 1 else lab, l0, q) for lab, l0, q in runs]
+        problems += study.flow_problems(config, section, label, *settings, inlet=inlet)
+    if problems:
+        problems = list(dict.fromkeys(problems))    # the t_end problem once, not once an inlet
+        raise ValueError(f"config: the {target} target's flow runs would fail:\n  " + "\n  ".join(problems))
+    return True
 
 
 def reference_flow_k():
@@ -31,6 +67,7 @@ def _table3_runs(l0, k, q):
 
 def reference_runs(inlet=None, inflows=None):
     require_2d("reference_flow")
+    check_flows("reference_flow")
     inlet = inlet or FREF["inlet"]
     inflows = FREF["inflow_mm2_s"] if inflows is None else inflows
     return [flow_study_file(inlet, FREF["l0_mm"], reference_flow_k(), q, s)
@@ -49,6 +86,7 @@ def regime_runs():
     """The coarse cases at every regime inflow, and the reference above its own inflows
     (regime.reference_inflow_mm2_s, regime.reference_seeds)."""
     require_2d("flow_regime")
+    check_flows("flow_regime")
     reg = FREF["regime"]
     out = []
     for case in reg["cases"]:
@@ -63,6 +101,7 @@ def regime_runs():
 
 def inlet_runs():
     require_2d("flow_inlets")
+    check_flows("flow_inlets")
     ins = FREF["inlets"]
     out = []
     for case in ins["cases"]:
@@ -75,6 +114,7 @@ def inlet_runs():
 def ejection_runs():
     """The traced flows of flow_reference.ejections (mps.ejections): cases x inflows x seeds."""
     require_2d("flow_ejections")
+    check_flows("flow_ejections")
     ej = FREF.get("ejections", {})
     return [run_file("flow_ejections", l0=study.l0_str(c["l0_mm"]), k=study.k_str(c["k"]),
                      q=study.inflow_str(q), seed=s)

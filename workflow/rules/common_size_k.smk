@@ -34,6 +34,8 @@ def size_check_files():
 
 
 def size_flow_files():
+    require_2d("size_k")
+    check_flows("size_k")
     return [run_file("size_flow", l0=study.l0_str(c["l0_mm"]), q=study.inflow_str(q), seed=s)
             for c in SIZE["flow_cases"] for q in SIZE["flow_inflow_mm2_s"] for s in range(SIZE["flow_seeds"])]
 

@@ -155,7 +155,7 @@ rule table_size_check:
 rule table_flow_size_k:
     """The flow with the size-aware k, and the constant-k cases, against the reference flow."""
     input:
-        flows=size_flow_files(),
+        flows=lambda w: size_flow_files(),
         reference_flow=lambda w: reference_runs(),
         coarse=lambda w: coarse_runs(),
     output:
