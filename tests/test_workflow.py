@@ -525,7 +525,8 @@ def test_flow_targets_beyond_the_paper_check_their_runs_when_asked_for(tmp_path,
     assert rc == 0, out[-3000:]
 
 
-@pytest.mark.parametrize("target", ["reference_flow", "flow_regime", "flow_inlets", "size_k", "flow_animation"])
+@pytest.mark.parametrize("target", ["reference_flow", "flow_regime", "flow_inlets", "size_k",
+                                    "flow_animation"])
 def test_2d_only_targets_refuse_a_3d_config(tmp_path, target):
     rc, out = snakemake(tmp_path, "-n", target, "--configfile", str(CONFIG3D), "--config", "results_dir=r3")
     assert rc != 0 and f"dim = 3, but the {target} target is 2D only" in out, out[-3000:]

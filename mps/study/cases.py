@@ -352,7 +352,6 @@ def run_problems(config):
     large for l0 = 0.2 mm failed in every job of that l0, after the others had started. A
     list of messages; the numerics' own problems are numerics_problems'."""
     from .. import params as P
-    from ..scenes.flow_inputs import validate_flow
     if numerics_problems(config):
         return []
     problems = []
