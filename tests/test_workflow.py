@@ -525,6 +525,13 @@ def test_flow_targets_beyond_the_paper_check_their_runs_when_asked_for(tmp_path,
     assert rc == 0, out[-3000:]
 
 
+def test_a_3d_study_into_the_2d_studys_directory_is_refused(tmp_path):
+    """config/config3d.yaml compares with the 2D study in compare_2d_dir (results): a
+    results_dir that is that directory would write the 3D tables over the 2D ones."""
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(CONFIG3D), "--config", "results_dir=results")
+    assert rc != 0 and "results_dir = results is compare_2d_dir" in out, out[-3000:]
+
+
 @pytest.mark.parametrize("target", ["reference_flow", "flow_regime", "flow_inlets", "size_k",
                                     "flow_animation"])
 def test_2d_only_targets_refuse_a_3d_config(tmp_path, target):
@@ -679,6 +686,13 @@ def _set(config, dotted, value):
     ({"dt_s": 1.0e-3}, "droplets at l0 = 0.8 mm (dt_s 0.001 s): dt = 0.001 s is outside its valid range"),
     ({"flow.line_mm": 20.0}, "flow case 6 (l0 = 4.254 mm, 83.3 mm2/s): line_mm (--line-mm) = 20.0 mm"),
     ({"flow.t_end_s": 1.0e-5}, "flow (flow.t_end_s): t_end = 1e-05 s is outside its valid range"),
+    # values sharing a run name in the sections beyond the paper (a 4-row table from 2 runs)
+    ({"dt_convergence.cases": [{"l0_mm": 4.254, "k": 250}, {"l0_mm": 4.2541, "k": 250}]},
+     "dt_convergence.cases (their l0_mm and k): (4.254, 250), (4.2541, 250) share the run name"),
+    ({"flow_reference.inflow_mm2_s": [83.3, 83.3004]}, "flow_reference.inflow_mm2_s: 83.3, 83.3004 share"),
+    ({"size_k.held_out_diameters_mm": [4.8]}, "size_k.diameters_mm, held_out_diameters_mm and curve"),
+    ({"flow_animation.cases": [{"l0_mm": 1.0, "k": 15}, {"l0_mm": 1.0, "k": 20}]},
+     "flow_animation.cases (their l0_mm: one GIF an l0)"),
     ({"flow.t_end_s": 0.005}, "t_end = 0.005 s is outside its valid range: at least the flow's sample"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):

@@ -310,6 +310,34 @@ def name_problems(config):
             if len(vs) > 1:
                 problems.append(f"{label}: {', '.join(f'{v!r}' for v in vs)} share the run name {n} "
                                 "(values are named to 3 decimals): give distinct values")
+    # the sections beyond the paper: lists whose values name run files or table rows
+    fref = config.get("flow_reference") or {}
+    sub = {name: fref.get(name) or {} for name in ("regime", "inlets", "ejections")}
+    more = (("flow_reference.inflow_mm2_s", fref.get("inflow_mm2_s"), inflow_str),
+            ("flow_reference.regime.inflow_mm2_s", sub["regime"].get("inflow_mm2_s"), inflow_str),
+            ("flow_reference.regime.reference_inflow_mm2_s", sub["regime"].get("reference_inflow_mm2_s"),
+             inflow_str),
+            ("flow_reference.inlets.inflow_mm2_s", sub["inlets"].get("inflow_mm2_s"), inflow_str),
+            ("flow_reference.ejections.inflow_mm2_s", sub["ejections"].get("inflow_mm2_s"), inflow_str),
+            ("size_k.l0_mm", (config.get("size_k") or {}).get("l0_mm"), l0_str),
+            ("size_k.flow_inflow_mm2_s", (config.get("size_k") or {}).get("flow_inflow_mm2_s"), inflow_str),
+            ("flow_animation.cases (their l0_mm: one GIF an l0)",
+             [c.get("l0_mm") for c in (config.get("flow_animation") or {}).get("cases") or []], l0_str),
+            ("dt_convergence.cases (their l0_mm and k)",
+             [(c.get("l0_mm"), c.get("k")) for c in (config.get("dt_convergence") or {}).get("cases") or []],
+             lambda lk: f"{l0_str(lk[0])}, k {k_str(lk[1])}"))
+    sizes = config.get("size_k") or {}
+    diameters = [d for key in ("diameters_mm", "held_out_diameters_mm", "curve_diameters_mm")
+                 for d in sizes.get(key) or []]
+    more += (("size_k.diameters_mm, held_out_diameters_mm and curve_diameters_mm", diameters, diameter_str),)
+    for label, values, name in more:
+        seen = {}
+        for v in values or []:
+            seen.setdefault(name(v), []).append(v)
+        for n, vs in seen.items():
+            if len(vs) > 1:
+                problems.append(f"{label}: {', '.join(f'{v!r}' for v in vs)} share the run name {n}: "
+                                "give distinct values")
     numbers = [num for num, _l0, _k, _q, _h in flow_case_specs(config)]
     for num in sorted({n for n in numbers if numbers.count(n) > 1}):
         problems.append(f"flow: case number {num} is given to more than one case")

@@ -75,6 +75,10 @@ def _check_config():
         problems.append("dim = 3: the Fig. 4 shapes table is 2D only (set shapes.l0_mm to [])")
     if config["compare_2d_dir"] and DIM != 3:
         problems.append("compare_2d_dir is for a 3D study (dim = 3)")
+    if COMPARE_2D and Path(COMPARE_2D).resolve() == Path(R).resolve():
+        # the 3D study would write over the 2D study's tables and compare itself with itself
+        problems.append(f"results_dir = {R} is compare_2d_dir, the 2D study's directory: give the 3D "
+                        "study a results_dir of its own")
     if REF["k"] is None and float(REF["angle_deg"]) != float(OPT["angle_deg"]):
         # the optimal k is the k of optimal_k.angle_deg: at another angle it is not the reference's
         problems.append(f"reference.k is null (the optimal k) but reference.angle_deg = "
