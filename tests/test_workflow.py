@@ -525,6 +525,23 @@ def test_flow_targets_beyond_the_paper_check_their_runs_when_asked_for(tmp_path,
     assert rc == 0, out[-3000:]
 
 
+def test_speed_error_droplets_at_the_finest_spacing(tmp_path):
+    """The finest spacing's own dt is for its reference-k droplet only: an optimal-k droplet
+    at that l0 runs at the study's dt (it ran at the finest's), and a given reference.k is
+    used, not the search's at the reference l0."""
+    config = load_config(QUICK)
+    _set(config, "speed_error.finest_l0_mm", 0.8)           # also an optimal_k l0 of quick
+    _set(config, "speed_error.finest_dt_s", 2.5e-5)
+    _set(config, "reference.k", 15.0)
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(config))
+    rc, out = snakemake(tmp_path, "-n", "speed_error", "--configfile", str(path))
+    assert rc == 0, out[-3000:]
+    assert "speed_error/l0_mm=0.800/k_kind=opt/dt_s=5.00e-05.nc" in out
+    assert "speed_error/l0_mm=0.800/k_kind=refk/dt_s=2.50e-05.nc" in out
+    assert "speed_error/l0_mm=0.800/k_kind=opt/dt_s=2.50e-05.nc" not in out
+
+
 def test_a_3d_study_into_the_2d_studys_directory_is_refused(tmp_path):
     """config/config3d.yaml compares with the 2D study in compare_2d_dir (results): a
     results_dir that is that directory would write the 3D tables over the 2D ones."""

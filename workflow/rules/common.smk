@@ -274,7 +274,7 @@ def flow_run_settings(wildcards):
 
 # the speed-error droplets: the study's run settings, and what their eq. 18 k reads
 SPEED_ERROR_SETTINGS = study.settings_key(study.run_kwargs(config), config["target_velocity_m_s"],
-                                          OPT["angle_deg"])
+                                          OPT["angle_deg"], REF["k"])
 
 # ------------------------------------------------------------------ resources
 # Measured: a 2 s droplet costs about 0.07 s per particle in 2D (31 s at 452
@@ -322,11 +322,12 @@ def se_file(l0, kind, dt):
 def se_search_input(wildcards):
     if wildcards.kind == "opt":
         return [search_file(wildcards.l0)]
-    if wildcards.kind == "refk":
+    if wildcards.kind == "refk" and REF["k"] is None:     # reference.k, else the search's k
         return [search_file(REF_L0)]
     return []
 
 
-def se_dt(l0):
-    """Time step of a speed-error droplet: the study's dt, or the finest's own."""
-    return study.dt_str(SE["finest_dt_s"] if l0 == SE_FINEST else config["dt_s"])
+def se_dt(l0, kind):
+    """Time step of a speed-error droplet: the study's dt; the finest spacing's own for the
+    droplet at the finest spacing (kind refk), not for an l0's optimal-k droplet there."""
+    return study.dt_str(SE["finest_dt_s"] if l0 == SE_FINEST and kind == "refk" else config["dt_s"])

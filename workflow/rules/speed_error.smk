@@ -29,7 +29,7 @@ rule speed_error_run:
 
 rule table_speed_error:
     input:
-        droplets=[se_file(l0, kind, se_dt(l0)) for l0, kind in SE_DROPLETS],
+        droplets=[se_file(l0, kind, se_dt(l0, kind)) for l0, kind in SE_DROPLETS],
         dt=[se_file(l0, "opt", dt) for l0, dt in SE_DT],
         flow_stats=table("flow_stats") if HAS_FLOW else [],
         flow_runs=[flow_file(l0, q, s) for l0, q, s in FLOW_RUNS],
@@ -56,7 +56,7 @@ rule speed_error:
 rule table_drift:
     """vx(t) per l0 at its optimal k (the speed_error 'opt' runs): is it terminal?"""
     input:
-        [se_file(l0, "opt", se_dt(l0)) for l0 in OPT_L0],
+        [se_file(l0, "opt", se_dt(l0, "opt")) for l0 in OPT_L0],
     output:
         **table_outputs("drift"),
     log:

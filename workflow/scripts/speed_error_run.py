@@ -27,7 +27,8 @@ with study.log_to(sm.log[0]):
             log.warning(f"speed_error {kind}: the optimal-k search found {study.k_source(search)}")
     coef = study.theory_coefficient(config["target_velocity_m_s"], config["optimal_k"]["angle_deg"],
                                    config["dim"])
-    k = droplet_k(kind, l0, k_search, k_search, coef)
+    k_ref = float(config["reference"]["k"]) if config["reference"]["k"] is not None else k_search
+    k = droplet_k(kind, l0, k_search, k_ref, coef)
     kw = study.run_kwargs(config)
     kw["dt_s"] = dt
     # the time-step study deliberately goes past the limits: the run reports divergence
