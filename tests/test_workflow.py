@@ -542,6 +542,22 @@ def test_speed_error_droplets_at_the_finest_spacing(tmp_path):
     assert "speed_error/l0_mm=0.800/k_kind=opt/dt_s=2.50e-05.nc" not in out
 
 
+def test_reference_comparisons_reuse_table3_runs_only_when_they_ran_alike(tmp_path):
+    """The full config's Table 3 flows run as the reference does (2 s, 500 mm): its
+    comparison reuses them. The quick config's (0.5 s, 100 mm) do not: its coarse cases are
+    run again with the reference's settings, not set beside it as they are."""
+    def coarse_inputs(config_file):
+        rc, out = snakemake(tmp_path, "-n", "reference_flow", "--configfile", str(config_file),
+                            "--config", f"results_dir={tmp_path / 'r'}")
+        assert rc == 0, out[-3000:]
+        return rule_inputs(out)["table_reference_flow"]
+    full = coarse_inputs(FULL)
+    assert any("/runs/flow/l0_mm=1.000/" in p for p in full)
+    quick = coarse_inputs(QUICK)
+    assert not any("/runs/flow/" in p for p in quick)
+    assert any("/runs/flow_study/inlet=column/l0_mm=1.000/" in p for p in quick)
+
+
 def test_a_3d_study_into_the_2d_studys_directory_is_refused(tmp_path):
     """config/config3d.yaml compares with the 2D study in compare_2d_dir (results): a
     results_dir that is that directory would write the 3D tables over the 2D ones."""

@@ -20,5 +20,7 @@ def dtc_file(l0, k, dt, relax, seed):
 
 
 # what a time-step run reads beyond its file name (common.smk, "what a run reads")
-DT_CONVERGENCE_SETTINGS = study.settings_key(study.run_kwargs(config), config["dt_convergence"]["perturb_l0"],
+# (dt_s aside: each run has its own, in its name)
+DT_CONVERGENCE_SETTINGS = study.settings_key({key: v for key, v in study.run_kwargs(config).items() if key != "dt_s"},
+                                             config["dt_convergence"]["perturb_l0"],
                                              config["dt_convergence"]["reference_dt_s"])

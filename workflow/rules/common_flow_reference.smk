@@ -55,8 +55,18 @@ def flow_study_file(inlet, l0, k, q, seed):
                     q=study.inflow_str(q), seed=int(seed))
 
 
+def table3_reusable():
+    """Table 3's runs stand in for the flow reference's coarse runs only when they ran as the
+    reference's do (t_end, line, angle, the column inlet, a k of their own); otherwise the
+    comparison would set a 0.5 s run at 100 mm beside a 2 s reference at 500 mm."""
+    return (not FLOW["use_optimal_k"] and FREF["inlet"] == "column"
+            and all(float(FLOW[key]) == float(FREF[key]) for key in ("t_end_s", "line_mm", "angle_deg")))
+
+
 def _table3_runs(l0, k, q):
     """Run files of a Table 3 / hard flow case with this l0, k and Q (column inlet), if any."""
+    if not table3_reusable():
+        return []
     for _n, fl0, fk, fq, hard in FLOW_SPECS:
         if (study.l0_str(fl0), study.k_str(fk), study.inflow_str(fq)) == (
                 study.l0_str(l0), study.k_str(k), study.inflow_str(q)) and not FLOW["use_optimal_k"]:
@@ -77,8 +87,13 @@ def reference_runs(inlet=None, inflows=None):
 def coarse_runs():
     """Table 3's cases and the hard ones at the reference's inflows, as the flow study ran them."""
     qs = {study.inflow_str(q) for q in FREF["inflow_mm2_s"]}
-    return [flow_file(study.l0_str(l0), study.inflow_str(q), str(s))
-            for _n, l0, _k, q, hard in FLOW_SPECS if study.inflow_str(q) in qs
+    if table3_reusable():
+        return [flow_file(study.l0_str(l0), study.inflow_str(q), str(s))
+                for _n, l0, _k, q, hard in FLOW_SPECS if study.inflow_str(q) in qs
+                for s in study.flow_seeds(config, hard)]
+    # the same cases and seeds, run with the reference's settings
+    return [flow_study_file(FREF["inlet"], l0, archived_k(l0, "flow.cases[].k") if k is None else k, q, s)
+            for _n, l0, k, q, hard in FLOW_SPECS if study.inflow_str(q) in qs
             for s in study.flow_seeds(config, hard)]
 
 
