@@ -64,6 +64,13 @@ localrules:
     table_flow_regime,
     table_flow_inlets,
     fig_flow_reference,
+    table_flow_ejections,
+    table_dt_convergence,
+    table_size_k,
+    table_size_check,
+    table_flow_size_k,
+    fig_size_k,
+    flow_animation_gif,
     table_dims_compare,
 
 

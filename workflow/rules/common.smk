@@ -156,6 +156,17 @@ def table_outputs(name):
     return out
 
 
+def with_sidecars(**outputs):
+    """A table job's named outputs and, for each CSV among them, its JSON sidecar (units,
+    long names, provenance: mps.study.archive.write_csvs writes one beside every CSV), so
+    that Snakemake tracks and cleans them too."""
+    out = dict(outputs)
+    for key, path in outputs.items():
+        if str(path).endswith(".csv"):
+            out[f"{key}_json"] = f"{path}.json"
+    return out
+
+
 def table_targets():
     names = ["angle_k", "optimal_k", "optimal_k_runs", "mode_fits", "reference"]
     if SHAPE_L0:

@@ -39,12 +39,14 @@ rule table_reference_flow:
         reference=lambda w: reference_runs(),
         coarse=lambda w: coarse_runs(),
     output:
-        reference=table("reference_flow"),
-        reference_csv=table("reference_flow", "csv"),
-        reference_bins_csv=table("reference_flow_velocity_bin", "csv"),
-        reference_sizes_csv=table("reference_flow_size_class", "csv"),
-        versus=table("flow_vs_reference"),
-        versus_csv=table("flow_vs_reference", "csv"),
+        **with_sidecars(
+            reference=table("reference_flow"),
+            reference_csv=table("reference_flow", "csv"),
+            reference_bins_csv=table("reference_flow_velocity_bin", "csv"),
+            reference_sizes_csv=table("reference_flow_size_class", "csv"),
+            versus=table("flow_vs_reference"),
+            versus_csv=table("flow_vs_reference", "csv"),
+        ),
     log:
         f"{LOGS}/tables/reference_flow.log",
     params:
@@ -61,12 +63,14 @@ rule table_flow_regime:
         regime=lambda w: regime_runs(),
         reference=lambda w: reference_runs(),
     output:
-        nc=table("flow_regime"),
-        csv=table("flow_regime", "csv"),
-        bins_csv=table("flow_regime_velocity_bin", "csv"),
-        sizes_csv=table("flow_regime_size_class", "csv"),
-        exponents=table("flow_regime_exponents"),
-        exponents_csv=table("flow_regime_exponents", "csv"),
+        **with_sidecars(
+            nc=table("flow_regime"),
+            csv=table("flow_regime", "csv"),
+            bins_csv=table("flow_regime_velocity_bin", "csv"),
+            sizes_csv=table("flow_regime_size_class", "csv"),
+            exponents=table("flow_regime_exponents"),
+            exponents_csv=table("flow_regime_exponents", "csv"),
+        ),
     log:
         f"{LOGS}/tables/flow_regime.log",
     params:
@@ -82,12 +86,14 @@ rule table_flow_inlets:
     input:
         inlets=lambda w: inlet_runs(),
     output:
-        nc=table("flow_inlets"),
-        csv=table("flow_inlets", "csv"),
-        bins_csv=table("flow_inlets_velocity_bin", "csv"),
-        sizes_csv=table("flow_inlets_size_class", "csv"),
-        versus=table("flow_inlets_vs_reference"),
-        versus_csv=table("flow_inlets_vs_reference", "csv"),
+        **with_sidecars(
+            nc=table("flow_inlets"),
+            csv=table("flow_inlets", "csv"),
+            bins_csv=table("flow_inlets_velocity_bin", "csv"),
+            sizes_csv=table("flow_inlets_size_class", "csv"),
+            versus=table("flow_inlets_vs_reference"),
+            versus_csv=table("flow_inlets_vs_reference", "csv"),
+        ),
     log:
         f"{LOGS}/tables/flow_inlets.log",
     params:
@@ -128,8 +134,10 @@ rule table_flow_ejections:
     input:
         lambda w: ejection_runs(),
     output:
-        nc=table("flow_ejections"),
-        csv=table("flow_ejections", "csv"),
+        **with_sidecars(
+            nc=table("flow_ejections"),
+            csv=table("flow_ejections", "csv"),
+        ),
     log:
         f"{LOGS}/tables/flow_ejections.log",
     params:

@@ -63,12 +63,14 @@ rule table_size_k:
         reference=[f for d in SIZE_D + SIZE_CURVE + SIZE_HELD for f in size_reference_files(d)],
         searches=size_map_inputs,
     output:
-        reference=table("size_reference"),
-        reference_csv=table("size_reference", "csv"),
-        reference_seed_csv=table("size_reference_seed", "csv"),
-        k_map=table("k_map"),
-        k_map_csv=table("k_map", "csv"),
-        k_map_curve_csv=table("k_map_curve_diameter_mm", "csv"),
+        **with_sidecars(
+            reference=table("size_reference"),
+            reference_csv=table("size_reference", "csv"),
+            reference_seed_csv=table("size_reference_seed", "csv"),
+            k_map=table("k_map"),
+            k_map_csv=table("k_map", "csv"),
+            k_map_curve_csv=table("k_map_curve_diameter_mm", "csv"),
+        ),
     log:
         f"{LOGS}/tables/size_k.log",
     params:
@@ -138,9 +140,11 @@ rule table_size_check:
         reference=table("size_reference"),
         checks=size_check_files(),
     output:
-        check=table("size_check"),
-        check_csv=table("size_check", "csv"),
-        check_seed_csv=table("size_check_seed", "csv"),
+        **with_sidecars(
+            check=table("size_check"),
+            check_csv=table("size_check", "csv"),
+            check_seed_csv=table("size_check_seed", "csv"),
+        ),
     log:
         f"{LOGS}/tables/size_check.log",
     params:
@@ -159,8 +163,10 @@ rule table_flow_size_k:
         reference_flow=lambda w: reference_runs(),
         coarse=lambda w: coarse_runs(),
     output:
-        flow=table("flow_size_k"),
-        flow_csv=table("flow_size_k", "csv"),
+        **with_sidecars(
+            flow=table("flow_size_k"),
+            flow_csv=table("flow_size_k", "csv"),
+        ),
     log:
         f"{LOGS}/tables/flow_size_k.log",
     params:

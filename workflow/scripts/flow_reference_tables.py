@@ -1,4 +1,5 @@
 """Tables of the flow against the reference, the regime map and the inlet families."""
+import json
 import logging
 
 from mps import flow_reference as FR
@@ -17,6 +18,8 @@ log = logging.getLogger("mps.workflow")
 def finish(ds, inputs):
     ds.attrs["n_source_files"] = len(inputs)
     ds.attrs["config_flow_reference"] = str(sm.config["flow_reference"])
+    ds.attrs["config"] = json.dumps(sm.config, sort_keys=True, default=str)   # dt_s, numerics, ...
+    ds.attrs.setdefault("history", f"{ds.attrs.get('created_utc', '')} written by mps.study")
     return ds
 
 

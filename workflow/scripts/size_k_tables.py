@@ -1,5 +1,6 @@
 """Tables of the size-aware k (mps.study.size_k): size_reference and k_map, size_check, or
 flow_size_k."""
+import json
 import logging
 
 import xarray as xr
@@ -20,6 +21,8 @@ log = logging.getLogger("mps.workflow")
 def finish(ds, n_inputs):
     ds.attrs["n_source_files"] = n_inputs
     ds.attrs["config_size_k"] = str(config["size_k"])
+    ds.attrs["config"] = json.dumps(config, sort_keys=True, default=str)      # dt_s, numerics, ...
+    ds.attrs.setdefault("history", f"{ds.attrs.get('created_utc', '')} written by mps.study")
     return ds
 
 
