@@ -68,13 +68,17 @@ def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
     if k_model == "constant":
         if k is None:
             raise P.ParameterError("k is required with k_model = 'constant'")
+        if k_map is not None or extrapolate:
+            # the size model's inputs would be ignored: say so rather than run without them
+            raise P.ParameterError("k_map and k_map_extrapolate are the size model's: give "
+                                   "k_model = 'size' with them")
         return k, None, {"k_model": "constant"}
     if k is not None:
         raise P.ParameterError("k is taken from the k map with k_model = 'size': pass k=None (no --k)")
     from .k_map import KMap
     kmap = k_map if isinstance(k_map, KMap) else KMap.from_file(k_map)
     table = kmap.size_table(l0_mm, extrapolate=extrapolate)
-    attrs = {"k_model": "size", "k_map_file": kmap.source,
+    attrs = {"k_model": "size", "k_map_file": kmap.source, "k_map_extrapolate": int(bool(extrapolate)),
              "k_map_nodes": "; ".join(f"N={int(round(math.exp(a)))}: k={b:.6g}"
                                       for a, b in zip(table[0], table[2], strict=True))}
     return float(table[2].max()), table, attrs
@@ -218,7 +222,8 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
                 progress=False, vtk_dir=None,
                 vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
-                diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, dim=2, **numerics):
+                diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, dim=2,
+                k_map_extrapolate=False, **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
 
     dim: 2 (the paper) or 3 (docs/design.md §5.1): a sphere of diameter_mm on the plane z = 0, the
@@ -236,14 +241,15 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
       perturb_l0 * l0 in each direction, drawn from numpy's default_rng(seed) (for
       repeating a bistable case with perturbed starts; 0 = the exact layout).
     k_model, k_map: "constant" (the paper's one k) or "size" (k by cluster size from the
-      map k_map, k=None; see `roughness`).
+      map k_map, k=None; see `roughness`); k_map_extrapolate: with "size", an l0 outside
+      the map's range takes its nearest end's k (default: refused).
     numerics: any Numerics field (collision=False, implicit_friction=False, ...).
     """
     if dim == 3 and k_model == "size":
         # the map's k_opt(l0, D) and its sizes D_eq = sqrt(4 N l0^2 / pi) are 2D droplets'
         raise P.ParameterError("k_model = 'size' is outside its valid range for dim = 3: the k map "
                                "is calibrated on 2D droplets (use k_model = 'constant' in 3D)")
-    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
+    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm, extrapolate=k_map_extrapolate)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, dim=dim, **numerics)
     P.validate(p)
     three = p.dim == 3
@@ -312,6 +318,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,
              progress=False, vtk_dir=None, vtk_dt_s=0.02, inlet=P.DEFAULT_INLET,
              inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM, k_model="constant", k_map=None,
+             k_map_extrapolate=False,
              frame_dt_s=None, frame_x_range_mm=None, **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
 
@@ -328,7 +335,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     frame_x_range_mm (lo, hi): only the particles inside it. None: no frames.
     """
     from .scenes.flow import FlowSimulation, validate_flow
-    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm)
+    k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm, extrapolate=k_map_extrapolate)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
     P.check_seed(seed)

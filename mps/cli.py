@@ -102,6 +102,9 @@ def _add_run(p):
     p.add_argument("--k-map", default=None, metavar="FILE",
                    help="calibration map k_opt(l0, D) for --k-model size (default: the archive's "
                         "results/tables/k_map.nc, made by `snakemake size_k`)")
+    p.add_argument("--k-map-extrapolate", action="store_true",
+                   help="with --k-model size: an l0 outside the map's range takes the k of its "
+                        "nearest end (default: refused)")
     p.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
                    help="slope angle in degrees, 0-90 (default %(default)g)")
     p.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
@@ -188,6 +191,8 @@ def _check_k(a):
         raise ParameterError("--k-model size takes each particle's k from --k-map: drop --k")
     if a.k_model == "constant" and a.k_map is not None:
         raise ParameterError("--k-map is the size model's map: give --k-model size with it")
+    if a.k_model == "constant" and a.k_map_extrapolate:
+        raise ParameterError("--k-map-extrapolate is the size model's: give --k-model size with it")
 
 
 def _check_outputs(a, out):
@@ -216,6 +221,7 @@ def cmd_droplet(a):
                      sample_dt_s=_sample_dt(a), terminal_window_s=a.window,
                      progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
                      seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
+                     k_map_extrapolate=a.k_map_extrapolate,
                      dim=a.dim, **numerics)
     ds.attrs["command"] = a.command_line
     write_netcdf(ds, out)
@@ -261,6 +267,7 @@ def cmd_flow(a):
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
                   inlet=a.inlet, inlet_droplet_diameter_mm=inlet_diameter_mm,
                   progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
+                     k_map_extrapolate=a.k_map_extrapolate,
                   **numerics)
     ds.attrs["command"] = a.command_line
     write_netcdf(ds, out)

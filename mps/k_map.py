@@ -170,8 +170,8 @@ class KMap:
         if x < lo * (1 - 1e-9) or x > hi * (1 + 1e-9):
             if not extrapolate:
                 raise ParameterError(f"{name} = {x:g} mm is outside the k map's range "
-                                     f"[{lo:g}, {hi:g}] mm ({self.source}; the API's "
-                                     "extrapolate=True clamps to it)")
+                                     f"[{lo:g}, {hi:g}] mm ({self.source}; k_map_extrapolate=True, "
+                                     "or --k-map-extrapolate, clamps to it)")
             x = min(max(x, lo), hi)
         j = int(np.searchsorted(axis, x * (1 - 1e-12)))
         j = min(max(j, 0), axis.size - 1)

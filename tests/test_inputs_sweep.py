@@ -177,3 +177,16 @@ def test_numpy_scalars_are_the_numbers_they_hold(tmp_path):
                       n_ports=np.int64(4))
     assert int(fl.created) > 0
     assert mps.constants(np.float64(1.0))["n0"] == mps.constants(1.0)["n0"]
+
+
+def test_size_model_inputs_with_the_constant_model_are_refused_and_extrapolation_is_asked_for():
+    import mps
+    for kw in (dict(k_map="k_map.nc"), dict(k_map_extrapolate=True)):
+        with pytest.raises(ParameterError, match="the size model's"):
+            mps.run_droplet(2.127, 60.0, t_end_s=0.05, **kw)
+    with pytest.raises(ParameterError, match="outside the k map's range .* k_map_extrapolate=True"):
+        mps.run_droplet(5.0, None, t_end_s=0.05, k_model="size")
+    ds = mps.run_droplet(5.0, None, t_end_s=0.05, k_model="size", k_map_extrapolate=True)
+    assert ds.attrs["k_map_extrapolate"] == 1 and ds.attrs["status"] == "ok"
+    r = run_cli(*D, "--t-end", "0.05", "--k-map-extrapolate")
+    assert r.returncode == 2 and "--k-map-extrapolate is the size model's" in r.stderr
