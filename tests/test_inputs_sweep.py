@@ -190,3 +190,27 @@ def test_size_model_inputs_with_the_constant_model_are_refused_and_extrapolation
     assert ds.attrs["k_map_extrapolate"] == 1 and ds.attrs["status"] == "ok"
     r = run_cli(*D, "--t-end", "0.05", "--k-map-extrapolate")
     assert r.returncode == 2 and "--k-map-extrapolate is the size model's" in r.stderr
+
+
+@pytest.mark.parametrize("kw,words", [
+    (dict(target_velocity_m_s=0.0), "target_velocity_m_s = 0.0 m/s is outside"),
+    (dict(target_velocity_m_s=-1.0), "target_velocity_m_s = -1.0 m/s is outside"),
+    (dict(t_end_s=0.01), "at least 4 samples"),
+])
+def test_a_search_refuses_what_it_cannot_search_before_its_first_run(kw, words):
+    from mps import study
+    with pytest.raises(ParameterError, match=words):
+        study.run_search(study.SearchCase(2.127, **kw), log=None)
+    with pytest.raises(ParameterError, match="k_min = 100 must be below"):
+        bounds = study.SearchSettings(k_min=100, k_max=10)
+        study.run_search(study.SearchCase(2.127, settings=bounds), log=None)
+
+
+def test_notebook_configs_are_checked_as_the_workflows():
+    """study.flow_cases(config): a typo (t_end for t_end_s) ran with the default 2 s."""
+    from mps import study
+    case = {"case": 1, "l0_mm": 1.0, "k": 15, "inflow_mm2_s": 83.3}
+    with pytest.raises(ParameterError, match="'t_end' was unexpected"):
+        study.flow_cases({"flow": {"cases": [case], "seeds": 2, "t_end": 0.3}})
+    cases = study.flow_cases({"flow": {"cases": [case], "seeds": 2, "t_end_s": 0.3}})
+    assert [c.t_end_s for c in cases] == [0.3, 0.3] and [c.seed for c in cases] == [0, 1]

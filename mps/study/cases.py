@@ -470,7 +470,21 @@ def angle_k_case(config, angle_deg, k):
                        label="angle_k", **kw)
 
 
+def check_config(config):
+    """A config dict handed to the notebook API (study_cases, flow_cases, ...) checked as the
+    workflow checks its config: a typo (t_end for t_end_s) was ignored, its default used.
+    ParameterError naming every problem."""
+    from ..errors import ParameterError
+    from .defaults import schema_problems
+    # a notebook's config may hold only the sections it uses (the workflow's always has them all)
+    problems = [p for p in schema_problems(config)
+                if not (p.startswith("(top level): ") and p.endswith("is a required property"))]
+    if problems:
+        raise ParameterError("config: " + "; ".join(problems))
+
+
 def angle_k_cases(config):
+    check_config(config)
     sec = config["angle_k"]
     return [angle_k_case(config, a, k) for a in sec["angles_deg"] for k in sec["k"]]
 
@@ -482,6 +496,7 @@ def search_case(config, l0_mm):
 
 
 def search_cases(config):
+    check_config(config)
     return [search_case(config, l0) for l0 in config["optimal_k"]["l0_mm"]]
 
 
@@ -524,6 +539,10 @@ def flow_seeds(config, hard=False):
 def flow_case(config, l0_mm, inflow_mm2_s, seed, k=None):
     for num, l0, kk, q, hard in flow_case_specs(config):
         if l0_str(l0) == l0_str(l0_mm) and inflow_str(q) == inflow_str(inflow_mm2_s):
+            if k is None and kk is None:
+                from ..errors import ParameterError
+                raise ParameterError(f"flow case {num} (l0 = {l0:g} mm, {q:g} mm2/s) has no k: give "
+                                     "its k, or flow.use_optimal_k with the optimal-k table's")
             k_use = float(kk) if k is None else float(k)
             return FlowCase(l0, k_use, q, int(seed), num, hard,
                             float(_get(config, "flow", "angle_deg")), float(_get(config, "flow", "t_end_s")),
@@ -533,6 +552,7 @@ def flow_case(config, l0_mm, inflow_mm2_s, seed, k=None):
 
 
 def flow_cases(config):
+    check_config(config)
     return [flow_case(config, l0, q, s) for _n, l0, _k, q, hard in flow_case_specs(config)
             for s in flow_seeds(config, hard)]
 

@@ -372,10 +372,30 @@ def search_dataset(st):
                           history=False)
 
 
+def check_search_case(case: SearchCase):
+    """What a search needs of its case beyond what each run checks: a target it can reach
+    (finite, > 0: 0 divided by zero, a negative one ran a whole search to not_bracketed),
+    bounds k_min < k_max, and runs long enough to have a terminal velocity (at least two
+    samples in the window, which is at most half the run)."""
+    from ..errors import ParameterError
+    from ..params import check_range
+    check_range("target_velocity_m_s", case.target_velocity_m_s, lo=0.0, lo_open=True, unit=" m/s")
+    s = case.settings
+    check_range("settings.k_min", s.k_min, lo=0.0, lo_open=True)
+    if not s.k_min < s.k_max:
+        raise ParameterError(f"settings.k_min = {s.k_min!r} must be below settings.k_max = {s.k_max!r}")
+    check_range("sample_dt_s", case.sample_dt_s, lo=0.0, lo_open=True, unit=" s")
+    if not case.t_end_s >= 4.0 * case.sample_dt_s:
+        raise ParameterError(f"t_end_s = {case.t_end_s!r} s is outside its valid range for a search: at "
+                             f"least 4 samples ({4.0 * case.sample_dt_s:g} s), so that the window (at "
+                             "most half the run) holds two and each run has a terminal velocity")
+
+
 def run_search(case: SearchCase, cache_dir=None, log="logging"):
     """The optimal k of one l0 (the module docstring gives the steps); returns its Dataset.
 
     log: "logging" (the mps.study logger), a callable taking one message, or None."""
+    check_search_case(case)
     st = SearchState(case, cache_dir, log)
     bracket(st)
     kf, uf, cr, rises = classify(st)
