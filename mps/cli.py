@@ -10,6 +10,7 @@ from pathlib import Path
 
 from . import params as P
 from ._version import __version__
+from .errors import OutputError
 from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 
 # The study's archive: the reference k is the optimal k it found at the reference l0.
@@ -655,6 +656,9 @@ def main(argv=None):
     except ParameterError as e:
         print(f"mps {a.command}: error: {e}", file=sys.stderr)
         return 2
+    except OutputError as e:
+        print(f"mps {a.command}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         # held until the compiled step returned (mps/interrupts.py); outputs are written
         # whole or not at all (provenance.write_netcdf), so nothing is left half-written

@@ -82,11 +82,16 @@ def atomic_path(path):
 
 def write_netcdf(ds, path):
     """Write an xarray Dataset atomically (temp file, then rename)."""
+    from .errors import OutputError
     path = Path(path)
     tmp = atomic_path(path)
     try:
         ds.to_netcdf(tmp, engine="netcdf4")
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as e:
+        # netCDF4 reports a full disk as RuntimeError("NetCDF: HDF error")
+        raise OutputError(f"could not write {path} ({type(e).__name__}: {e}; a full disk or a "
+                          "file system that is not writable?): nothing of it was left") from e
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -94,11 +99,15 @@ def write_netcdf(ds, path):
 
 
 def write_text(text, path):
+    from .errors import OutputError
     path = Path(path)
     tmp = atomic_path(path)
     try:
         tmp.write_text(text)
         os.replace(tmp, path)
+    except OSError as e:
+        raise OutputError(f"could not write {path} ({type(e).__name__}: {e}): nothing of it was "
+                          "left") from e
     finally:
         if tmp.exists():
             tmp.unlink()

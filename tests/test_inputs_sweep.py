@@ -214,3 +214,20 @@ def test_notebook_configs_are_checked_as_the_workflows():
         study.flow_cases({"flow": {"cases": [case], "seeds": 2, "t_end": 0.3}})
     cases = study.flow_cases({"flow": {"cases": [case], "seeds": 2, "t_end_s": 0.3}})
     assert [c.t_end_s for c in cases] == [0.3, 0.3] and [c.seed for c in cases] == [0, 1]
+
+
+def test_an_output_that_cannot_be_written_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """A full disk: netCDF4 raises RuntimeError("NetCDF: HDF error") mid-write (seen on a
+    tmpfs that filled up). The run's file is not left half-written, and `mps` says so."""
+    import xarray as xr
+
+    from mps.cli import main
+
+    def full_disk(self, path, *args, **kwargs):
+        open(path, "wb").write(b"half")          # what a write cut short leaves
+        raise RuntimeError("NetCDF: HDF error")
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full_disk)
+    assert main(D + ["--t-end", "0.05", "--out", str(tmp_path / "x.nc")]) == 1
+    err = capsys.readouterr().err
+    assert "could not write" in err and "NetCDF: HDF error" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
