@@ -229,7 +229,8 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     dim: 2 (the paper) or 3 (docs/design.md §5.1): a sphere of diameter_mm on the plane z = 0, the
       slope along x (mps.scenes.droplet.droplet_positions_3d: N = round(pi D^3 / (6 l0^3))),
       positions (N, 3), the time series' vy / cy across the slope and vz / cz normal to it,
-      snapshots with snapshot_z and snapshot_vz; threads = 1 only.
+      snapshots with snapshot_z and snapshot_vz; threads as in 2D (the threaded step from
+      PAR_MIN_PARTICLES_3D = 900 particles: README "Three dimensions: threads").
 
     diameter_mm: the droplet's diameter (default 4.8 mm, Table 2's counts); N, layout and
       tie rules as for 4.8 mm (mps.scenes.droplet).

@@ -622,7 +622,13 @@ def build_parser():
                     help="parallel jobs (joblib; default %(default)d)")
     st.set_defaults(func=cmd_stability)
 
-    pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)")
+    pr = sub.add_parser("profile", help="time per phase of the step (neighbours, CG, ...)",
+                        description="Runs the droplet at --l0 (or a lone particle, --lone) and "
+                                    "prints the time per step of each phase of the step "
+                                    "(neighbour list, forces, number density, Poisson "
+                                    "assembly and CG, correction) and the CG iterations a "
+                                    "solve; --size-k-overhead and --flow-overhead time what the "
+                                    "size-aware k and the flow scene add to a step.")
     pr.add_argument("--l0", type=float, default=REFERENCE_L0_MM,
                     help="particle spacing in mm of the droplet (default %(default)g)")
     pr.add_argument("--k", type=float, default=None,

@@ -102,7 +102,7 @@ def measure(l0_mm=0.2, systems=6, repeats=5, warmup=2000, gap=37):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, default=0.2, help="particle spacing of the droplet, mm")
     ap.add_argument("--systems", type=int, default=6)
     ap.add_argument("--repeats", type=int, default=5)

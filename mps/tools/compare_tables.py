@@ -81,7 +81,7 @@ def _same(x, y):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", help="BEFORE AFTER (results dirs), or TABLES_DIR with --digest")
     ap.add_argument("--runs", action="store_true", help="also every run file below runs/")
     ap.add_argument("--digest", action="store_true", help="print the digests of TABLES_DIR as JSON")

@@ -34,7 +34,7 @@ def cpu_by_rule(results_dir):
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results_dir", nargs="?", default="results",
                     help="a results directory with benchmarks/ (default %(default)s)")
     ap.add_argument("--out", default=None, help="also write the table to this CSV file")

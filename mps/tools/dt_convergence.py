@@ -30,7 +30,7 @@ def _one(l0, k, dt, mode, start, perturb, t_end, reference_dt, dim):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, help="particle spacing in mm")
     ap.add_argument("--k", type=float, help="roughness parameter k")
     ap.add_argument("--dt", default="5e-5,2.5e-5,1e-5", help="time steps in s, comma-separated")

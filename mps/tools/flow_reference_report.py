@@ -81,7 +81,7 @@ def exponent_rows(ds):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tables", nargs="?", default="results/tables",
                     help="the tables directory (default %(default)s)")
     a = ap.parse_args(argv)

@@ -81,7 +81,7 @@ def measure(pairs=12, threads=2):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=12, help="alternated 1-thread / N-thread pairs")
     ap.add_argument("--threads", type=int, default=2, help="N (default 2)")
     a = ap.parse_args(argv)

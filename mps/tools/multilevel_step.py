@@ -52,7 +52,7 @@ def compare(l0_mm, pairs=6, block=20, warmup=20):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, nargs="+", default=[0.0425, 0.03])
     ap.add_argument("--pairs", type=int, default=6)
     ap.add_argument("--block", type=int, default=20)

@@ -171,7 +171,7 @@ def crossover(ns, ratios):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425], help="mm")
     ap.add_argument("--systems", type=int, default=3)
     ap.add_argument("--repeats", type=int, default=3)

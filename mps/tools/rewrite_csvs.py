@@ -10,7 +10,7 @@ from mps.study.archive import rewrite_csvs
 from mps.tools import existing_dir
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tables", nargs="?", default="results/tables",
                     help="the tables directory (default %(default)s)")
     a = ap.parse_args()

@@ -142,7 +142,7 @@ def table_rows(runs):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, nargs="+", default=[0.5, 0.4], help="mm")
     ap.add_argument("--theta", type=float, nargs="+", default=[60.0, 90.0, 120.0], help="deg")
     ap.add_argument("--t-end", type=float, default=0.5, help="s")
