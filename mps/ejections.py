@@ -321,7 +321,11 @@ def main(argv=None):
     try:
         if a.seed < 0:
             raise P.ParameterError(f"seed = {a.seed} is outside its valid range [0, inf)")
-        follow = [int(x) for x in a.follow.split(",") if x.strip()]
+        P.check_range("--history-ms", a.history_ms, lo=0.0, lo_open=True, unit=" ms")
+        try:
+            follow = [int(x) for x in a.follow.split(",") if x.strip()]
+        except ValueError:
+            raise P.ParameterError(f"--follow {a.follow!r} must be particle ids, e.g. 12,387") from None
         records, sim = trace(a.l0, a.k, a.inflow, a.seed, a.t_end, a.line_mm, a.angle,
                              a.history_ms, follow, **numerics)
     except ValueError as e:  # a ParameterError, or --follow not a list of integers

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from ..errors import ParameterError
 from ..pressure import pcg
 from .preconditioner_scaling import droplet_systems, full_matrix, stable_params, true_residual
 
@@ -114,8 +115,11 @@ def main(argv=None):
             ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
     if not a.l0 > 0:
         ap.error(f"--l0 must be > 0 mm, got {a.l0}")
-    stable_params(a.l0)  # a clear error for an l0 with no stable time step
-    n, k, rec = measure(a.l0, a.systems, a.repeats, a.warmup, a.gap)
+    try:
+        stable_params(a.l0)  # a clear error for an l0 with no stable time step
+        n, k, rec = measure(a.l0, a.systems, a.repeats, a.warmup, a.gap)
+    except ParameterError as e:
+        ap.error(str(e))
     base_t = np.array(rec["list"]["t"])
     print(f"droplet l0 = {a.l0:g} mm, {n} particles; {k} systems, pcg from the step's warm start")
     print("| row order | CG it. (median; per system) | solve time / list order's (median) "

@@ -7,6 +7,7 @@ results) and prints jobs, summed wall seconds (column s) and summed CPU seconds
 (cpu_time) per rule, and the total.
 """
 import argparse
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +22,11 @@ def cpu_by_rule(results_dir):
         rel = f.relative_to(bench)
         rule = rel.parts[0] if len(rel.parts) > 1 else rel.stem
         df = pd.read_csv(f, sep="\t")
+        if df.empty or not {"s", "cpu_time", "max_rss"} <= set(df.columns):
+            # a benchmark file cut short (a killed job) or not Snakemake's: say so, go on
+            print(f"cpu_by_rule: {f}: not a Snakemake benchmark file (no row of s, cpu_time, "
+                  "max_rss), left out", file=sys.stderr)
+            continue
         rows.append({"rule": rule, "wall_s": float(df["s"].iloc[-1]),
                      "cpu_s": float(pd.to_numeric(df["cpu_time"], errors="coerce").iloc[-1]),
                      "max_rss_mb": float(pd.to_numeric(df["max_rss"], errors="coerce").iloc[-1])})

@@ -86,6 +86,7 @@ def main(argv=None):
                     help="the tables directory (default %(default)s)")
     a = ap.parse_args(argv)
     tables = existing_dir(ap, a.tables, "tables directory", "*.nc")
+    shown = 0
     for name, fn, kw in (("reference_flow", line_rows, {}), ("flow_vs_reference", versus_rows, {}),
                          ("flow_regime", line_rows, {}), ("flow_regime_exponents", exponent_rows, {}),
                          ("flow_inlets", line_rows, {"with_inlet": True}),
@@ -95,6 +96,10 @@ def main(argv=None):
             continue
         print(f"\n{name} ({path}):\n")
         print("\n".join(fn(_open(path), **kw)))
+        shown += 1
+    if not shown:
+        ap.error(f"{tables} holds none of the flow reference's tables (reference_flow.nc, "
+                 "flow_regime.nc, flow_inlets.nc, ...: made by `snakemake flow_reference_all`)")
     return 0
 
 

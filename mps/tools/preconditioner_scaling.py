@@ -71,6 +71,11 @@ def droplet_systems(l0_mm, systems=3, warmup=50, gap=10, keep_positions=False):
         sim.advance(1)
         n = sim.n
         n_rows = int((w.row_of[:n] >= 0).sum())
+        if n_rows == 0:
+            # every particle free surface (P = 0): the step solved nothing, there is no system
+            raise P.ParameterError(f"l0 = {l0_mm:g} mm: the droplet ({n} particles) has no Poisson "
+                                   f"row after step {warmup + s * gap} (every particle is free "
+                                   "surface): give a finer --l0")
         nnz = int(w.a_start[n_rows])
         out.append(dict(us=w.a_start[:n_rows + 1].copy(), uc=sim.lists.pair_idx[0][:nnz].copy(),
                         uv=sim.lists.a_val[:nnz].copy(), d=w.a_diag[:n_rows].copy(),
@@ -187,7 +192,10 @@ def main(argv=None):
     print("|" + "---|" * len(head))
     ns, ratios = [], []
     for l0 in a.l0:
-        n, systems = droplet_systems(l0, a.systems, a.warmup, a.gap)
+        try:
+            n, systems = droplet_systems(l0, a.systems, a.warmup, a.gap)
+        except P.ParameterError as e:
+            ap.error(str(e))
         m = compare(systems, a.repeats, a.cycle)
         rows = float(np.median([len(s["d"]) for s in systems]))
         nnz = float(np.median([len(s["uv"]) for s in systems]))

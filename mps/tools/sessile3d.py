@@ -157,6 +157,8 @@ def main(argv=None):
     ap.add_argument("--csv", default=None, help="write the table's numbers here")
     a = ap.parse_args(argv)
     try:
+        P.check_range("--sample", a.sample, lo=0.0, lo_open=True, unit=" s")
+        P.check_range("--window", a.window, lo=0.0, lo_open=True, hi=a.t_end, unit=" s")
         runs = []
         for l0 in a.l0:
             for th in a.theta:

@@ -135,6 +135,9 @@ def main(argv=None):
         blocks.append(summary(chk))
     if (tables / "flow_size_k.nc").exists():
         blocks.append(flow_rows(_open(tables / "flow_size_k.nc")))
+    if not blocks:
+        ap.error(f"{tables} holds none of size_reference.nc, k_map.nc, size_check.nc, flow_size_k.nc "
+                 "(made by `snakemake size_k`)")
     print("\n\n".join("\n".join(b) for b in blocks))
     return 0
 
