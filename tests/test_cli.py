@@ -3,12 +3,15 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
 
 from mps.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_cli(*args):
@@ -159,6 +162,25 @@ def test_tools_refuse_a_directory_without_tables(tmp_path, tool, args):
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert "error:" in r.stderr and ("directory" in r.stderr or "give two" in r.stderr), r.stderr
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("tool,args,word", [
+    ("size_k_report", ["{d}"], "holds none of size_reference.nc"),        # tables, but not its own
+    ("flow_reference_report", ["{d}"], "holds none of the flow reference's tables"),
+    ("ejections", ["--l0", "1", "--k", "15", "--inflow", "83.3", "--seed", "0", "--history-ms", "-5"],
+     "--history-ms = -5.0 ms is outside"),
+    ("ejections", ["--l0", "1", "--k", "15", "--inflow", "83.3", "--seed", "0", "--follow", "abc"],
+     "--follow 'abc' must be particle ids"),
+    ("sessile3d", ["--l0", "1.0", "--theta", "90", "--t-end", "0.1", "--sample", "0"], "--sample = 0.0 s"),
+    ("cg_row_order", ["--l0", "2.127", "--systems", "1", "--repeats", "1", "--warmup", "10"],
+     "has no Poisson row"),
+])
+def test_tools_say_what_is_wrong_in_one_line(tmp_path, tool, args, word):
+    import shutil
+    shutil.copy(ROOT / "results" / "tables" / "angle_k.nc", tmp_path / "angle_k.nc")
+    r = subprocess.run([sys.executable, "-m", f"mps.tools.{tool}", *(a.format(d=tmp_path) for a in args)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and word in r.stderr and "Traceback" not in r.stderr, (r.stdout, r.stderr)
 
 
 def test_short_droplet_samples_at_t_end(tmp_path):
