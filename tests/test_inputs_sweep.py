@@ -231,3 +231,17 @@ def test_an_output_that_cannot_be_written_is_one_line_and_leaves_nothing(tmp_pat
     err = capsys.readouterr().err
     assert "could not write" in err and "NetCDF: HDF error" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_notebook_tables_keep_the_cases_that_made_them():
+    """run_cases without a config: a 0.3 s k_opt looked like a 2 s study's. The tables now
+    keep the cases (t_end_s, dt_s, numerics, ...) where a workflow table keeps its config."""
+    import json
+
+    from mps import study
+    case = study.DropletCase(4.254, 250.0, t_end_s=0.05, numerics={"collision": False})
+    tables = study.run_cases([case], n_jobs=1)
+    kept = json.loads(tables["angle_k"].attrs["config"])["cases"][0]
+    assert kept["t_end_s"] == 0.05 and kept["numerics"] == {"collision": False} and kept["k"] == 250.0
+    with pytest.raises(ParameterError, match="n_jobs = 0"):
+        study.run_cases([case], n_jobs=0)

@@ -32,8 +32,18 @@ def run_cases(cases, n_jobs=2, cache_dir=None, mode_f_count=4, verbose=0, config
     """
     from joblib import Parallel, delayed
     cases = list(cases)
+    if not (isinstance(n_jobs, int) and (n_jobs >= 1 or n_jobs == -1)):
+        from ..errors import ParameterError
+        raise ParameterError(f"n_jobs = {n_jobs!r} is outside its valid range: >= 1, or -1 (every core)")
     if config is not None:
         mode_f_count = int((config.get("optimal_k") or {}).get("mode_f_count", mode_f_count))
+    else:
+        # no config: the tables keep the cases themselves (t_end, dt, numerics, search
+        # settings, ...) as what made them, where a workflow table keeps its config
+        import json
+
+        from .cases import settings_key
+        config = {"cases": json.loads(settings_key(*cases)), "mode_f_count": int(mode_f_count)}
     warmup(flow=any(isinstance(c, FlowCase) for c in cases))
     results = Parallel(n_jobs=n_jobs, verbose=verbose)(delayed(run_case)(c, cache_dir) for c in cases)
     tables = {"runs": results}

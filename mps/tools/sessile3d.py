@@ -158,7 +158,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     try:
         P.check_range("--sample", a.sample, lo=0.0, lo_open=True, unit=" s")
-        P.check_range("--window", a.window, lo=0.0, lo_open=True, hi=a.t_end, unit=" s")
+        P.check_range("--window", a.window, lo=0.0, lo_open=True, unit=" s")
+        a.window = min(a.window, a.t_end)     # a window past the run is the whole run: said below
         runs = []
         for l0 in a.l0:
             for th in a.theta:
