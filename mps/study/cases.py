@@ -368,8 +368,16 @@ def numerics_problems(config):
                                               **dict(numerics, check_dt=False))
             P.validate(p)
         except (P.ParameterError, TypeError) as e:
-            problems.append(f"{label}: {e}")
+            # the study-wide numerics' own error once, not again under flow.numerics
+            if label == "numerics" or not any(str(e) in m for m in problems):
+                problems.append(f"{label}: {e}")
     return problems
+
+
+def _for_the_workflow(message):
+    """A run's error as the workflow's user reads it: the switch is a config key there."""
+    return message.replace("pass check_dt=False / --allow-unstable-dt",
+                           "numerics: {check_dt: false}")
 
 
 def run_problems(config):
@@ -389,7 +397,7 @@ def run_problems(config):
         try:
             f(*args, **kwargs)
         except (P.ParameterError, TypeError, ValueError) as e:
-            problems.append(f"{label}: {e}")
+            problems.append(_for_the_workflow(f"{label}: {e}"))
 
     def step_limits(l0_mm, numerics):
         p = P.Params(l0_m=float(l0_mm) * 1e-3, dim=dim).replace(dt_s=dt, **numerics)
@@ -438,7 +446,7 @@ def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.D
             validate_flow(float(l0), float(q), float(line_mm), P.FLOW_PORTS, P.FLOW_CLEARANCE_L0,
                           t_end_s, inlet=inlet, angle_deg=float(angle_deg))
         except (P.ParameterError, TypeError, ValueError) as e:
-            problems.append(f"{where}: {e}")
+            problems.append(_for_the_workflow(f"{where}: {e}"))
     return problems
 
 

@@ -2,6 +2,7 @@
 # resources. Parameter strings come from mps.study (l0_mm=0.200, k=14.000,
 # angle_deg=50), the same functions the notebook API uses.
 import math
+import sys
 from pathlib import Path
 
 from snakemake.utils import validate
@@ -11,10 +12,18 @@ from mps.figures import FIGURES as FIGURE_REGISTRY
 from mps.scenes.droplet import droplet_particle_count, droplet_particle_count_3d
 
 
+def refuse(message):
+    """Stop the workflow with a message and no traceback (exit 1): a config it cannot run is
+    the user's to mend, not a crash. (Snakemake prints an exception with its Snakefile
+    frames, which read as one.) Used at the start and in input functions alike."""
+    print(f"snakemake: {message}", file=sys.stderr)
+    sys.exit(1)
+
+
 # the schema's complaints first, each as where + what (Snakemake's own error prints the schema)
 _schema_problems = study.defaults.schema_problems(config)
 if _schema_problems:
-    raise ValueError("config refused by workflow/schemas/config.schema.yaml:\n  " + "\n  ".join(_schema_problems))
+    refuse("config refused by workflow/schemas/config.schema.yaml:\n  " + "\n  ".join(_schema_problems))
 validate(config, "../schemas/config.schema.yaml", set_default=True)
 
 R = config["results_dir"].rstrip("/")
@@ -91,7 +100,7 @@ def _check_config():
     problems += study.numerics_problems(config)
     problems += study.run_problems(config)
     if problems:
-        raise ValueError("config:\n  " + "\n  ".join(problems))
+        refuse("config:\n  " + "\n  ".join(problems))
 
 
 _check_config()
@@ -209,30 +218,30 @@ def archived_k(l0_mm, key="reference.k"):
     from mps.cli import reference_k
     from mps.errors import ParameterError
     if DIM == 3:
-        raise ValueError(f"config: {key} is null (the optimal k of the 2D study) but dim = 3: this "
-                         "target is 2D only (the flow scene and the size-aware k are 2D)")
+        refuse(f"config: {key} is null (the optimal k of the 2D study) but dim = 3: this "
+               "target is 2D only (the flow scene and the size-aware k are 2D)")
     path = Path(table("optimal_k"))
     try:
         return reference_k(path if path.exists() else None, float(l0_mm))
     except ParameterError as e:
         why = str(e).replace(" (pass --k)", "")        # the CLI's advice, not the workflow's
-        raise ValueError(f"config: {key} is null, so it is the optimal k at l0 = {float(l0_mm):g} mm, "
-                         f"but none is found ({why}): give {key}, or run the default target "
-                         f"with {float(l0_mm):g} in optimal_k.l0_mm first") from None
+        refuse(f"config: {key} is null, so it is the optimal k at l0 = {float(l0_mm):g} mm, "
+               f"but none is found ({why}): give {key}, or run the default target "
+               f"with {float(l0_mm):g} in optimal_k.l0_mm first")
 
 
 def require_2d(target):
     """The flow scene and the size-aware k are 2D: their targets refuse a 3D config (its
     runs would be 2D runs in the 3D study's results)."""
     if DIM == 3:
-        raise ValueError(f"config: dim = 3, but the {target} target is 2D only (the flow scene and "
-                         "the size-aware k are 2D): run it with a 2D config")
+        refuse(f"config: dim = 3, but the {target} target is 2D only (the flow scene and "
+               "the size-aware k are 2D): run it with a 2D config")
 
 
 def dims_compare_inputs(wildcards):
     """The 2D study's tables (compare_2d_dir) and this 3D study's."""
     if not COMPARE_2D:
-        raise ValueError("config: dims_compare needs dim = 3 and compare_2d_dir (a finished 2D study)")
+        refuse("config: dims_compare needs dim = 3 and compare_2d_dir (a finished 2D study)")
     return {"optimal_k_2d": f"{COMPARE_2D}/tables/optimal_k.nc",
             "mode_fits_2d": f"{COMPARE_2D}/tables/mode_fits.nc",
             "optimal_k_3d": table("optimal_k"), "mode_fits_3d": table("mode_fits")}

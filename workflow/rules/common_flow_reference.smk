@@ -37,7 +37,7 @@ def check_flows(target):
         problems += study.flow_problems(config, section, label, *settings, inlet=inlet)
     if problems:
         problems = list(dict.fromkeys(problems))    # the t_end problem once, not once an inlet
-        raise ValueError(f"config: the {target} target's flow runs would fail:\n  " + "\n  ".join(problems))
+        refuse(f"config: the {target} target's flow runs would fail:\n  " + "\n  ".join(problems))
     return True
 
 
