@@ -260,7 +260,9 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     P.check_seed(seed)
     if not 0.0 <= perturb_l0 <= 0.3:
         raise P.ParameterError(f"perturb = {perturb_l0!r} l0 is outside its valid range [0, 0.3] l0")
-    snaps = sorted(float(t) for t in snapshot_times_s)
+    if isinstance(snapshot_times_s, (int, float)):
+        snapshot_times_s = (snapshot_times_s,)       # one time given as a number
+    snaps = sorted({float(t) for t in snapshot_times_s})     # each time once
     if snaps and not (0.0 <= snaps[0] and snaps[-1] <= t_end_s):
         raise P.ParameterError(f"snapshot times {snaps} must lie within [0, t_end = {t_end_s}] s")
     if not (isinstance(diameter_mm, (int, float)) and not isinstance(diameter_mm, bool)
@@ -272,6 +274,16 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     if pos0.ndim != 2 or pos0.shape[0] < 1 or pos0.shape[1] != p.dim or not np.isfinite(pos0).all():
         raise P.ParameterError(f"positions: an (N, {p.dim}) array of finite coordinates in m with "
                                f"N >= 1 is needed (got shape {pos0.shape})")
+    if positions is not None:
+        # the wall is the plane of the last coordinate = 0: a particle below it starts inside
+        # the wall (the run diverged at its first step); two at one spot have no direction
+        if pos0[:, -1].min() < 0.0:
+            raise P.ParameterError(f"positions: {int((pos0[:, -1] < 0).sum())} particle(s) below the "
+                                   f"wall (last coordinate < 0, lowest {pos0[:, -1].min():.3g} m): "
+                                   "give heights >= 0 (the resting height is l0)")
+        if len(np.unique(pos0, axis=0)) < len(pos0):
+            raise P.ParameterError(f"positions: {len(pos0) - len(np.unique(pos0, axis=0))} particle(s) "
+                                   "at the same spot as another: give distinct positions")
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
     if perturb_l0 > 0.0:
@@ -290,7 +302,9 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
         sample_dt_s, progress, vtk_dir, vtk_dt_s, snaps)
     ds = droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
     ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed),
-                     "diameter_mm": float(diameter_mm)})
+                     "diameter_mm": float(diameter_mm),
+                     "start_layout": ("the Table 2 layout of diameter_mm" if positions is None
+                                      else "the caller's positions (diameter_mm not used)")})
     if k_table is not None:
         ds.attrs.update(k_attrs)
         n_lo, n_hi = (int(round(math.exp(v))) for v in (k_table[0].min(), k_table[0].max()))
@@ -343,6 +357,13 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     P.check_run_times(t_end_s, dt_s, sample_dt_s)
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
+    if frame_x_range_mm is not None:
+        if frame_dt_s is None:
+            raise P.ParameterError("frame_x_range_mm selects the frames' particles: give frame_dt_s with it")
+        lo_hi = [float(v) for v in frame_x_range_mm]
+        if len(lo_hi) != 2 or not (all(map(math.isfinite, lo_hi)) and lo_hi[0] < lo_hi[1]):
+            raise P.ParameterError(f"frame_x_range_mm = {frame_x_range_mm!r} is outside its valid range: "
+                                   "(lo, hi) in mm with lo < hi")
     sim = FlowSimulation(p, p.l0_m, inflow_mm2_s * 1e-6, int(seed), t_end_s, line_mm * 1e-3,
                          n_ports=n_ports, clearance_l0=clearance_l0,
                          inlet_velocity_m_s=inlet_velocity_m_s, inlet=inlet,

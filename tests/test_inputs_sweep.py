@@ -245,3 +245,26 @@ def test_notebook_tables_keep_the_cases_that_made_them():
     assert kept["t_end_s"] == 0.05 and kept["numerics"] == {"collision": False} and kept["k"] == 250.0
     with pytest.raises(ParameterError, match="n_jobs = 0"):
         study.run_cases([case], n_jobs=0)
+
+
+def test_api_inputs_that_were_ignored_or_ran_wrong():
+    """A sweep of the Python API (2026-12-24): each of these was accepted and ignored, or
+    ran into a traceback or a run that said 'diverged' at its first step."""
+    import mps
+    below = np.array([[0.0, 2.127e-3], [2.127e-3, -1e-4]])
+    with pytest.raises(ParameterError, match="below the wall"):
+        mps.run_droplet(2.127, 60.0, t_end_s=0.01, positions=below)
+    twice = np.array([[0.0, 2.127e-3], [0.0, 2.127e-3]])
+    with pytest.raises(ParameterError, match="at the same spot"):
+        mps.run_droplet(2.127, 60.0, t_end_s=0.01, positions=twice)
+    ds = mps.run_droplet(2.127, 60.0, t_end_s=0.02, snapshot_times_s=0.01)    # one time, a number
+    assert ds.sizes["snapshot"] == 1 and "caller" not in ds.attrs["start_layout"]
+    ds = mps.run_droplet(2.127, 60.0, t_end_s=0.02, snapshot_times_s=(0.01, 0.01))
+    assert ds.sizes["snapshot"] == 1
+    ds = mps.run_droplet(2.127, 60.0, t_end_s=0.01, positions=np.array([[0.0, 2.127e-3]]))
+    assert ds.attrs["start_layout"].startswith("the caller's positions")
+    flow = dict(l0_mm=4.254, k=250.0, inflow_mm2_s=83.3, seed=0, t_end_s=0.02, line_mm=100.0)
+    with pytest.raises(ParameterError, match="give frame_dt_s with it"):
+        mps.run_flow(**flow, frame_x_range_mm=(0, 30))
+    with pytest.raises(ParameterError, match="lo < hi"):
+        mps.run_flow(**flow, frame_dt_s=0.01, frame_x_range_mm=(30, 0))

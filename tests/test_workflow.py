@@ -509,6 +509,9 @@ def test_a_null_reference_k_that_no_table_holds_names_its_key(quick_run):
      "flow_animation (flow_animation.t_end_s): t_end = 0.005 s is outside its valid range"),
     ("reference_flow", {"dt_s": 2.0e-4, "flow_reference.k": 14.2},
      "flow_reference (l0 = 0.2 mm, 83.3 mm2/s): dt = 0.0002 s is outside its valid range"),
+    # targets whose tables would be empty (they ended rc 0 with empty tables)
+    ("reference_flow", {"flow_reference.inflow_mm2_s": []}, "flow_reference.inflow_mm2_s is empty"),
+    ("dt_convergence", {"dt_convergence.dt_s": [1.0e-3]}, "dt_convergence has no run"),
 ])
 def test_flow_targets_beyond_the_paper_check_their_runs_when_asked_for(tmp_path, target, change, word):
     """Not at the start (the default target never runs these sections) but when the target's

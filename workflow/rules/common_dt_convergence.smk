@@ -15,6 +15,16 @@ def dtc_runs():
     return out
 
 
+def dtc_inputs(wildcards):
+    """The time-step table's runs; a config whose every dt is past its l0's stability limits
+    would make an empty table: refused, saying so."""
+    runs = dtc_runs()
+    if not runs:
+        refuse("config: dt_convergence has no run: every dt_s of dt_convergence.dt_s is past the "
+               "stability limits of its cases' l0 (mps stability), or there is no case")
+    return [dtc_file(*r) for r in runs]
+
+
 def dtc_file(l0, k, dt, relax, seed):
     return run_file("dt_convergence", l0=l0, k=k, dt=dt, relax=relax, seed=seed)
 

@@ -17,6 +17,9 @@ def check_flows(target):
     section, settings, inlets = "flow_reference", (FREF["t_end_s"], FREF["line_mm"], FREF["angle_deg"]), [FREF["inlet"]]
     if target == "reference_flow":
         runs = [("flow_reference", ref, q) for q in FREF["inflow_mm2_s"]]
+        if not runs:
+            refuse("config: flow_reference.inflow_mm2_s is empty: the reference flow has no case "
+                   "(its tables would be empty)")
     elif target == "flow_regime":
         runs = [("flow_reference.regime", c["l0_mm"], q) for c in reg["cases"] for q in reg["inflow_mm2_s"]]
         runs += [("flow_reference.regime (reference)", ref, q) for q in reg.get("reference_inflow_mm2_s", [])]

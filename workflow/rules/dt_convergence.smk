@@ -32,7 +32,7 @@ rule dt_convergence_run:
 
 rule table_dt_convergence:
     input:
-        [dtc_file(*r) for r in dtc_runs()],
+        dtc_inputs,
     output:
         **table_outputs("dt_convergence"),
     log:
