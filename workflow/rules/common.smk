@@ -64,9 +64,13 @@ def _check_config():
         if l0 not in OPT_L0:
             problems.append(f"shapes.l0_mm {l0} is not in optimal_k.l0_mm (its k is the optimal k)")
     if FLOW["use_optimal_k"]:
-        for _n, l0, _k, _q, _h in FLOW_SPECS:
+        missing = {}
+        for num, l0, _k, _q, _h in FLOW_SPECS:
             if study.l0_str(l0) not in OPT_L0:
-                problems.append(f"flow.use_optimal_k: flow l0 {l0} is not in optimal_k.l0_mm")
+                missing.setdefault(study.l0_str(l0), []).append(str(num))
+        for l0, nums in missing.items():
+            problems.append(f"flow.use_optimal_k: the l0 {l0} mm of flow case{'s' if len(nums) > 1 else ''} "
+                            f"{', '.join(nums)} is not in optimal_k.l0_mm (its k is the optimal k there)")
     if OPT["mode_f_count"] > len(OPT_L0):
         problems.append("optimal_k.mode_f_count exceeds the number of l0")
     keys = [(study.l0_str(l0), study.inflow_str(q)) for _n, l0, _k, q, _h in FLOW_SPECS]
