@@ -39,7 +39,8 @@ rule flow_animation_gif:
     input:
         frames=animation_frames,
     output:
-        gif=f"{FIGURES}/flow_animation_l0_{{l0}}mm.gif",
+        gif=report(f"{FIGURES}/flow_animation_l0_{{l0}}mm.gif", caption="../report/flow_animation.rst",
+                   category="Flow", subcategory="pictures of the flow"),
         meta=f"{FIGURES}/flow_animation_l0_{{l0}}mm.gif.json",
     log:
         f"{LOGS}/figures/flow_animation_l0_{{l0}}mm.log",

@@ -155,9 +155,11 @@ rule fig_flow_reference:
         regime=table("flow_regime"),
         exponents=table("flow_regime_exponents"),
     output:
-        distributions=figure("fig_flow_distributions"),
+        distributions=report(figure("fig_flow_distributions"), caption="../report/fig_flow_distributions.rst",
+                             category="Flow", subcategory="flow against the reference"),
         distributions_pdf=figure("fig_flow_distributions", "pdf"),
-        regime=figure("fig_flow_regime"),
+        regime=report(figure("fig_flow_regime"), caption="../report/fig_flow_regime.rst",
+                      category="Flow", subcategory="flow against the reference"),
         regime_pdf=figure("fig_flow_regime", "pdf"),
     log:
         f"{LOGS}/figures/fig_flow_reference.log",

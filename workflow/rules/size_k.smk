@@ -185,11 +185,14 @@ rule fig_size_k:
         check=table("size_check"),
         flow=table("flow_size_k"),
     output:
-        u_ref=figure("fig_size_reference"),
+        u_ref=report(figure("fig_size_reference"), caption="../report/fig_size_reference.rst",
+                     category="Droplet", subcategory="size-aware k"),
         u_ref_pdf=figure("fig_size_reference", "pdf"),
-        k_map=figure("fig_k_map"),
+        k_map=report(figure("fig_k_map"), caption="../report/fig_k_map.rst",
+                     category="Droplet", subcategory="size-aware k"),
         k_map_pdf=figure("fig_k_map", "pdf"),
-        check=figure("fig_size_check"),
+        check=report(figure("fig_size_check"), caption="../report/fig_size_check.rst",
+                     category="Droplet", subcategory="size-aware k"),
         check_pdf=figure("fig_size_check", "pdf"),
     log:
         f"{LOGS}/figures/fig_size_k.log",
