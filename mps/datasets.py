@@ -30,6 +30,18 @@ def terminal_velocity(times, vx, window_s):
     return float(v.mean()), float(slope), float(start)
 
 
+def stepped_times(t_end_s, sample_dt_s, dt_s):
+    """The run steps whole time steps (Simulation.run: round(t / dt) of them): where the end
+    or the sample interval asked for is not a whole number of steps, the attributes say what
+    was run (t_end_s_stepped, sample_dt_s_stepped) beside what was asked (t_end_s, sample_dt_s)."""
+    out = {}
+    for name, t in (("t_end_s", t_end_s), ("sample_dt_s", sample_dt_s)):
+        n = max(1, int(round(t / dt_s)))
+        if abs(n * dt_s - t) > 1e-9 * t:
+            out[f"{name}_stepped"] = float(n * dt_s)
+    return out
+
+
 def main_cluster_k(sim):
     """The k of the main cluster's particles at the end of a run (size model)."""
     parent = sim.work.parent[:sim.n]
@@ -80,6 +92,7 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
         "scene": "droplet",
         "t_end_s": float(t_end_s),
         "sample_dt_s": float(sample_dt_s),
+        **stepped_times(t_end_s, sample_dt_s, p.numerics.dt_s),
         "terminal_window_s": float(window),
         "status": status,
         "diverged_step": -1 if div_step is None else div_step,
@@ -156,6 +169,7 @@ def flow_dataset(sim, p, times, rows, l0_mm, inflow_mm2_s, seed, line_mm, t_end_
         "inflow_mm2_s": float(inflow_mm2_s), "seed": int(seed), "line_mm": float(line_mm),
         "t_end_s": float(t_end_s), "status": status,
         "diverged_step": -1 if div_step is None else div_step,
+        **stepped_times(t_end_s, sample_dt_s, dt_s),
     })
     ds.attrs.update({f"stat_{kk}": v for kk, v in sim.stats().items()})
     return finish_dataset(ds, "MPS water flow on an inclined wall", params=p, writer="mps.api")

@@ -268,3 +268,16 @@ def test_api_inputs_that_were_ignored_or_ran_wrong():
         mps.run_flow(**flow, frame_x_range_mm=(0, 30))
     with pytest.raises(ParameterError, match="lo < hi"):
         mps.run_flow(**flow, frame_dt_s=0.01, frame_x_range_mm=(30, 0))
+
+
+def test_times_that_are_not_whole_steps_say_what_was_run():
+    """The run steps whole steps: sample_dt_s = 0.00507 s sampled every 0.00505 s, and
+    dt = 3e-5 s ran 1667 steps to 0.05001 s, while the attributes gave what was asked."""
+    import mps
+    ds = mps.run_droplet(2.127, 60.0, t_end_s=0.05, sample_dt_s=0.00507)
+    assert ds.attrs["sample_dt_s"] == 0.00507
+    assert ds.attrs["sample_dt_s_stepped"] == pytest.approx(101 * 5e-5, rel=1e-12)
+    assert float(np.diff(ds.time.values)[0]) == pytest.approx(ds.attrs["sample_dt_s_stepped"], rel=1e-9)
+    ds = mps.run_droplet(2.127, 60.0, t_end_s=0.05, dt_s=3e-5)
+    assert ds.attrs["t_end_s_stepped"] == pytest.approx(1667 * 3e-5, rel=1e-12)
+    assert "t_end_s_stepped" not in mps.run_droplet(2.127, 60.0, t_end_s=0.05).attrs
