@@ -242,7 +242,7 @@ def cmd_droplet(a):
           f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
           f"contact {float(ds.contact_fraction_terminal):.2f}, status {ds.attrs['status']}, "
-          f"{int(ds.steps)} steps in {float(ds.wall_time_s):.1f} s -> {out}")
+          f"{int(ds.steps)} steps in {float(ds.wall_time_s):.3g} s -> {out}")
     change = float(ds.terminal_velocity.attrs.get("change_over_window", math.nan))
     if abs(change) > TERMINAL_CHANGE_NOTE:
         why = ds.terminal_velocity.attrs.get("window_note")
@@ -655,6 +655,9 @@ def build_parser():
 def main(argv=None):
     ap = build_parser()
     a = ap.parse_args(argv)
+    for name, value in vars(a).items():
+        if isinstance(value, float) and value == 0.0:
+            setattr(a, name, 0.0)          # -0 as 0: a file named angle_deg=-0, a -0.0000 m/s
     # the command as given, for the output file's provenance (attribute "command")
     a.command_line = shlex.join(["mps", *(sys.argv[1:] if argv is None else argv)])
     try:
