@@ -332,7 +332,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
              line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,
              progress=False, vtk_dir=None, vtk_dt_s=0.02, inlet=P.DEFAULT_INLET,
-             inlet_droplet_diameter_mm=P.INLET_DROPLET_DIAMETER_MM, k_model="constant", k_map=None,
+             inlet_droplet_diameter_mm=None, k_model="constant", k_map=None,
              k_map_extrapolate=False,
              frame_dt_s=None, frame_x_range_mm=None, **numerics):
     """Water flow on the slope (paper 4); returns an xarray Dataset.
@@ -343,6 +343,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     and top height of the cluster the particle belongs to.
     inlet_velocity_m_s: None = the inlet family's own (column and droplet 0.47 m/s,
     rest 0, film Q / (layers l0)).
+    inlet_droplet_diameter_mm: the droplet inlet's droplets (None: 4.8 mm,
+    P.INLET_DROPLET_DIAMETER_MM); refused with another inlet.
     k_model, k_map: as for run_droplet; with "size", crossing_k is the map's k of each
     crossing's cluster size.
     frame_dt_s: keep every live particle's position and velocity every frame_dt_s (from
@@ -355,6 +357,12 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     P.validate(p)
     P.check_seed(seed)
     P.check_run_times(t_end_s, dt_s, sample_dt_s)
+    if inlet_droplet_diameter_mm is None:
+        inlet_droplet_diameter_mm = P.INLET_DROPLET_DIAMETER_MM     # the droplet inlet's default
+    elif inlet != "droplet":
+        # the droplet inlet's size would be ignored by any other inlet: say so
+        raise P.ParameterError(f"inlet_droplet_diameter_mm is the droplet inlet's: give inlet = "
+                               f"'droplet' with it (the inlet is {inlet!r})")
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
     if frame_x_range_mm is not None:

@@ -262,11 +262,10 @@ def cmd_flow(a):
     if a.inlet_diameter_mm is not None and a.inlet != "droplet":
         raise ParameterError(f"--inlet-diameter-mm is the droplet inlet's: give --inlet droplet "
                              f"with it (the inlet is {a.inlet})")
-    inlet_diameter_mm = INLET_DROPLET_DIAMETER_MM if a.inlet_diameter_mm is None else a.inlet_diameter_mm
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
-                  inlet=a.inlet, inlet_droplet_diameter_mm=inlet_diameter_mm,
+                  inlet=a.inlet, inlet_droplet_diameter_mm=a.inlet_diameter_mm,
                   progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
                      k_map_extrapolate=a.k_map_extrapolate,
                   **numerics)

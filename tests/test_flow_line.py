@@ -62,7 +62,7 @@ def test_inlet_family_on_schedule_clear_and_deterministic(inlet):
     # l0 = 1 mm, 333 mm^2/s, 0.3 s: every family delivers close to its schedule,
     # no creation lands within the clearance of a particle, same seed -> same run
     kw = dict(l0_mm=1.0, k=15.0, inflow_mm2_s=333.0, t_end_s=0.3, line_mm=60.0, inlet=inlet,
-              inlet_droplet_diameter_mm=2.4)
+              **({"inlet_droplet_diameter_mm": 2.4} if inlet == "droplet" else {}))
     a = run_flow(seed=3, **kw)
     b = run_flow(seed=3, **kw)
     assert a.attrs["status"] == "ok" and a.attrs["inlet_inlet"] == inlet

@@ -281,3 +281,16 @@ def test_times_that_are_not_whole_steps_say_what_was_run():
     ds = mps.run_droplet(2.127, 60.0, t_end_s=0.05, dt_s=3e-5)
     assert ds.attrs["t_end_s_stepped"] == pytest.approx(1667 * 3e-5, rel=1e-12)
     assert "t_end_s_stepped" not in mps.run_droplet(2.127, 60.0, t_end_s=0.05).attrs
+
+
+def test_the_droplet_inlets_size_with_another_inlet_is_refused():
+    import mps
+    flow = dict(l0_mm=4.254, k=250.0, inflow_mm2_s=83.3, seed=0, t_end_s=0.5, line_mm=100.0)
+    with pytest.raises(ParameterError, match="inlet_droplet_diameter_mm is the droplet inlet's"):
+        mps.run_flow(**flow, inlet_droplet_diameter_mm=9.6)
+    a = mps.run_flow(**flow)                                   # the column, as before
+    b = mps.run_flow(**flow, inlet="column")
+    assert int(a.created) == int(b.created) > 0
+    assert a.attrs["inlet_inlet"] == b.attrs["inlet_inlet"] == "column"
+    d = mps.run_flow(**flow, inlet="droplet", inlet_droplet_diameter_mm=9.6)
+    assert d.attrs["status"] == "ok"
