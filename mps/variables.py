@@ -430,10 +430,17 @@ def finish_dataset(ds, title, config=None, sources=None, context=None, params=No
     ds.attrs.update({"title": title, "Conventions": "CF-1.8", "institution": "mps-wallflow study",
                      "source": "mps (Numba MPS solver)"})
     ds.attrs.update(provenance_attrs())
-    if config is not None:
-        ds.attrs["config"] = json.dumps(config, sort_keys=True, default=str)
     if sources is not None:
         ds.attrs["n_source_files"] = len(sources)
-    if history:
-        ds.attrs["history"] = f"{ds.attrs['created_utc']} written by {writer}"
+    return keep_config(ds, config, history, writer, replace_history=True)
+
+
+def keep_config(ds, config, history=True, writer="mps.study", replace_history=False):
+    """The config (as JSON) and a history line (kept if the Dataset has one, unless
+    replace_history): for finish_dataset, and for tables finished by their own builders
+    to which the workflow adds its config."""
+    if config is not None:
+        ds.attrs["config"] = json.dumps(config, sort_keys=True, default=str)
+    if history and (replace_history or "history" not in ds.attrs):
+        ds.attrs["history"] = f"{ds.attrs.get('created_utc', '')} written by {writer}"
     return ds

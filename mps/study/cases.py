@@ -374,6 +374,12 @@ def numerics_problems(config):
     return problems
 
 
+def _step_limits(l0_mm, dt_s, dim, numerics):
+    """What a run at l0 checks of its parameters (params.validate: the time step's stability
+    limits at that l0 among them), for the config's dt_s and numerics."""
+    P.validate(P.Params(l0_m=float(l0_mm) * 1e-3, dim=dim).replace(dt_s=dt_s, **numerics))
+
+
 def _for_the_workflow(message):
     """A run's error as the workflow's user reads it: the switch is a config key there."""
     return message.replace("pass check_dt=False / --allow-unstable-dt",
@@ -387,7 +393,6 @@ def run_problems(config):
     case's scene (ranges, the measurement line past the inlet ports). Without them a dt too
     large for l0 = 0.2 mm failed in every job of that l0, after the others had started. A
     list of messages; the numerics' own problems are numerics_problems'."""
-    from .. import params as P
     if numerics_problems(config):
         return []
     problems = []
@@ -399,16 +404,12 @@ def run_problems(config):
         except (P.ParameterError, TypeError, ValueError) as e:
             problems.append(_for_the_workflow(f"{label}: {e}"))
 
-    def step_limits(l0_mm, numerics):
-        p = P.Params(l0_m=float(l0_mm) * 1e-3, dim=dim).replace(dt_s=dt, **numerics)
-        P.validate(p)
-
     kw = run_kwargs(config)
     droplet_l0 = {float(_get(config, "angle_k", "l0_mm")), float(_get(config, "reference", "l0_mm"))}
     for sec in ("optimal_k", "shapes"):
         droplet_l0 |= {float(v) for v in (config.get(sec) or {}).get("l0_mm") or []}
     for l0 in sorted(droplet_l0):
-        check(f"droplets at l0 = {l0:g} mm (dt_s {dt:g} s)", step_limits, l0, kw["numerics"])
+        check(f"droplets at l0 = {l0:g} mm (dt_s {dt:g} s)", _step_limits, l0, dt, dim, kw["numerics"])
     check("droplets (t_end_s, sample_dt_s)", P.check_run_times, kw["t_end_s"], dt, kw["sample_dt_s"])
     specs = flow_case_specs(config)
     if specs:
@@ -426,7 +427,6 @@ def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.D
     sample interval, the scene (the line past the inlet, the inlet's own ranges). Called at
     the start for Table 3's flows and, for the targets beyond the paper, when their jobs
     enter the DAG. A list of messages."""
-    from .. import params as P
     from ..scenes.flow_inputs import validate_flow
     problems = []
     dt, dim = float(_get(config, "dt_s")), int(_get(config, "dim"))
@@ -442,7 +442,7 @@ def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.D
     for label, l0, q in cases:
         where = f"{label} (l0 = {float(l0):g} mm, {float(q):g} mm2/s)"
         try:
-            P.validate(P.Params(l0_m=float(l0) * 1e-3, dim=dim).replace(dt_s=dt, **numerics))
+            _step_limits(l0, dt, dim, numerics)
             validate_flow(float(l0), float(q), float(line_mm), P.FLOW_PORTS, P.FLOW_CLEARANCE_L0,
                           t_end_s, inlet=inlet, angle_deg=float(angle_deg))
         except (P.ParameterError, TypeError, ValueError) as e:

@@ -1,11 +1,11 @@
 """Tables of the flow against the reference, the regime map and the inlet families."""
-import json
 import logging
 
 from mps import flow_reference as FR
 from mps import study
 from mps.process import freeze_long_lived
 from mps.study.archive import write_table
+from mps.variables import keep_config
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
@@ -18,9 +18,7 @@ log = logging.getLogger("mps.workflow")
 def finish(ds, inputs):
     ds.attrs["n_source_files"] = len(inputs)
     ds.attrs["config_flow_reference"] = str(sm.config["flow_reference"])
-    ds.attrs["config"] = json.dumps(sm.config, sort_keys=True, default=str)   # dt_s, numerics, ...
-    ds.attrs.setdefault("history", f"{ds.attrs.get('created_utc', '')} written by mps.study")
-    return ds
+    return keep_config(ds, sm.config)                        # dt_s, numerics, ...
 
 
 with study.log_to(sm.log[0]):

@@ -1,6 +1,5 @@
 """Tables of the size-aware k (mps.study.size_k): size_reference and k_map, size_check, or
 flow_size_k."""
-import json
 import logging
 
 import xarray as xr
@@ -10,6 +9,7 @@ from mps import study
 from mps.process import freeze_long_lived
 from mps.study import size_k as SK
 from mps.study.archive import write_table
+from mps.variables import keep_config
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
 
@@ -21,9 +21,7 @@ log = logging.getLogger("mps.workflow")
 def finish(ds, n_inputs):
     ds.attrs["n_source_files"] = n_inputs
     ds.attrs["config_size_k"] = str(config["size_k"])
-    ds.attrs["config"] = json.dumps(config, sort_keys=True, default=str)      # dt_s, numerics, ...
-    ds.attrs.setdefault("history", f"{ds.attrs.get('created_utc', '')} written by mps.study")
-    return ds
+    return keep_config(ds, config)                        # dt_s, numerics, ...
 
 
 with study.log_to(sm.log[0]):
