@@ -56,6 +56,48 @@ def plain_numbers(f):
     return entry
 
 
+def _short(value):
+    """A call's argument for the `command` attribute: arrays by their shape, the rest by repr
+    (cut at 80 characters)."""
+    if isinstance(value, np.ndarray):
+        return f"<array {value.shape}>"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def records_call(f):
+    """The Dataset an API run returns keeps the call that made it as its `command` attribute
+    (the CLI writes its own command line there instead), in the form
+    mps.run_droplet(l0_mm=0.5, k=19, ...): the arguments given, the numerics flattened.
+    A keyword that is neither an argument nor a Numerics field is refused first, with the
+    closest names (run_flow(..., inflow=333) had read "unknown parameter 'inflow'")."""
+    import inspect
+    sig = inspect.signature(f)
+    names = [n for n, q in sig.parameters.items() if q.kind is not q.VAR_KEYWORD]
+    fields = P.parameter_names()
+
+    @functools.wraps(f)
+    def entry(*args, **kwargs):
+        _check_keywords(f.__name__, kwargs, names, fields)
+        ds = f(*args, **kwargs)
+        if "command" not in ds.attrs:
+            given = sig.bind_partial(*args, **kwargs).arguments
+            extra = given.pop("numerics", {})
+            parts = [f"{key}={_short(v)}" for key, v in list(given.items()) + list(extra.items())]
+            ds.attrs["command"] = f"mps.{f.__name__}({', '.join(parts)})"
+        return ds
+    return entry
+
+
+def _check_keywords(function, kwargs, names, fields):
+    import difflib
+    for key in kwargs:
+        if key not in names and key not in fields:
+            near = difflib.get_close_matches(key, names + sorted(fields), n=3, cutoff=0.5)
+            hint = f"; did you mean {' or '.join(near)}?" if near else ""
+            raise P.ParameterError(f"{function}: unknown parameter '{key}'{hint}")
+
+
 def roughness(k_model, k, k_map, l0_mm, extrapolate=False):
     """(k for Params, the solver's size table or None, attributes) of a roughness model.
 
@@ -217,6 +259,7 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
     return result
 
 
+@records_call
 @plain_numbers
 def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s=_NU.dt_s,
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
@@ -327,6 +370,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     return ds
 
 
+@records_call
 @plain_numbers
 def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S,
              line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,

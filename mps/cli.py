@@ -227,7 +227,13 @@ def cmd_droplet(a):
     ds.attrs["command"] = a.command_line
     write_netcdf(ds, out)
     w = ds.terminal_velocity.attrs
-    if not math.isfinite(float(ds.terminal_velocity)):
+    if ds.attrs["status"] != "ok":
+        # no window to speak of: the run stopped before its end (its window, t_end - w to the
+        # stop, had read "1.5-0.0005 s")
+        window_text = f"the run stopped at t = {w['window_end_s']:g} s"
+    else:
+        window_text = f"mean over {w['window_start_s']:g}-{w['window_end_s']:g} s"
+    if ds.attrs["status"] == "ok" and not math.isfinite(float(ds.terminal_velocity)):
         print(f"note: the terminal window {w['window_start_s']:g}-{w['window_end_s']:g} s holds fewer "
               f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
               file=sys.stderr)
@@ -239,7 +245,7 @@ def cmd_droplet(a):
           f"N={int(ds.n_particles)} k={k_text} "
           f"angle={a.angle:g}deg: "
           f"terminal velocity {float(ds.terminal_velocity):.4f} m/s "
-          f"(mean over {w['window_start_s']:g}-{w['window_end_s']:g} s, drift "
+          f"({window_text}, drift "
           f"{float(ds.terminal_drift):+.3g} m/s^2), detached max {int(ds.n_detached_max)}, "
           f"contact {float(ds.contact_fraction_terminal):.2f}, status {ds.attrs['status']}, "
           f"{int(ds.steps)} steps in {float(ds.wall_time_s):.3g} s -> {out}")

@@ -54,7 +54,7 @@ def parse_args(argv):
     ap.add_argument("--l0", type=float, required=True, help="particle spacing, mm")
     ap.add_argument("--k", type=float, required=True, help="roughness k")
     ap.add_argument("--inflow", type=float, required=True, help="inflow, mm^2/s")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the inlet schedule (default 0)")
     ap.add_argument("--t-end", type=float, default=P.T_END_S,
                     help="simulated time, s (default %(default)g)")
     ap.add_argument("--line-mm", type=float, default=P.FLOW_LINE_MM,

@@ -121,6 +121,12 @@ class Params:
         return out
 
 
+def parameter_names():
+    """Every name Params.replace takes: Physics' and Numerics' fields, l0_m and dim."""
+    return ({f.name for f in dataclasses.fields(Physics)} | {f.name for f in dataclasses.fields(Numerics)}
+            | {"l0_m", "dim"})
+
+
 @dataclass(frozen=True)
 class Derived:
     """Constants every step needs, computed once from Params (SI units)."""

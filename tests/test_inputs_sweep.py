@@ -294,3 +294,73 @@ def test_the_droplet_inlets_size_with_another_inlet_is_refused():
     assert a.attrs["inlet_inlet"] == b.attrs["inlet_inlet"] == "column"
     d = mps.run_flow(**flow, inlet="droplet", inlet_droplet_diameter_mm=9.6)
     assert d.attrs["status"] == "ok"
+
+
+# ---------------------------------------------------------------- the third sweep's leftovers
+
+def test_api_runs_keep_their_call_and_suggest_a_mistyped_keyword():
+    """An API run's Dataset says how it was made (attribute command, as the CLI's files do),
+    and a keyword that is no argument names the closest ones."""
+    import mps
+    ds = mps.run_droplet(4.254, 250.0, t_end_s=0.01, cg_tol=1e-6)
+    assert ds.attrs["command"] == "mps.run_droplet(l0_mm=4.254, k=250.0, t_end_s=0.01, cg_tol=1e-06)"
+    ds = mps.run_droplet(4.254, 250.0, t_end_s=0.01, positions=np.array([[0.0, 4.254e-3]]))
+    assert "positions=<array (1, 2)>" in ds.attrs["command"]
+    flow = dict(l0_mm=4.254, k=250.0, inflow_mm2_s=83.3, seed=0, t_end_s=0.02, line_mm=100.0)
+    assert mps.run_flow(**flow).attrs["command"].startswith("mps.run_flow(l0_mm=4.254, k=250.0, inflow")
+    with pytest.raises(ParameterError, match="run_flow: unknown parameter 'inflow'; did you mean inflow_mm2"):
+        mps.run_flow(**flow, inflow=333)
+    with pytest.raises(ParameterError, match="unknown parameter 't_end'; did you mean t_end_s"):
+        mps.run_droplet(4.254, 250.0, t_end=0.01)
+
+
+def test_a_run_that_stops_early_prints_where_not_a_window(tmp_path):
+    """A diverged run printed its terminal window as t_end - w to the stop ("1.5-0.0005 s")."""
+    out = tmp_path / "d.nc"
+    r = run_cli("droplet", "--l0", "2.0", "--k", "2e5", "--explicit-friction", "--allow-unstable-dt",
+                "--t-end", "0.01", "--no-progress", "--out", str(out))
+    assert r.returncode == 3, r.stderr
+    assert "the run stopped at t = " in r.stdout and "mean over" not in r.stdout
+    assert "status diverged" in r.stdout and out.exists()
+
+
+def test_every_tool_option_has_a_help_text():
+    import pkgutil
+    import re
+
+    import mps.tools
+    for mod in [m.name for m in pkgutil.iter_modules(mps.tools.__path__)]:
+        text = subprocess.run([sys.executable, "-m", f"mps.tools.{mod}", "--help"], capture_output=True,
+                              text=True, check=True).stdout
+        lines = text.splitlines()
+        for i, line in enumerate(lines):
+            opt = re.match(r"^  (--[-\w]+)", line)
+            if not opt or len(re.split(r"\s{2,}", line.strip(), maxsplit=1)) == 2:
+                continue
+            after = lines[i + 1] if i + 1 < len(lines) else ""     # help on the next line
+            assert after.startswith(" " * 10) and not after.strip().startswith("-"), (mod, opt.group(1))
+
+
+def test_tools_refuse_counts_below_one():
+    for mod, argv in (("multilevel_step", ["--pairs", "0"]), ("preconditioner_scaling", ["--gap", "0"]),
+                      ("multilevel_step", ["--l0", "-1"])):
+        r = subprocess.run([sys.executable, "-m", f"mps.tools.{mod}", *argv], capture_output=True, text=True)
+        assert r.returncode == 2 and "must be" in r.stderr and "Traceback" not in r.stderr, (mod, r.stderr)
+
+
+def test_a_snapshot_past_the_runs_end_is_said():
+    from mps import study
+    cfg = {"t_end_s": 0.5, "angle_k": {"angles_deg": [50], "k": [15], "snapshot_time_s": 1.0}}
+    assert study.run_notes(cfg) == ["angle_k.snapshot_time_s = 1 s is past t_end_s = 0.5 s: the angle x k "
+                                    "shapes are taken at 0.5 s"]
+    cfg["angle_k"]["snapshot_time_s"] = 0.5
+    assert study.run_notes(cfg) == []
+
+
+def test_sessile_drop_too_short_to_settle_says_so():
+    """A 0.02 s sessile drop reported its starting sphere's fit (171 deg) as 'ok'."""
+    r = subprocess.run([sys.executable, "-m", "mps.tools.sessile3d", "--l0", "1.0", "--theta", "90",
+                        "--t-end", "0.02", "--sample", "0.01"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "(not settled: no equilibrium angle)" in r.stderr
+    assert "settled by –: no equilibrium angle" in r.stdout

@@ -45,7 +45,7 @@ _MODULES = {
         "RUN_FILES", "TABLE2_L0_MM", "TARGET_VELOCITY_M_S", "WILDCARD_PATTERNS", "DropletCase",
         "FlowCase", "SearchCase", "SearchSettings", "angle_k_case", "angle_k_cases", "angle_str",
         "diameter_str", "dt_str", "flow_case", "flow_case_specs", "flow_cases", "flow_numerics", "flow_seeds",
-        "flow_problems", "flow_threads", "numerics_problems", "name_problems", "run_problems",
+        "flow_problems", "flow_threads", "numerics_problems", "name_problems", "run_notes", "run_problems",
         "fmt_fixed", "fmt_short", "inflow_str", "k_str", "l0_str", "param_angle", "param_inflow",
         "param_k", "param_l0", "param_perturb", "param_seed", "reference_case", "round_k",
         "run_file", "run_kwargs", "run_stem", "search_case", "search_cases", "search_settings",

@@ -420,6 +420,19 @@ def run_problems(config):
     return problems
 
 
+def run_notes(config):
+    """What the study will run otherwise than the config reads, said at the start (a list of
+    lines): an angle_k.snapshot_time_s past t_end_s is taken at t_end_s (the schema's 1 s
+    default under a shorter overlay t_end_s, which is why it is not refused); the shapes
+    table's attribute snapshot_time_s holds the time taken."""
+    snap = _get(config, "angle_k", "snapshot_time_s")
+    t_end = float(_get(config, "t_end_s"))
+    if snap is not None and float(snap) > t_end:
+        return [f"angle_k.snapshot_time_s = {float(snap):g} s is past t_end_s = {t_end:g} s: the angle x k "
+                f"shapes are taken at {t_end:g} s"]
+    return []
+
+
 def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.DEFAULT_INLET):
     """The checks a flow run makes before it starts (mps.api.run_flow), for cases
     [(label, l0_mm, inflow_mm2_s)] of a config section run with these settings: the time

@@ -105,8 +105,9 @@ def measure(l0_mm=0.2, systems=6, repeats=5, warmup=2000, gap=37):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--l0", type=float, default=0.2, help="particle spacing of the droplet, mm")
-    ap.add_argument("--systems", type=int, default=6)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--systems", type=int, default=6, help="Poisson systems taken from the run (>= 1)")
+    ap.add_argument("--repeats", type=int, default=5,
+                    help="solves of each system in each order; the fastest counts (>= 1)")
     ap.add_argument("--warmup", type=int, default=2000, help="steps before the first system")
     ap.add_argument("--gap", type=int, default=37, help="steps between systems")
     a = ap.parse_args(argv)

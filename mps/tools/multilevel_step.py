@@ -29,6 +29,8 @@ def droplet(l0_mm, min_rows, k=14.208):
             break
         except P.ParameterError:
             continue
+    else:
+        raise P.ParameterError(f"no time step of 5, 2 or 1 us is stable at l0 = {l0_mm:g} mm")
     return Simulation(p, droplet_positions(p.l0_m), flat_wall(-0.1, 25.0))
 
 
@@ -53,12 +55,21 @@ def compare(l0_mm, pairs=6, block=20, warmup=20):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--l0", type=float, nargs="+", default=[0.0425, 0.03])
-    ap.add_argument("--pairs", type=int, default=6)
-    ap.add_argument("--block", type=int, default=20)
+    ap.add_argument("--l0", type=float, nargs="+", default=[0.0425, 0.03],
+                    help="particle spacings of the droplets, mm (0.0425: about 10^4 particles)")
+    ap.add_argument("--pairs", type=int, default=6, help="alternated SSOR / multigrid blocks (>= 1)")
+    ap.add_argument("--block", type=int, default=20, help="steps in a timed block (>= 1)")
     a = ap.parse_args(argv)
+    for name in ("pairs", "block"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if not all(v > 0 for v in a.l0):
+        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
     for l0 in a.l0:
-        res, (n, rows) = compare(l0, a.pairs, a.block)
+        try:
+            res, (n, rows) = compare(l0, a.pairs, a.block)
+        except P.ParameterError as e:
+            ap.error(str(e))
         for m, v in res.items():
             print(f"l0 = {l0} mm  N = {n}  rows = {rows}  {m:4s}: ms/step median {np.median(v[:, 0]):.2f} "
                   f"[{v[:, 0].min():.2f}, {v[:, 0].max():.2f}], CG its {np.median(v[:, 1]):.1f}, "

@@ -177,13 +177,21 @@ def crossover(ns, ratios):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425], help="mm")
-    ap.add_argument("--systems", type=int, default=3)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--warmup", type=int, default=50)
-    ap.add_argument("--gap", type=int, default=10)
-    ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW")
+    ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425],
+                    help="particle spacings of the droplets, mm (0.2: 452 particles, 0.0425: about 10^4)")
+    ap.add_argument("--systems", type=int, default=3, help="Poisson systems taken per l0 (>= 1)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="alternated SSOR / multigrid solves per system (>= 1)")
+    ap.add_argument("--warmup", type=int, default=50, help="steps before the first system (>= 1)")
+    ap.add_argument("--gap", type=int, default=10, help="steps between systems (>= 1)")
+    ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW",
+                    help="multigrid cycle: VW (V at the finest level, W below; the solver's), V or W")
     a = ap.parse_args(argv)
+    for name in ("systems", "repeats", "warmup", "gap"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if not all(v > 0 for v in a.l0):
+        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
     head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r1", "SSOR ms", "setup ms",
             "solve ms", "ML ms", "ML/SSOR", "min/min", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
     print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "

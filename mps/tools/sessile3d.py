@@ -166,8 +166,10 @@ def main(argv=None):
                 r = sessile_run(l0, th, a.t_end, a.sample, a.window, a.diameter, a.g, a.k,
                                  a.start_cap)
                 runs.append(r)
-                print(f"l0 = {l0:g} mm theta = {th:g}: theta_fit = {r['theta_fit_deg']:.1f} deg, "
-                      f"{r['status']}, {r['wall_s']:.1f} s", file=sys.stderr, flush=True)
+                # a run too short to settle (settle time NaN) has fitted a drop still moving: say so
+                settled = "" if math.isfinite(r["settle_s"]) else " (not settled: no equilibrium angle)"
+                print(f"l0 = {l0:g} mm theta = {th:g}: theta_fit = {r['theta_fit_deg']:.1f} deg{settled}, "
+                      f"run {r['status']}, {r['wall_s']:.1f} s", file=sys.stderr, flush=True)
                 if a.series:
                     for t, thf, cz in zip(r["times"], r["thetas"], r["cz"], strict=True):
                         print(f"  t = {t:.3f} s  theta_fit = {thf:6.1f}  cz = {cz * 1e3:.4f} mm",
@@ -180,6 +182,10 @@ def main(argv=None):
           f"k = {'13.270 l0^2' if a.k is None else a.k}, "
           f"{a.t_end:g} s, theta_fit the mean over the last {a.window:g} s")
     print("\n".join(table_rows(runs)))
+    if any(not math.isfinite(r["settle_s"]) for r in runs):
+        print("settled by –: no equilibrium angle, the run is too short for one (fewer than "
+              f"{SETTLE_BLOCK} samples) or its fitted angle or centroid still moved in the last "
+              f"{SETTLE_BLOCK} (a longer --t-end tells)")
     if a.csv:
         import pandas as pd
         pd.DataFrame([{k: v for k, v in r.items() if not isinstance(v, np.ndarray)} for r in runs]

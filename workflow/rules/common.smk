@@ -105,6 +105,8 @@ def _check_config():
     problems += study.run_problems(config)
     if problems:
         refuse("config:\n  " + "\n  ".join(problems))
+    for note in study.run_notes(config):
+        print(f"snakemake: note: {note}", file=sys.stderr)
 
 
 _check_config()

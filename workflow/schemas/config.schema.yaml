@@ -233,7 +233,8 @@ properties:
       finest_l0_mm: {$ref: "#/$defs/l0", default: 0.15, description: "finer than the paper's 0.2 mm"}
       finest_dt_s: {$ref: "#/$defs/positive", default: 4.0e-5, description: "within its capillary limit"}
       theory_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: []}
-      dt_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: []}
+      dt_l0_mm: {type: array, items: {$ref: "#/$defs/l0"}, default: [],
+                 description: "l0 of the time-step study; its droplets run at the optimal k of each, so an l0 outside optimal_k.l0_mm gets a search of its own (not in Table 2's table or fits)"}
       dt_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
     additionalProperties: false
   dt_convergence:
