@@ -75,6 +75,7 @@ localrules:
 
 
 rule all:
+    """Target (default): the paper's study: angle x k, the optimal-k search, Mode F / C fits, Table 3's flows, Figs. 3-8 and their tables."""
     input:
         all_targets(),
     default_target: True

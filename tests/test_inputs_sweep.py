@@ -364,3 +364,15 @@ def test_sessile_drop_too_short_to_settle_says_so():
     assert r.returncode == 0, r.stderr
     assert "(not settled: no equilibrium angle)" in r.stderr
     assert "settled by –: no equilibrium angle" in r.stdout
+
+
+def test_a_failed_jobs_log_says_why(tmp_path):
+    """A job's log held only its case line; the traceback went to Snakemake's console only."""
+    from mps import study
+    log = tmp_path / "job.log"
+    with pytest.raises(ParameterError, match="at least 4 samples"):
+        with study.log_to(log):
+            print("case line")
+            raise ParameterError("t_end_s = 0.5 s is outside its valid range for a search: at least 4 samples")
+    text = log.read_text()
+    assert text.startswith("case line") and "Traceback" in text and "at least 4 samples" in text

@@ -730,6 +730,9 @@ def _set(config, dotted, value):
     ({"flow_animation.cases": [{"l0_mm": 1.0, "k": 15}, {"l0_mm": 1.0, "k": 20}]},
      "flow_animation.cases (their l0_mm: one GIF an l0)"),
     ({"flow.t_end_s": 0.005}, "t_end = 0.005 s is outside its valid range: at least the flow's sample"),
+    # a third sweep (2026-12-25): every droplet ran to a NaN, then every search failed
+    ({"sample_dt_s": 0.3}, "sample_dt_s = 0.3 s leaves fewer than 2 samples in the droplets' terminal window"),
+    ({"angle_k.angles_deg": [30.0001, 30.0002]}, "(values are named to 3 significant digits)"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
     # a sweep of user configs (2026-12-24): each of these ran, wrote wrong tables or failed
@@ -773,3 +776,19 @@ def test_figures_of_empty_tables_say_so(quick_run, tmp_path):
         need = {t: str(tables / f"{t}.nc") for t in figures.FIGURES[n].tables}
         figures.make(n, need, tmp_path / "figs" / n)
         assert (tmp_path / "figs" / f"{n}.png").stat().st_size > 1000
+
+
+def test_results_dir_is_one_directory_however_spelled(tmp_path):
+    """Snakemake keys its records on the path as spelled: a study made as /abs/q1 and changed
+    as ../q1 had no records there, and a changed config re-ran nothing. Every spelling is now
+    one: below the working directory relative to it, else absolute. A file is refused."""
+    outside = tmp_path.parent / f"{tmp_path.name}_out"          # the workflow runs in tmp_path
+    for spelled, shown in ((str(tmp_path / "x" / ".." / "q1"), " q1/tables/"),
+                           (f"../{outside.name}", f" {outside.resolve()}/tables/")):
+        rc, out = snakemake(tmp_path, "-n", "--configfile", QUICK, "--config", f"results_dir={spelled}")
+        assert rc == 0 and shown in out, out[-2000:]
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    rc, out = snakemake(tmp_path, "-n", "--configfile", QUICK, "--config", f"results_dir={afile}")
+    assert rc != 0 and f"results_dir = {afile} is a file, not a directory" in out
+    assert "Traceback" not in out

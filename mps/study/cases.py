@@ -9,6 +9,7 @@ degrees, inflow in mm^2/s, velocities in m/s.
 """
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -308,8 +309,9 @@ def name_problems(config):
             seen.setdefault(name(v), []).append(v)
         for n, vs in seen.items():
             if len(vs) > 1:
+                rule = "3 significant digits" if name is angle_str else "3 decimals"
                 problems.append(f"{label}: {', '.join(f'{v!r}' for v in vs)} share the run name {n} "
-                                "(values are named to 3 decimals): give distinct values")
+                                f"(values are named to {rule}): give distinct values")
     # the sections beyond the paper: lists whose values name run files or table rows
     fref = config.get("flow_reference") or {}
     sub = {name: fref.get(name) or {} for name in ("regime", "inlets", "ejections")}
@@ -411,6 +413,7 @@ def run_problems(config):
     for l0 in sorted(droplet_l0):
         check(f"droplets at l0 = {l0:g} mm (dt_s {dt:g} s)", _step_limits, l0, dt, dim, kw["numerics"])
     check("droplets (t_end_s, sample_dt_s)", P.check_run_times, kw["t_end_s"], dt, kw["sample_dt_s"])
+    problems += _window_problems(kw)
     specs = flow_case_specs(config)
     if specs:
         problems += flow_problems(
@@ -418,6 +421,19 @@ def run_problems(config):
             float(_get(config, "flow", "t_end_s")), float(_get(config, "flow", "line_mm")),
             float(_get(config, "flow", "angle_deg")))
     return problems
+
+
+def _window_problems(kw):
+    """A terminal velocity is the mean over the window (the last terminal_window_s, at most half
+    the run: mps.datasets) and needs two samples there; the optimal-k search refuses a run
+    without (check_search_case). A sample_dt_s of 0.3 s had run every droplet to a NaN and then
+    failed every search."""
+    window = min(kw["terminal_window_s"], 0.5 * kw["t_end_s"])
+    if math.floor(window / kw["sample_dt_s"] + 1e-9) >= 2:
+        return []
+    return [f"sample_dt_s = {kw['sample_dt_s']:g} s leaves fewer than 2 samples in the droplets' terminal "
+            f"window ({window:g} s: terminal_window_s, at most half of t_end_s), so no droplet would have a "
+            f"terminal velocity: give sample_dt_s <= {window / 2:g} s"]
 
 
 def run_notes(config):

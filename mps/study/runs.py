@@ -41,6 +41,12 @@ def log_to(path):
         sys.stdout = sys.stderr = fh
         try:
             yield
+        except BaseException as e:
+            # the job's log says why it failed (Snakemake prints the traceback on its own
+            # console only, where a cluster job's is easily lost)
+            import traceback
+            fh.write("".join(traceback.format_exception(type(e), e, e.__traceback__)))
+            raise
         finally:
             sys.stdout, sys.stderr = old
             root.removeHandler(handler)

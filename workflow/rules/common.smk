@@ -26,7 +26,20 @@ if _schema_problems:
     refuse("config refused by workflow/schemas/config.schema.yaml:\n  " + "\n  ".join(_schema_problems))
 validate(config, "../schemas/config.schema.yaml", set_default=True)
 
-R = config["results_dir"].rstrip("/")
+
+
+def results_dir(path):
+    """results_dir, one spelling a directory: below the working directory relative to it,
+    else absolute (symbolic links resolved). Snakemake keys its records (the params trigger's)
+    on the path as spelled: with ../out/q1 a study made as /tmp/out/q1 had no records, and a
+    changed config re-ran nothing there."""
+    here, there = Path.cwd().resolve(), Path(path).resolve()
+    if there.exists() and not there.is_dir():
+        refuse(f"config: results_dir = {path} is a file, not a directory")
+    return str(there.relative_to(here)) if there.is_relative_to(here) else str(there)
+
+
+R = results_dir(config["results_dir"])
 RUNS = f"{R}/runs"
 TABLES = f"{R}/tables"
 FIGURES = f"{R}/figures"

@@ -57,5 +57,6 @@ rule flow_animation_gif:
 
 
 rule flow_animation:
+    """Target: GIFs of one reference flow and one coarse flow at the same inflow, coloured by velocity."""
     input:
         [animation_gif(case["l0_mm"]) for case in ANIM["cases"]],

@@ -172,6 +172,7 @@ rule fig_flow_reference:
 
 
 rule reference_flow:
+    """Target: the reference flow (l0 = 0.2 mm, 10 seeds an inflow) and every Table 3 case against it (flow_vs_reference)."""
     input:
         table("reference_flow"),
         table("flow_vs_reference"),
@@ -181,22 +182,26 @@ rule reference_flow:
 
 
 rule flow_regime:
+    """Target: mean and spread against inflow (83.3-1000 mm^2/s) for each l0, and the u ~ Q^b fits."""
     input:
         table("flow_regime"),
         figure("fig_flow_regime"),
 
 
 rule flow_inlets:
+    """Target: the inlet families (column, rest, film, droplet) at the reference and at l0 = 1.0 mm."""
     input:
         table("flow_inlets"),
 
 
 rule flow_ejections:
+    """Target: the regime map's high-inflow runs traced step by step: what each ejected particle is."""
     input:
         table("flow_ejections"),
 
 
 rule flow_reference_all:
+    """Target: reference_flow, flow_regime, flow_inlets and flow_ejections, with their figures."""
     input:
         rules.reference_flow.input,
         rules.flow_regime.input,

@@ -205,6 +205,7 @@ rule fig_size_k:
 
 
 rule size_k:
+    """Target: u_ref(D), the calibration map k_opt(l0, D), the held-out sizes and the flow with the size-aware k."""
     input:
         table("size_reference"),
         table("k_map"),
