@@ -373,6 +373,6 @@ def test_a_failed_jobs_log_says_why(tmp_path):
     with pytest.raises(ParameterError, match="at least 4 samples"):
         with study.log_to(log):
             print("case line")
-            raise ParameterError("t_end_s = 0.5 s is outside its valid range for a search: at least 4 samples")
+            raise ParameterError("t_end_s = 0.5 s is outside its valid range: at least 4 samples")
     text = log.read_text()
     assert text.startswith("case line") and "Traceback" in text and "at least 4 samples" in text

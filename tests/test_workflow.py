@@ -731,7 +731,7 @@ def _set(config, dotted, value):
      "flow_animation.cases (their l0_mm: one GIF an l0)"),
     ({"flow.t_end_s": 0.005}, "t_end = 0.005 s is outside its valid range: at least the flow's sample"),
     # a third sweep (2026-12-25): every droplet ran to a NaN, then every search failed
-    ({"sample_dt_s": 0.3}, "sample_dt_s = 0.3 s leaves fewer than 2 samples in the droplets' terminal window"),
+    ({"sample_dt_s": 0.3}, "sample_dt_s = 0.3 s leaves fewer than 2 samples in the droplets' terminal"),
     ({"angle_k.angles_deg": [30.0001, 30.0002]}, "(values are named to 3 significant digits)"),
 ])
 def test_config_the_study_would_misread_is_refused(tmp_path, changes, word):
