@@ -74,19 +74,98 @@ def records_call(f):
     import inspect
     sig = inspect.signature(f)
     names = [n for n, q in sig.parameters.items() if q.kind is not q.VAR_KEYWORD]
-    fields = P.parameter_names()
+    # the Params fields a function takes through **numerics (constants takes none)
+    takes_fields = any(q.kind is q.VAR_KEYWORD for q in sig.parameters.values())
+    fields = P.parameter_names() if takes_fields else set()
 
     @functools.wraps(f)
     def entry(*args, **kwargs):
         _check_keywords(f.__name__, kwargs, names, fields)
+        try:
+            given = sig.bind_partial(*map(_plain, args),
+                                     **{key: _plain(v) for key, v in kwargs.items()}).arguments
+        except TypeError as e:          # too many positional arguments, or one given twice
+            raise P.ParameterError(f"{f.__name__}: {e}") from None
+        _check_types(f.__name__, sig, given)
         ds = f(*args, **kwargs)
-        if "command" not in ds.attrs:
-            given = sig.bind_partial(*args, **kwargs).arguments
+        if hasattr(ds, "attrs") and "command" not in ds.attrs:
             extra = given.pop("numerics", {})
             parts = [f"{key}={_short(v)}" for key, v in list(given.items()) + list(extra.items())]
             ds.attrs["command"] = f"mps.{f.__name__}({', '.join(parts)})"
         return ds
     return entry
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_path(v):
+    import os
+    return isinstance(v, (str, os.PathLike))
+
+
+def _numbers(v, count=None):
+    """v is a sequence (not a string) of numbers, of `count` of them if given."""
+    try:
+        items = list(v)
+    except TypeError:
+        return False
+    return (not isinstance(v, (str, bytes)) and all(_is_number(_plain(x)) for x in items)
+            and (count is None or len(items) == count))
+
+
+# what the arguments without a telling default take (None: also None)
+_TAKES = {
+    "l0_mm": ("a number", _is_number), "inflow_mm2_s": ("a number", _is_number),
+    "progress": ("True, False or 'auto'", lambda v: isinstance(v, bool) or v == "auto"),
+    "k": ("a number (or None with k_model = 'size')", lambda v: v is None or _is_number(v)),
+    "seed": ("an integer", lambda v: isinstance(v, int) and not isinstance(v, bool)),
+    "inlet_velocity_m_s": ("a number or None", lambda v: v is None or _is_number(v)),
+    "inlet_droplet_diameter_mm": ("a number or None", lambda v: v is None or _is_number(v)),
+    "frame_dt_s": ("a number or None", lambda v: v is None or _is_number(v)),
+    "vtk_dir": ("a directory path or None", lambda v: v is None or _is_path(v)),
+    "k_map": ("a netCDF path, an mps.k_map.KMap or None",
+              lambda v: v is None or _is_path(v) or type(v).__name__ == "KMap"),
+    "positions": ("an (N, dim) array of numbers or None",
+                  lambda v: v is None or (not isinstance(v, (str, bytes))
+                                          and np.asarray(v).dtype.kind in "iuf")),
+    "snapshot_times_s": ("a number or a sequence of numbers", lambda v: _is_number(v) or _numbers(v)),
+    "frame_x_range_mm": ("(lo, hi) in mm or None", lambda v: v is None or _numbers(v, 2)),
+}
+
+
+def _check_types(function, sig, given):
+    """Each argument of the kind its default (or _TAKES) says, before any work: a string
+    perturb_l0 or snapshot time had raised a TypeError deep inside, and 'no' as a switch ran
+    as True. The numerics keywords by their Numerics / Physics fields' defaults."""
+    import dataclasses
+
+    def refuse(name, what, v):
+        raise P.ParameterError(f"{function}: {name} = {v!r} must be {what}")
+
+    def check(name, default, v):
+        if name in _TAKES:
+            what, ok = _TAKES[name]
+            if not ok(v):
+                refuse(name, what, v)
+        elif isinstance(default, bool):
+            if not isinstance(v, bool):
+                refuse(name, "True or False", v)
+        elif _is_number(default):
+            if not _is_number(v):
+                refuse(name, "a number", v)
+        elif isinstance(default, str) and not isinstance(v, str):
+            refuse(name, "a string", v)
+    for name, v in given.items():
+        if name == "numerics":
+            defaults = {fl.name: fl.default for cls in (P.Physics, P.Numerics)
+                        for fl in dataclasses.fields(cls)}
+            defaults["dim"] = 2
+            for key, value in v.items():
+                check(key, defaults.get(key), _plain(value))
+        else:
+            check(name, sig.parameters[name].default, v)
 
 
 def _check_keywords(function, kwargs, names, fields):
@@ -142,6 +221,7 @@ def make_params(l0_mm, k=_PH.k, angle_deg=_PH.angle_deg, dt_s=_NU.dt_s, theta_de
                      theta_deg=float(theta_deg), **numerics)
 
 
+@records_call
 @plain_numbers
 def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigma_n_m=_PH.sigma_n_m,
               theta_deg=_PH.theta_deg, u_f_m_s=U_F_REFERENCE_M_S, angle_deg=ALPHA_REFERENCE_DEG,
@@ -160,7 +240,18 @@ def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigm
     ParameterError.
     """
     dim = kernels.check_dim(dim)
-    P.check_range("l0", l0_mm, lo=0.0, lo_open=True, hi=100.0, unit=" mm")
+    # the ranges params.validate gives these (re, re_grad, h_wall, theta, angle, sigma, g), and
+    # > 0 where eq. 18 divides (nu, u_f); l0 from 1 nm (below it l0^3 underflows)
+    P.check_range("l0", l0_mm, lo=1e-6, hi=100.0, unit=" mm")
+    P.check_range("re", re, lo=1.0, hi=6.0, lo_open=True)
+    P.check_range("re_grad", re_grad, lo=1.0, hi=re, lo_open=True)
+    P.check_range("h_wall", h_wall, lo=0.0, hi=re, lo_open=True)
+    P.check_range("theta", theta_deg, lo=0.0, hi=180.0, unit=" deg")
+    P.check_range("angle", angle_deg, lo=0.0, hi=90.0, unit=" deg")
+    P.check_range("sigma", sigma_n_m, lo=0.0, unit=" N/m")
+    P.check_range("g", g_m_s2, lo=0.0, unit=" m/s^2")
+    P.check_range("nu", nu_m2_s, lo=0.0, lo_open=True, unit=" m^2/s")
+    P.check_range("u_f", u_f_m_s, lo=0.0, lo_open=True, unit=" m/s")
     l0 = l0_mm * 1e-3
     n0 = kernels.lattice_n0(re, dim)
     lam = kernels.lattice_lambda0(re, dim)
@@ -346,12 +437,15 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     ds = droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s)
     ds.attrs.update({"perturb_l0": float(perturb_l0), "seed": int(seed),
                      "diameter_mm": float(diameter_mm),
-                     "start_layout": ("the Table 2 layout of diameter_mm" if positions is None
+                     "start_layout": (("the Table 2 layout of diameter_mm" if not three else
+                                       "the simple cubic lattice sites within the sphere of diameter_mm")
+                                      if positions is None
                                       else "the caller's positions (diameter_mm not used)")})
     if k_table is not None:
         ds.attrs.update(k_attrs)
         n_lo, n_hi = (int(round(math.exp(v))) for v in (k_table[0].min(), k_table[0].max()))
-        if not n_lo <= len(pos0) <= n_hi:
+        # one k for every size (the map's reference l0: the reference k at every D) is no extrapolation
+        if not n_lo <= len(pos0) <= n_hi and np.unique(k_table[1]).size > 1:
             # the solver holds a cluster past the map's sizes at the nearest node's k (roughness)
             ds.attrs["k_map_note"] = (f"the droplet's {len(pos0)} particles lie outside the map's "
                                       f"sizes at this l0 ({n_lo} .. {n_hi} particles): it slides "
@@ -396,6 +490,9 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     frame_x_range_mm (lo, hi): only the particles inside it. None: no frames.
     """
     from .scenes.flow import FlowSimulation, validate_flow
+    if numerics.get("dim", 2) != 2:
+        # the flow scene (wall segment, inlet ports, line) is 2D: a 3D Params ran it to a divergence
+        raise P.ParameterError(f"dim = {numerics['dim']!r}: the flow scene is 2D only")
     k, k_table, k_attrs = roughness(k_model, k, k_map, l0_mm, extrapolate=k_map_extrapolate)
     p = make_params(l0_mm, k, angle_deg, dt_s, theta_deg, **numerics)
     P.validate(p)
@@ -409,6 +506,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
                                f"'droplet' with it (the inlet is {inlet!r})")
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
+    if vtk_dir is not None:
+        P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")   # as run_droplet
     if frame_x_range_mm is not None:
         if frame_dt_s is None:
             raise P.ParameterError("frame_x_range_mm selects the frames' particles: give frame_dt_s with it")

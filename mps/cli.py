@@ -204,10 +204,37 @@ def _check_outputs(a, out):
         check_writable(a.vtk, "directory")
 
 
+# options that do not change a run's numbers, or are in the default name already
+_NOT_IN_NAME = {"out", "vtk", "vtk_dt", "progress", "no_progress", "threads", "command", "func",
+                "command_line", "changed", "l0", "k", "angle", "inflow", "k_model"}
+
+
+def _changed_options(ap, a):
+    """{dest: value} of the subcommand's options given other than their defaults."""
+    sub = next(act for act in ap._actions if isinstance(act, argparse._SubParsersAction)).choices[a.command]
+    return {act.dest: getattr(a, act.dest) for act in sub._actions
+            if act.dest != "help" and hasattr(a, act.dest) and getattr(a, act.dest) != act.default}
+
+
+def _name_part(dest, value):
+    if isinstance(value, bool):
+        return f"_{dest}={'true' if value else 'false'}"
+    if isinstance(value, float):
+        return f"_{dest}={value:g}"
+    return f"_{dest}={Path(str(value)).stem if dest == 'k_map' else value}"
+
+
+def _default_name(a, stem, in_stem=()):
+    """The default output name: stem, then every option that changes the numbers and differs
+    from its default (two runs with another --seed, --perturb or --t-end had written one file,
+    the second over the first); in_stem: options the stem names already."""
+    skip = _NOT_IN_NAME | set(in_stem)
+    extra = "".join(_name_part(dest, v) for dest, v in sorted(a.changed.items()) if dest not in skip)
+    return f"{stem}{extra}.nc"
+
+
 def _default_out(a):
-    size = "" if a.diameter_mm == P.DROPLET_DIAMETER_MM else f"_diameter_mm={a.diameter_mm:g}"
-    dim = "" if a.dim == 2 else f"_dim={a.dim}"
-    return f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}{size}{dim}.nc"
+    return _default_name(a, f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}")
 
 
 def cmd_droplet(a):
@@ -216,7 +243,7 @@ def cmd_droplet(a):
     numerics = _numerics(a)
     _check_k(a)
     # run_droplet validates every input before any work; the file is written only at the end
-    out = a.out or _default_out(a)
+    out = a.out if a.out is not None else _default_out(a)
     _check_outputs(a, out)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=_sample_dt(a), terminal_window_s=a.window,
@@ -263,7 +290,8 @@ def cmd_flow(a):
     from .provenance import write_netcdf
     numerics = _numerics(a)
     _check_k(a)
-    out = a.out or f"flow_l0_mm={a.l0:.3f}_k={_k_label(a)}_inflow_mm2_s={a.inflow:g}_seed={a.seed}.nc"
+    stem = f"flow_l0_mm={a.l0:.3f}_k={_k_label(a)}_inflow_mm2_s={a.inflow:g}_seed={a.seed}"
+    out = a.out if a.out is not None else _default_name(a, stem, ("seed",))
     _check_outputs(a, out)
     if a.inlet_diameter_mm is not None and a.inlet != "droplet":
         raise ParameterError(f"--inlet-diameter-mm is the droplet inlet's: give --inlet droplet "
@@ -295,6 +323,8 @@ def cmd_stability(a):
     from .stability import run_suite, suite_dataset
     from .study.archive import write_table
     P.check_count("jobs", a.jobs, 1)
+    from .provenance import check_writable
+    check_writable(a.out)                  # before the suite's minutes, not after them
     rows = run_suite(quick=not a.all, n_jobs=a.jobs)
     ds, _df = suite_dataset(rows)
     out = Path(a.out)
@@ -665,6 +695,7 @@ def main(argv=None):
             setattr(a, name, 0.0)          # -0 as 0: a file named angle_deg=-0, a -0.0000 m/s
     # the command as given, for the output file's provenance (attribute "command")
     a.command_line = shlex.join(["mps", *(sys.argv[1:] if argv is None else argv)])
+    a.changed = _changed_options(ap, a)
     try:
         return a.func(a)
     except ParameterError as e:

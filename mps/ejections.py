@@ -322,6 +322,9 @@ def main(argv=None):
         if a.seed < 0:
             raise P.ParameterError(f"seed = {a.seed} is outside its valid range [0, inf)")
         P.check_range("--history-ms", a.history_ms, lo=0.0, lo_open=True, unit=" ms")
+        if a.out is not None:
+            from .provenance import check_writable
+            check_writable(a.out)          # before the run, not after it
         try:
             follow = [int(x) for x in a.follow.split(",") if x.strip()]
         except ValueError:
@@ -338,7 +341,7 @@ def main(argv=None):
         print("  " + line)
     for fid, rows in sim.follow_history.items():
         print("  " + "\n  ".join(follow_report(fid, rows)))
-    if a.out:
+    if a.out is not None:
         from .provenance import write_netcdf
         write_netcdf(ds, a.out)
     return 0

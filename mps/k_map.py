@@ -47,12 +47,12 @@ FINE_GRID_LOG_N = 48
 ARCHIVE_K_MAP = Path(__file__).resolve().parents[1] / "results" / "tables" / "k_map.nc"
 
 
-def _log_axis(values, name):
+def _log_axis(values, name, source="(in memory)"):
     v = np.asarray(values, float)
     if v.ndim != 1 or v.size < 1 or not np.all(np.isfinite(v)) or np.any(v <= 0):
-        raise ParameterError(f"k map: {name} must be a list of positive numbers, got {values!r}")
+        raise ParameterError(f"k map {source}: {name} must be a list of positive numbers, got {values!r}")
     if v.size > 1 and np.any(np.diff(v) <= 0):
-        raise ParameterError(f"k map: {name} must increase strictly, got {v.tolist()}")
+        raise ParameterError(f"k map {source}: {name} must increase strictly, got {v.tolist()}")
     return v
 
 
@@ -94,8 +94,8 @@ class KMap:
         """curve: optional (diameters_mm, u_ref_m_s), the reference velocity curve;
         k_single: optional k of a lone particle per l0 (NaN where none); mode_c: optional
         (l0, D) booleans, the calibrated droplet in Mode C (default: every node)."""
-        self.l0_mm = _log_axis(l0_mm, "l0_mm")
-        self.diameter_mm = _log_axis(diameter_mm, "diameter_mm")
+        self.l0_mm = _log_axis(l0_mm, "l0_mm", source)
+        self.diameter_mm = _log_axis(diameter_mm, "diameter_mm", source)
         self.k_opt = np.asarray(k, float)
         self.source = str(source)
         if self.k_opt.shape != (self.l0_mm.size, self.diameter_mm.size):
@@ -118,7 +118,7 @@ class KMap:
             self._set_curve(*curve, k_single)
 
     def _set_curve(self, curve_d_mm, curve_u_m_s, k_single):
-        d = _log_axis(curve_d_mm, "curve_diameter_mm")
+        d = _log_axis(curve_d_mm, "curve_diameter_mm", self.source)
         u = np.asarray(curve_u_m_s, float)
         if u.shape != d.shape or not (np.all(np.isfinite(u)) and np.all(u > 0)):
             raise ParameterError(f"k map {self.source}: u_ref_curve must be finite and > 0 at every "
@@ -146,6 +146,14 @@ class KMap:
                 if "k_opt" not in ds or set(ds.k_opt.dims) != {"l0_mm", "diameter_mm"}:
                     raise ParameterError(f"k map {path}: no variable k_opt(l0_mm, diameter_mm)")
                 k = ds.k_opt.transpose("l0_mm", "diameter_mm")
+                if k.dtype.kind not in "iuf":
+                    raise ParameterError(f"k map {path}: k_opt holds {k.dtype} values, not numbers")
+                # each optional variable on the dims the lookup reads it on, or a one-line error
+                for name, dims in (("k_single", {"l0_mm"}), ("mode_c", {"l0_mm", "diameter_mm"}),
+                                   ("u_ref_curve", {"curve_diameter_mm"})):
+                    if name in ds and set(ds[name].dims) != dims:
+                        raise ParameterError(f"k map {path}: {name} must be on {' x '.join(sorted(dims))}, "
+                                             f"not on {', '.join(ds[name].dims) or 'no dimension'}")
                 curve = k_single = None
                 if "u_ref_curve" in ds:
                     curve = (ds.curve_diameter_mm.values, ds.u_ref_curve.values)

@@ -45,6 +45,8 @@ def check_writable(path, kind="file"):
     cannot be made at path: a file where a directory is, or a parent that is a file or not
     writable. Called before a run, so that its result is not lost at the write."""
     from .errors import ParameterError
+    if str(path) == "":
+        raise ParameterError(f"the output {kind}'s name is empty")
     p = Path(path)
     if kind == "file" and p.is_dir():
         raise ParameterError(f"output {path} is a directory: give a file name")

@@ -1,7 +1,9 @@
 """Inputs a new user tried (a sweep of odd but plausible ones, 2026-12-24): each is refused
 before any work with a message naming the parameter, or run with the numbers it asks for."""
+import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -29,9 +31,9 @@ F = ["flow", "--l0", "1.0", "--k", "15", "--inflow", "333", "--line-mm", "100", 
     (F + ["--angle", "0", "--inlet", "film", "--t-end", "0.05"], ["angle", "film"]),
     (F + ["--inlet-diameter-mm", "2.4", "--t-end", "0.05"], ["--inlet-diameter-mm", "--inlet droplet"]),
     (D + ["--k-map", "/nonexistent/k_map.nc", "--t-end", "0.05"], ["--k-map", "--k-model size"]),
-    (["constants", "--l0", "0"], ["l0", "(0, 100]"]),
-    (["constants", "--l0", "-1"], ["l0", "(0, 100]"]),
-    (["constants", "--l0", "nan"], ["l0", "(0, 100]"]),
+    (["constants", "--l0", "0"], ["l0", "[1e-06, 100]"]),
+    (["constants", "--l0", "-1"], ["l0", "[1e-06, 100]"]),
+    (["constants", "--l0", "nan"], ["l0", "[1e-06, 100]"]),
     (["bench", "--k", "14", "--dt", "1e-5"], ["--dt", "--scaling"]),
 ])
 def test_refused_before_any_work(tmp_path, argv, words):
@@ -376,3 +378,120 @@ def test_a_failed_jobs_log_says_why(tmp_path):
             raise ParameterError("t_end_s = 0.5 s is outside its valid range: at least 4 samples")
     text = log.read_text()
     assert text.startswith("case line") and "Traceback" in text and "at least 4 samples" in text
+
+
+def test_default_output_names_keep_what_changes_the_numbers(tmp_path):
+    """Two runs differing in --perturb and --seed wrote one default file, the second over the
+    first: every option that changes the numbers is now in the default name."""
+    base = [sys.executable, "-m", "mps.cli", "droplet", "--l0", "4.254", "--k", "250", "--t-end", "0.01",
+            "--no-progress"]
+    for extra in ([], ["--perturb", "0.1", "--seed", "4"], ["--theta", "60"]):
+        r = subprocess.run(base + extra, capture_output=True, text=True, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in tmp_path.glob("*.nc"))
+    assert names == ["droplet_l0_mm=4.254_k=250_angle_deg=50_perturb=0.1_seed=4_t_end=0.01.nc",
+                     "droplet_l0_mm=4.254_k=250_angle_deg=50_t_end=0.01.nc",
+                     "droplet_l0_mm=4.254_k=250_angle_deg=50_t_end=0.01_theta=60.nc"], names
+    r = subprocess.run(base + ["--out", ""], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and "the output file's name is empty" in r.stderr
+
+
+def test_outputs_checked_before_the_suite_and_the_trace(tmp_path):
+    for argv in (["-m", "mps.cli", "stability", "--out", str(tmp_path)],
+                 ["-m", "mps.tools.ejections", "--l0", "4.254", "--k", "246.7", "--inflow", "333",
+                  "--t-end", "0.1", "--out", str(tmp_path)]):
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, *argv], capture_output=True, text=True)
+        assert r.returncode == 2 and "is a directory: give a file name" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr and time.perf_counter() - t0 < 60
+
+
+def test_api_arguments_of_the_wrong_kind_are_refused_by_name():
+    """A third sweep (2026-12-25): strings, lists and 'no' as switches raised TypeErrors deep
+    inside or ran as True; a 3D flow diverged; constants took any theta."""
+    import mps
+    base = dict(l0_mm=4.254, k=250.0, t_end_s=0.01)
+    for kw, words in ((dict(perturb_l0="0.1"), "perturb_l0 = '0.1' must be a number"),
+                      (dict(snapshot_times_s="0.01"), "snapshot_times_s = '0.01' must be a number or"),
+                      (dict(vtk_dir=5), "vtk_dir = 5 must be a directory path"),
+                      (dict(positions="abc"), "positions = 'abc' must be an (N, dim) array"),
+                      (dict(progress="no"), "progress = 'no' must be True, False or 'auto'"),
+                      (dict(collision="no"), "collision = 'no' must be True or False"),
+                      (dict(k_map_extrapolate="no"), "k_map_extrapolate = 'no' must be True or False")):
+        with pytest.raises(ParameterError, match=re.escape(words)):
+            mps.run_droplet(**base, **kw)
+    with pytest.raises(ParameterError, match=re.escape("l0_mm = [1.0] must be a number")):
+        mps.run_droplet([1.0], None, k_model="size")
+    flow = dict(l0_mm=4.254, k=250.0, inflow_mm2_s=83.3, seed=0, t_end_s=0.02, line_mm=100.0)
+    with pytest.raises(ParameterError, match="the flow scene is 2D only"):
+        mps.run_flow(**flow, dim=3)
+    with pytest.raises(ParameterError, match="vtk_dt"):
+        mps.run_flow(**flow, vtk_dir="unused", vtk_dt_s=0)
+    for kw, words in ((dict(theta_deg=200), "theta = 200 deg"), (dict(re=0), "re = 0"),
+                      (dict(nu_m2_s=0), "nu = 0"), (dict(u_f_m_s=0), "u_f = 0"),
+                      (dict(l0_mm=1e-300), "l0 = 1e-300 mm"), (dict(angle_deg=400), "angle = 400")):
+        with pytest.raises(ParameterError, match=re.escape(words)):
+            mps.constants(**kw)
+    with pytest.raises(ParameterError, match="unknown parameter 'l0'; did you mean l0_mm"):
+        mps.constants(l0=1)
+    with pytest.raises(ParameterError, match="more than the 1e\\+07 a droplet scene builds"):
+        mps.run_droplet(1.0, 15.0, diameter_mm=1e6, t_end_s=0.01)
+    with pytest.raises(ParameterError, match="diameter = 0.1 mm holds no particle at l0 = 1 mm"):
+        mps.run_droplet(1.0, 15.0, diameter_mm=0.1, t_end_s=0.01)
+
+
+def test_run_cases_refuses_cases_sharing_a_table_row_before_running():
+    from mps import study
+    from mps.study import DropletCase
+    twins = [DropletCase(1.0, 15, t_end_s=0.02, perturb_l0=0.05, seed=s) for s in (1, 2)]
+    with pytest.raises(ParameterError, match=re.escape("cases share a row of angle_k (angle_deg, k)")):
+        study.run_cases(twins, n_jobs=1)
+    with pytest.raises(ParameterError, match="must share l0_mm and dim"):
+        study.run_cases([DropletCase(1.0, 15, t_end_s=0.02), DropletCase(2.0, 15, t_end_s=0.02)], n_jobs=1)
+    with pytest.raises(ParameterError, match="section angle_k with angles_deg, k is needed"):
+        study.study_cases({})
+    out = study.run_cases([DropletCase(4.254, 250, t_end_s=0.02)], n_jobs=np.int64(1))
+    assert "angle_k" in out
+
+
+def test_k_map_variables_on_the_wrong_dims_are_named(tmp_path):
+    import xarray as xr
+
+    from mps.k_map import ARCHIVE_K_MAP, KMap
+    with xr.open_dataset(ARCHIVE_K_MAP) as ds:
+        good = ds.load()
+    bad = good.copy()
+    bad["k_single"] = ("curve_diameter_mm", np.ones(good.sizes["curve_diameter_mm"]))
+    path = tmp_path / "bad.nc"
+    bad.to_netcdf(path)
+    with pytest.raises(ParameterError, match="k_single must be on l0_mm, not on curve_diameter_mm"):
+        KMap.from_file(path)
+    bad = good.copy()
+    bad["mode_c"] = ("l0_mm", np.ones(good.sizes["l0_mm"], bool))
+    bad.to_netcdf(path)
+    with pytest.raises(ParameterError, match="mode_c must be on diameter_mm x l0_mm, not on l0_mm"):
+        KMap.from_file(path)
+
+
+def test_no_extrapolation_note_at_the_maps_reference_l0():
+    """At the reference l0 every size has the reference k: a 2.4 mm droplet there was told it
+    lay outside the map's sizes (1 .. 1 particles)."""
+    import mps
+    ds = mps.run_droplet(0.2, None, k_model="size", diameter_mm=2.4, t_end_s=0.002, sample_dt_s=0.001)
+    assert "k_map_note" not in ds.attrs
+
+
+def test_tools_refuse_odd_arguments_in_one_line(tmp_path):
+    (tmp_path / "benchmarks" / "warmup").mkdir(parents=True)
+    (tmp_path / "benchmarks" / "warmup" / "empty.tsv").write_text("")
+    for mod, argv, words in (
+            ("readme_measured", ["--only", "bogus"], "not a section"),
+            ("readme_measured", ["--jobs", "0"], "--jobs must be >= 1"),
+            ("cpu_by_rule", [str(tmp_path), "--out", str(tmp_path)], "is a directory"),
+            ("sessile3d", ["--t-end", "0"], "--t-end = 0.0 s is outside"),
+            ("sessile3d", ["--csv", str(tmp_path)], "is a directory")):
+        r = subprocess.run([sys.executable, "-m", f"mps.tools.{mod}", *argv], capture_output=True, text=True)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, (mod, r.stderr)
+    r = subprocess.run([sys.executable, "-m", "mps.tools.cpu_by_rule", str(tmp_path)], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and "empty.tsv: not a Snakemake benchmark file" in r.stderr, r.stderr

@@ -60,7 +60,7 @@ def test_default_diameter_keeps_table2():
 def test_bad_diameter_is_a_clear_error():
     with pytest.raises(ParameterError, match="diameter"):
         mps.run_droplet(1.0, 15, diameter_mm=-1.0, t_end_s=0.01)
-    with pytest.raises(ParameterError, match="would hold no particle"):
+    with pytest.raises(ParameterError, match="holds no particle at l0 = 1 mm: .* the diameter >= 0.7979"):
         mps.run_droplet(1.0, 15, diameter_mm=0.5, t_end_s=0.01)
 
 

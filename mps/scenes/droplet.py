@@ -46,6 +46,16 @@ def _is_mirror_symmetric(x, y, l0):
     return a == b
 
 
+# the largest droplet a scene builds: 10^7 particles take about 6 GB in the step's work
+MAX_DROPLET_PARTICLES = 10_000_000
+
+
+def _check_size(n, l0_m, diameter_m):
+    if n > MAX_DROPLET_PARTICLES:
+        raise ParameterError(f"diameter = {diameter_m * 1e3:g} mm at l0 = {l0_m * 1e3:g} mm holds {n:.3g} "
+                             f"particles, more than the {MAX_DROPLET_PARTICLES:.0e} a droplet scene builds")
+
+
 def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     """Initial particle positions (N, 2) in metres, sorted by (y, x)."""
     if not (isinstance(diameter_m, (int, float)) and math.isfinite(diameter_m) and diameter_m > 0):
@@ -53,9 +63,11 @@ def droplet_positions(l0_m, diameter_m=DIAMETER_M):
     n = droplet_particle_count(l0_m, diameter_m)
     if n < 1:
         l0_max = diameter_m * math.sqrt(math.pi / 2.0)  # where round(N) drops to 0
+        d_min = l0_m * math.sqrt(2.0 / math.pi)
         raise ParameterError(
-            f"l0 = {l0_m * 1e3:g} mm is outside its valid range (0, {l0_max * 1e3:.4g}) mm: "
-            f"a {diameter_m * 1e3:g} mm droplet would hold no particle")
+            f"diameter = {diameter_m * 1e3:g} mm holds no particle at l0 = {l0_m * 1e3:g} mm: l0 must be "
+            f"in (0, {l0_max * 1e3:.4g}) mm for it, or the diameter >= {d_min * 1e3:.4g} mm")
+    _check_size(n, l0_m, diameter_m)
     cy = 0.5 * l0_m + 0.5 * diameter_m
     best = None
     for x_off in (0.0, 0.5):
@@ -118,9 +130,11 @@ def droplet_positions_3d(l0_m, diameter_m=DIAMETER_M):
     n = droplet_particle_count_3d(l0_m, diameter_m)
     if n < 1:
         l0_max = diameter_m * (math.pi / 3.0) ** (1.0 / 3.0)  # where round(N) drops to 0
+        d_min = l0_m * (3.0 / math.pi) ** (1.0 / 3.0)
         raise ParameterError(
-            f"l0 = {l0_m * 1e3:g} mm is outside its valid range (0, {l0_max * 1e3:.4g}) mm: "
-            f"a {diameter_m * 1e3:g} mm droplet would hold no particle in 3D")
+            f"diameter = {diameter_m * 1e3:g} mm holds no particle at l0 = {l0_m * 1e3:g} mm in 3D: l0 "
+            f"must be in (0, {l0_max * 1e3:.4g}) mm for it, or the diameter >= {d_min * 1e3:.4g} mm")
+    _check_size(n, l0_m, diameter_m)
     cz = 0.5 * l0_m + 0.5 * diameter_m
     best = None
     for ox, oy in ((0.0, 0.0), (0.5, 0.5), (0.0, 0.5), (0.5, 0.0)):

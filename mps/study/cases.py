@@ -520,9 +520,19 @@ def check_config(config):
         raise ParameterError("config: " + "; ".join(problems))
 
 
+def _section(config, name, needs):
+    """config[name], or a ParameterError naming what the section needs (a notebook config may
+    leave sections out: study_cases({}) had raised KeyError 'angle_k')."""
+    from ..errors import ParameterError
+    sec = config.get(name)
+    if not isinstance(sec, dict) or any(key not in sec for key in needs):
+        raise ParameterError(f"config: section {name} with {', '.join(needs)} is needed for its cases")
+    return sec
+
+
 def angle_k_cases(config):
     check_config(config)
-    sec = config["angle_k"]
+    sec = _section(config, "angle_k", ("angles_deg", "k"))
     return [angle_k_case(config, a, k) for a in sec["angles_deg"] for k in sec["k"]]
 
 
@@ -534,7 +544,7 @@ def search_case(config, l0_mm):
 
 def search_cases(config):
     check_config(config)
-    return [search_case(config, l0) for l0 in config["optimal_k"]["l0_mm"]]
+    return [search_case(config, l0) for l0 in _section(config, "optimal_k", ("l0_mm",))["l0_mm"]]
 
 
 def shape_case(config, l0_mm, k, label="shape"):

@@ -21,7 +21,10 @@ def cpu_by_rule(results_dir):
     for f in sorted(bench.rglob("*.tsv")):
         rel = f.relative_to(bench)
         rule = rel.parts[0] if len(rel.parts) > 1 else rel.stem
-        df = pd.read_csv(f, sep="\t")
+        try:
+            df = pd.read_csv(f, sep="\t")
+        except pd.errors.EmptyDataError:       # an empty file: a job killed before it wrote
+            df = pd.DataFrame()
         if df.empty or not {"s", "cpu_time", "max_rss"} <= set(df.columns):
             # a benchmark file cut short (a killed job) or not Snakemake's: say so, go on
             print(f"cpu_by_rule: {f}: not a Snakemake benchmark file (no row of s, cpu_time, "
@@ -46,6 +49,13 @@ if __name__ == "__main__":
     ap.add_argument("--out", default=None, help="also write the table to this CSV file")
     a = ap.parse_args()
     existing_dir(ap, Path(a.results_dir) / "benchmarks", "benchmarks directory", "**/*.tsv")
+    if a.out is not None:
+        from mps.errors import ParameterError
+        from mps.provenance import check_writable
+        try:
+            check_writable(a.out)
+        except ParameterError as e:
+            ap.error(str(e))
     table = cpu_by_rule(a.results_dir)
     print(table.round(1).to_string())
     if a.out:

@@ -114,6 +114,11 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections")
     a = ap.parse_args(argv)
+    unknown = [name for name in a.only.split(",") if name not in SECTIONS]
+    if unknown:
+        ap.error(f"--only {','.join(unknown)}: not a section (sections: {', '.join(SECTIONS)})")
+    if not (a.jobs >= 1 or a.jobs == -1):
+        ap.error(f"--jobs must be >= 1 (or -1, every core), got {a.jobs}")
     for name in a.only.split(","):
         print(f"\n## {name}\n", flush=True)
         SECTIONS[name](a.jobs)

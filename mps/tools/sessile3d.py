@@ -159,7 +159,11 @@ def main(argv=None):
     try:
         P.check_range("--sample", a.sample, lo=0.0, lo_open=True, unit=" s")
         P.check_range("--window", a.window, lo=0.0, lo_open=True, unit=" s")
+        P.check_range("--t-end", a.t_end, lo=a.sample, unit=" s")     # at least one cap fit
         a.window = min(a.window, a.t_end)     # a window past the run is the whole run: said below
+        if a.csv is not None:
+            from ..provenance import check_writable
+            check_writable(a.csv)         # before the runs, not after them
         runs = []
         for l0 in a.l0:
             for th in a.theta:

@@ -20,9 +20,12 @@ import argparse
 import importlib.util
 import sys
 import time
+from pathlib import Path
 
 import numba
 import numpy as np
+
+from .. import params as P
 
 
 def droplet_state(l0_mm, dim, dt_s, k=15.0, warmup_steps=20):
@@ -136,7 +139,19 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if numba.config.NUMBA_NUM_THREADS < 2:
         ap.error("needs 2 numba threads: run with NUMBA_NUM_THREADS=2")
-    n, n_rows, times, iters, parts = measure(a.l0, a.dim, a.dt, a.repeats, a.baseline)
+    if a.repeats < 1:
+        ap.error(f"--repeats must be >= 1, got {a.repeats}")
+    if not (a.l0 > 0 and a.dt > 0):
+        ap.error(f"--l0 and --dt must be > 0, got {a.l0} mm and {a.dt} s")
+    if a.baseline is not None and not (Path(a.baseline).is_file() and a.baseline.endswith(".py")):
+        ap.error(f"--baseline {a.baseline}: not a Python file (another checkout's mps/pressure_par.py)")
+    try:
+        n, n_rows, times, iters, parts = measure(a.l0, a.dim, a.dt, a.repeats, a.baseline)
+    except P.ParameterError as e:
+        ap.error(str(e))
+    if n_rows == 0:
+        ap.error(f"l0 = {a.l0:g} mm: the droplet ({n} particles) has no Poisson row (every particle is "
+                 "free surface), so there is no CG to time: give a finer --l0")
     print(f"{a.dim}D droplet, l0 = {a.l0} mm: {n} particles, {n_rows} Poisson rows; "
           f"parts of the cut (A, B\\S, S): {', '.join(str(int(v)) for v in parts)}")
     for name, ts in times.items():
