@@ -76,6 +76,9 @@ def _add_numerics(p):
                    help="one CG a body (connected block of the Poisson matrix), each stopped on "
                         "its own residual, instead of one CG over all bodies at once; the same "
                         "numbers for a one-body droplet (README 'One CG a body')")
+    g.add_argument("--deflation-min-rows", type=int, default=None, metavar="N",
+                   help=f"rows of the largest body from which the CG is deflated (default "
+                        f"{_NU.deflation_min_rows}; 0: never; README 'Deflation')")
     g.add_argument("--allow-unstable-dt", action="store_true",
                    help="run even when dt is past a derived stability limit")
     g.add_argument("--step-retries", type=int, default=None,
@@ -140,6 +143,8 @@ def _numerics(a):
         out["cg_tol"] = a.cg_tol
     if a.cg_per_body:
         out["cg_per_body"] = True
+    if a.deflation_min_rows is not None:
+        out["deflation_min_rows"] = a.deflation_min_rows
     if a.allow_unstable_dt:
         out["check_dt"] = False
     if a.step_retries is not None:
@@ -501,7 +506,10 @@ def cmd_profile(a):
               f"us/step ({100 * (f_us - d_us) / d_us:+.1f} %), which a droplet run does not pay")
         return 0
     p = make_params(a.l0, a.k, a.angle, **({} if a.dt is None else {"dt_s": a.dt}),
-                    **({} if a.threads is None else {"threads": a.threads}))
+                    **({} if a.threads is None else {"threads": a.threads}),
+                    **({} if a.deflation_min_rows is None else {"deflation_min_rows": a.deflation_min_rows}))
+    if a.deflation_min_rows is not None:
+        P.check_count("--deflation-min-rows", a.deflation_min_rows, 0, " (0: never)")
     positions = [[0.0, p.l0_m]] if a.lone else droplet_positions(p.l0_m)
     sim = Simulation(p, positions, flat_wall(-0.1, 25.0))
     from .clock import constant_rate
@@ -681,6 +689,9 @@ def build_parser():
                     help="time the droplet with the constant k and with the size-aware k (a map "
                          "giving every size that k: the same steps), alternated: what the "
                          "per-cluster lookup costs")
+    pr.add_argument("--deflation-min-rows", type=int, default=None, metavar="N",
+                    help=f"rows of the largest body from which the CG is deflated (default "
+                         f"{_NU.deflation_min_rows}; 0: never; README 'Deflation')")
     pr.add_argument("--flow-overhead", action="store_true",
                     help="time the same droplet in the droplet loop and in the flow loop")
     pr.set_defaults(func=cmd_profile)

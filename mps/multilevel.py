@@ -90,7 +90,9 @@ non-finite residual, as pcg does.
 In the step
 -----------
 pressure.solve_pressure uses it for a system of cfg.multilevel_min_rows
-(Numerics.multilevel_min_rows, default ML_MIN_ROWS; 0: never) rows or more:
+(Numerics.multilevel_min_rows; 0: never, the default since the deflation of
+mps/deflation.py measured faster at every size; ML_MIN_ROWS, its crossover
+against SSOR alone, was the default before) rows or more:
 ml_setup, then pcg_multilevel_split from the warm start; not converged in
 cg_max_iter (counted) or broken down, pcg (SSOR) solves again from the warm
 start; below the threshold pcg alone, bit for bit as before. The work tuple

@@ -65,9 +65,17 @@ class Numerics:
     # One CG a body (connected block of the Poisson matrix), each stopped on its own residual,
     # instead of one CG over every body at once (mps/bodies.py, README "One CG a body")
     cg_per_body: bool = False
-    # Poisson rows from which the serial step's CG takes the aggregation multigrid preconditioner
-    # (mps/multilevel.py) instead of SSOR: the measured crossover, multilevel.ML_MIN_ROWS; 0: never
-    multilevel_min_rows: int = 10000
+    # Poisson rows of the largest body from which the CG takes the aggregation multigrid
+    # preconditioner (mps/multilevel.py) instead of SSOR; 0: never (the default: the deflation
+    # below is faster at every size measured, 1,810 to 45,239 particles, README "Deflation";
+    # multilevel.ML_MIN_ROWS is its measured crossover against SSOR alone). It takes precedence.
+    multilevel_min_rows: int = 0
+    # Rows of the largest body from which the 2D CG is deflated (mps/deflation.py: DEF1 with SSOR,
+    # aggregates of deflation_agg_rows consecutive rows): its iterations hardly grow with the
+    # body (9-11 from 1,810 to 45,239 particles against SSOR's 22-70); 0: never. 5,000: it pays
+    # from about 2,000 rows, clearly from 5,000 (README "Deflation").
+    deflation_min_rows: int = 5000
+    deflation_agg_rows: int = 12
     skin: float = 0.5                # Verlet skin, in units of l0
     # Runtime divergence guard: a particle moving more than this many l0 in a step
     max_step_l0: float = 1.0
@@ -295,6 +303,8 @@ def validate(p: Params, z_max: float | None = None) -> None:
     _check_range("cg_max_iter", num.cg_max_iter, lo=1)
     _check_range("ssor_omega", num.ssor_omega, lo=0.0, hi=2.0, lo_open=True, hi_open=True)
     check_count("multilevel_min_rows", num.multilevel_min_rows, 0, " (0: never)")
+    check_count("deflation_min_rows", num.deflation_min_rows, 0, " (0: never)")
+    check_count("deflation_agg_rows", num.deflation_agg_rows, 1)
     _check_range("skin", num.skin, lo=0.0, hi=2.0, lo_open=True)
     _check_range("max_step_l0", num.max_step_l0, lo=0.0, lo_open=True)
     if (not isinstance(num.step_retries, int) or isinstance(num.step_retries, bool)

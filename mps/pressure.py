@@ -29,6 +29,7 @@ from numba.extending import overload
 from .blocks import block_buffer, block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .clusters import _find, _link
+from .deflation import deflation_setup, pcg_deflated_solve
 from .kernels import cutoff_distance, within_or_inf
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
 from .wall import table_lookup
@@ -556,7 +557,8 @@ def largest_body_rows(cfg, n_rows, particle_of, parent, count):
     droplets stays on SSOR. Counted only when the whole system reaches
     cfg.multilevel_min_rows (below it no body can); count is scratch of n ints (the
     step's anchored array, free once the system is assembled)."""
-    if cfg.multilevel_min_rows == 0 or n_rows < cfg.multilevel_min_rows:
+    lo = _switch_rows(cfg)
+    if lo == 0 or n_rows < lo:
         return n_rows
     for k in range(n_rows):
         count[_find(parent, particle_of[k])] = 0
@@ -566,6 +568,53 @@ def largest_body_rows(cfg, n_rows, particle_of, parent, count):
         count[r] += 1
         big = max(big, count[r])
     return big
+
+
+@njit(cache=True)
+def _switch_rows(cfg):
+    """The fewest rows at which a preconditioner other than SSOR takes a system (0: none does):
+    below it no body can reach a switch, and largest_body_rows counts nothing."""
+    a, b = cfg.multilevel_min_rows, cfg.deflation_min_rows
+    if a == 0 or b == 0:
+        return a + b
+    return min(a, b)
+
+
+@njit(cache=True)
+def deflation_takes(cfg, n_body):
+    """The deflation switch: in 2D, a largest body of cfg.deflation_min_rows rows or more (0:
+    never) that the multigrid does not take (it takes from cfg.multilevel_min_rows on). Not in
+    3D, where SSOR needs few iterations (9 at 7,238 particles against 5.6 deflated) and the
+    deflated step measured slower (27.8 against 22.1 ms a step; README "Deflation")."""
+    return cfg.dim == 2 and 0 < cfg.deflation_min_rows <= n_body and not multigrid_takes(cfg, n_body)
+
+
+@njit(cache=True)
+def _solve_deflated(cfg, n_rows, system):
+    """CG deflated by chunks of cfg.deflation_agg_rows rows (mps/deflation.py: DEF1 with SSOR,
+    pcg's stopping test) on system, x holding the start; pcg's returns, -3 when the setup fails
+    (E not positive definite: the caller runs pcg). The work is made here, a few arrays of
+    O(rows) (system.cg is reused; allocating them a solve measured no slower than reusing
+    them). E's envelope is given 64 entries an aggregate first (24 at most on a 3,510-row
+    droplet); a setup that needs more says how much (work[6][m]) and is made again with it."""
+    nnz = max(int(system.u_start[n_rows]), 1)
+    agg = cfg.deflation_agg_rows
+    m = (n_rows + agg - 1) // agg
+    cap = 64 * m
+    for _ in range(2):
+        work = (system.cg, np.empty(n_rows + 1, np.int64), np.empty(nnz, np.int32), np.empty(nnz),
+                np.empty(m, np.int64), np.empty(m + 1, np.int64), np.empty(m + 1, np.int64),
+                np.empty(cap), np.empty((2, m)))
+        mm = deflation_setup(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag, agg, work)
+        if mm >= 0:
+            return pcg_deflated_solve(n_rows, system.u_start, system.u_col, system.u_val, system.a_diag,
+                                      system.rhs, system.x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter,
+                                      mm, work)
+        need = work[6][m]                 # the envelope's size, set before the room is checked
+        if need <= cap:
+            break                         # E not positive definite: no room makes it so
+        cap = need
+    return -3
 
 
 @njit(cache=True)
@@ -630,7 +679,9 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body, p
     multigrid preconditioner (multilevel.pcg_multilevel_split: pcg's test
     ||r||_{M^-1} <= cg_tol ||b||_{M^-1} with M the multigrid cycle instead of
     SSOR); should it not converge in cg_max_iter iterations (counted) or
-    break down, pcg solves again from the warm start. Below, pcg alone, as
+    break down, pcg solves again from the warm start. From cfg.deflation_min_rows
+    rows of the largest body, up to the multigrid's, CG is deflated instead
+    (_solve_deflated, mps/deflation.py), with the same test and fallback. Below, pcg alone, as
     before the multigrid was added; with cfg.cg_per_body, one pcg a body
     (pcg_by_body; parent: the anchor check's union-find, whose roots are the bodies).
     """
@@ -644,7 +695,10 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body, p
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
     its = _multilevel_solve(cfg, n_rows, n_body, system)  # -3: SSOR's pcg to run, x untouched
-    if its == -1 or its == -2:  # the multigrid did not converge (or broke down): SSOR from the warm start
+    if its == -3 and deflation_takes(cfg, n_body):
+        its = _solve_deflated(cfg, n_rows, system)
+    if its == -1 or its == -2:  # the multigrid or the deflation did not converge (or broke down):
+        # SSOR from the warm start
         if its == -1:
             counters[1] += cfg.cg_max_iter
         for k in range(n_rows):

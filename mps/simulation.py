@@ -103,6 +103,7 @@ def make_config(p: P.Params, table_r0, table_dr, k_by_size=False) -> Config:
         cg_max_iter=int(num.cg_max_iter), ssor_omega=num.ssor_omega,
         cg_per_body=bool(num.cg_per_body),
         multilevel_min_rows=int(num.multilevel_min_rows),
+        deflation_min_rows=int(num.deflation_min_rows), deflation_agg_rows=int(num.deflation_agg_rows),
         max_step_l0=num.max_step_l0,
         contact_distance=CONTACT_DISTANCE_L0, profile=False,
         step_retries=int(num.step_retries),

@@ -34,6 +34,7 @@ from .neighbours import boundary_list, build_list, build_list_par, needs_rebuild
 from .pressure import (
     PoissonSystem,
     correct,
+    deflation_takes,
     largest_body_rows,
     multigrid_takes,
     multilevel_absent,
@@ -71,6 +72,7 @@ Config = namedtuple(
         "clamp_negative_pressure", "compressibility", "relaxation",
         "implicit_friction", "cg_tol", "cg_max_iter", "ssor_omega", "cg_per_body", "max_step_l0",
         "multilevel_min_rows",                        # rows from which CG uses mps/multilevel.py
+        "deflation_min_rows", "deflation_agg_rows",   # rows from which CG is deflated (mps/deflation.py)
         "contact_distance",                           # units of l0
         "profile",                                    # time the phases (mps profile)
         "step_retries",                               # a rejected step is retaken as 2, 4, ... sub-steps
@@ -331,7 +333,8 @@ def with_dt(cfg, dt):
                   cfg.collision_distance, cfg.restitution, cfg.clamp_negative_pressure,
                   cfg.compressibility, cfg.relaxation, cfg.implicit_friction, cfg.cg_tol,
                   cfg.cg_max_iter, cfg.ssor_omega, cfg.cg_per_body, cfg.max_step_l0, cfg.multilevel_min_rows,
-                  cfg.contact_distance, cfg.profile, cfg.step_retries)
+                  cfg.deflation_min_rows, cfg.deflation_agg_rows, cfg.contact_distance, cfg.profile,
+                  cfg.step_retries)
 
 
 @njit(cache=True)
@@ -636,8 +639,10 @@ def step_par(cfg, segments, z_tab, fwet_tab, pos, vel, press, n, ws, pw, split_m
     # A body the multigrid takes (pressure.solve_pressure, serial) is solved by it, as in
     # `step`: 15 iterations against threaded SSOR's 121 at 10^5 particles, faster on one
     # core than SSOR on two (README "Threads"). Otherwise the threaded CG.
+    # A body the deflation takes likewise: at 10^4 particles 10 iterations a solve against
+    # SSOR's 48, so that one core beats the threaded SSOR on two (README "Deflation").
     n_body = largest_body_rows(cfg, n_rows, ws.particle_of, ws.parent, ws.anchored)
-    if multigrid_takes(cfg, n_body):
+    if multigrid_takes(cfg, n_body) or deflation_takes(cfg, n_body):
         lists = _ensure_ml_of_run(cfg, n_rows, n_body, ws, lists)
         system = _poisson(ws, lists)
         ok = solve_pressure(cfg, n, n_rows, system, press, ws.press_raw, ws.counters, n_body,

@@ -227,10 +227,12 @@ def _droplet(min_rows, l0_mm=0.2, steps=30):
     return sim
 
 
-def test_default_threshold_is_the_measured_crossover_and_in_the_attributes():
+def test_default_threshold_is_off_and_in_the_attributes():
+    """Off by default since the deflation (mps/deflation.py) measured faster at every size;
+    ML_MIN_ROWS stays its measured crossover against SSOR, for a user who switches it on."""
     from mps import params as P
-    assert P.Numerics().multilevel_min_rows == ML.ML_MIN_ROWS
-    assert P.Params(2e-4).as_attrs()["multilevel_min_rows"] == ML.ML_MIN_ROWS
+    assert P.Numerics().multilevel_min_rows == 0 and ML.ML_MIN_ROWS == 10000
+    assert P.Params(2e-4).as_attrs()["multilevel_min_rows"] == 0
     with pytest.raises(P.ParameterError):
         P.validate(P.Params(2e-4).replace(multilevel_min_rows=-1))
 

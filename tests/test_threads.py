@@ -48,6 +48,13 @@ ms, mp, ssor = m(1, 30), threaded(lambda: m(2, 30)), m(1, 0)
 assert mp.attrs["stat_threaded_steps"] > 0
 assert ms.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"]
 same(ms, mp)
+# a body the deflation takes: solved by it in the threaded step too (serial code), bit for bit
+dfl = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
+                                   deflation_min_rows=rows)
+ds_, dp, ssor = dfl(1, 30), threaded(lambda: dfl(2, 30)), dfl(1, 0)
+assert dp.attrs["stat_threaded_steps"] > 0
+assert ds_.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"]
+same(ds_, dp)
 # a body cut into CG pieces: other numbers than serial, but the same on 1 and 2 threads
 PP.SPLIT_MIN_ROWS = 20
 h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)

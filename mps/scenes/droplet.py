@@ -132,7 +132,7 @@ def droplet_positions_3d(l0_m, diameter_m=DIAMETER_M):
         l0_max = diameter_m * (math.pi / 3.0) ** (1.0 / 3.0)  # where round(N) drops to 0
         d_min = l0_m * (3.0 / math.pi) ** (1.0 / 3.0)
         raise ParameterError(
-            f"diameter = {diameter_m * 1e3:g} mm holds no particle at l0 = {l0_m * 1e3:g} mm in 3D: l0 "
+            f"diameter = {diameter_m * 1e3:g} mm holds no particle in 3D at l0 = {l0_m * 1e3:g} mm: l0 "
             f"must be in (0, {l0_max * 1e3:.4g}) mm for it, or the diameter >= {d_min * 1e3:.4g} mm")
     _check_size(n, l0_m, diameter_m)
     cz = 0.5 * l0_m + 0.5 * diameter_m
