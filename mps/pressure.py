@@ -645,22 +645,26 @@ def multilevel_absent(ml_type):
     return isinstance(ml_type, types.BaseTuple) and len(ml_type) == 0
 
 
-def _multilevel_solve(cfg, n_rows, n_body, system):
+def _large_body_solve(cfg, n_rows, n_body, system):
     """In compiled code: _solve_multilevel's returns when the system takes the multigrid
-    (its largest body has cfg.multilevel_min_rows rows or more and system.ml fits it), else
-    -3 (SSOR's pcg to run; x untouched). Chosen by the type of system.ml when the step
-    compiles."""
+    (its largest body has cfg.multilevel_min_rows rows or more and system.ml fits it),
+    _solve_deflated's when it takes the deflation (deflation_takes), else -3 (SSOR's pcg to
+    run; x untouched). Chosen by the type of system.ml when the step compiles: a run that can
+    never hold a body past either threshold (NO_MULTILEVEL) compiles neither (a cold compile
+    of a droplet run 84 s with the deflation in it, 62 s without)."""
     raise NotImplementedError("compiled code only")
 
 
-@overload(_multilevel_solve)
-def _multilevel_solve_impl(cfg, n_rows, n_body, system):
+@overload(_large_body_solve)
+def _large_body_solve_impl(cfg, n_rows, n_body, system):
     if multilevel_absent(system.types[system.fields.index("ml")]):
         return lambda cfg, n_rows, n_body, system: -3
 
     def impl(cfg, n_rows, n_body, system):
         if multigrid_takes(cfg, n_body) and ml_fits(system.ml, n_rows, system.u_start[n_rows]):
             return _solve_multilevel(cfg, n_rows, system)
+        if deflation_takes(cfg, n_body):
+            return _solve_deflated(cfg, n_rows, system)
         return -3
     return impl
 
@@ -694,9 +698,7 @@ def solve_pressure(cfg, n, n_rows, system, press, press_raw, counters, n_body, p
         return True
     for k in range(n_rows):
         x[k] = press_raw[particle_of[k]]  # warm start from the previous step
-    its = _multilevel_solve(cfg, n_rows, n_body, system)  # -3: SSOR's pcg to run, x untouched
-    if its == -3 and deflation_takes(cfg, n_body):
-        its = _solve_deflated(cfg, n_rows, system)
+    its = _large_body_solve(cfg, n_rows, n_body, system)  # -3: SSOR's pcg to run, x untouched
     if its == -1 or its == -2:  # the multigrid or the deflation did not converge (or broke down):
         # SSOR from the warm start
         if its == -1:

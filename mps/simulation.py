@@ -139,9 +139,10 @@ class Simulation:
                 self.vel[:n] = np.asarray(velocities, dtype=np.float64)
         self.n_arr = np.array([n], dtype=np.int64)   # live particles (scenes may change it)
         # work: particle-sized (timestep.Work); lists: list-sized, grown (timestep.Lists)
-        # rows <= particles <= cap: below the multigrid's threshold the step is compiled and
-        # run without it (the same numbers; a cold compile about 40 s shorter)
-        multilevel = 0 < self.cfg.multilevel_min_rows <= cap
+        # rows <= particles <= cap: below the multigrid's and the deflation's thresholds the
+        # step is compiled and run without them (the same numbers; a cold compile shorter)
+        multilevel = (0 < self.cfg.multilevel_min_rows <= cap
+                      or (self.cfg.dim == 2 and 0 < self.cfg.deflation_min_rows <= cap))
         self.work, self.lists = make_work(cap, friction_per_z=self.cfg.friction_per_z,
                                           k_table=k_table, dim=dim, multilevel=multilevel)
         self.threads = int(params.numerics.threads)
