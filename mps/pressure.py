@@ -651,7 +651,8 @@ def _large_body_solve(cfg, n_rows, n_body, system):
     _solve_deflated's when it takes the deflation (deflation_takes), else -3 (SSOR's pcg to
     run; x untouched). Chosen by the type of system.ml when the step compiles: a run that can
     never hold a body past either threshold (NO_MULTILEVEL) compiles neither (a cold compile
-    of a droplet run 84 s with the deflation in it, 62 s without)."""
+    of a small droplet run: 84 s with the deflation compiled in, 54 s with it compiled out,
+    62 s before the deflation; one run each, README "Deflation for large bodies")."""
     raise NotImplementedError("compiled code only")
 
 
