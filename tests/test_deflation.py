@@ -176,3 +176,20 @@ def test_deflation_settings_are_checked():
         with pytest.raises(P.ParameterError, match=key):
             P.validate(P.Params(2e-4).replace(**{key: value}))
     assert P.Params(2e-4).as_attrs()["deflation_min_rows"] == 5000
+
+
+def test_body_size_cost_tool_separates_memory_from_the_body(capsys):
+    """mps.tools.body_size_cost on tiny droplets: the copies hold copies x the small droplet's
+    particles and, 12 mm apart, exactly its pairs per particle (they do not meet); the large one
+    more particles; every ratio line is printed."""
+    from mps.tools import body_size_cost
+    assert body_size_cost.main(["--l0-small", "2.127", "--l0-large", "1.0", "--k", "60", "--copies", "3",
+                                "--steps", "3", "--warmup", "1", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:] for line in out.splitlines()
+            if line.startswith("| ") and not line.startswith("| run")}
+    assert set(rows) == {"small", "copies x3", "large", "large, deflated"}
+    n = {k: int(v[0]) for k, v in rows.items()}
+    assert n["copies x3"] == 3 * n["small"] and n["large"] == n["large, deflated"] > n["small"]
+    assert rows["copies x3"][4] == rows["small"][4]          # pairs per particle
+    assert out.count("within each round (median, range)") == 4

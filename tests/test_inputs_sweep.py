@@ -326,14 +326,20 @@ def test_a_run_that_stops_early_prints_where_not_a_window(tmp_path):
     assert "status diverged" in r.stdout and out.exists()
 
 
-def test_every_tool_option_has_a_help_text():
+def test_every_tool_option_has_a_help_text(capsys, monkeypatch):
+    # in this process (a child a tool took a second to start): argparse's --help at 80 columns
+    import importlib
     import pkgutil
     import re
 
     import mps.tools
+    monkeypatch.setenv("COLUMNS", "80")
     for mod in [m.name for m in pkgutil.iter_modules(mps.tools.__path__)]:
-        text = subprocess.run([sys.executable, "-m", f"mps.tools.{mod}", "--help"], capture_output=True,
-                              text=True, check=True).stdout
+        with pytest.raises(SystemExit) as stop:
+            importlib.import_module(f"mps.tools.{mod}").main(["--help"])
+        assert stop.value.code == 0, mod
+        text = capsys.readouterr().out
+        assert text.startswith("usage:"), mod
         lines = text.splitlines()
         for i, line in enumerate(lines):
             opt = re.match(r"^  (--[-\w]+)", line)

@@ -42,12 +42,12 @@ def cpu_by_rule(results_dir):
     return out
 
 
-if __name__ == "__main__":
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results_dir", nargs="?", default="results",
                     help="a results directory with benchmarks/ (default %(default)s)")
     ap.add_argument("--out", default=None, help="also write the table to this CSV file")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     existing_dir(ap, Path(a.results_dir) / "benchmarks", "benchmarks directory", "**/*.tsv")
     if a.out is not None:
         from mps.errors import ParameterError
@@ -60,3 +60,8 @@ if __name__ == "__main__":
     print(table.round(1).to_string())
     if a.out:
         table.to_csv(a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

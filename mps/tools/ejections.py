@@ -4,7 +4,7 @@
 """
 import sys
 
-from ..ejections import main
+from ..ejections import main  # noqa: F401  (this module's main, as every tool's)
 
 if __name__ == "__main__":
     sys.exit(main())

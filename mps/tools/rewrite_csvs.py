@@ -9,10 +9,16 @@ import argparse
 from mps.study.archive import rewrite_csvs
 from mps.tools import existing_dir
 
-if __name__ == "__main__":
+
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tables", nargs="?", default="results/tables",
                     help="the tables directory (default %(default)s)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     for p in rewrite_csvs(existing_dir(ap, a.tables, "tables directory", "*.nc")):
         print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
