@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .params import U_F_REFERENCE_M_S
-from .provenance import atomic_path
+from .provenance import atomic_path, provenance_attrs
 
 PAPER_COEF = 13.63            # the paper's eq. 19 coefficient, k / l0^2 (l0 in mm)
 MODE_STYLE = {"F": dict(marker="o", color="tab:blue"), "C": dict(marker="s", color="tab:red")}
@@ -44,15 +44,36 @@ def open_table(path):
 _open = open_table
 
 
-def save_png_pdf(fig, png, pdf, dpi=150):
-    """Save a figure to the two paths a rule declares (atomic: temp file, then rename)."""
+def save_png_pdf(fig, png, pdf, dpi=150, table=None):
+    """Save a figure to the two paths a rule declares (atomic: temp file, then rename), with
+    figure_metadata (table: the table it was drawn from, if the figure has no footer naming it)."""
+    if table is not None:
+        fig._mps_table = dict(table.attrs)
     for path in (png, pdf):
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name("." + path.name + ".tmp" + path.suffix)
-        fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", metadata=figure_metadata(fig, path.suffix[1:]))
         os.replace(tmp, path)
     _pyplot().close(fig)
+
+
+def figure_metadata(fig, fmt):
+    """What a figure file says of itself: the code that drew it (mps version, git commit, UTC
+    time) and the table it was drawn from (that table's version, commit and time, as its
+    footer prints them), as PNG text chunks (Software, Creation Time, Source) or PDF fields
+    (Creator, Subject, Keywords): the footer's provenance, readable without looking."""
+    prov = provenance_attrs()
+    drawn = f"mps {prov['mps_version']} (commit {prov['git_commit']})"
+    table = getattr(fig, "_mps_table", None)
+    source = ("table made by mps {} (commit {}) at {}".format(
+        table.get("mps_version", "?"), table.get("git_commit", "?"), table.get("created_utc", "?"))
+        if table else "no table named")
+    if fmt == "png":
+        return {"Software": drawn, "Creation Time": prov["created_utc"], "Source": source}
+    if fmt == "pdf":
+        return {"Creator": drawn, "Subject": source, "Keywords": f"drawn {prov['created_utc']}"}
+    return None
 
 
 def _figure(width="single", aspect=0.72, ncols=1, **kw):
@@ -67,7 +88,7 @@ def _save(fig, stem):
         out = stem.with_suffix(f".{ext}")
         tmp = atomic_path(out)
         try:
-            fig.savefig(tmp, format=ext, bbox_inches="tight")
+            fig.savefig(tmp, format=ext, bbox_inches="tight", metadata=figure_metadata(fig, ext))
             os.replace(tmp, out)
         finally:
             if tmp.exists():
@@ -76,6 +97,7 @@ def _save(fig, stem):
 
 
 def _footer(fig, ds):
+    fig._mps_table = dict(ds.attrs)   # for figure_metadata
     fig.text(0.01, -0.03, f"mps {ds.attrs.get('mps_version', '?')}  commit "
              f"{str(ds.attrs.get('git_commit', '?'))[:12]}  {ds.attrs.get('created_utc', '')}",
              fontsize=6, color="0.5")

@@ -389,6 +389,18 @@ def test_quick_figures_from_tables_alone(quick_run, tmp_path):
         need = {t: str(tables / f"{t}.nc") for t in figures.FIGURES[n].tables}
         figures.make(n, need, tmp_path / "figs" / n)
         assert (tmp_path / "figs" / f"{n}.png").exists() and (tmp_path / "figs" / f"{n}.pdf").exists()
+    # each file says what drew it and from which table (as its footer does)
+    from PIL import Image
+
+    from mps._version import __version__
+    from mps.provenance import git_commit
+    with xr.open_dataset(tables / f"{figures.FIGURES['fig3'].tables[0]}.nc") as ds:
+        table_commit = ds.attrs["git_commit"]
+    text = Image.open(res / "figures" / "fig3.png").text
+    assert text["Software"] == f"mps {__version__} (commit {git_commit()})"
+    assert text["Source"].startswith("table made by mps ") and f"(commit {table_commit})" in text["Source"]
+    assert text["Creation Time"].endswith("+00:00")
+    assert b"/Creator (mps " in (res / "figures" / "fig3.pdf").read_bytes()
 
 
 @pytest.mark.skipif(not HAS_FLOW, reason=NO_FLOW)

@@ -58,7 +58,7 @@ def fig_distributions(reference, regime, versus, png, pdf):
     fig.suptitle("Crossing velocities: reference (l0 = 0.2 mm, black) and coarse resolutions",
                  fontsize=10)
     fig.tight_layout()
-    save_png_pdf(fig, png, pdf)
+    save_png_pdf(fig, png, pdf, table=versus)
 
 
 def fig_regime(regime, exponents, png, pdf):
@@ -94,7 +94,7 @@ def fig_regime(regime, exponents, png, pdf):
     b.set_title("What crosses: chains on the wall (1) or stacked droplets (0)", fontsize=9)
     a.legend(fontsize=7)
     fig.tight_layout()
-    save_png_pdf(fig, png, pdf)
+    save_png_pdf(fig, png, pdf, table=regime)
 
 
 def main(sm):

@@ -50,7 +50,7 @@ def fig_reference(ref):
     ax.set_title(f"reference: l0 = {ref.attrs['l0_mm']:g} mm, k = {ref.attrs['k']:.4g}", fontsize=9)
     ax.legend(fontsize=7, loc="center right")
     ax.grid(alpha=0.3)
-    save_png_pdf(fig, sm.output.u_ref, sm.output.u_ref_pdf)
+    save_png_pdf(fig, sm.output.u_ref, sm.output.u_ref_pdf, table=ref)
 
 
 def fig_map(km):
@@ -81,7 +81,7 @@ def fig_map(km):
     ax.set_ylabel("k_opt")
     ax.legend(fontsize=6.5, ncol=2, loc="upper left")
     ax.grid(alpha=0.3, which="both")
-    save_png_pdf(fig, sm.output.k_map, sm.output.k_map_pdf)
+    save_png_pdf(fig, sm.output.k_map, sm.output.k_map_pdf, table=km)
 
 
 def fig_check(chk, flow):
@@ -137,7 +137,7 @@ def fig_check(chk, flow):
     a2.legend(fontsize=6.5, loc="upper center", ncol=2)
     a2.grid(alpha=0.3)
     fig.tight_layout()
-    save_png_pdf(fig, sm.output.check, sm.output.check_pdf)
+    save_png_pdf(fig, sm.output.check, sm.output.check_pdf, table=chk)
 
 
 fig_reference(open_table(sm.input.reference))
