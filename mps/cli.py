@@ -264,9 +264,10 @@ def cmd_droplet(a):
         # stop, had read "1.5-0.0005 s")
         window_text = f"the run stopped at t = {w['window_end_s']:g} s"
     else:
-        window_text = f"mean over {w['window_start_s']:g}-{w['window_end_s']:g} s"
+        # the samples of (start, end]: datasets.terminal_velocity
+        window_text = f"mean over t in ({w['window_start_s']:g}, {w['window_end_s']:g}] s"
     if ds.attrs["status"] == "ok" and not math.isfinite(float(ds.terminal_velocity)):
-        print(f"note: the terminal window {w['window_start_s']:g}-{w['window_end_s']:g} s holds fewer "
+        print(f"note: the terminal window ({w['window_start_s']:g}, {w['window_end_s']:g}] s holds fewer "
               f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
               file=sys.stderr)
     if "k_map_note" in ds.attrs:
@@ -348,6 +349,31 @@ def _compile_warmup():
     t0 = time.perf_counter()
     run_droplet(2.127, 1.0, t_end_s=2.0e-3, sample_dt_s=1.0e-3)
     return time.perf_counter() - t0
+
+
+PROFILE_WARMUP_STEPS = 2000   # mps profile --warmup
+
+
+def _profile_overhead_problem(a):
+    """mps profile --size-k-overhead / --flow-overhead time the droplet at --l0 and --k over
+    --steps, and nothing else: an option of the phase profile given with them (it had been
+    ignored, --lone timed a droplet) is named, or the two modes together. None if fine."""
+    modes = [m for m, on in (("--size-k-overhead", a.size_k_overhead), ("--flow-overhead", a.flow_overhead))
+             if on]
+    if len(modes) == 2:
+        return "--size-k-overhead and --flow-overhead are two measurements: give one at a time"
+    if not modes:
+        return None
+    ignored = [opt for opt, value, default in (
+        ("--lone", a.lone, False), ("--angle", a.angle, P.ALPHA_REFERENCE_DEG),
+        ("--warmup", a.warmup, PROFILE_WARMUP_STEPS), ("--dt", a.dt, None), ("--threads", a.threads, None),
+        ("--deflation-min-rows", a.deflation_min_rows, None)) if value != default]
+    if ignored:
+        them = "it" if len(ignored) == 1 else "them"
+        return (f"{modes[0]} times the droplet at --l0 with --k over --steps only: "
+                f"{', '.join(ignored)} would have no effect there (drop {them}, "
+                f"or profile the phases without {modes[0]})")
+    return None
 
 
 def _check_timing_args(a, counts):
@@ -485,6 +511,9 @@ def cmd_profile(a):
     from .simulation import Simulation
     from .wall import flat_wall
     _check_timing_args(a, (("steps", 1), ("warmup", 0)))
+    problem = _profile_overhead_problem(a)
+    if problem:
+        raise P.ParameterError(problem)
     a.k = _k_or_reference(a)
     _compile_warmup()
     if a.size_k_overhead:
@@ -679,7 +708,7 @@ def build_parser():
     pr.add_argument("--angle", type=float, default=P.ALPHA_REFERENCE_DEG,
                     help="slope angle in degrees (default %(default)g)")
     pr.add_argument("--steps", type=int, default=2000, help="timed steps (default %(default)d)")
-    pr.add_argument("--warmup", type=int, default=2000,
+    pr.add_argument("--warmup", type=int, default=PROFILE_WARMUP_STEPS,
                     help="steps run before the timing starts, so that the droplet has its "
                          "sliding shape (default %(default)d)")
     pr.add_argument("--lone", action="store_true", help="one particle at the resting height")

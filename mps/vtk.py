@@ -30,10 +30,17 @@ class VTKSeries:
 
     The frames are written into a hidden folder in DIR while the run goes on and moved
     into DIR by `close()` when it ended; `discard()` (an error, Ctrl-C) removes them, so
-    an unfinished run leaves DIR as it found it, an earlier series included."""
+    an unfinished run leaves DIR as it found it, an earlier series included, and no DIR
+    (nor parent) that the run made and left empty."""
 
     def __init__(self, directory):
         self.dir = Path(directory)
+        # the directories this series makes, deepest first: discard() removes them if empty
+        self.made = []
+        d = self.dir.absolute()
+        while not d.exists() and d != d.parent:
+            self.made.append(d)
+            d = d.parent
         self.dir.mkdir(parents=True, exist_ok=True)
         self.staging = Path(tempfile.mkdtemp(prefix=".series-", suffix=".tmp", dir=self.dir))
         self.entries = []
@@ -61,5 +68,11 @@ class VTKSeries:
                    f"<Collection>\n{items}\n</Collection>\n</VTKFile>\n", self.dir / "series.pvd")
 
     def discard(self):
-        """The run did not end: its frames go, DIR keeps what it held before."""
+        """The run did not end: its frames go, DIR keeps what it held before (or goes, if
+        this series made it and nothing else was put there)."""
         shutil.rmtree(self.staging, ignore_errors=True)
+        for d in self.made:
+            try:
+                d.rmdir()           # only an empty directory: another's files stay
+            except OSError:
+                break

@@ -231,3 +231,4 @@ def test_a_droplet_not_yet_terminal_says_so(tmp_path):
         assert tv.attrs["change_over_window"] > 0.02
         assert "cut to half the run" in tv.attrs["window_note"]
     assert "note: not yet terminal: vx changes by +" in r.stderr
+    assert "(mean over t in (0.15, 0.3] s, drift" in r.stdout    # the samples it averages

@@ -501,3 +501,16 @@ def test_tools_refuse_odd_arguments_in_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mps.tools.cpu_by_rule", str(tmp_path)], capture_output=True,
                        text=True)
     assert r.returncode == 0 and "empty.tsv: not a Snakemake benchmark file" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--size-k-overhead", "--lone"], "--lone would have no effect there (drop it"),
+    (["--flow-overhead", "--angle", "30", "--threads", "2"], "--angle, --threads would have no effect"),
+    (["--flow-overhead", "--size-k-overhead"], "two measurements: give one at a time"),
+])
+def test_profile_overheads_refuse_the_options_they_ignore(argv, words, capsys):
+    """--size-k-overhead timed a droplet when --lone was given (and ignored --angle, --dt, ...)."""
+    from mps.cli import main
+    assert main(["profile", "--k", "15", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mps profile: error: ") and words in err and "Traceback" not in err

@@ -4,6 +4,7 @@ main cluster of a snapshot."""
 
 import ast
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +203,16 @@ def test_vtu_series_opens_with_meshio(tmp_path):
     dropped.frame(Sim, 0.0)
     dropped.discard()
     assert list(tmp_path.iterdir()) == []
+    made = VTKSeries(tmp_path / "new" / "vtk")     # directories it made go too, if left empty
+    made.frame(Sim, 0.0)
+    made.discard()
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "new").mkdir()
+    kept = VTKSeries(tmp_path / "new" / "vtk")
+    (tmp_path / "new" / "mine.txt").write_text("x")   # another's file: its directory stays
+    kept.discard()
+    assert [p.name for p in (tmp_path / "new").iterdir()] == ["mine.txt"]
+    shutil.rmtree(tmp_path / "new")
     series = VTKSeries(tmp_path)
     for t in (0.0, 0.01, 0.02):
         series.frame(Sim, t)
