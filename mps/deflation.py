@@ -22,6 +22,8 @@ scatters over U (see pcg_deflated_solve), as does Z^T U^T of a vector.
 import numpy as np
 from numba import njit
 
+from .cg_update import update_and_norm
+
 ONE = np.uint64(1)
 TWO = np.uint64(2)
 
@@ -287,24 +289,7 @@ def pcg_deflated_solve(n, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_i
                     q[k] = qk
                     pq += p[k] * qk
             alpha = rz / pq
-            rz0 = 0.0  # two partial sums: the add chain is this loop's bottleneck
-            rz1 = 0.0
-            for k in range(0, n - 1, 2):
-                xh[k] += alpha * p[k]
-                xh[k + 1] += alpha * p[k + 1]
-                r0 = r[k] - alpha * q[k]
-                r1 = r[k + 1] - alpha * q[k + 1]
-                r[k] = r0
-                r[k + 1] = r1
-                rz0 += r0 * dtl[k] * r0
-                rz1 += r1 * dtl[k + 1] * r1
-            if n % 2:
-                k = n - 1
-                xh[k] += alpha * p[k]
-                r0 = r[k] - alpha * q[k]
-                r[k] = r0
-                rz0 += r0 * dtl[k] * r0
-            rz_new = rz0 + rz1
+            rz_new = update_and_norm(n, alpha, p, q, xh, r, dtl)
             if not np.isfinite(rz_new):
                 return -2
             if rz_new <= lim2:

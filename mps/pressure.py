@@ -28,6 +28,7 @@ from numba.extending import overload
 
 from .blocks import block_buffer, block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
+from .cg_update import update_and_norm
 from .clusters import _find, _link
 from .deflation import deflation_setup, pcg_deflated_solve
 from .kernels import cutoff_distance, within_or_inf
@@ -352,24 +353,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
                 q[k] = qk
                 pq += p[k] * qk
             alpha = rz / pq
-            rz0 = 0.0  # two partial sums: the add chain is this loop's bottleneck
-            rz1 = 0.0
-            for k in range(0, n_rows - 1, 2):
-                xh[k] += alpha * p[k]
-                xh[k + 1] += alpha * p[k + 1]
-                r0 = r[k] - alpha * q[k]
-                r1 = r[k + 1] - alpha * q[k + 1]
-                r[k] = r0
-                r[k + 1] = r1
-                rz0 += r0 * dtl[k] * r0
-                rz1 += r1 * dtl[k + 1] * r1
-            if n_rows % 2:
-                k = n_rows - 1
-                xh[k] += alpha * p[k]
-                r0 = r[k] - alpha * q[k]
-                r[k] = r0
-                rz0 += r0 * dtl[k] * r0
-            rz_new = rz0 + rz1
+            rz_new = update_and_norm(n_rows, alpha, p, q, xh, r, dtl)
             if not np.isfinite(rz_new):
                 return -2
             if rz_new <= lim2:
