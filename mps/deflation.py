@@ -22,7 +22,7 @@ scatters over U (see pcg_deflated_solve), as does Z^T U^T of a vector.
 import numpy as np
 from numba import njit
 
-from .cg_update import update_and_norm
+from .cg_update import split_start, update_and_norm
 
 ONE = np.uint64(1)
 TWO = np.uint64(2)
@@ -203,22 +203,9 @@ def pcg_deflated_solve(n, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_i
     t = cg[7]
     g = mvec[0]
     inv_diag = mvec[1]
+    split_start(n, u_start, u_col, u_val, a_diag, b, x, omega, dtl, inv_dt, kk, r, xh)
     for k in range(n):
-        dtl[k] = a_diag[k] / omega
-        inv_dt[k] = omega / a_diag[k]
-        kk[k] = a_diag[k] - 2.0 * dtl[k]
-        r[k] = b[k] - a_diag[k] * x[k]
         t[k] = b[k]
-    # r = b - A x (symmetric product from the upper storage), xhat = (Dt + U) x
-    for k in range(n):
-        s = 0.0
-        xk = x[k]
-        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
-            j = np.uint64(u_col[a])
-            s += u_val[a] * x[j]
-            r[j] -= u_val[a] * xk
-        r[k] -= s
-        xh[k] = dtl[k] * xk + s
     # rhat = (Dt+L)^-1 P r (P r = r - A Z E^-1 Z^T r), bhat = (Dt+L)^-1 b (in q) for the test's scale
     for i in range(m):
         s = 0.0

@@ -28,7 +28,7 @@ from numba.extending import overload
 
 from .blocks import block_buffer, block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
-from .cg_update import update_and_norm
+from .cg_update import split_start, update_and_norm
 from .clusters import _find, _link
 from .deflation import deflation_setup, pcg_deflated_solve
 from .kernels import cutoff_distance, within_or_inf
@@ -285,21 +285,7 @@ def pcg(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, tol, max_iter, cg):
     p = cg[5]
     q = cg[6]
     t = cg[7]
-    for k in range(n_rows):
-        dtl[k] = a_diag[k] / omega
-        inv_dt[k] = omega / a_diag[k]
-        kk[k] = a_diag[k] - 2.0 * dtl[k]
-        r[k] = b[k] - a_diag[k] * x[k]
-    # r = b - A x (symmetric product from the upper storage), xhat = (Dt + U) x
-    for k in range(n_rows):
-        s = 0.0
-        xk = x[k]
-        for a in range(np.uint64(u_start[k]), np.uint64(u_start[k + 1])):
-            j = np.uint64(u_col[a])
-            s += u_val[a] * x[j]
-            r[j] -= u_val[a] * xk
-        r[k] -= s
-        xh[k] = dtl[k] * xk + s
+    split_start(n_rows, u_start, u_col, u_val, a_diag, b, x, omega, dtl, inv_dt, kk, r, xh)
     # rhat = (Dt+L)^-1 r in place, and bhat (in t) for the scale of the stopping
     # test: both in one forward sweep (column form)
     for k in range(n_rows):
