@@ -194,6 +194,7 @@ def test_short_droplet_samples_at_t_end(tmp_path):
                  "--out", str(tmp_path / "e.nc")]) == 2   # an explicit one still has to fit
 
 
+@pytest.mark.xdist_group("threaded_step")    # tests/test_threads.py compiles the same step
 def test_bench_scaling_json_gives_every_mode_and_the_pairs():
     # a child with two numba threads (the test session keeps one): the droplet of a few
     # particles at l0 = 2.127 mm, 2 steps a run, 2 alternated repeats

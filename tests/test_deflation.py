@@ -9,6 +9,11 @@ from mps.deflation import make_deflation_work, pcg_deflated
 from mps.pressure import pcg
 from mps.tools.preconditioner_scaling import droplet_systems, full_matrix
 
+# With `-n 2` (pytest-xdist, pyproject.toml's addopts) the tests of this group share one
+# worker: they compile the same large-body solvers (solve_pressure's multigrid and
+# deflation), which two workers would compile at once.
+pytestmark = pytest.mark.xdist_group("large_body")
+
 
 def _grid(nx, ny, seed=0, offset=0):
     """A 2D 8-neighbour grid Laplacian with random weights, anchored on one edge: (U upper CSR
@@ -193,3 +198,28 @@ def test_body_size_cost_tool_separates_memory_from_the_body(capsys):
     assert n["copies x3"] == 3 * n["small"] and n["large"] == n["large, deflated"] > n["small"]
     assert rows["copies x3"][4] == rows["small"][4]          # pairs per particle
     assert out.count("within each round (median, range)") == 4
+
+
+def test_solver_comparisons_alternate_the_same_ssor_solve_and_answer_alike():
+    """mps.tools.preconditioner_scaling.alternate, which the multigrid's and the deflation's
+    comparisons share: the other solver runs once a round, the first round untimed; both
+    comparisons time the same SSOR solve and every answer meets the CG's tolerance."""
+    from mps.tools import deflation_scaling, preconditioner_scaling
+    _, systems = droplet_systems(0.5, systems=1, warmup=5, gap=1)
+    calls = []
+
+    def other(y):
+        calls.append(y.copy())
+        y[:] = 1.0
+        return 7, 0.5, 0.25, "info"
+
+    rounds, x, y, info = preconditioner_scaling.alternate(systems[0], other, 3)
+    assert len(calls) == 4 and len(rounds) == 3 and info == "info"
+    assert all(np.array_equal(c, systems[0]["x0"]) for c in calls)      # each from the warm start
+    assert all(r["it"] == 7 and r["setup_t"] == 0.5 and r["solve_t"] == 0.25 for r in rounds)
+    assert np.all(y == 1.0) and preconditioner_scaling.true_residual(systems[0], x) < 1e-4
+    d = deflation_scaling.compare(systems, 8, repeats=2)
+    m = preconditioner_scaling.compare(systems, repeats=2)
+    assert d["ssor_it"] == m["ssor_it"] > 0 and d["def_it"] > 0 and m["ml_it"] > 0
+    assert max(d["res_ssor"], d["res_def_max"], m["res_ml"]) < 1e-4
+    assert d["m"] >= 1 and m["levels"] >= 1

@@ -334,7 +334,9 @@ def test_every_tool_option_has_a_help_text(capsys, monkeypatch):
 
     import mps.tools
     monkeypatch.setenv("COLUMNS", "80")
-    for mod in [m.name for m in pkgutil.iter_modules(mps.tools.__path__)]:
+    # every public module of mps.tools is a tool (`python -m mps.tools.NAME`); _arguments is
+    # their shared options
+    for mod in [m.name for m in pkgutil.iter_modules(mps.tools.__path__) if not m.name.startswith("_")]:
         with pytest.raises(SystemExit) as stop:
             importlib.import_module(f"mps.tools.{mod}").main(["--help"])
         assert stop.value.code == 0, mod

@@ -7,6 +7,11 @@ import scipy.sparse as sp
 
 from mps import multilevel as ML
 
+# With `-n 2` (pytest-xdist, pyproject.toml's addopts) the tests of this group share one
+# worker: they compile the same large-body solvers (solve_pressure's multigrid and
+# deflation), which two workers would compile at once.
+pytestmark = pytest.mark.xdist_group("large_body")
+
 W = np.full(ML.MAX_LEVELS, 2, np.int64)
 V = np.ones(ML.MAX_LEVELS, np.int64)
 

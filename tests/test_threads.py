@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
 from threaded_child import CHILD_PRELUDE
@@ -16,6 +17,10 @@ from mps.scenes.droplet import droplet_positions
 from mps.simulation import Simulation
 from mps.timestep import make_par_work
 from mps.wall import flat_wall
+
+# With `-n 2` (pytest-xdist, pyproject.toml's addopts) the tests of this group share one
+# worker: they compile the same threaded step, which two workers would compile at once.
+pytestmark = pytest.mark.xdist_group("threaded_step")
 
 # Run in a child with two numba threads (conftest keeps this session on one).
 # PAR_MIN_PARTICLES = 1 makes these small runs take the threaded step.
@@ -40,21 +45,15 @@ serial, par = b(1), threaded(lambda: b(2))
 assert par.attrs["stat_threaded_steps"] > 0 and par.attrs["param_cg_per_body"] == 1
 assert par.attrs["stat_cg_solves"] > par.attrs["stat_steps"]  # several bodies a step, a solve each
 same(serial, par)
-# a body the multigrid takes: the threaded step solves it by the multigrid too (serial code),
-# so the serial numbers; fewer CG iterations than SSOR's show the multigrid ran
-m = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
-                                 multilevel_min_rows=rows)
-ms, mp, ssor = m(1, 30), threaded(lambda: m(2, 30)), m(1, 0)
-assert mp.attrs["stat_threaded_steps"] > 0
-assert ms.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"]
-same(ms, mp)
-# a body the deflation takes: solved by it in the threaded step too (serial code), bit for bit
-dfl = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
-                                   deflation_min_rows=rows)
-ds_, dp, ssor = dfl(1, 30), threaded(lambda: dfl(2, 30)), dfl(1, 0)
-assert dp.attrs["stat_threaded_steps"] > 0
-assert ds_.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"]
-same(ds_, dp)
+# a body the multigrid or the deflation takes: the threaded step solves it by that solver too
+# (serial code), so the serial numbers; fewer CG iterations than SSOR's show that it ran
+for switch in ("multilevel_min_rows", "deflation_min_rows"):
+    m = lambda th, rows: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=th,
+                                     **{switch: rows})
+    ms, mp, ssor = m(1, 30), threaded(lambda: m(2, 30)), m(1, 0)
+    assert mp.attrs["stat_threaded_steps"] > 0, switch
+    assert ms.attrs["stat_cg_iterations_mean"] < ssor.attrs["stat_cg_iterations_mean"], switch
+    same(ms, mp)
 # a body cut into CG pieces: other numbers than serial, but the same on 1 and 2 threads
 PP.SPLIT_MIN_ROWS = 20
 h = lambda: run_droplet(0.5, 17.6, t_end_s=0.05, sample_dt_s=0.005, threads=2)

@@ -31,6 +31,7 @@ from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import ParameterError
 from ..pressure import pcg
+from ._arguments import add_system_arguments, check_system_arguments
 from .preconditioner_scaling import droplet_systems, full_matrix, stable_params, true_residual
 
 __all__ = ["ORDERS", "full_matrix", "measure", "permuted", "row_order"]
@@ -104,18 +105,10 @@ def measure(l0_mm=0.2, systems=6, repeats=5, warmup=2000, gap=37):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--l0", type=float, default=0.2, help="particle spacing of the droplet, mm")
-    ap.add_argument("--systems", type=int, default=6, help="Poisson systems taken from the run (>= 1)")
-    ap.add_argument("--repeats", type=int, default=5,
-                    help="solves of each system in each order; the fastest counts (>= 1)")
-    ap.add_argument("--warmup", type=int, default=2000, help="steps before the first system")
-    ap.add_argument("--gap", type=int, default=37, help="steps between systems")
+    add_system_arguments(ap, l0=0.2, systems=6, repeats=5, warmup=2000, gap=37,
+                         repeats_help="solves of each system in each order; the fastest counts")
     a = ap.parse_args(argv)
-    for name in ("systems", "repeats", "warmup", "gap"):
-        if getattr(a, name) < 1:
-            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
-    if not a.l0 > 0:
-        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
+    check_system_arguments(ap, a)
     try:
         stable_params(a.l0)  # a clear error for an l0 with no stable time step
         n, k, rec = measure(a.l0, a.systems, a.repeats, a.warmup, a.gap)

@@ -20,8 +20,8 @@ import numpy as np
 
 from .. import params as P
 from ..deflation import deflation_setup, make_deflation_work, pcg_deflated_solve
-from ..pressure import pcg
-from .preconditioner_scaling import droplet_systems, true_residual
+from ._arguments import SYSTEM_COUNTS, add_system_arguments, check_counts, check_l0
+from .preconditioner_scaling import alternate, droplet_systems, true_residual
 
 
 def compare(sys_list, agg_rows, repeats=5):
@@ -33,33 +33,27 @@ def compare(sys_list, agg_rows, repeats=5):
     for s in sys_list:
         n = len(s["d"])
         cfg = s["cfg"]
-        cg = np.zeros((8, n))
         wk = make_deflation_work(n, len(s["uv"]), agg_rows)
         args = (n, s["us"], s["uc"], s["uv"], s["d"])
-        t_s, t_d = [], []
-        for rep in range(repeats + 1):   # the first round loads caches (and compiles): untimed
-            x = s["x0"].copy()
-            t0 = time.perf_counter()
-            its = pcg(*args, s["b"], x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
-            t_ssor = time.perf_counter() - t0
-            y = s["x0"].copy()
+
+        def deflated(y, args=args, b=s["b"], cfg=cfg, wk=wk):
             t0 = time.perf_counter()
             m = deflation_setup(*args, agg_rows, wk)
             t1 = time.perf_counter()
-            itd = pcg_deflated_solve(*args, s["b"], y, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, m, wk)
-            t2 = time.perf_counter()
-            if rep == 0:
-                continue
-            rec["ssor_it"].append(its)
-            rec["def_it"].append(itd)
-            rec["ssor_t"].append(t_ssor)
-            rec["setup_t"].append(t1 - t0)
-            rec["solve_t"].append(t2 - t1)
-            rec["def_t"].append(t2 - t0)
-            rec["ratio"].append((t2 - t0) / t_ssor)
-            t_s.append(t_ssor)
-            t_d.append(t2 - t0)
-        mins.append(min(t_d) / min(t_s))
+            it = pcg_deflated_solve(*args, b, y, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, m, wk)
+            return it, t1 - t0, time.perf_counter() - t1, m
+
+        rounds, x, y, m = alternate(s, deflated, repeats)
+        for r in rounds:
+            t_def = r["setup_t"] + r["solve_t"]
+            rec["ssor_it"].append(r["ssor_it"])
+            rec["def_it"].append(r["it"])
+            rec["ssor_t"].append(r["ssor_t"])
+            rec["setup_t"].append(r["setup_t"])
+            rec["solve_t"].append(r["solve_t"])
+            rec["def_t"].append(t_def)
+            rec["ratio"].append(t_def / r["ssor_t"])
+        mins.append(min(r["setup_t"] + r["solve_t"] for r in rounds) / min(r["ssor_t"] for r in rounds))
         # after the timing: numpy / scipy work next to a timed run perturbs it
         rec["res_ssor"].append(true_residual(s, x))
         rec["res_def"].append(true_residual(s, y))
@@ -73,23 +67,15 @@ def compare(sys_list, agg_rows, repeats=5):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425],
-                    help="particle spacings of the droplets, mm (0.2: 452 particles, 0.0425: about 10^4)")
+    add_system_arguments(ap, l0=(0.2, 0.1, 0.07, 0.0425), systems=3, repeats=5, warmup=50, gap=10,
+                         repeats_help="alternated SSOR / deflated solves per system and agg_rows")
     ap.add_argument("--agg-rows", type=int, nargs="+", default=[8, 12, 16, 24, 36],
                     help="rows per aggregate (chunks of consecutive rows) to measure (>= 1)")
-    ap.add_argument("--systems", type=int, default=3, help="Poisson systems taken per l0 (>= 1)")
-    ap.add_argument("--repeats", type=int, default=5,
-                    help="alternated SSOR / deflated solves per system and agg_rows (>= 1)")
-    ap.add_argument("--warmup", type=int, default=50, help="steps before the first system (>= 1)")
-    ap.add_argument("--gap", type=int, default=10, help="steps between systems (>= 1)")
     a = ap.parse_args(argv)
-    for name in ("systems", "repeats", "warmup", "gap"):
-        if getattr(a, name) < 1:
-            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    check_counts(ap, a, SYSTEM_COUNTS)
     if not all(v >= 1 for v in a.agg_rows):
         ap.error(f"--agg-rows must be >= 1, got {a.agg_rows}")
-    if not all(v > 0 for v in a.l0):
-        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
+    check_l0(ap, a)
     head = ("N", "rows", "agg rows", "m", "SSOR it", "DEF it", "SSOR ms", "setup ms", "solve ms", "DEF ms",
             "DEF/SSOR", "min/min", "res SSOR", "res DEF (max)")
     print(f"deflated SSOR-PCG (DEF1, chunks of consecutive rows); {a.systems} systems x {a.repeats} "

@@ -16,6 +16,7 @@ from ..api import make_params
 from ..scenes.droplet import droplet_positions
 from ..simulation import Simulation
 from ..wall import flat_wall
+from ._arguments import check_counts, check_l0
 
 MODES = {"ssor": 0, "ml": 1}
 
@@ -60,11 +61,8 @@ def main(argv=None):
     ap.add_argument("--pairs", type=int, default=6, help="alternated SSOR / multigrid blocks (>= 1)")
     ap.add_argument("--block", type=int, default=20, help="steps in a timed block (>= 1)")
     a = ap.parse_args(argv)
-    for name in ("pairs", "block"):
-        if getattr(a, name) < 1:
-            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
-    if not all(v > 0 for v in a.l0):
-        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
+    check_counts(ap, a, ("pairs", "block"))
+    check_l0(ap, a)
     for l0 in a.l0:
         try:
             res, (n, rows) = compare(l0, a.pairs, a.block)

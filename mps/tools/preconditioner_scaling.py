@@ -36,6 +36,7 @@ from ..pressure import pcg
 from ..scenes.droplet import droplet_positions
 from ..simulation import Simulation
 from ..wall import flat_wall
+from ._arguments import add_system_arguments, check_system_arguments
 
 DT_CHOICES_S = (5e-5, 2e-5, 1e-5, 5e-6, 2e-6, 1e-6)
 K_DEFAULT = 14.208   # the reference droplet's k; the matrix does not depend on it
@@ -105,6 +106,31 @@ def true_residual(s, x, a=None):
     return float(np.linalg.norm(s["b"] - a @ x) / np.linalg.norm(s["b"]))
 
 
+def alternate(s, other, repeats):
+    """System s solved by SSOR (mps.pressure.pcg, the run's omega, tol and max_iter) and by
+    `other`, one after the other, `repeats` timed rounds after an untimed first one (it loads
+    the caches and compiles); both from the step's warm start. other(y) solves into y and
+    returns (iterations, setup s, solve s, info). Returns (rounds, x, y, info): per timed
+    round a dict ssor_it, ssor_t, it, setup_t, solve_t (times in s), the last answers of
+    SSOR and of other, and other's last info."""
+    n = len(s["d"])
+    cfg = s["cfg"]
+    cg = np.zeros((8, n))
+    rounds = []
+    for rep in range(repeats + 1):
+        x = s["x0"].copy()
+        t0 = time.perf_counter()
+        its = pcg(n, s["us"], s["uc"], s["uv"], s["d"], s["b"], x, cfg.ssor_omega, cfg.cg_tol,
+                  cfg.cg_max_iter, cg)
+        t_ssor = time.perf_counter() - t0
+        y = s["x0"].copy()
+        it, t_setup, t_solve, info = other(y)
+        if rep:
+            rounds.append({"ssor_it": its, "ssor_t": t_ssor, "it": it, "setup_t": t_setup,
+                           "solve_t": t_solve})
+    return rounds, x, y, info
+
+
 def cycle_array(name):
     """"VW" (mps.multilevel.CYCLE: V at the finest level, W below), "V" or "W"."""
     if name == "VW":
@@ -121,29 +147,25 @@ def compare(sys_list, repeats=3, cycle="VW"):
     for s in sys_list:
         n = len(s["d"])
         cfg = s["cfg"]
-        cg = np.zeros((8, n))
         wk = ML.make_ml_work(n, len(s["uv"]))
         args = (n, s["us"], s["uc"], s["uv"], s["d"])
-        for rep in range(repeats + 1):   # the first round loads caches (and compiles): untimed
-            x = s["x0"].copy()
-            t0 = time.perf_counter()
-            its = pcg(*args, s["b"], x, cfg.ssor_omega, cfg.cg_tol, cfg.cg_max_iter, cg)
-            t_ssor = time.perf_counter() - t0
-            y = s["x0"].copy()
+
+        def multigrid(y, args=args, b=s["b"], cfg=cfg, wk=wk):
             t0 = time.perf_counter()
             nl = ML.ml_setup(*args, ML.AGG_SIZE, ML.AGG_SIZE, ML.MAX_COARSE, wk)
             t1 = time.perf_counter()
-            itm = ML.pcg_multilevel_split(*args, s["b"], y, cfg.cg_tol, cfg.cg_max_iter, cyc, nl, wk)
-            t2 = time.perf_counter()
-            if rep == 0:
-                continue
-            rec["ssor_it"].append(its)
-            rec["ml_it"].append(itm)
-            rec["ssor_t"].append(t_ssor)
-            rec["setup_t"].append(t1 - t0)
-            rec["solve_t"].append(t2 - t1)
-            rec["ratio"].append((t2 - t0) / t_ssor)
-            rec["ml_t"].append(t2 - t0)
+            it = ML.pcg_multilevel_split(*args, b, y, cfg.cg_tol, cfg.cg_max_iter, cyc, nl, wk)
+            return it, t1 - t0, time.perf_counter() - t1, nl
+
+        rounds, x, y, nl = alternate(s, multigrid, repeats)
+        for r in rounds:
+            rec["ssor_it"].append(r["ssor_it"])
+            rec["ml_it"].append(r["it"])
+            rec["ssor_t"].append(r["ssor_t"])
+            rec["setup_t"].append(r["setup_t"])
+            rec["solve_t"].append(r["solve_t"])
+            rec["ratio"].append((r["setup_t"] + r["solve_t"]) / r["ssor_t"])
+            rec["ml_t"].append(r["setup_t"] + r["solve_t"])
         # after the timing: numpy / scipy work (BLAS threads) next to a timed run perturbs it
         z = s["x0"].copy()
         rec["ml_it_rule1"].append(ML.pcg_multilevel(*args, s["b"], z, cfg.cg_tol, cfg.cg_max_iter, 1, cyc,
@@ -177,21 +199,12 @@ def crossover(ns, ratios):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--l0", type=float, nargs="+", default=[0.2, 0.1, 0.07, 0.0425],
-                    help="particle spacings of the droplets, mm (0.2: 452 particles, 0.0425: about 10^4)")
-    ap.add_argument("--systems", type=int, default=3, help="Poisson systems taken per l0 (>= 1)")
-    ap.add_argument("--repeats", type=int, default=3,
-                    help="alternated SSOR / multigrid solves per system (>= 1)")
-    ap.add_argument("--warmup", type=int, default=50, help="steps before the first system (>= 1)")
-    ap.add_argument("--gap", type=int, default=10, help="steps between systems (>= 1)")
+    add_system_arguments(ap, l0=(0.2, 0.1, 0.07, 0.0425), systems=3, repeats=3, warmup=50, gap=10,
+                         repeats_help="alternated SSOR / multigrid solves per system")
     ap.add_argument("--cycle", choices=["VW", "V", "W"], default="VW",
                     help="multigrid cycle: VW (V at the finest level, W below; the solver's), V or W")
     a = ap.parse_args(argv)
-    for name in ("systems", "repeats", "warmup", "gap"):
-        if getattr(a, name) < 1:
-            ap.error(f"--{name} must be >= 1, got {getattr(a, name)}")
-    if not all(v > 0 for v in a.l0):
-        ap.error(f"--l0 must be > 0 mm, got {a.l0}")
+    check_system_arguments(ap, a)
     head = ("N", "rows", "nnz/row", "levels", "SSOR it", "ML it", "ML it r1", "SSOR ms", "setup ms",
             "solve ms", "ML ms", "ML/SSOR", "min/min", "SSOR ns/row", "ML ns/row", "res SSOR", "res ML")
     print(f"multilevel: agg {ML.AGG_SIZE}, coarsest <= {ML.MAX_COARSE} rows, {a.cycle}-cycle; "
