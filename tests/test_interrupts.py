@@ -15,8 +15,12 @@ from mps.scenes.droplet import droplet_positions
 from mps.simulation import Simulation
 from mps.wall import flat_wall
 
+# Each child first takes Python's own SIGINT handler: a process started in the background by
+# a shell without job control (a script's `cmd &`) inherits SIGINT ignored, and so would the
+# child, which Ctrl-C then cannot reach at all (seen: the suite run from such a script).
 API_SCRIPT = """
 import os, signal, threading
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 from mps.api import make_params
 from mps.scenes.droplet import droplet_positions
@@ -49,6 +53,7 @@ def test_sigint_in_a_run_is_a_clean_keyboard_interrupt_between_blocks():
 
 CLI_SCRIPT = """
 import os, signal, sys, threading
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import mps.api
 from mps.cli import main
 threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
@@ -75,6 +80,15 @@ def test_mps_command_interrupted_exits_130_and_writes_nothing(tmp_path):
 
 
 def test_deferral_holds_then_delivers_and_restores_the_handler():
+    # Python's own handler here, as in any interactive run (see API_SCRIPT); restored after
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _deferral_holds_then_delivers_and_restores_the_handler()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _deferral_holds_then_delivers_and_restores_the_handler():
     before = signal.getsignal(signal.SIGINT)
     caught = False
     try:
