@@ -21,7 +21,7 @@ from .datasets import (  # noqa: F401  (FLOW_SAMPLE_FIELDS, terminal_velocity: p
     main_cluster_k,
     terminal_velocity,
 )
-from .scenes.droplet import droplet_positions, droplet_positions_3d
+from .scenes.droplet import droplet_positions, droplet_positions_3d, lattice_volume_note, lattice_volume_ratio
 from .simulation import Simulation
 from .variables import describe
 from .wall import flat_wall, plane_wall, wall_fwet_direct, wall_z_direct
@@ -441,6 +441,14 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                                        "the simple cubic lattice sites within the sphere of diameter_mm")
                                       if positions is None
                                       else "the caller's positions (diameter_mm not used)")})
+    if positions is None:
+        # how far N = round(...) particles are from the size asked for (a 3.4 mm droplet
+        # at l0 = 4.254 mm is one particle, of the 4.8 mm droplet's volume)
+        ds.attrs["lattice_volume_ratio"] = float(lattice_volume_ratio(len(pos0), p.l0_m, diameter_mm * 1e-3,
+                                                                      p.dim))
+        note = lattice_volume_note(len(pos0), p.l0_m, diameter_mm * 1e-3, p.dim)
+        if note is not None:
+            ds.attrs["lattice_volume_note"] = note
     if k_table is not None:
         ds.attrs.update(k_attrs)
         n_lo, n_hi = (int(round(math.exp(v))) for v in (k_table[0].min(), k_table[0].max()))

@@ -270,8 +270,9 @@ def cmd_droplet(a):
         print(f"note: the terminal window ({w['window_start_s']:g}, {w['window_end_s']:g}] s holds fewer "
               f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
               file=sys.stderr)
-    if "k_map_note" in ds.attrs:
-        print(f"note: {ds.attrs['k_map_note']}", file=sys.stderr)
+    for key in ("k_map_note", "lattice_volume_note"):
+        if key in ds.attrs:
+            print(f"note: {ds.attrs[key]}", file=sys.stderr)
     k_text = (f"size (main cluster {float(ds.k_main_cluster):.4g})" if a.k_model == "size"
               else f"{a.k:g}")
     print(f"droplet{'' if a.dim == 2 else f' {a.dim}D'} D={a.diameter_mm:g}mm l0={a.l0:g}mm "

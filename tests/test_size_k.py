@@ -57,6 +57,25 @@ def test_default_diameter_keeps_table2():
     assert int(ds.n_particles) == 1 and ds.attrs["diameter_mm"] == 4.8
 
 
+def test_a_droplet_of_another_volume_than_asked_says_so(tmp_path, capsys):
+    # Table 2's 4.8 mm droplet is its circle's volume at every l0 (1 particle at 4.254 mm);
+    # 3.4 mm at 4.254 mm is that same one particle, 1.99 times a 3.4 mm circle
+    from mps.scenes.droplet import VOLUME_NOTE_FRACTION, lattice_volume_ratio
+    ok = mps.run_droplet(4.254, 246.7, t_end_s=0.005, sample_dt_s=0.005)
+    assert abs(ok.attrs["lattice_volume_ratio"] - 1.0) < 0.01 and "lattice_volume_note" not in ok.attrs
+    big = mps.run_droplet(4.254, 246.7, t_end_s=0.005, sample_dt_s=0.005, diameter_mm=3.4)
+    assert big.attrs["lattice_volume_ratio"] == pytest.approx(4.254 ** 2 / (math.pi * 3.4 ** 2 / 4))
+    assert "1.99 times the volume of a 3.4 mm circle" in big.attrs["lattice_volume_note"]
+    assert "a droplet of 4.8 mm" in big.attrs["lattice_volume_note"]
+    for l0 in (0.2, 0.5, 1.0, 2.127, 3.008):           # Table 2's sizes: no note
+        n = int(round(math.pi * 4.8 ** 2 / (4 * l0 ** 2)))
+        assert abs(lattice_volume_ratio(n, l0 * 1e-3, 4.8e-3) - 1.0) <= VOLUME_NOTE_FRACTION
+    from mps.cli import main
+    assert main(["droplet", "--l0", "4.254", "--k", "246.7", "--diameter-mm", "3.4", "--t-end", "0.01",
+                 "--no-progress", "--out", str(tmp_path / "d.nc")]) == 0
+    assert "note: the lattice droplet of 1 particle holds 1.99 times" in capsys.readouterr().err
+
+
 def test_bad_diameter_is_a_clear_error():
     with pytest.raises(ParameterError, match="diameter"):
         mps.run_droplet(1.0, 15, diameter_mm=-1.0, t_end_s=0.01)

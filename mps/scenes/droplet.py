@@ -98,6 +98,30 @@ def droplet_particle_count_3d(l0_m, diameter_m=DIAMETER_M):
     return int(round(math.pi * diameter_m ** 3 / (6.0 * l0_m ** 3)))
 
 
+# A lattice droplet whose volume differs from its circle's (sphere's) by more than this
+# fraction is said to be another size: N = round(...) leaves a droplet of few particles far
+# from the diameter asked for (3.4 mm at l0 = 4.254 mm is one particle, 1.99 times the volume).
+VOLUME_NOTE_FRACTION = 0.1
+
+
+def lattice_volume_ratio(n, l0_m, diameter_m, dim=2):
+    """N l0^dim over the circle's area pi d^2 / 4 (dim 2) or the sphere's volume pi d^3 / 6."""
+    exact = math.pi * diameter_m ** 2 / 4.0 if dim == 2 else math.pi * diameter_m ** 3 / 6.0
+    return n * l0_m ** dim / exact
+
+
+def lattice_volume_note(n, l0_m, diameter_m, dim=2):
+    """A sentence when the lattice droplet is another size than asked for (VOLUME_NOTE_FRACTION),
+    else None."""
+    ratio = lattice_volume_ratio(n, l0_m, diameter_m, dim)
+    if abs(ratio - 1.0) <= VOLUME_NOTE_FRACTION:
+        return None
+    shape = "circle" if dim == 2 else "sphere"
+    return (f"the lattice droplet of {n} particle{'s' if n > 1 else ''} holds {ratio:.2f} times the "
+            f"volume of a {diameter_m * 1e3:g} mm {shape}: at l0 = {l0_m * 1e3:g} mm it is a droplet "
+            f"of {diameter_m * 1e3 * ratio ** (1.0 / dim):.3g} mm")
+
+
 def _nearest_sites_3d(l0, n, ox, oy, cz):
     reach = int(math.ceil(n ** (1.0 / 3.0))) + 3
     i = np.arange(-reach, reach + 1)
