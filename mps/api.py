@@ -444,9 +444,9 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
     if positions is None:
         # how far N = round(...) particles are from the size asked for (a 3.4 mm droplet
         # at l0 = 4.254 mm is one particle, of the 4.8 mm droplet's volume)
-        ds.attrs["lattice_volume_ratio"] = float(lattice_volume_ratio(len(pos0), p.l0_m, diameter_mm * 1e-3,
-                                                                      p.dim))
-        note = lattice_volume_note(len(pos0), p.l0_m, diameter_mm * 1e-3, p.dim)
+        ratio = float(lattice_volume_ratio(len(pos0), p.l0_m, diameter_mm * 1e-3, p.dim))
+        ds.attrs["lattice_volume_ratio"] = ratio
+        note = lattice_volume_note(ratio, len(pos0), p.l0_m, diameter_mm * 1e-3, p.dim)
         if note is not None:
             ds.attrs["lattice_volume_note"] = note
     if k_table is not None:

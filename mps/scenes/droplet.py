@@ -105,15 +105,15 @@ VOLUME_NOTE_FRACTION = 0.1
 
 
 def lattice_volume_ratio(n, l0_m, diameter_m, dim=2):
-    """N l0^dim over the circle's area pi d^2 / 4 (dim 2) or the sphere's volume pi d^3 / 6."""
+    """N l0^dim over the circle's area pi d^2 / 4 (dim 2) or the sphere's volume pi d^3 / 6
+    (any one length unit; numbers or numpy arrays)."""
     exact = math.pi * diameter_m ** 2 / 4.0 if dim == 2 else math.pi * diameter_m ** 3 / 6.0
     return n * l0_m ** dim / exact
 
 
-def lattice_volume_note(n, l0_m, diameter_m, dim=2):
-    """A sentence when the lattice droplet is another size than asked for (VOLUME_NOTE_FRACTION),
-    else None."""
-    ratio = lattice_volume_ratio(n, l0_m, diameter_m, dim)
+def lattice_volume_note(ratio, n, l0_m, diameter_m, dim=2):
+    """A sentence when the lattice droplet, of lattice_volume_ratio `ratio`, is another size
+    than asked for (VOLUME_NOTE_FRACTION), else None."""
     if abs(ratio - 1.0) <= VOLUME_NOTE_FRACTION:
         return None
     shape = "circle" if dim == 2 else "sphere"

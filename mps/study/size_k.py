@@ -20,7 +20,7 @@ import xarray as xr
 
 from ..k_map import u_ref_interpolant
 from ..linefit import line_fit, log
-from ..scenes.droplet import droplet_particle_count
+from ..scenes.droplet import droplet_particle_count, lattice_volume_ratio
 from ..variables import finish_dataset
 from .analysis import terminal_scalars
 from .cases import DropletCase, SearchCase, l0_str, run_kwargs, search_settings
@@ -256,8 +256,8 @@ def size_check_table(runs, reference):
     ds["error_rel"] = (dims, err / ref.u_ref.values[None, :, None])
     ds["start_error_rel"] = (dims + ("seed",), u / ref.u_ref.values[None, :, None, None] - 1.0)
     # what the lattice makes of the size: N l0^2 against the circle's pi D^2 / 4
-    area = math.pi * np.asarray(diams)[None, :, None] ** 2 / 4.0
-    ds["volume_ratio"] = (dims, n * np.asarray(l0s)[None, None, :] ** 2 / area)
+    ds["volume_ratio"] = (dims, lattice_volume_ratio(n, np.asarray(l0s)[None, None, :],
+                                                     np.asarray(diams)[None, :, None]))
     return ds
 
 
