@@ -35,6 +35,16 @@ def _link(parent, ri, rj):
 
 
 @njit(cache=True)
+def _join(parent, ri, j):
+    """The root of ri's tree (ri a root) joined with j's. A j right under ri already (most
+    pairs of a body once its first rows are joined) costs one load: no find, no store, and
+    the same trees' roots (each the smallest particle of its tree) whatever is skipped."""
+    if parent[j] == ri:
+        return ri
+    return _link(parent, ri, _find(parent, j))
+
+
+@njit(cache=True)
 def label_clusters(pos, n, order, start, nbr, link, parent, size):
     """parent[i] becomes the root of i's cluster. Returns the main root (-1 if n == 0)."""
     link2 = link * link
@@ -55,9 +65,7 @@ def label_clusters(pos, n, order, start, nbr, link, parent, size):
                 dz = pos[j, 2] - pos[i, 2]
                 r2 += dz * dz
             if r2 < link2:
-                rj = _find(parent, j)
-                if rj != ri:
-                    ri = _link(parent, ri, rj)
+                ri = _join(parent, ri, j)
     for i in range(n):
         size[i] = 0
     for i in range(n):

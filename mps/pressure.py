@@ -29,7 +29,7 @@ from numba.extending import overload
 from .blocks import block_buffer, block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .cg_update import split_start, update_and_norm
-from .clusters import _find, _link
+from .clusters import _find, _join
 from .deflation import deflation_setup, pcg_deflated_solve
 from .kernels import cutoff_distance, within_or_inf
 from .multilevel import AGG_SIZE, CYCLE, MAX_COARSE, ml_fits, ml_setup, pcg_multilevel_split
@@ -176,7 +176,7 @@ def classify(cfg, n, order, cstart, cend, cnbr, nd, wpair, row_of, parent, ancho
             elif surf_j:
                 anchored[i] = 1
             else:
-                ri = _link(parent, ri, _find(parent, j))
+                ri = _join(parent, ri, j)
     for i in range(n):
         if anchored[i] and nd[i] >= thresh:
             anchored[_find(parent, i)] = 1
@@ -444,7 +444,7 @@ def classify_assemble(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, ro
             if kj < 0:
                 anchored[i] = 1
             else:
-                ri = _link(parent, ri, _find(parent, j))
+                ri = _join(parent, ri, j)
         a_diag[k] = diag_c + nd_fluid[i]
         rhs[k] = src * (nd[i] - cfg.n0)
     return n_rows, nnz, count_unanchored(n, row_of, parent, anchored)

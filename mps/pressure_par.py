@@ -34,7 +34,7 @@ from numba import njit, prange
 from .blocks import block_capacity, block_end
 from .bodies import body_block, body_rows, label_bodies
 from .buckets import counting_sort
-from .clusters import _find, _link
+from .clusters import _find, _join, _link
 from .kernels import cutoff_distance, within_or_inf
 from .neighbours import strip_bounds
 from .pressure import (
@@ -202,7 +202,7 @@ def poisson_system_par(cfg, n, order, cstart, cend, cnbr, nd, nd_fluid, wpair, r
                 if kj < 0:
                     anchored[i] = 1
                 elif rank[j] < hi:
-                    ri = _link(parent, ri, _find(parent, j))
+                    ri = _join(parent, ri, j)
                 else:
                     cross_i[m] = i
                     cross_j[m] = j
