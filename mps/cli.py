@@ -320,10 +320,20 @@ def cmd_flow(a):
     print(f"flow l0={a.l0:g}mm k={_k_label(a)} Q={a.inflow:g}mm2/s seed={a.seed}: {line}; "
           f"created {int(ds.created)} "
           f"(delivered {float(ds.delivered_inflow_mm2_s):.1f} mm2/s), alive {int(ds.alive)}, "
-          f"removed {int(ds.removed_end) + int(ds.removed_out)}, ejections {int(ds.ejections)}, "
+          f"removed {int(ds.removed_end) + int(ds.removed_out)}, ejections {int(ds.ejections)}"
+          f"{_where_ejected(ds)}, "
           f"status {ds.attrs['status']}, inlet {ds.attrs.get('inlet_state', 'ok')}, "
           f"{float(ds.wall_time_s):.1f} s -> {out}")
     return 0 if ds.attrs["status"] == "ok" else 3
+
+
+def _where_ejected(ds):
+    """' (x = A-B mm down the slope, median M)' for a flow that ejected particles, else ''."""
+    lo = ds.attrs.get("inlet_ejection_x_min_mm", float("nan"))
+    if int(ds.ejections) == 0 or not math.isfinite(lo):
+        return ""
+    med = ds.attrs["inlet_ejection_x_median_mm"]
+    return f" (from {lo:.0f} mm down the slope, median {med:.0f} mm)"
 
 
 def cmd_stability(a):

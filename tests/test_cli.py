@@ -233,3 +233,13 @@ def test_a_droplet_not_yet_terminal_says_so(tmp_path):
         assert "cut to half the run" in tv.attrs["window_note"]
     assert "note: not yet terminal: vx changes by +" in r.stderr
     assert "(mean over t in (0.15, 0.3] s, drift" in r.stdout    # the samples it averages
+
+
+def test_the_flow_line_says_where_particles_were_ejected():
+    from mps.cli import _where_ejected
+    ds = xr.Dataset({"ejections": ((), 6)}, attrs={"inlet_ejection_x_min_mm": 337.6,
+                                                  "inlet_ejection_x_median_mm": 437.9})
+    assert _where_ejected(ds) == " (from 338 mm down the slope, median 438 mm)"
+    none = xr.Dataset({"ejections": ((), 0)}, attrs={"inlet_ejection_x_min_mm": float("nan"),
+                                                    "inlet_ejection_x_median_mm": float("nan")})
+    assert _where_ejected(none) == ""

@@ -123,3 +123,19 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path, capsys):
         assert main(argv + ["--out", str(out)]) == 2
         assert "outside its valid range" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_run_says_where_its_particles_were_ejected():
+    # lone particles 50 and 70 mm down the slope, the first thrown at 3 m/s (flagged on the
+    # first step, about 0.15 mm further on), the second at 1 m/s (never flagged): the run
+    # places its one ejection at the first's x, min and median alike
+    sim = _lone_particles([3.0, 1.0])
+    sim.advance(5)
+    state = sim.inlet_state()
+    assert state["ejected"] == 1 and state["state"] == "ejects"
+    assert state["ejection_x_min_mm"] == pytest.approx(50.15, abs=0.01)
+    assert state["ejection_x_median_mm"] == state["ejection_x_min_mm"]
+    quiet = _lone_particles([1.0])
+    quiet.advance(5)
+    s2 = quiet.inlet_state()
+    assert s2["ejected"] == 0 and np.isnan(s2["ejection_x_min_mm"]) and np.isnan(s2["ejection_x_median_mm"])

@@ -25,7 +25,10 @@ Inlet design (docs/design.md §2; each choice answers one failure seen at inlets
   ports never all block is exactly the plain column's (Table 3's cases have no
   overflow sites at all). The ejection band stays over the drawn ports.
 - State: `inlet_state` says "ok", or "clogged" (more than 1 % of what was due
-  still waits) and/or "ejects" (particles ejected anywhere on the slope).
+  still waits) and/or "ejects" (particles ejected anywhere on the slope;
+  `inlet_ejection_x_min_mm` and `inlet_ejection_x_median_mm` say where, down the slope
+  from the ports: at high inflow they are splashes hundreds of mm downstream, not the
+  inlet's, docs/design.md section 2).
 - Schedule: one creation every dt_in = l0^2 / Q seconds (the mean rate Q/l0^2
   particles per second; creation k is due at the step containing (k+1) dt_in),
   each at a port drawn uniformly from numpy default_rng(seed), all drawn up
@@ -190,13 +193,15 @@ class FlowSimulation(Simulation):
         self.x_old = np.zeros(cap)
         self.crossed = np.zeros(cap, dtype=np.bool_)
         self.ejected = np.zeros(cap, dtype=np.bool_)
+        self.ejected_x = np.full(cap, np.nan)
         self.fast = np.zeros(cap, dtype=np.bool_)
         self.cross = F.make_crossings(cap)
         self.cluster_top_scratch = np.zeros(cap)
         self.flow = F.FlowArrays(ids=self.ids, sched_step=self.sched_step, sched_port=self.sched_port,
                                  port_start=self.port_start, sites=self.sites, fpar=self.fpar,
                                  fstat=self.fstat, x_old=self.x_old, crossed=self.crossed,
-                                 ejected=self.ejected, fast=self.fast, cross=self.cross,
+                                 ejected=self.ejected, ejected_x=self.ejected_x, fast=self.fast,
+                                 cross=self.cross,
                                  top=self.cluster_top_scratch)
         self.inflow_m2_s = float(inflow_m2_s)
         self.l0_m = float(l0_m)
@@ -236,10 +241,15 @@ class FlowSimulation(Simulation):
             problems.append("clogged")
         if int(fs[F.F_EJECTED]) > 0:
             problems.append("ejects")
+        x_mm = 1e3 * self.ejected_x[self.ejected]
         return {"state": ", ".join(problems) if problems else "ok",
                 "delivered_fraction": created / due if due else 1.0,
                 "overflow_creations": int(fs[F.F_OVERFLOW]),
-                "ejected": int(fs[F.F_EJECTED])}
+                "ejected": int(fs[F.F_EJECTED]),
+                # where the ejected particles left the water, down the slope from the ports
+                # (NaN: none): the inlet's own (x near 0) or downstream splashes
+                "ejection_x_min_mm": float(x_mm.min()) if x_mm.size else float("nan"),
+                "ejection_x_median_mm": float(np.median(x_mm)) if x_mm.size else float("nan")}
 
     def advance(self, n_steps):
         self.call_step_loop(

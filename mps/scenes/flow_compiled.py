@@ -41,6 +41,7 @@ FlowArrays = namedtuple(
         "x_old",       # (c) each slot's x before the step, for the crossing test
         "crossed",     # (c) by id: has crossed the line (a particle counts once)
         "ejected",     # (c) by id: was ejected (mark_ejections)
+        "ejected_x",   # (c) by id: its x (down the slope from the ports) when flagged, m; NaN: never
         "fast",        # (c) by id: was faster than the ejection speed
         "cross",       # the Crossings so far, F_CROSSINGS of them
         "top",         # (c) scratch: each cluster's top height, by root
@@ -196,7 +197,7 @@ def record_crossings(pos, vel, n, ids, x_old, t_old, dt, fpar, crossed, cross_t,
 
 
 @njit(cache=True)
-def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat):
+def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, ejected_x, fast, fstat):
     """Flag (once per id) fast particles and ejected ones.
 
     fast: ever faster than the ejection speed (3 x 0.47 m/s), wherever it is; a
@@ -205,7 +206,8 @@ def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat):
     (Kushiya et al., section 4): faster than the ejection speed while detached
     (no fluid neighbour within re and farther than re from the wall, from the
     step's number density at r*), or ever higher than the band (the inlet's top port +
-    eject_band, P_EJECT_HEIGHT) anywhere on the slope."""
+    eject_band, P_EJECT_HEIGHT) anywhere on the slope. ejected_x: where (x) each was flagged,
+    so that a run can say whether its ejections come from the inlet or from downstream."""
     v2lim = fpar[P_EJECT_SPEED] * fpar[P_EJECT_SPEED]
     reach = cfg.re * cfg.l0
     for i in range(n):
@@ -219,6 +221,7 @@ def mark_ejections(cfg, pos, vel, n, ids, fpar, ws, ejected, fast, fstat):
         detached = ws.nd_fluid[i] <= 0.0 and not (ws.wall_on[i] and ws.wall_d[i] < reach)
         if (is_fast and detached) or pos[i, 1] > fpar[P_EJECT_HEIGHT]:
             ejected[ids[i]] = True
+            ejected_x[ids[i]] = pos[i, 0]
             fstat[F_EJECTED] += 1
 
 
@@ -313,7 +316,7 @@ def after_step(cfg, pos, vel, press, n, n_arr, ws, lists, fl):
         lists = _ensure_list(cfg, pos, n, ws, lists)
         label_crossing_clusters(cfg, pos, n, fl.ids, fl.x_old, fl.fpar, ws, lists.nbr, cr, c0,
                                 fstat[F_CROSSINGS], fl.top)
-    mark_ejections(cfg, pos, vel, n, fl.ids, fl.fpar, ws, fl.ejected, fl.fast, fstat)
+    mark_ejections(cfg, pos, vel, n, fl.ids, fl.fpar, ws, fl.ejected, fl.ejected_x, fl.fast, fstat)
     remove_outside(pos, vel, press, ws.press_raw, fl.ids, n_arr, fl.fpar, fstat, ws.ref_pos)
     return lists
 
