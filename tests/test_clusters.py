@@ -40,7 +40,7 @@ def test_joins_give_each_body_its_smallest_particle_as_root_whatever_the_order()
     n_comp, label = connected_components(graph, directed=False)
     smallest = np.array([np.flatnonzero(label == label[i]).min() for i in range(n)])
     rows = {}
-    for i, j in zip(a, b):
+    for i, j in zip(a, b, strict=True):
         rows.setdefault(int(i), []).append(int(j))
     for order_seed in range(4):
         order = np.random.default_rng(order_seed).permutation(sorted(rows))
