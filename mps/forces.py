@@ -249,6 +249,21 @@ def provisional_update(cfg, pos, vel, n, acc, gamma):
     """
     dt = cfg.dt
     dim = cfg.dim
+    if dim == 2:
+        # 2D written out (the same expressions as the loop over c below, so the same
+        # bits): a loop over two components cost about 2 us a step on the reference droplet
+        implicit = cfg.implicit_friction
+        for i in range(n):
+            if implicit:
+                s = 1.0 / (1.0 + dt * gamma[i])
+                vel[i, 0] = (vel[i, 0] + dt * acc[i, 0]) * s
+                vel[i, 1] = (vel[i, 1] + dt * acc[i, 1]) * s
+            else:
+                vel[i, 0] += dt * (acc[i, 0] - gamma[i] * vel[i, 0])
+                vel[i, 1] += dt * (acc[i, 1] - gamma[i] * vel[i, 1])
+            pos[i, 0] += dt * vel[i, 0]
+            pos[i, 1] += dt * vel[i, 1]
+        return
     for i in range(n):
         if cfg.implicit_friction:
             s = 1.0 / (1.0 + dt * gamma[i])
