@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+import re
 import shlex
 import sys
 import time
@@ -13,9 +14,16 @@ from ._version import __version__
 from .errors import OutputError
 from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 
+# the inlets whose sites are a column of --ports ports (mps/scenes/flow.py)
+PORTED_INLETS = ("column", "rest")
+
 # The study's archive: the reference k is the optimal k it found at the reference l0.
 # a terminal velocity whose vx still changes by more than this across its window gets a note
 TERMINAL_CHANGE_NOTE = 0.02
+# ... or whose samples spread about their mean by more than this, over u: a droplet that
+# swings between two shapes (measured: 0.015-0.08 for the Table 2 droplets at 50 deg, the
+# bistable 0.8 mm one 0.08; 0.23 at l0 = 0.5 mm on a wall at 90 deg)
+TERMINAL_SPREAD_NOTE = 0.10
 OPTIMAL_K_TABLE = Path(__file__).resolve().parents[1] / "results" / "tables" / "optimal_k.nc"
 REFERENCE_L0_MM = 0.2
 _PH, _NU = P.Physics, P.Numerics
@@ -45,18 +53,18 @@ def _add_numerics(p):
     g = p.add_argument_group("numerics and stabilisers (defaults: paper Table 1 + README)")
     g.add_argument("--dt", type=float, default=_NU.dt_s, help="time step in s (default %(default)g)")
     g.add_argument("--theta", type=float, default=_PH.theta_deg,
-                   help="contact angle in degrees (default %(default)g)")
+                   help="contact angle in degrees, 0-180 (default %(default)g)")
     g.add_argument("--no-collision", action="store_true", help="switch off the collision model")
     g.add_argument("--collision-distance", type=float, default=None, metavar="L0",
-                   help=f"the collision model acts on approaching pairs closer than this, in l0 "
-                        f"(default {_NU.collision_distance:g}, the textbook's)")
+                   help=f"the collision model acts on approaching pairs closer than this, in l0, "
+                        f"0-1 (default {_NU.collision_distance:g}, the textbook's)")
     g.add_argument("--restitution", type=float, default=None,
                    help=f"the collision model's coefficient of restitution, in [0, 1] "
                         f"(default {_NU.restitution:g})")
     g.add_argument("--keep-negative-pressure", action="store_true",
                    help="do not set negative pressures to zero")
     g.add_argument("--compressibility", type=float, default=None,
-                   help=f"PPE compressibility in 1/Pa (default {_NU.compressibility_1_pa:g})")
+                   help=f"PPE compressibility in 1/Pa, >= 0 (default {_NU.compressibility_1_pa:g})")
     g.add_argument("--relaxation", type=float, default=None,
                    help=f"factor on the PPE source term, in (0, 1] "
                         f"(default {_NU.relaxation}, the textbook value), at the reference step "
@@ -70,7 +78,7 @@ def _add_numerics(p):
     g.add_argument("--explicit-friction", action="store_true",
                    help="treat wall friction explicitly (default: implicit, stable for any k dt)")
     g.add_argument("--cg-tol", type=float, default=None,
-                   help=f"CG tolerance on the SSOR-preconditioned residual, relative "
+                   help=f"CG tolerance on the SSOR-preconditioned residual, relative, in (0, 1) "
                         f"(default {_NU.cg_tol:g})")
     g.add_argument("--cg-per-body", action="store_true",
                    help="one CG a body (connected block of the Poisson matrix), each stopped on "
@@ -83,7 +91,8 @@ def _add_numerics(p):
                    help="run even when dt is past a derived stability limit")
     g.add_argument("--step-retries", type=int, default=None,
                    help=f"a step the divergence guard rejects is taken again as 2, 4, ... "
-                        f"sub-steps, up to 2^N (default {_NU.step_retries}; 0: stop, diverged)")
+                        f"sub-steps, up to 2^N, N in 0-{P.MAX_STEP_RETRIES} "
+                        f"(default {_NU.step_retries}; 0: stop, diverged)")
     _add_threads(g)
 
 
@@ -115,7 +124,9 @@ def _add_run(p):
 
 
 def _add_outputs(p, default_name):
-    p.add_argument("--out", default=None, help=f"netCDF output (default {default_name})")
+    p.add_argument("--out", default=None,
+                   help=f"netCDF output (default {default_name}); its directory is made if "
+                        f"missing, and checked writable before the run")
     p.add_argument("--vtk", default=None, metavar="DIR",
                    help="also write a ParaView series to DIR (binary .vtu frames, series.pvd)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -151,12 +162,23 @@ def _numerics(a):
         out["step_retries"] = a.step_retries
     if a.threads is not None:
         out["threads"] = a.threads
+        _note_threads(a.threads)
     if 0 < a.dt < P.TABLE1_DT_S and out.get("relaxation_reference_dt_s", _NU.relaxation_reference_dt_s) == 0:
         print(f"note: at --dt {a.dt:g} < {P.TABLE1_DT_S:g} s the Poisson relaxation per step makes "
               f"the pressure of a density error grow as 1/dt^2 (droplets can shed particles); "
               f"--relaxation-reference-dt {P.TABLE1_DT_S:g} keeps Table 1's (README 'Time step')",
               file=sys.stderr)
     return out
+
+
+def _note_threads(threads):
+    """A note (not an error: a run file may be made for another machine) when more threads
+    are asked for than this machine has cores."""
+    import os
+    cores = os.cpu_count() or 1
+    if threads > cores:
+        print(f"note: --threads {threads} on a machine of {cores} cores: the threads share them, "
+              f"and a run is slower than on {cores} (README 'Threads')", file=sys.stderr)
 
 
 def _progress_flag(a):
@@ -187,7 +209,7 @@ def cmd_constants(a):
 
 
 def _k_label(a):
-    return "size" if a.k_model == "size" else f"{a.k:g}"
+    return "size" if a.k_model == "size" else _exact(a.k, "g")
 
 
 def _check_k(a):
@@ -210,8 +232,27 @@ def _check_outputs(a, out):
 
 
 # options that do not change a run's numbers, or are in the default name already
+# (the angle is in the droplet's stem, not in the flow's: a flow names it as any other option)
 _NOT_IN_NAME = {"out", "vtk", "vtk_dt", "progress", "no_progress", "threads", "command", "func",
-                "command_line", "changed", "l0", "k", "angle", "inflow", "k_model"}
+                "command_line", "changed", "l0", "k", "inflow", "k_model"}
+
+
+def _exact(value, fmt):
+    """value in fmt when that reads back as the same float, else its shortest exact form:
+    l0 = 0.5 and 0.5004 had both been named 0.500, k = 19 and 19.000001 both 19."""
+    text = format(value, fmt)
+    return text if float(text) == value else repr(float(value))
+
+
+def _map_label(path):
+    """A k map in a name: its stem and the first 8 hex digits of its contents' sha256 (two
+    maps named k_map.nc in two directories had given one name)."""
+    import hashlib
+    try:
+        digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:8]
+    except OSError:
+        return Path(str(path)).stem
+    return f"{Path(str(path)).stem}-{digest}"
 
 
 def _changed_options(ap, a):
@@ -225,8 +266,8 @@ def _name_part(dest, value):
     if isinstance(value, bool):
         return f"_{dest}={'true' if value else 'false'}"
     if isinstance(value, float):
-        return f"_{dest}={value:g}"
-    return f"_{dest}={Path(str(value)).stem if dest == 'k_map' else value}"
+        return f"_{dest}={_exact(value, 'g')}"
+    return f"_{dest}={_map_label(value) if dest == 'k_map' else value}"
 
 
 def _default_name(a, stem, in_stem=()):
@@ -239,7 +280,8 @@ def _default_name(a, stem, in_stem=()):
 
 
 def _default_out(a):
-    return _default_name(a, f"droplet_l0_mm={a.l0:.3f}_k={_k_label(a)}_angle_deg={a.angle:g}")
+    return _default_name(a, f"droplet_l0_mm={_exact(a.l0, '.3f')}_k={_k_label(a)}"
+                            f"_angle_deg={_exact(a.angle, 'g')}", ("angle",))
 
 
 def cmd_droplet(a):
@@ -247,6 +289,9 @@ def cmd_droplet(a):
     from .provenance import write_netcdf
     numerics = _numerics(a)
     _check_k(a)
+    if "seed" in a.changed and a.perturb == 0.0:
+        print(f"note: --seed {a.seed} without --perturb: the start is the exact layout, the same "
+              f"for every seed (the seed draws the perturbation)", file=sys.stderr)
     # run_droplet validates every input before any work; the file is written only at the end
     out = a.out if a.out is not None else _default_out(a)
     _check_outputs(a, out)
@@ -289,6 +334,11 @@ def cmd_droplet(a):
         print(f"note: not yet terminal: vx changes by {100 * change:+.1f} % across the window "
               f"(drift x window / u){f'; {why}' if why else ''}: a longer --t-end tells",
               file=sys.stderr)
+    spread = float(ds.terminal_velocity.attrs.get("spread_over_window", math.nan))
+    if spread > TERMINAL_SPREAD_NOTE:
+        print(f"note: unsteady: vx spreads by {100 * spread:.0f} % of its mean across the window "
+              f"(standard deviation / u; the droplet changes shape as it slides): its mean depends "
+              f"on the window, read the time series (variable vx)", file=sys.stderr)
     return 0 if ds.attrs["status"] == "ok" else 3
 
 
@@ -297,12 +347,18 @@ def cmd_flow(a):
     from .provenance import write_netcdf
     numerics = _numerics(a)
     _check_k(a)
-    stem = f"flow_l0_mm={a.l0:.3f}_k={_k_label(a)}_inflow_mm2_s={a.inflow:g}_seed={a.seed}"
+    stem = (f"flow_l0_mm={_exact(a.l0, '.3f')}_k={_k_label(a)}_inflow_mm2_s={_exact(a.inflow, 'g')}"
+            f"_seed={a.seed}")
     out = a.out if a.out is not None else _default_name(a, stem, ("seed",))
     _check_outputs(a, out)
     if a.inlet_diameter_mm is not None and a.inlet != "droplet":
         raise ParameterError(f"--inlet-diameter-mm is the droplet inlet's: give --inlet droplet "
                              f"with it (the inlet is {a.inlet})")
+    if "ports" in a.changed and a.inlet not in PORTED_INLETS:
+        # the film and droplet inlets have one site group of their own: --ports was ignored,
+        # yet named the file
+        raise ParameterError(f"--ports is the {' and '.join(PORTED_INLETS)} inlets': the {a.inlet} "
+                             f"inlet creates at one place (drop --ports)")
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
@@ -475,6 +531,14 @@ def cmd_bench(a):
     if a.dt is not None and not a.scaling:
         raise ParameterError("--dt is the time step of --scaling only (the reference droplet "
                              "runs at Table 1's step)")
+    if not a.scaling:
+        ignored = [f"--{name.replace('_', '-')}" for name in ("steps", "repeats", "flow_warm")
+                   if name in a.changed]
+        if ignored:
+            raise ParameterError(f"{', '.join(ignored)}: --scaling's only (the plain bench runs "
+                                 f"the droplet for --t-end)")
+    if a.threads is not None:
+        _note_threads(a.threads)
     if a.scaling:
         a.dt = _NU.dt_s if a.dt is None else a.dt
         if a.threads is not None and a.threads < 2:
@@ -630,9 +694,9 @@ def build_parser():
                         "and at most 10000 (default %(default)g)")
     f.add_argument("--ports", type=int, default=P.FLOW_PORTS,
                    help="inflow ports in the inlet column, drawn at random, 1-64 (default "
-                   "%(default)d); the column inlet adds overflow ports above them, used only "
-                   "when every drawn port is blocked, until the column carries twice Q at the "
-                   "creation speed")
+                   "%(default)d; column and rest inlets only); the column inlet adds overflow "
+                   "ports above them, used only when every drawn port is blocked, until the "
+                   "column carries twice Q at the creation speed")
     f.add_argument("--clearance", type=float, default=P.FLOW_CLEARANCE_L0,
                    help="no creation closer than this to a particle, in l0, 0.5-3 (default "
                         "%(default)g)")
@@ -646,7 +710,7 @@ def build_parser():
                    help="diameter of the droplet inlet's droplets, mm, at least one particle "
                         f"(--inlet droplet only; default {INLET_DROPLET_DIAMETER_MM:g})")
     f.add_argument("--inlet-velocity", type=float, default=None,
-                   help="initial down-slope velocity of created particles, m/s (default: the "
+                   help="initial down-slope velocity of created particles, m/s, 0-5 (default: the "
                         "inlet's own: column and droplet 0.47, rest 0, film Q / (layers l0))")
     _add_outputs(f, "flow_l0_mm=..._seed=....nc")
     _add_numerics(f)
@@ -699,7 +763,9 @@ def build_parser():
                                     "stabilisers off): does each run, does the solver stop with "
                                     "a reason, is nothing lost. Writes netCDF and CSV.")
     st.add_argument("--out", default="results/tables/stability.nc",
-                    help="netCDF table to write, with a CSV copy beside it (default %(default)s)")
+                    help="netCDF table to write, with a CSV copy beside it (default %(default)s, "
+                         "relative to the current directory: from the project root, the "
+                         "archive's own table, which this run then replaces)")
     st.add_argument("--all", action="store_true", help="include the slower cases")
     st.add_argument("--jobs", type=int, default=1,
                     help="parallel jobs (joblib; default %(default)d)")
@@ -738,19 +804,49 @@ def build_parser():
     return ap
 
 
+# the commands that take --allow-unstable-dt (_add_numerics)
+_UNSTABLE_DT_COMMANDS = ("droplet", "flow")
+_SWITCH_TEXT = "pass check_dt=False / --allow-unstable-dt"
+
+
+def _for_the_command(message, command):
+    """A solver's error as the command's user reads it: the switch by its option's name, and
+    only where the command has it (bench and profile time stable runs only)."""
+    if command in _UNSTABLE_DT_COMMANDS:
+        return message.replace(_SWITCH_TEXT, "pass --allow-unstable-dt")
+    return (message.replace(", or " + _SWITCH_TEXT + " to run it anyway", " with --dt")
+                   .replace("; --allow-unstable-dt to run it anyway", ""))
+
+
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def _join_negative_numbers(argv):
+    """['--dt', '-1e-5'] as ['--dt=-1e-5']: argparse reads a negative number with an exponent
+    as an option ("expected one argument"), so its value would not reach the range check."""
+    out = []
+    for tok in argv:
+        if out and _NUMBER.match(tok) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv=None):
     ap = build_parser()
-    a = ap.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    a = ap.parse_args(_join_negative_numbers(argv))
     for name, value in vars(a).items():
         if isinstance(value, float) and value == 0.0:
             setattr(a, name, 0.0)          # -0 as 0: a file named angle_deg=-0, a -0.0000 m/s
     # the command as given, for the output file's provenance (attribute "command")
-    a.command_line = shlex.join(["mps", *(sys.argv[1:] if argv is None else argv)])
+    a.command_line = shlex.join(["mps", *argv])
     a.changed = _changed_options(ap, a)
     try:
         return a.func(a)
     except ParameterError as e:
-        print(f"mps {a.command}: error: {e}", file=sys.stderr)
+        print(f"mps {a.command}: error: {_for_the_command(str(e), a.command)}", file=sys.stderr)
         return 2
     except OutputError as e:
         print(f"mps {a.command}: error: {e}", file=sys.stderr)

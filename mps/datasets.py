@@ -71,8 +71,13 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     w_end = float(times[-1]) if len(times) else 0.0
     # how far from terminal: the change of vx across the window the drift implies, over u
     change = drift * (w_end - w_start) / u_term if np.isfinite(u_term) and u_term != 0 else float("nan")
+    # how steady: the samples' spread about the mean, over u (a drift of zero can hide a
+    # droplet that swings between two states, as on a wall near 90 deg)
+    spread = (float(np.std(vx[sel]) / abs(u_term))
+              if np.isfinite(u_term) and u_term != 0 and sel.sum() >= 2 else float("nan"))
     ds["terminal_velocity"] = ((), u_term, {
-        "window_start_s": w_start, "window_end_s": w_end, "change_over_window": float(change)})
+        "window_start_s": w_start, "window_end_s": w_end, "change_over_window": float(change),
+        "spread_over_window": spread})
     if window < terminal_window_s:
         ds["terminal_velocity"].attrs["window_note"] = (
             f"the terminal window {terminal_window_s:g} s was cut to half the run ({window:g} s)")

@@ -336,7 +336,7 @@ def validate(p: Params, z_max: float | None = None) -> None:
                 raise ParameterError(
                     f"dt = {num.dt_s:.4g} s is outside its valid range (0, {lim[name]:.4g}] s: "
                     f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
-                    "(pass check_dt=False / --allow-unstable-dt to run it anyway)"
+                    "(give a smaller dt, or pass check_dt=False / --allow-unstable-dt to run it anyway)"
                 )
 
 

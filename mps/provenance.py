@@ -57,12 +57,20 @@ def check_writable(path, kind="file"):
                              "socket): give a file name")
     if kind == "directory" and p.exists() and not p.is_dir():
         raise ParameterError(f"output directory {path} is an existing file")
-    for parent in p.absolute().parents:
+    # the nearest existing directory must take a file: probed by making one (os.access says
+    # yes to root everywhere, also on /sys and /proc, where the write then failed)
+    places = ([p] if kind == "directory" and p.is_dir() else []) + list(p.absolute().parents)
+    for parent in places:
         if parent.exists():
             if not parent.is_dir():
                 raise ParameterError(f"output {path}: {parent} is a file, not a directory")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise ParameterError(f"output {path}: {parent} is not writable")
+            try:
+                fd, probe = tempfile.mkstemp(prefix=".mps-write-probe.", dir=parent)
+            except OSError as e:
+                raise ParameterError(f"output {path}: {parent} is not writable "
+                                     f"({type(e).__name__}: {e.strerror or e})") from None
+            os.close(fd)
+            os.unlink(probe)
             return
 
 
@@ -86,8 +94,9 @@ def write_netcdf(ds, path):
     """Write an xarray Dataset atomically (temp file, then rename)."""
     from .errors import OutputError
     path = Path(path)
-    tmp = atomic_path(path)
+    tmp = None
     try:
+        tmp = atomic_path(path)
         ds.to_netcdf(tmp, engine="netcdf4")
         os.replace(tmp, path)
     except (OSError, RuntimeError) as e:
@@ -95,7 +104,7 @@ def write_netcdf(ds, path):
         raise OutputError(f"could not write {path} ({type(e).__name__}: {e}; a full disk or a "
                           "file system that is not writable?): nothing of it was left") from e
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             tmp.unlink()
     return path
 
@@ -103,14 +112,15 @@ def write_netcdf(ds, path):
 def write_text(text, path):
     from .errors import OutputError
     path = Path(path)
-    tmp = atomic_path(path)
+    tmp = None
     try:
+        tmp = atomic_path(path)
         tmp.write_text(text)
         os.replace(tmp, path)
     except OSError as e:
         raise OutputError(f"could not write {path} ({type(e).__name__}: {e}): nothing of it was "
                           "left") from e
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             tmp.unlink()
     return path
