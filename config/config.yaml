@@ -1,7 +1,7 @@
 # The paper's whole study (Kushiya, Koshizuka, Koyama & Nakajima; docs/design.md §3).
-# Run: snakemake   (the
-# workflow profile workflow/profiles/default gives 2 cores), or on a cluster:
-# snakemake --workflow-profile workflow/profiles/slurm
+# Run: snakemake --workflow-profile workflow/profiles/default   (2 cores; name the
+# profile: Snakemake looks for a default one only in profiles/ beside the Snakefile),
+# or on a cluster: snakemake --workflow-profile workflow/profiles/slurm
 # Schema (and every default): workflow/schemas/config.schema.yaml
 
 results_dir: results          # runs/, tables/, figures/, logs/, benchmarks/ go below it

@@ -360,11 +360,51 @@ def test_tools_refuse_counts_below_one():
 
 def test_a_snapshot_past_the_runs_end_is_said():
     from mps import study
-    cfg = {"t_end_s": 0.5, "angle_k": {"angles_deg": [50], "k": [15], "snapshot_time_s": 1.0}}
+    cfg = {"t_end_s": 0.5, "terminal_window_s": 0.25, "shapes": {"time_s": 0.5},
+           "angle_k": {"angles_deg": [50], "k": [15], "snapshot_time_s": 1.0}}
     assert study.run_notes(cfg) == ["angle_k.snapshot_time_s = 1 s is past t_end_s = 0.5 s: the angle x k "
                                     "shapes are taken at 0.5 s"]
     cfg["angle_k"]["snapshot_time_s"] = 0.5
     assert study.run_notes(cfg) == []
+
+
+def test_what_runs_otherwise_than_the_config_reads_is_said():
+    # each of these had run quietly otherwise than the config read (a user's overlay)
+    from mps import study
+    base = {"t_end_s": 0.5, "terminal_window_s": 0.25, "shapes": {"time_s": 0.5},
+            "angle_k": {"snapshot_time_s": 0.5}}
+    assert study.run_notes(base) == []
+    notes = study.run_notes({**base, "terminal_window_s": 5.0})
+    assert notes == ["terminal_window_s = 5 s is more than half of t_end_s = 0.5 s: the terminal "
+                     "velocity is the mean over the last 0.25 s"]
+    notes = study.run_notes({**base, "shapes": {"time_s": 1.0}})
+    assert notes == ["shapes.time_s = 1 s is past t_end_s = 0.5 s: the shape runs and the reference "
+                     "run go on to 1 s"]
+    three = {"l0_mm": [1.0, 2.127, 4.254]}
+    for n_f, words in ((0, ["Mode F holds 0 l0", "no line to fit"]),
+                       (1, ["Mode F holds 1 l0", "Mode C holds 2 l0: a line through two points"]),
+                       (2, ["Mode F holds 2 l0", "Mode C holds 1 l0"]),
+                       (3, ["Mode C holds 0 l0"])):
+        text = " | ".join(study.run_notes({**base, "optimal_k": {**three, "mode_f_count": n_f}}))
+        for w in words:
+            assert w in text, (n_f, text)
+    notes = study.run_notes({**base, "optimal_k": {"l0_mm": [0.6, 0.8, 0.9, 1.0, 2.0, 3.0],
+                                                   "mode_f_count": 3},
+                             "speed_error": {"finest_l0_mm": 0.7}})
+    assert notes == ["speed_error.finest_l0_mm = 0.7 mm is not the finest spacing (optimal_k.l0_mm holds "
+                     "0.6): the speed-against-error table measures those against a coarser run"]
+
+
+def test_a_nan_anywhere_in_a_config_is_refused_by_where_it_is():
+    # NaN fails no comparison, so the schema's ranges had let angle_k.k: [.nan, 10] through, and
+    # the workflow stopped later at a missing file named k=nan
+    from mps.study.defaults import non_finite_problems
+    cfg = {"angle_k": {"k": [float("nan"), 10.0], "angles_deg": [50.0, float("inf")]},
+           "flow": {"cases": [{"l0_mm": 1.0, "inflow_mm2_s": float("-inf")}]}, "t_end_s": 2.0}
+    assert non_finite_problems(cfg) == ["angle_k.k.0: nan is not a finite number",
+                                        "angle_k.angles_deg.1: inf is not a finite number",
+                                        "flow.cases.0.inflow_mm2_s: -inf is not a finite number"]
+    assert non_finite_problems({"t_end_s": 2.0, "k": None, "name": "x"}) == []
 
 
 def test_sessile_drop_too_short_to_settle_says_so():

@@ -238,6 +238,19 @@ def test_every_schema_problem_is_named_in_one_line(tmp_path):
     assert study.defaults.schema_problems(load_config(QUICK)) == []
 
 
+def test_a_nan_k_and_a_seed_count_past_its_bound_are_refused_at_the_start(tmp_path):
+    bad = load_config(QUICK)
+    bad["angle_k"]["k"] = [float("nan"), 10.0]
+    bad["flow"]["seeds"] = 100000          # a dry run had grown to 8.7 GB before it was stopped
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    rc, out = snakemake(tmp_path, "-n", "--configfile", str(path))
+    assert rc != 0
+    assert "angle_k.k.0: nan is not a finite number" in out, out[-3000:]
+    assert "flow.seeds: 100000 is greater than the maximum of 1000" in out, out[-3000:]
+    assert "MissingInputException" not in out and "Traceback" not in out
+
+
 def test_fig7_inflow_without_a_case_is_refused(tmp_path):
     # Fig. 7 is drawn at one inflow: flow cases all at other inflows would leave it empty at
     # the end of the study, so the config is refused before any job, naming the inflows

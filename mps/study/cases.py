@@ -441,12 +441,41 @@ def run_notes(config):
     lines): an angle_k.snapshot_time_s past t_end_s is taken at t_end_s (the schema's 1 s
     default under a shorter overlay t_end_s, which is why it is not refused); the shapes
     table's attribute snapshot_time_s holds the time taken."""
+    notes = []
     snap = _get(config, "angle_k", "snapshot_time_s")
     t_end = float(_get(config, "t_end_s"))
     if snap is not None and float(snap) > t_end:
-        return [f"angle_k.snapshot_time_s = {float(snap):g} s is past t_end_s = {t_end:g} s: the angle x k "
-                f"shapes are taken at {t_end:g} s"]
-    return []
+        notes.append(f"angle_k.snapshot_time_s = {float(snap):g} s is past t_end_s = {t_end:g} s: the "
+                     f"angle x k shapes are taken at {t_end:g} s")
+    window = float(_get(config, "terminal_window_s"))
+    if window > 0.5 * t_end:
+        # datasets.droplet_dataset: the window is at most half the run
+        notes.append(f"terminal_window_s = {window:g} s is more than half of t_end_s = {t_end:g} s: "
+                     f"the terminal velocity is the mean over the last {0.5 * t_end:g} s")
+    t_shape = float(_get(config, "shapes", "time_s"))
+    if t_shape > t_end:
+        # shape_case, reference_case: the shape is taken at time_s, so those runs go on to it
+        notes.append(f"shapes.time_s = {t_shape:g} s is past t_end_s = {t_end:g} s: the shape runs "
+                     f"and the reference run go on to {t_shape:g} s")
+    # a notebook's config may leave optimal_k out (it has no default l0): no fit to speak of
+    l0s = list((config.get("optimal_k") or {}).get("l0_mm") or [])
+    n_f_asked = int(_get(config, "optimal_k", "mode_f_count"))
+    n_f = min(n_f_asked, len(l0s))
+    for mode, n in (("F", n_f), ("C", len(l0s) - n_f)) if l0s else ():
+        if n < 2:
+            notes.append(f"optimal_k: Mode {mode} holds {n} l0 (mode_f_count = {n_f_asked} "
+                         f"of {len(l0s)}): no line to fit, its fit is NaN")
+        elif n == 2:
+            notes.append(f"optimal_k: Mode {mode} holds 2 l0: a line through two points, its R^2 (1) "
+                         f"says nothing of the fit")
+    finest = float(_get(config, "speed_error", "finest_l0_mm"))
+    coarser_than = [float(v) for v in l0s if float(v) < finest]
+    if coarser_than:
+        # speed_error.speed_error_table: every error is against the run at finest_l0_mm
+        notes.append(f"speed_error.finest_l0_mm = {finest:g} mm is not the finest spacing (optimal_k.l0_mm "
+                     f"holds {', '.join(f'{v:g}' for v in coarser_than)}): the speed-against-error "
+                     f"table measures those against a coarser run")
+    return notes
 
 
 def flow_problems(config, section, cases, t_end_s, line_mm, angle_deg, inlet=P.DEFAULT_INLET):

@@ -46,4 +46,19 @@ def schema_problems(config):
     for e in sorted(validator.iter_errors(config), key=lambda e: [str(p) for p in e.absolute_path]):
         where = ".".join(str(p) for p in e.absolute_path) or "(top level)"
         out.append(f"{where}: {e.message}")
-    return out
+    return out + non_finite_problems(config)
+
+
+def non_finite_problems(node, where=""):
+    """Every NaN or infinity in a config, by where it is: the schema's minimum and maximum
+    do not catch a NaN (it fails no comparison), so `angle_k.k: [.nan, 10]` had passed and
+    then stopped the workflow at a missing file named k=nan."""
+    import math
+    if isinstance(node, dict):
+        return [p for key, v in node.items()
+                for p in non_finite_problems(v, f"{where}.{key}" if where else str(key))]
+    if isinstance(node, (list, tuple)):
+        return [p for i, v in enumerate(node) for p in non_finite_problems(v, f"{where}.{i}")]
+    if isinstance(node, float) and not math.isfinite(node):
+        return [f"{where or '(top level)'}: {node!r} is not a finite number"]
+    return []

@@ -63,7 +63,7 @@ properties:
       nonmonotonic_tol: {type: number, minimum: 0, default: 0.02}
       contact_mode_c: {type: number, minimum: 0, maximum: 1, default: 0.5}
       perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
-      perturb_seeds: {type: integer, minimum: 1, default: 5}
+      perturb_seeds: {type: integer, minimum: 1, maximum: 1000, default: 5}
       k_min: {$ref: "#/$defs/positive", default: 0.01}
       k_max: {$ref: "#/$defs/positive", default: 100000.0}
     required: [l0_mm]
@@ -79,8 +79,8 @@ properties:
     type: object
     default: {}
     properties:
-      seeds: {type: integer, minimum: 1, default: 10}
-      hard_seeds: {type: integer, minimum: 0, default: 10}
+      seeds: {type: integer, minimum: 1, maximum: 1000, default: 10}
+      hard_seeds: {type: integer, minimum: 0, maximum: 1000, default: 10}
       first_seed: {type: integer, minimum: 0, default: 0}
       t_end_s: {$ref: "#/$defs/positive", default: 2.0}
       line_mm: {$ref: "#/$defs/positive", default: 500.0}
@@ -99,7 +99,7 @@ properties:
       l0_mm: {$ref: "#/$defs/l0", default: 0.2}
       k: {type: ["number", "null"], exclusiveMinimum: 0, default: null}
       inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
-      seeds: {type: integer, minimum: 1, default: 1}
+      seeds: {type: integer, minimum: 1, maximum: 1000, default: 1}
       inlet: {enum: [column, rest, film, droplet], default: column}
       t_end_s: {$ref: "#/$defs/positive", default: 2.0}
       line_mm: {$ref: "#/$defs/positive", default: 500.0}
@@ -109,10 +109,10 @@ properties:
         default: {}
         properties:
           inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
-          seeds: {type: integer, minimum: 1, default: 2}
+          seeds: {type: integer, minimum: 1, maximum: 1000, default: 2}
           reference_inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
                                    description: "the reference above its own inflows, as far as its cost allows"}
-          reference_seeds: {type: integer, minimum: 1, default: 3}
+          reference_seeds: {type: integer, minimum: 1, maximum: 1000, default: 3}
           cases:
             type: array
             default: []
@@ -130,7 +130,7 @@ properties:
         properties:
           families: {type: array, items: {enum: [column, rest, film, droplet]}, default: []}
           inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
-          seeds: {type: integer, minimum: 1, default: 1}
+          seeds: {type: integer, minimum: 1, maximum: 1000, default: 1}
           cases:
             type: array
             default: []
@@ -148,7 +148,7 @@ properties:
         description: "what the ejected particles are, traced step by step (snakemake flow_ejections)"
         properties:
           inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
-          seeds: {type: integer, minimum: 1, default: 3}
+          seeds: {type: integer, minimum: 1, maximum: 1000, default: 3}
           cases:
             type: array
             default: []
@@ -206,15 +206,15 @@ properties:
                               description: "sizes the map does not calibrate, checked at every l0"}
       curve_diameters_mm: {type: array, items: {$ref: "#/$defs/positive"}, default: [],
                            description: "sizes with u_ref(D) at the reference only: the u_ref curve the size model interpolates along"}
-      reference_seeds: {type: integer, minimum: 1, default: 3,
+      reference_seeds: {type: integer, minimum: 1, maximum: 1000, default: 3,
                         description: "starts per size at the reference: seed 0 exact, others perturbed"}
-      held_out_reference_seeds: {type: [integer, "null"], minimum: 1, default: null,
+      held_out_reference_seeds: {type: [integer, "null"], minimum: 1, maximum: 1000, default: null,
                                  description: "starts per held-out size at the reference (null: reference_seeds); their scatter is the held-out check's tolerance"}
-      check_seeds: {type: integer, minimum: 1, default: 1,
+      check_seeds: {type: integer, minimum: 1, maximum: 1000, default: 1,
                     description: "starts per held-out droplet (and k model, l0): seed 0 exact, others perturbed"}
       perturb_l0: {type: number, minimum: 0, maximum: 0.3, default: 0.02}
       flow_inflow_mm2_s: {type: array, items: {$ref: "#/$defs/positive"}, default: []}
-      flow_seeds: {type: integer, minimum: 1, default: 1}
+      flow_seeds: {type: integer, minimum: 1, maximum: 1000, default: 1}
       flow_cases:
         type: array
         default: []

@@ -1,4 +1,6 @@
-# Picked up automatically by `snakemake` (Snakemake >= 8 workflow profile).
+# Give it by name: `snakemake --workflow-profile workflow/profiles/default` (or --profile).
+# Snakemake picks a default workflow profile up by itself only from profiles/ beside the
+# Snakefile, and this one lives in workflow/profiles/.
 # This machine: 2 cores, shared; every job is single-threaded.
 cores: 2
 keep-going: true
