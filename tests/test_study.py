@@ -189,6 +189,21 @@ def test_csv_writer_splits_by_dims(tmp_path):
     assert meta["columns"]["droplet_k"]["units"] == "1"
 
 
+def test_csv_leaves_out_the_netcdfs_padding(tmp_path):
+    # a (case, seed) grid pads a case of fewer seeds with NaN: those rows are no runs, and a
+    # CSV reader had counted them (flow_stats_seed.csv with hard_seeds < seeds); a case's own
+    # value, repeated on every row, does not make a padded row a row, and a real row with one
+    # NaN stays
+    ds = xr.Dataset({"mean": (("case", "seed"), [[1.0, np.nan, 3.0], [4.0, np.nan, np.nan]]),
+                     "status": (("case", "seed"), [["ok", "diverged", "ok"], ["ok", "", ""]]),
+                     "k": ("case", [15.0, 19.0])},
+                    coords={"case": [1, 2], "seed": [0, 1, 2]})
+    study.write_csvs(ds, tmp_path / "t.nc")
+    df = pd.read_csv(tmp_path / "t.csv")
+    assert list(zip(df.case, df.seed, strict=True)) == [(1, 0), (1, 1), (1, 2), (2, 0)]
+    assert df.status.tolist() == ["ok", "diverged", "ok", "ok"] and df.k.tolist() == [15, 15, 15, 19]
+
+
 def test_vtu_series_opens_with_meshio(tmp_path):
     meshio = pytest.importorskip("meshio")
     from mps.vtk import VTKSeries

@@ -58,7 +58,12 @@ def _frame(ds, names):
     if any(sub[n].ndim for n in names):
         df = sub.to_dataframe()
         df = df[[c for c in df.columns if c in names or c in sub.coords]]
-        return df.reset_index()
+        # a row that holds no value is the netCDF's padding (a case of fewer seeds than the
+        # others, on a (case, seed) grid): not a row of the table
+        full = max(sub[n].ndim for n in names)       # a case's own values repeat on every row
+        data = df[[c for c in df.columns if c in names and sub[c].ndim == full]]
+        empty = (data.isna() | data.astype(object).eq("")).all(axis=1)
+        return df[~empty.to_numpy()].reset_index()
     return pd.DataFrame([{n: sub[n].values.item() for n in names}])
 
 
