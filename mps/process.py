@@ -20,3 +20,25 @@ def freeze_long_lived():
     (atexit runs before the exit's collections)."""
     gc.freeze()
     atexit.register(gc.freeze)
+
+
+# a job stopped by Ctrl-C exits as the `mps` command does (mps.cli.main): 128 + SIGINT
+INTERRUPTED_EXIT = 130
+
+
+def quiet_interrupt(name):
+    """A Ctrl-C that reaches the top of a job's script ends it with one line and exit code
+    130, not a traceback: a terminal's Ctrl-C goes to every job of a Snakemake run, and each
+    had printed its KeyboardInterrupt's frames. Outputs are whole or absent either way
+    (provenance.write_netcdf writes a temporary file and renames it)."""
+    import os
+    import sys
+    previous = sys.excepthook
+
+    def hook(kind, value, tb):
+        if not issubclass(kind, KeyboardInterrupt):
+            return previous(kind, value, tb)
+        sys.stderr.write(f"{name}: interrupted; no output written for the unfinished job\n")
+        sys.stderr.flush()
+        os._exit(INTERRUPTED_EXIT)   # past the interpreter's own exit, which would print again
+    sys.excepthook = hook

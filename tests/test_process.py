@@ -50,3 +50,29 @@ def test_console_entry_quiet_when_the_reader_leaves():
         os.close(write_end)
     assert "Traceback" not in out.stderr, out.stderr
     assert out.returncode == 1
+
+
+def _job(body):
+    return subprocess.run([sys.executable, "-c", "from mps.process import quiet_interrupt\n"
+                           "quiet_interrupt('job.py')\n" + body], capture_output=True, text=True)
+
+
+def test_a_job_stopped_by_ctrl_c_says_one_line_and_exits_130():
+    out = _job("raise KeyboardInterrupt")
+    assert out.returncode == 130
+    assert out.stderr == "job.py: interrupted; no output written for the unfinished job\n"
+
+
+def test_a_jobs_other_errors_keep_their_traceback():
+    out = _job("raise ValueError('a real error')")
+    assert out.returncode == 1
+    assert "Traceback" in out.stderr and "ValueError: a real error" in out.stderr
+
+
+def test_every_workflow_script_is_quiet_when_interrupted():
+    from pathlib import Path
+    scripts = sorted((Path(__file__).resolve().parents[1] / "workflow" / "scripts").glob("*.py"))
+    assert scripts
+    for path in scripts:
+        text = path.read_text()
+        assert f'quiet_interrupt("{path.name}")' in text, path.name

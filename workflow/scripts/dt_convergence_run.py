@@ -2,11 +2,12 @@
 import logging
 
 from mps import study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 from mps.provenance import write_netcdf
 from mps.study import dt_convergence as D
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("dt_convergence_run.py")  # Ctrl-C: one line and exit 130, no traceback
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -4,9 +4,10 @@ import traceback
 from pathlib import Path
 
 from mps import figures
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("figure.py")  # Ctrl-C: one line and exit 130, no traceback
 
 sm = snakemake  # noqa: F821
 name = sm.wildcards.name

@@ -4,9 +4,10 @@ import json
 import xarray as xr
 
 from mps.animation import render_gif
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("flow_animation.py")  # Ctrl-C: one line and exit 130, no traceback
 
 sm = snakemake  # noqa: F821
 with open(sm.log[0], "w") as log, xr.open_dataset(sm.input.frames) as ds:

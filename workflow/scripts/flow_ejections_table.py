@@ -3,11 +3,12 @@ import logging
 
 from mps import ejections as EJ
 from mps import study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 from mps.study.archive import write_table
 from mps.variables import keep_config
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("flow_ejections_table.py")  # Ctrl-C: one line and exit 130, no traceback
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -14,9 +14,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mps.figures import open_table, save_png_pdf  # noqa: E402
-from mps.process import freeze_long_lived  # noqa: E402
+from mps.process import freeze_long_lived, quiet_interrupt  # noqa: E402
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("flow_reference_figures.py")  # Ctrl-C: one line and exit 130, no traceback
 
 COLOURS = {0.2: "black", 0.5: "tab:blue", 1.0: "tab:orange", 4.254: "tab:red"}
 

@@ -3,10 +3,11 @@ import logging
 
 from mps import flow_reference as FR
 from mps import study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 from mps.provenance import write_netcdf
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("flow_study_run.py")  # Ctrl-C: one line and exit 130, no traceback
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -14,9 +14,10 @@ import numpy as np  # noqa: E402
 
 from mps.figures import open_table, save_png_pdf  # noqa: E402
 from mps.k_map import u_ref_interpolant  # noqa: E402
-from mps.process import freeze_long_lived  # noqa: E402
+from mps.process import freeze_long_lived, quiet_interrupt  # noqa: E402
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("size_k_figures.py")  # Ctrl-C: one line and exit 130, no traceback
 
 sm = snakemake  # noqa: F821
 

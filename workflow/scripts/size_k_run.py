@@ -3,11 +3,12 @@ a reference start of a droplet size, a k search for (l0, D), a held-out check, a
 import logging
 
 from mps import api, study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 from mps.provenance import write_netcdf
 from mps.study import size_k as SK
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("size_k_run.py")  # Ctrl-C: one line and exit 130, no traceback
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821

@@ -6,12 +6,13 @@ import xarray as xr
 
 from mps import flow_reference as FR
 from mps import study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 from mps.study import size_k as SK
 from mps.study.archive import write_table
 from mps.variables import keep_config
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("size_k_tables.py")  # Ctrl-C: one line and exit 130, no traceback
 
 sm = snakemake  # noqa: F821
 config = sm.config

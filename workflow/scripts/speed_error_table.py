@@ -3,9 +3,10 @@ import logging
 from pathlib import Path
 
 from mps import study
-from mps.process import freeze_long_lived
+from mps.process import freeze_long_lived, quiet_interrupt
 
 freeze_long_lived()  # a job process: the collector leaves what lives to the exit alone
+quiet_interrupt("speed_error_table.py")  # Ctrl-C: one line and exit 130, no traceback
 
 log = logging.getLogger("mps.workflow")
 sm = snakemake  # noqa: F821
