@@ -469,6 +469,17 @@ def test_settings_key_is_canonical():
         1.0, 15.0 + 1e-12, 83.3, numerics={"collision_distance": 0.5, "relaxation": 0.2}))
 
 
+def test_settings_digest_is_a_short_trigger_of_the_same_settings():
+    # the tables' and figures' param: one line in a job's reason, not the config twice
+    cfg = load_config(QUICK)
+    d = study.settings_digest(cfg)
+    assert d.startswith("sha256:") and len(d) == len("sha256:") + 16
+    same = yaml.safe_load(yaml.safe_dump(cfg))
+    assert study.settings_digest(same) == d
+    same["flow"]["seeds"] += 1
+    assert study.settings_digest(same) != d
+
+
 def _changed_config_jobs(res, config, change):
     """Job counts of a dry run of the finished quick study with `change` applied to its config."""
     changed = yaml.safe_load(yaml.safe_dump(config))

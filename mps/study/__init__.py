@@ -49,7 +49,7 @@ _MODULES = {
         "fmt_fixed", "fmt_short", "inflow_str", "k_str", "l0_str", "param_angle", "param_inflow",
         "param_k", "param_l0", "param_perturb", "param_seed", "reference_case", "round_k",
         "run_file", "run_kwargs", "run_stem", "search_case", "search_cases", "search_settings",
-        "settings_key", "shape_case", "study_cases",
+        "settings_digest", "settings_key", "shape_case", "study_cases",
     ),
     "dims": (
         "dims_compare_table",

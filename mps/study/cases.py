@@ -250,6 +250,13 @@ def settings_key(*parts, drop=()):
     return json.dumps(plain, sort_keys=True, separators=(",", ":"))
 
 
+def settings_digest(*parts, drop=()):
+    """settings_key's sha256 (the first 16 hex digits): the same trigger in a line, for a job
+    that reads the whole config (a table, a figure), whose reason Snakemake prints."""
+    import hashlib
+    return "sha256:" + hashlib.sha256(settings_key(*parts, drop=drop).encode()).hexdigest()[:16]
+
+
 # --------------------------------------------------------------------------- config -> cases
 
 def _get(config, *keys):

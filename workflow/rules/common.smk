@@ -283,8 +283,10 @@ def flow_inputs(wildcards):
 # (on by default) re-runs exactly the runs whose settings changed.
 DROPLET_SETTINGS = study.settings_key(study.run_kwargs(config))
 # tables and figures (seconds each) read config values of every section and keep the whole
-# config in their attributes: any change of the config re-makes them
-CONFIG_SETTINGS = study.settings_key({key: v for key, v in config.items() if key != "results_dir"})
+# config in their attributes: any change of the config re-makes them. The param is the
+# settings' sha256, not the settings: Snakemake prints a changed param in every job's reason,
+# and the whole config twice a job had made a 38 KB log of one changed value.
+CONFIG_SETTINGS = study.settings_digest({key: v for key, v in config.items() if key != "results_dir"})
 FLOW_SETTINGS = study.settings_key(study.flow_numerics(config))
 
 
