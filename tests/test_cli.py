@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from threaded_child import child_env
 
 from mps.cli import main
 
@@ -199,10 +200,9 @@ def test_bench_scaling_json_gives_every_mode_and_the_pairs():
     # a child with two numba threads (the test session keeps one): the droplet of a few
     # particles at l0 = 2.127 mm, 2 steps a run, 2 alternated repeats
     import json
-    import os
     import subprocess
     import sys
-    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    env = child_env(2)
     out = subprocess.run([sys.executable, "-c", "import sys; from mps.cli import main; "
                           "sys.exit(main(sys.argv[1:]))", "bench", "--scaling", "--l0", "2.127",
                           "--k", "60", "--steps", "2", "--repeats", "2", "--json"],

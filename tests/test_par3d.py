@@ -1,12 +1,11 @@
 """The threaded step in 3D (timestep.step_par with Config.dim = 3): the serial step's numbers
 to the bit, on 1 or 2 threads, the thread count in the run file; 2D as before."""
 
-import os
 import subprocess
 import sys
 
 import numpy as np
-from threaded_child import CHILD_PRELUDE
+from threaded_child import CHILD_PRELUDE, child_env
 
 from mps.timestep import make_par_work
 
@@ -50,7 +49,7 @@ print("PAR3D-OK")
 
 
 def test_threaded_3d_step_equals_serial(tmp_path):
-    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    env = child_env(2)
     out = subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]

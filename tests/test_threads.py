@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
-from threaded_child import CHILD_PRELUDE
+from threaded_child import CHILD_PRELUDE, child_env
 
 from mps import pressure, pressure_par
 from mps.api import make_params
@@ -76,7 +76,7 @@ print("THREADS-OK")
 
 
 def test_threaded_step_equals_serial_on_droplets_and_flow():
-    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    env = child_env(2)
     out = subprocess.run([sys.executable, "-c", _CHILD], env=env, capture_output=True, text=True,
                          timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -215,7 +215,7 @@ def test_pieces_cut_balanced_and_the_same_in_any_chunks():
 
 def test_threaded_cg_tool_runs():
     """python -m mps.tools.threaded_cg (README "Threads"): runs, and refuses one thread."""
-    env = dict(os.environ, NUMBA_NUM_THREADS="2")
+    env = child_env(2)
     out = subprocess.run([sys.executable, "-m", "mps.tools.threaded_cg", "--l0", "0.5", "--dim", "2",
                           "--repeats", "1"], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]

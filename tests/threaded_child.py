@@ -26,3 +26,14 @@ def threaded(fn, one_thread=False):
     finally:
         S.set_threads = orig
 """
+
+
+def child_env(threads=2):
+    """The environment of a child that runs the threaded step on `threads` numba threads.
+    GOMP_SPINCOUNT=0: a thread that waits at a barrier sleeps at once instead of spinning
+    (mps.timestep sets 30000 for speed). These children test numbers, not speed, and beside
+    the suite's other worker a spinning thread holds the core its partner needs: the child
+    of test_threads.py took 92.6 s with one core busy, 16.0 s with 0 (2026-12-25, one run
+    each); the numbers are the same either way (the tests compare them to the bit)."""
+    import os
+    return dict(os.environ, NUMBA_NUM_THREADS=str(threads), GOMP_SPINCOUNT="0")
