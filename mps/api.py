@@ -355,7 +355,7 @@ def _run_with_outputs(sim, label, t_end_s, sample_dt_s, progress, vtk_dir, vtk_d
 def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s=_NU.dt_s,
                 theta_deg=_PH.theta_deg, sample_dt_s=P.SAMPLE_DT_S, terminal_window_s=P.TERMINAL_WINDOW_S,
                 progress=False, vtk_dir=None,
-                vtk_dt_s=0.01, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
+                vtk_dt_s=P.VTK_DT_DROPLET_S, positions=None, snapshot_times_s=(), perturb_l0=0.0, seed=0,
                 diameter_mm=P.DROPLET_DIAMETER_MM, k_model="constant", k_map=None, dim=2,
                 k_map_extrapolate=False, **numerics):
     """Simulate one droplet on the slope; returns an xarray Dataset.
@@ -477,7 +477,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
 def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S,
              line_mm=P.FLOW_LINE_MM, dt_s=_NU.dt_s, theta_deg=_PH.theta_deg, sample_dt_s=P.FLOW_SAMPLE_DT_S,
              n_ports=P.FLOW_PORTS, clearance_l0=P.FLOW_CLEARANCE_L0, inlet_velocity_m_s=None,
-             progress=False, vtk_dir=None, vtk_dt_s=0.02, inlet=P.DEFAULT_INLET,
+             progress=False, vtk_dir=None, vtk_dt_s=P.VTK_DT_FLOW_S, inlet=P.DEFAULT_INLET,
              inlet_droplet_diameter_mm=None, k_model="constant", k_map=None,
              k_map_extrapolate=False,
              frame_dt_s=None, frame_x_range_mm=None, **numerics):

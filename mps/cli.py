@@ -123,12 +123,15 @@ def _add_run(p):
     p.add_argument("--t-end", type=float, default=P.T_END_S, help="simulated time in s (default %(default)g)")
 
 
-def _add_outputs(p, default_name):
+def _add_outputs(p, default_name, vtk_dt_s):
     p.add_argument("--out", default=None,
                    help=f"netCDF output (default {default_name}); its directory is made if "
                         f"missing, and checked writable before the run")
     p.add_argument("--vtk", default=None, metavar="DIR",
                    help="also write a ParaView series to DIR (binary .vtu frames, series.pvd)")
+    p.add_argument("--vtk-dt", type=float, default=None, metavar="S",
+                   help=f"interval of the --vtk frames in s, at least one step (default "
+                        f"{vtk_dt_s:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -179,6 +182,16 @@ def _note_threads(threads):
     if threads > cores:
         print(f"note: --threads {threads} on a machine of {cores} cores: the threads share them, "
               f"and a run is slower than on {cores} (README 'Threads')", file=sys.stderr)
+
+
+def _vtk_dt(a):
+    """--vtk-dt as run_droplet's / run_flow's vtk_dt_s; refused without --vtk (it would be
+    ignored)."""
+    if a.vtk_dt is None:
+        return {}
+    if a.vtk is None:
+        raise ParameterError("--vtk-dt is the interval of the --vtk frames: give --vtk DIR with it")
+    return {"vtk_dt_s": a.vtk_dt}
 
 
 def _progress_flag(a):
@@ -297,7 +310,7 @@ def cmd_droplet(a):
     _check_outputs(a, out)
     ds = run_droplet(a.l0, a.k, a.angle, t_end_s=a.t_end, dt_s=a.dt, theta_deg=a.theta,
                      sample_dt_s=_sample_dt(a), terminal_window_s=a.window,
-                     progress=_progress_flag(a), vtk_dir=a.vtk, perturb_l0=a.perturb,
+                     progress=_progress_flag(a), vtk_dir=a.vtk, **_vtk_dt(a), perturb_l0=a.perturb,
                      seed=a.seed, diameter_mm=a.diameter_mm, k_model=a.k_model, k_map=a.k_map,
                      k_map_extrapolate=a.k_map_extrapolate,
                      dim=a.dim, **numerics)
@@ -363,7 +376,7 @@ def cmd_flow(a):
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
                   inlet=a.inlet, inlet_droplet_diameter_mm=a.inlet_diameter_mm,
-                  progress=_progress_flag(a), vtk_dir=a.vtk, k_model=a.k_model, k_map=a.k_map,
+                  progress=_progress_flag(a), vtk_dir=a.vtk, **_vtk_dt(a), k_model=a.k_model, k_map=a.k_map,
                      k_map_extrapolate=a.k_map_extrapolate,
                   **numerics)
     ds.attrs["command"] = a.command_line
@@ -637,7 +650,11 @@ def build_parser():
     ap = argparse.ArgumentParser(
         prog="mps",
         description="MPS simulation of droplets and water flow on walls (Kushiya et al.). "
-                    "Units: l0 in mm, angles in degrees, times in s.")
+                    "Units: l0 in mm, angles in degrees, times in s.",
+        epilog="exit codes: 0 done; 1 an output could not be written (nothing of it left); "
+               "2 bad input (nothing written); 3 the run diverged (its file says why); 4 mps "
+               "stability: a case not as expected; 130 interrupted (nothing written). "
+               "`mps COMMAND --help` for each command.")
     ap.add_argument("--version", action="version", version=f"mps {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -671,7 +688,7 @@ def build_parser():
     d.add_argument("--window", type=float, default=P.TERMINAL_WINDOW_S,
                    help="terminal-velocity window at the end of the run, s, > 0 (default "
                         "%(default)g; at most half of T_END is used)")
-    _add_outputs(d, "droplet_l0_mm=..._k=..._angle_deg=....nc")
+    _add_outputs(d, "droplet_l0_mm=..._k=..._angle_deg=....nc", P.VTK_DT_DROPLET_S)
     d.add_argument("--perturb", type=float, default=0.0, metavar="L0S",
                    help="displace every start position by up to this many l0 in x and y, "
                         "uniformly at random, 0-0.3 (default 0: the exact layout)")
@@ -712,7 +729,7 @@ def build_parser():
     f.add_argument("--inlet-velocity", type=float, default=None,
                    help="initial down-slope velocity of created particles, m/s, 0-5 (default: the "
                         "inlet's own: column and droplet 0.47, rest 0, film Q / (layers l0))")
-    _add_outputs(f, "flow_l0_mm=..._seed=....nc")
+    _add_outputs(f, "flow_l0_mm=..._seed=....nc", P.VTK_DT_FLOW_S)
     _add_numerics(f)
     f.set_defaults(func=cmd_flow)
 

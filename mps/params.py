@@ -352,6 +352,9 @@ ALPHA_REFERENCE_DEG = Physics.angle_deg
 # (mps/scenes/flow.py): 4 ports, no creation closer than 1 l0 to a particle
 FLOW_LINE_MM = 500.0
 FLOW_SAMPLE_DT_S = 0.01
+# the interval of a run's ParaView frames (--vtk): a droplet's 2 s in 200 frames, a flow's in 100
+VTK_DT_DROPLET_S = 0.01
+VTK_DT_FLOW_S = 0.02
 FLOW_PORTS = 4
 # The threaded step pays from this many particles (README "Threads"; mps/simulation.py);
 # in 3D from fewer: a 3D particle has about four times the pairs (re = 3.1 l0 in a sphere),

@@ -165,3 +165,22 @@ def test_a_droplet_swinging_between_shapes_is_noted(tmp_path, capsys):
         sel = ds.time > ds.terminal_velocity.attrs["window_start_s"] + 1e-12
         assert spread == pytest.approx(float(ds.vx[sel].std() / ds.terminal_velocity), rel=1e-9)
         assert spread > 0.10
+
+
+def test_vtk_frames_at_the_interval_asked_for(tmp_path, capsys):
+    out, vtk = tmp_path / "d.nc", tmp_path / "vtk"
+    assert main(["droplet", *LONE, "--t-end", "0.05", "--out", str(out), "--vtk", str(vtk),
+                 "--vtk-dt", "0.025"]) == 0
+    assert len(list(vtk.glob("frame_*.vtu"))) == 3            # t = 0, 0.025, 0.05
+    assert main(["droplet", *LONE, "--out", str(tmp_path / "e.nc"), "--vtk-dt", "0.02"]) == 2
+    assert "--vtk-dt is the interval of the --vtk frames" in capsys.readouterr().err
+    assert not (tmp_path / "e.nc").exists()
+
+
+def test_help_lists_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for code in ("0 done", "1 an output could not be written", "2 bad input", "3 the run diverged",
+                 "130 interrupted"):
+        assert code in text
