@@ -21,6 +21,7 @@ from .datasets import (  # noqa: F401  (FLOW_SAMPLE_FIELDS, terminal_velocity: p
     main_cluster_k,
     terminal_velocity,
 )
+from .provenance import check_writable
 from .scenes.droplet import droplet_positions, droplet_positions_3d, lattice_volume_note, lattice_volume_ratio
 from .simulation import Simulation
 from .variables import describe
@@ -76,7 +77,9 @@ def records_call(f):
     names = [n for n, q in sig.parameters.items() if q.kind is not q.VAR_KEYWORD]
     # the Params fields a function takes through **numerics (constants takes none)
     takes_fields = any(q.kind is q.VAR_KEYWORD for q in sig.parameters.values())
-    fields = P.parameter_names() if takes_fields else set()
+    # l0_m is the run's own (from l0_mm): given as well, it replaced l0_mm in Params while
+    # the scene and the k map kept l0_mm (a flow at 2 mm fed as at 1 mm)
+    fields = P.parameter_names() - RUN_OWN_FIELDS if takes_fields else set()
 
     @functools.wraps(f)
     def entry(*args, **kwargs):
@@ -97,7 +100,14 @@ def records_call(f):
 
 
 def _is_number(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    """An int or a float (not a bool) that a float holds: 10**400 had raised OverflowError."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
 
 
 def _is_path(v):
@@ -168,11 +178,20 @@ def _check_types(function, sig, given):
             check(name, sig.parameters[name].default, v)
 
 
+# Params fields that a run sets from its own arguments, refused as extra keywords
+RUN_OWN_FIELDS = frozenset({"l0_m"})
+
+
 def _check_keywords(function, kwargs, names, fields):
     import difflib
     for key in kwargs:
+        if key in RUN_OWN_FIELDS and key not in names:
+            raise P.ParameterError(f"{function}: {key} is the run's own spacing, set from l0_mm: "
+                                   f"give l0_mm (in mm) alone")
         if key not in names and key not in fields:
-            near = difflib.get_close_matches(key, names + sorted(fields), n=3, cutoff=0.5)
+            # each name once: k, angle_deg, ... are both arguments and Params fields
+            near = difflib.get_close_matches(key, list(dict.fromkeys(names + sorted(fields))),
+                                             n=3, cutoff=0.5)
             hint = f"; did you mean {' or '.join(near)}?" if near else ""
             raise P.ParameterError(f"{function}: unknown parameter '{key}'{hint}")
 
@@ -245,7 +264,7 @@ def constants(l0_mm=1.0, re=_NU.re, re_grad=_NU.re_grad, h_wall=_NU.h_wall, sigm
     P.check_range("l0", l0_mm, lo=1e-6, hi=100.0, unit=" mm")
     P.check_range("re", re, lo=1.0, hi=6.0, lo_open=True)
     P.check_range("re_grad", re_grad, lo=1.0, hi=re, lo_open=True)
-    P.check_range("h_wall", h_wall, lo=0.0, hi=re, lo_open=True)
+    P.check_range("h_wall", h_wall, lo=0.0, hi=re, lo_open=True, hi_open=True)
     P.check_range("theta", theta_deg, lo=0.0, hi=180.0, unit=" deg")
     P.check_range("angle", angle_deg, lo=0.0, hi=90.0, unit=" deg")
     P.check_range("sigma", sigma_n_m, lo=0.0, unit=" N/m")
@@ -420,6 +439,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                                    "at the same spot as another: give distinct positions")
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
+        check_writable(vtk_dir, "directory")   # a file or a device there: refused, not an OSError
     if perturb_l0 > 0.0:
         rng = np.random.default_rng(seed)
         pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
@@ -516,6 +536,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")   # as run_droplet
+        check_writable(vtk_dir, "directory")
     if frame_x_range_mm is not None:
         if frame_dt_s is None:
             raise P.ParameterError("frame_x_range_mm selects the frames' particles: give frame_dt_s with it")

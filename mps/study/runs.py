@@ -152,7 +152,8 @@ def run_droplet_cached(case: DropletCase, cache_dir=None, log=None):
 
 
 def run_flow_case(case: FlowCase, progress=False):
-    ds = api.run_flow(case.l0_mm, case.k, case.inflow_mm2_s, int(case.seed), angle_deg=case.angle_deg,
+    # the seed as it is: int() had run seed 1.7 as seed 1 (run_flow refuses a non-integer)
+    ds = api.run_flow(case.l0_mm, case.k, case.inflow_mm2_s, case.seed, angle_deg=case.angle_deg,
                       t_end_s=case.t_end_s, line_mm=case.line_mm, dt_s=case.dt_s, progress=progress,
                       **case.numerics)
     ds.attrs.update({"case": int(case.case), "hard_case": int(bool(case.hard)),

@@ -1,0 +1,61 @@
+"""The Python API as a notebook user meets it: a setting the run makes itself refused, ranges
+closed where the physics has no answer, refusals as ParameterError rather than an OSError, an
+OverflowError or a quietly rounded seed."""
+
+import pytest
+
+from mps import api, study
+from mps.errors import ParameterError
+
+
+def test_l0_m_beside_l0_mm_is_refused():
+    # l0_m had replaced l0_mm in Params while the scene and the k map kept l0_mm: a flow at
+    # 2 mm fed as at 1 mm (20 instead of about 80 mm^2/s delivered)
+    with pytest.raises(ParameterError, match="l0_m is the run's own spacing, set from l0_mm"):
+        api.run_flow(1.0, 15, 83.3, 0, t_end_s=0.02, l0_m=0.002)
+    with pytest.raises(ParameterError, match="give l0_mm"):
+        api.run_droplet(1.0, 15, t_end_s=0.02, l0_m=0.002)
+
+
+def test_a_mistyped_name_gets_each_close_name_once():
+    with pytest.raises(ParameterError) as e:
+        api.run_droplet(1.0, 15, t_end_s=0.02, angle=30)
+    hint = str(e.value).split("did you mean ", 1)[1].rstrip("?").split(" or ")
+    assert hint[0] == "angle_deg" and len(hint) == len(set(hint))
+
+
+def test_a_wall_height_at_the_cutoff_is_refused():
+    # h = re: the wall out of every neighbour's reach, Z = 0 (constants had divided by it)
+    with pytest.raises(ParameterError, match="h_wall"):
+        api.constants(h_wall=3.1)
+    with pytest.raises(ParameterError, match="h_wall"):
+        api.run_droplet(1.0, 15, t_end_s=0.02, h_wall=3.1)
+    assert api.constants(h_wall=1.0)["resting_distance_l0"] == 1.0
+
+
+def test_counts_and_huge_numbers_are_parameter_errors():
+    with pytest.raises(ParameterError, match="cg_max_iter"):
+        api.run_droplet(1.0, 15, t_end_s=0.02, cg_max_iter=1.5)
+    for kw in ({"t_end_s": 10 ** 400}, {"angle_deg": 10 ** 400}, {"diameter_mm": 10 ** 400}):
+        with pytest.raises(ParameterError, match="must be a number"):
+            api.run_droplet(1.0, 15, **kw)
+    with pytest.raises(ParameterError, match="must be a number"):
+        api.run_droplet(10 ** 400, 15)
+
+
+@pytest.mark.parametrize("where", ["/dev/null", "file"])
+def test_a_vtk_dir_that_is_a_file_is_a_parameter_error(tmp_path, where):
+    path = "/dev/null" if where == "/dev/null" else tmp_path / "a_file"
+    if where == "file":
+        path.write_text("x")
+    with pytest.raises(ParameterError, match="existing file|not a regular"):
+        api.run_droplet(4.254, 250, t_end_s=0.01, vtk_dir=path)
+    with pytest.raises(ParameterError, match="existing file|not a regular"):
+        api.run_flow(4.254, 250, 83.3, 0, t_end_s=0.02, line_mm=60, vtk_dir=path)
+
+
+def test_a_flow_case_with_a_fractional_seed_is_refused():
+    # int(case.seed) had run seed 1.7 as seed 1; run_droplet_case refused 1.5 already
+    case = study.FlowCase(4.254, 250.0, 83.3, seed=1.7, t_end_s=0.02, line_mm=60.0)
+    with pytest.raises(ParameterError, match="seed"):
+        study.run_flow_case(case)
