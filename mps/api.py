@@ -178,6 +178,14 @@ def _check_types(function, sig, given):
             check(name, sig.parameters[name].default, v)
 
 
+def _check_vtk_dt(vtk_dir, vtk_dt_s, default_s):
+    """vtk_dt_s other than its default without vtk_dir would be ignored: refused, as the
+    command line refuses --vtk-dt without --vtk."""
+    if vtk_dir is None and vtk_dt_s != default_s:
+        raise P.ParameterError(f"vtk_dt_s = {vtk_dt_s!r} s is the interval of the vtk_dir frames: "
+                               "give vtk_dir with it")
+
+
 # Params fields that a run sets from its own arguments, refused as extra keywords
 RUN_OWN_FIELDS = frozenset({"l0_m"})
 
@@ -437,6 +445,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
         if len(np.unique(pos0, axis=0)) < len(pos0):
             raise P.ParameterError(f"positions: {len(pos0) - len(np.unique(pos0, axis=0))} particle(s) "
                                    "at the same spot as another: give distinct positions")
+    _check_vtk_dt(vtk_dir, vtk_dt_s, P.VTK_DT_DROPLET_S)
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
         check_writable(vtk_dir, "directory")   # a file or a device there: refused, not an OSError
@@ -532,8 +541,13 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
         # the droplet inlet's size would be ignored by any other inlet: say so
         raise P.ParameterError(f"inlet_droplet_diameter_mm is the droplet inlet's: give inlet = "
                                f"'droplet' with it (the inlet is {inlet!r})")
+    if n_ports != P.FLOW_PORTS and inlet not in P.PORTED_INLETS:
+        # as the command line (--ports): the film and droplet inlets would ignore it
+        raise P.ParameterError(f"n_ports is the {' and '.join(P.PORTED_INLETS)} inlets': the "
+                               f"{inlet} inlet creates at one place (leave n_ports at {P.FLOW_PORTS})")
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
+    _check_vtk_dt(vtk_dir, vtk_dt_s, P.VTK_DT_FLOW_S)
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")   # as run_droplet
         check_writable(vtk_dir, "directory")

@@ -12,10 +12,7 @@ from pathlib import Path
 from . import params as P
 from ._version import __version__
 from .errors import OutputError
-from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
-
-# the inlets whose sites are a column of --ports ports (mps/scenes/flow.py)
-PORTED_INLETS = ("column", "rest")
+from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, PORTED_INLETS, ParameterError
 
 # The study's archive: the reference k is the optimal k it found at the reference l0.
 # a terminal velocity whose vx still changes by more than this across its window gets a note

@@ -19,6 +19,9 @@ MAX_STEP_RETRIES = 6               # a rejected step split into at most 2^6 sub-
 
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
 INLETS = ("column", "rest", "film", "droplet")
+# the inlets whose sites are a column of n_ports ports (mps/scenes/flow.py); the film and
+# droplet inlets create at one place
+PORTED_INLETS = ("column", "rest")
 DEFAULT_INLET = "column"
 DROPLET_DIAMETER_MM = 4.8         # the droplet study's size (paper 3, Table 2)
 INLET_DROPLET_DIAMETER_MM = DROPLET_DIAMETER_MM

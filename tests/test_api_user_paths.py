@@ -59,3 +59,16 @@ def test_a_flow_case_with_a_fractional_seed_is_refused():
     case = study.FlowCase(4.254, 250.0, 83.3, seed=1.7, t_end_s=0.02, line_mm=60.0)
     with pytest.raises(ParameterError, match="seed"):
         study.run_flow_case(case)
+
+
+@pytest.mark.parametrize("inlet", ["film", "droplet"])
+def test_ports_with_an_inlet_that_has_none_are_refused(inlet):
+    with pytest.raises(ParameterError, match=f"n_ports is the column and rest inlets': the {inlet}"):
+        api.run_flow(4.254, 250, 83.3, 0, t_end_s=0.02, line_mm=60, inlet=inlet, n_ports=8)
+
+
+def test_a_frame_interval_without_frames_is_refused():
+    with pytest.raises(ParameterError, match="vtk_dt_s = 0.05 s is the interval of the vtk_dir frames"):
+        api.run_droplet(4.254, 250, t_end_s=0.01, vtk_dt_s=0.05)
+    with pytest.raises(ParameterError, match="give vtk_dir with it"):
+        api.run_flow(4.254, 250, 83.3, 0, t_end_s=0.02, line_mm=60, vtk_dt_s=0.05)
