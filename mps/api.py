@@ -544,7 +544,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     if n_ports != P.FLOW_PORTS and inlet not in P.PORTED_INLETS:
         # as the command line (--ports): the film and droplet inlets would ignore it
         raise P.ParameterError(f"n_ports is the {' and '.join(P.PORTED_INLETS)} inlets': the "
-                               f"{inlet} inlet creates at one place (leave n_ports at {P.FLOW_PORTS})")
+                               f"{inlet} inlet creates at one place (--ports: leave it at "
+                               f"{P.FLOW_PORTS})")
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
     _check_vtk_dt(vtk_dir, vtk_dt_s, P.VTK_DT_FLOW_S)

@@ -12,7 +12,7 @@ from pathlib import Path
 from . import params as P
 from ._version import __version__
 from .errors import OutputError
-from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, PORTED_INLETS, ParameterError
+from .params import DEFAULT_INLET, INLET_DROPLET_DIAMETER_MM, INLETS, ParameterError
 
 # The study's archive: the reference k is the optimal k it found at the reference l0.
 # a terminal velocity whose vx still changes by more than this across its window gets a note
@@ -364,11 +364,6 @@ def cmd_flow(a):
     if a.inlet_diameter_mm is not None and a.inlet != "droplet":
         raise ParameterError(f"--inlet-diameter-mm is the droplet inlet's: give --inlet droplet "
                              f"with it (the inlet is {a.inlet})")
-    if "ports" in a.changed and a.inlet not in PORTED_INLETS:
-        # the film and droplet inlets have one site group of their own: --ports was ignored,
-        # yet named the file
-        raise ParameterError(f"--ports is the {' and '.join(PORTED_INLETS)} inlets': the {a.inlet} "
-                             f"inlet creates at one place (drop --ports)")
     ds = run_flow(a.l0, a.k, a.inflow, a.seed, angle_deg=a.angle, t_end_s=a.t_end,
                   line_mm=a.line_mm, dt_s=a.dt, theta_deg=a.theta, n_ports=a.ports,
                   clearance_l0=a.clearance, inlet_velocity_m_s=a.inlet_velocity,
@@ -820,16 +815,15 @@ def build_parser():
 
 # the commands that take --allow-unstable-dt (_add_numerics)
 _UNSTABLE_DT_COMMANDS = ("droplet", "flow")
-_SWITCH_TEXT = "pass check_dt=False / --allow-unstable-dt"
 
 
 def _for_the_command(message, command):
     """A solver's error as the command's user reads it: the switch by its option's name, and
     only where the command has it (bench and profile time stable runs only)."""
     if command in _UNSTABLE_DT_COMMANDS:
-        return message.replace(_SWITCH_TEXT, "pass --allow-unstable-dt")
-    return (message.replace(", or " + _SWITCH_TEXT + " to run it anyway", " with --dt")
-                   .replace("; --allow-unstable-dt to run it anyway", ""))
+        return message.replace(P.UNSTABLE_DT_SWITCH, "pass --allow-unstable-dt")
+    # bench and profile take no relaxation reference step: only the dt message reaches them
+    return message.replace(f", or {P.UNSTABLE_DT_SWITCH} to run it anyway", " with --dt")
 
 
 _NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")

@@ -15,6 +15,9 @@ import numpy as np
 from .errors import ParameterError  # noqa: F401  (its home is mps.errors; imported from here too)
 
 CAPILLARY_SAFETY = 0.5
+# how a dt past its stability limits is run anyway, in every such message: the command line
+# (mps.cli) and the workflow (mps.study.cases) put their own switch's name in its place
+UNSTABLE_DT_SWITCH = "pass check_dt=False / --allow-unstable-dt"
 MAX_STEP_RETRIES = 6               # a rejected step split into at most 2^6 sub-steps
 
 # Water-flow inlet families (mps.scenes.flow says what each creates and why).
@@ -333,14 +336,14 @@ def validate(p: Params, z_max: float | None = None) -> None:
                 f"relaxation_reference_dt = {num.relaxation_reference_dt_s:.4g} s is outside its "
                 f"valid range [0, {lim['capillary']:.4g}] s: past the capillary stability limit at "
                 f"l0 = {p.l0_m * 1e3:g} mm, so its stiffness is a step's this l0 cannot take "
-                "(give this l0's own stable step, or 0; --allow-unstable-dt to run it anyway)")
+                f"(give this l0's own stable step, or 0; or {UNSTABLE_DT_SWITCH} to run it anyway)")
         names = ["capillary", "viscous"] + ([] if num.implicit_friction else ["friction_explicit"])
         for name in names:
             if num.dt_s > lim[name]:
                 raise ParameterError(
                     f"dt = {num.dt_s:.4g} s is outside its valid range (0, {lim[name]:.4g}] s: "
                     f"past the {name} stability limit at l0 = {p.l0_m * 1e3:g} mm "
-                    "(give a smaller dt, or pass check_dt=False / --allow-unstable-dt to run it anyway)"
+                    f"(give a smaller dt, or {UNSTABLE_DT_SWITCH} to run it anyway)"
                 )
 
 

@@ -391,8 +391,7 @@ def _step_limits(l0_mm, dt_s, dim, numerics):
 
 def _for_the_workflow(message):
     """A run's error as the workflow's user reads it: the switch is a config key there."""
-    return message.replace("pass check_dt=False / --allow-unstable-dt",
-                           "numerics: {check_dt: false}")
+    return message.replace(P.UNSTABLE_DT_SWITCH, "numerics: {check_dt: false}")
 
 
 def run_problems(config):
