@@ -36,8 +36,16 @@ K_MODELS = ("constant", "size")
 
 
 def _plain(value):
-    """A numpy scalar as the Python number it holds (np.float32(15) -> 15.0, np.int64(333)
-    -> 333, np.False_ -> False); anything else as it is."""
+    """A numpy scalar or 0-d array as the Python number it holds (np.float32(15) -> 15.0,
+    np.int64(333) -> 333, np.array(0.5) -> 0.5, np.False_ -> False), a Fraction or a Decimal
+    as its float (a notebook's exact numbers; the range checks then see a float); anything
+    else as it is."""
+    from decimal import Decimal
+    from fractions import Fraction
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "biuf":
+        value = value[()]
+    if isinstance(value, (Fraction, Decimal)):
+        return float(value)
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, np.integer):
@@ -470,6 +478,10 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
                                        "the simple cubic lattice sites within the sphere of diameter_mm")
                                       if positions is None
                                       else "the caller's positions (diameter_mm not used)")})
+    if seed != 0 and perturb_l0 == 0.0:
+        # the seed draws only the perturbation: the file says so beside its seed attribute
+        ds.attrs["seed_note"] = (f"seed {seed} without perturb_l0: the start is the exact layout, "
+                                 "the same for every seed")
     if positions is None:
         # how far N = round(...) particles are from the size asked for (a 3.4 mm droplet
         # at l0 = 4.254 mm is one particle, of the 4.8 mm droplet's volume)
@@ -552,6 +564,8 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
     if vtk_dir is not None:
         P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")   # as run_droplet
         check_writable(vtk_dir, "directory")
+    if frame_dt_s is not None:
+        P.check_frame_interval(frame_dt_s, dt_s, t_end_s)
     if frame_x_range_mm is not None:
         if frame_dt_s is None:
             raise P.ParameterError("frame_x_range_mm selects the frames' particles: give frame_dt_s with it")
@@ -565,8 +579,6 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
                          inlet_droplet_diameter_mm=inlet_droplet_diameter_mm, k_table=k_table)
     frames = None
     if frame_dt_s is not None:
-        if not frame_dt_s >= dt_s:
-            raise P.ParameterError(f"frame_dt_s = {frame_dt_s!r} is outside its valid range: >= dt_s")
         from .frames import FrameRecorder
         frames = FrameRecorder(None if frame_x_range_mm is None
                                else [1e-3 * float(v) for v in frame_x_range_mm])

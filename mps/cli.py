@@ -322,8 +322,8 @@ def cmd_droplet(a):
         # the samples of (start, end]: datasets.terminal_velocity
         window_text = f"mean over t in ({w['window_start_s']:g}, {w['window_end_s']:g}] s"
     if ds.attrs["status"] == "ok" and not math.isfinite(float(ds.terminal_velocity)):
-        print(f"note: the terminal window ({w['window_start_s']:g}, {w['window_end_s']:g}] s holds fewer "
-              f"than 2 samples, so no terminal velocity: lengthen --t-end or shorten --sample-dt",
+        print(f"note: {w['no_value_note']}".replace("a longer t_end or a shorter sample_dt",
+                                                      "a longer --t-end or a shorter --sample-dt"),
               file=sys.stderr)
     for key in ("k_map_note", "lattice_volume_note"):
         if key in ds.attrs:

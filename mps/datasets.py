@@ -81,6 +81,11 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     if window < terminal_window_s:
         ds["terminal_velocity"].attrs["window_note"] = (
             f"the terminal window {terminal_window_s:g} s was cut to half the run ({window:g} s)")
+    if status == "ok" and not np.isfinite(u_term):
+        # said in the file, not only by `mps droplet`: an API user reads a NaN without a why
+        ds["terminal_velocity"].attrs["no_value_note"] = (
+            f"the terminal window ({w_start:g}, {w_end:g}] s holds fewer than 2 samples, so no "
+            "terminal velocity: a longer t_end or a shorter sample_dt gives one")
     ds["terminal_drift"] = ((), drift)
     ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan)
     ds["n_particles"] = ((), sim.n)

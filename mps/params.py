@@ -263,6 +263,13 @@ def check_run_times(t_end_s, dt_s, sample_dt_s):
                              f"one step, dt = {dt_s:g} s (samples are taken between steps)")
 
 
+def check_frame_interval(frame_dt_s, dt_s, t_end_s):
+    """The flow's picture frames (mps.frames), every frame_dt_s from t = 0: at least one step
+    (frames are taken between steps), at most the run (past t_end only the frame at t = 0
+    would be kept, a picture of the empty slope)."""
+    _check_range("frame_dt", frame_dt_s, lo=dt_s * (1 - 1e-9), hi=t_end_s * (1 + 1e-9), unit=" s")
+
+
 def _check_range(name, value, lo=None, hi=None, lo_open=False, hi_open=False, unit=""):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         # e.g. a config value that YAML read as a string ('0.7' from --config a={b: 0.7})

@@ -65,10 +65,16 @@ def par_min_particles(dim):
     return PAR_MIN_PARTICLES
 
 
+def _numba_threads():
+    """The threads numba started with (NUMBA_NUM_THREADS; by default the machine's cores)."""
+    import numba
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
 def set_threads(threads):
     """numba's thread count for the threaded step, capped at what numba started with."""
     import numba
-    k = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    k = max(1, min(int(threads), _numba_threads()))
     numba.set_num_threads(k)
     return k
 
@@ -220,7 +226,9 @@ class Simulation:
             "neighbour_rebuilds": int(c[C_REBUILDS]),
             "unanchored_particle_steps": int(c[C_UNANCHORED]),
             "collision_pairs": int(c[C_COLLISIONS]),
-            "threads": self.threads,
+            # the threads the threaded step runs on: the count asked for, capped at numba's
+            # (param_threads keeps what was asked; 4 asked on 2 cores runs on 2)
+            "threads": max(1, min(self.threads, _numba_threads())),
             "threaded_steps": int(c[C_PAR_STEPS]),
             "retried_steps": int(c[C_RETRIED]),
             "retry_depth_max": int(c[C_RETRY_DEPTH]),

@@ -2,6 +2,7 @@
 closed where the physics has no answer, refusals as ParameterError rather than an OSError, an
 OverflowError or a quietly rounded seed."""
 
+import numpy as np
 import pytest
 
 from mps import api, study
@@ -72,3 +73,45 @@ def test_a_frame_interval_without_frames_is_refused():
         api.run_droplet(4.254, 250, t_end_s=0.01, vtk_dt_s=0.05)
     with pytest.raises(ParameterError, match="give vtk_dir with it"):
         api.run_flow(4.254, 250, 83.3, 0, t_end_s=0.02, line_mm=60, vtk_dt_s=0.05)
+
+
+def test_exact_and_zero_dimensional_numbers_run_as_their_floats():
+    # a notebook's Fraction, Decimal or np.array(x) had been refused as "not a number"
+    from decimal import Decimal
+    from fractions import Fraction
+
+    plain = api.run_droplet(4.254, 250, t_end_s=0.01)
+    exact = api.run_droplet(np.array(4.254), Fraction(250), t_end_s=Decimal("0.01"))
+    assert exact.attrs["param_k"] == 250.0 and exact.attrs["t_end_s"] == 0.01
+    assert np.array_equal(plain.vx.values, exact.vx.values)
+    with pytest.raises(ParameterError, match="t_end"):
+        api.run_droplet(4.254, 250, t_end_s=Decimal("-1"))
+    with pytest.raises(ParameterError, match="must be a number"):
+        api.run_droplet(4.254, np.array([250.0, 251.0]), t_end_s=0.01)
+
+
+def test_frames_past_the_run_s_end_are_refused():
+    # only the t = 0 frame would have been kept, with no word
+    with pytest.raises(ParameterError, match=r"frame_dt = 0.05 s is outside its valid range \[.*, 0.02\] s"):
+        api.run_flow(4.254, 250, 83.3, 0, t_end_s=0.02, line_mm=60, frame_dt_s=0.05)
+
+
+def test_the_run_file_says_what_a_python_caller_would_not_see():
+    lone = api.run_droplet(4.254, 250, t_end_s=0.01, seed=3)
+    assert "seed 3 without perturb_l0" in lone.attrs["seed_note"]
+    assert "seed_note" not in api.run_droplet(4.254, 250, t_end_s=0.01, seed=3, perturb_l0=0.02).attrs
+    assert "seed_note" not in api.run_droplet(4.254, 250, t_end_s=0.01).attrs
+    # a window of one sample: NaN, and the file says why (only `mps droplet` had)
+    one = api.run_droplet(4.254, 250, t_end_s=0.01, sample_dt_s=0.01)
+    assert one.attrs["status"] == "ok" and np.isnan(float(one.terminal_velocity))
+    assert "holds fewer than 2 samples" in one.terminal_velocity.attrs["no_value_note"]
+    longer = api.run_droplet(4.254, 250, t_end_s=0.05)
+    assert np.isfinite(float(longer.terminal_velocity))
+    assert "no_value_note" not in longer.terminal_velocity.attrs
+
+
+def test_the_threads_a_run_used_are_capped_as_the_step_caps_them():
+    import numba
+    ds = api.run_droplet(4.254, 250, t_end_s=0.01, threads=64)
+    assert ds.attrs["param_threads"] == 64
+    assert ds.attrs["stat_threads"] == min(64, numba.config.NUMBA_NUM_THREADS)

@@ -184,3 +184,12 @@ def test_help_lists_the_exit_codes(capsys):
     for code in ("0 done", "1 an output could not be written", "2 bad input", "3 the run diverged",
                  "130 interrupted"):
         assert code in text
+
+
+def test_a_window_without_two_samples_is_noted_with_the_options(tmp_path, capsys):
+    out = tmp_path / "d.nc"
+    assert main(["droplet", *LONE, "--sample-dt", "0.01", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "holds fewer than 2 samples" in err and "a longer --t-end or a shorter --sample-dt" in err
+    with xr.open_dataset(out) as ds:
+        assert "no_value_note" in ds.terminal_velocity.attrs

@@ -543,6 +543,9 @@ def test_a_null_reference_k_that_no_table_holds_names_its_key(quick_run):
      "flow_reference.inlets (film inlet) (l0 = 1 mm, 83.3 mm2/s): line_mm (--line-mm) = 10.0 mm"),
     ("flow_animation", {"flow_animation.t_end_s": 0.005},
      "flow_animation (flow_animation.t_end_s): t_end = 0.005 s is outside its valid range"),
+    # frames past the run's end: only the t = 0 frame, a GIF of the empty slope
+    ("flow_animation", {"flow_animation.frame_dt_s": 3.0},
+     "flow_animation.frame_dt_s: frame_dt = 3.0 s is outside its valid range"),
     ("reference_flow", {"dt_s": 2.0e-4, "flow_reference.k": 14.2},
      "flow_reference (l0 = 0.2 mm, 83.3 mm2/s): dt = 0.0002 s is outside its valid range"),
     # targets whose tables would be empty (they ended rc 0 with empty tables)

@@ -2,6 +2,7 @@
 # of the reference, regime and inlet studies, their runtimes.
 import functools
 
+from mps import params as P
 from mps.params import INLETS
 
 FREF = config["flow_reference"]
@@ -35,6 +36,11 @@ def check_flows(target):
         runs = [("flow_animation", c["l0_mm"], ANIM["inflow_mm2_s"]) for c in ANIM["cases"]]
         section, settings, inlets = "flow_animation", (ANIM["t_end_s"], ANIM["line_mm"], ANIM["angle_deg"]), [ANIM["inlet"]]
     problems = []
+    if target == "flow_animation":
+        try:
+            P.check_frame_interval(ANIM["frame_dt_s"], config["dt_s"], ANIM["t_end_s"])
+        except P.ParameterError as e:
+            problems.append(f"flow_animation.frame_dt_s: {e}")
     for inlet in inlets:
         label = [(f"{lab} ({inlet} inlet)" if len(inlets) > 1 else lab, l0, q) for lab, l0, q in runs]
         problems += study.flow_problems(config, section, label, *settings, inlet=inlet)
