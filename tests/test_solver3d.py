@@ -114,7 +114,10 @@ def test_bad_dimension_is_a_clear_error_and_3d_takes_threads():
         P.validate(P.Params(l0_m=1e-3, dim=4))
     # threads in 3D (tests/test_par3d.py): one particle, far below the threshold: serial steps
     sim = Simulation(_params(1.0, 20.0, 50.0, threads=2), [[0.0, 0.0, 1e-3]], plane_wall())
-    assert sim.advance(5) and sim.stats()["threads"] == 2 and sim.stats()["threaded_steps"] == 0
+    # stat threads: the request capped at numba's threads (tests/conftest.py starts it with 1)
+    import numba
+    assert sim.advance(5) and sim.stats()["threaded_steps"] == 0
+    assert sim.stats()["threads"] == min(2, numba.config.NUMBA_NUM_THREADS)
     with pytest.raises(ParameterError, match="components"):
         Simulation(_params(1.0, 20.0, 50.0), [[0.0, 1e-3]], plane_wall())
 
