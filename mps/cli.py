@@ -349,6 +349,8 @@ def cmd_droplet(a):
         print(f"note: unsteady: vx spreads by {100 * spread:.0f} % of its mean across the window "
               f"(standard deviation / u; the droplet changes shape as it slides): its mean depends "
               f"on the window, read the time series (variable vx)", file=sys.stderr)
+    if "breakup_note" in w:
+        print(f"note: {w['breakup_note']}", file=sys.stderr)
     return 0 if ds.attrs["status"] == "ok" else 3
 
 

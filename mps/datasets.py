@@ -12,6 +12,12 @@ from .variables import describe, finish_dataset
 FLOW_SAMPLE_FIELDS = ("n_alive", "n_created", "n_crossed", "mean_vx")
 
 
+# A droplet whose main cluster holds fewer than this fraction of its particles somewhere in the
+# terminal window has broken apart: its terminal velocity is a fragment's (a 9.6 mm droplet at
+# l0 = 0.5 mm, k = 17.6 ends as 86 of 290 particles), said in the file and by `mps droplet`.
+BREAKUP_NOTE_FRACTION = 0.9
+
+
 def terminal_velocity(times, vx, window_s):
     """Mean of vx over the final window (t_end - window, t_end], and its drift.
 
@@ -81,6 +87,20 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     if window < terminal_window_s:
         ds["terminal_velocity"].attrs["window_note"] = (
             f"the terminal window {terminal_window_s:g} s was cut to half the run ({window:g} s)")
+    n_main = rows[sel, SAMPLE_FIELDS.index("n_main")]
+    if status == "ok" and len(n_main) and sim.n:
+        held = int(n_main.min())
+        split = float(np.mean(n_main < BREAKUP_NOTE_FRACTION * sim.n))
+        ds["terminal_velocity"].attrs["main_cluster_fraction_min"] = held / sim.n
+        ds["terminal_velocity"].attrs["split_sample_fraction"] = split
+        if split > 0.0:
+            # a large droplet may split and join again many times (9.6 mm at l0 = 0.2 mm)
+            ds["terminal_velocity"].attrs["breakup_note"] = (
+                f"the droplet came apart in the terminal window: its main cluster held as few as "
+                f"{held} of its {sim.n} particles ({100 * held / sim.n:.0f} %), below "
+                f"{100 * BREAKUP_NOTE_FRACTION:.0f} % in {100 * split:.0f} % of the window's samples, "
+                "and the terminal velocity is that cluster's (the time series n_main, n_detached "
+                "say when)")
     if status == "ok" and not np.isfinite(u_term):
         # said in the file, not only by `mps droplet`: an API user reads a NaN without a why
         ds["terminal_velocity"].attrs["no_value_note"] = (

@@ -193,3 +193,29 @@ def test_a_window_without_two_samples_is_noted_with_the_options(tmp_path, capsys
     assert "holds fewer than 2 samples" in err and "a longer --t-end or a shorter --sample-dt" in err
     with xr.open_dataset(out) as ds:
         assert "no_value_note" in ds.terminal_velocity.attrs
+
+
+def test_a_droplet_that_breaks_apart_is_noted(tmp_path, capsys):
+    # a 9.6 mm droplet at l0 = 0.5 mm, k = 17.611 sheds pieces from 0.45 s on and ends as a
+    # main cluster of 86 of its 290 particles: its "terminal velocity" is that fragment's
+    out = tmp_path / "d.nc"
+    assert main(["droplet", "--l0", "0.5", "--k", "17.611", "--diameter-mm", "9.6", "--t-end", "1",
+                 "--no-progress", "--out", str(out)]) == 0
+    assert "note: the droplet came apart in the terminal window: its main cluster held as few as" \
+        in capsys.readouterr().err
+    with xr.open_dataset(out) as ds:
+        sel = ds.time > ds.terminal_velocity.attrs["window_start_s"] + 1e-12
+        held = float(ds.n_main[sel].min())
+        assert ds.terminal_velocity.attrs["main_cluster_fraction_min"] == held / int(ds.n_particles) < 0.9
+        split = float((ds.n_main[sel] < 0.9 * int(ds.n_particles)).mean())
+        assert ds.terminal_velocity.attrs["split_sample_fraction"] == pytest.approx(split)
+        assert split > 0.5
+    # a Table 2 droplet that stays whole: the fraction 1, no note
+    whole = tmp_path / "w.nc"
+    assert main(["droplet", "--l0", "1.0", "--k", "15", "--t-end", "0.2", "--no-progress",
+                 "--out", str(whole)]) == 0
+    assert "came apart" not in capsys.readouterr().err
+    with xr.open_dataset(whole) as ds:
+        assert ds.terminal_velocity.attrs["main_cluster_fraction_min"] == 1.0
+        assert ds.terminal_velocity.attrs["split_sample_fraction"] == 0.0
+        assert "breakup_note" not in ds.terminal_velocity.attrs
