@@ -238,6 +238,17 @@ def test_every_schema_problem_is_named_in_one_line(tmp_path):
     assert study.defaults.schema_problems(load_config(QUICK)) == []
 
 
+def test_a_quoted_number_is_told_where_it_came_from():
+    # `snakemake --config 'flow={angle_deg: 30}'` gives flow.angle_deg the string '30'
+    config = load_config(QUICK)
+    config["flow"]["angle_deg"] = "30"
+    problems = study.defaults.schema_problems(config)
+    assert problems[0] == "flow.angle_deg: '30' is not of type 'number'"
+    assert "reads values nested in a section as strings" in problems[1]
+    config["flow"]["angle_deg"] = "thirty"     # not a number in quotes: no such hint
+    assert not any("--configfile" in p for p in study.defaults.schema_problems(config))
+
+
 def test_a_nan_k_and_a_seed_count_past_its_bound_are_refused_at_the_start(tmp_path):
     bad = load_config(QUICK)
     bad["angle_k"]["k"] = [float("nan"), 10.0]

@@ -43,10 +43,27 @@ def schema_problems(config):
     import jsonschema
     validator = jsonschema.Draft202012Validator(schema())
     out = []
+    quoted = False
     for e in sorted(validator.iter_errors(config), key=lambda e: [str(p) for p in e.absolute_path]):
         where = ".".join(str(p) for p in e.absolute_path) or "(top level)"
         out.append(f"{where}: {e.message}")
+        quoted |= e.validator == "type" and _reads_as_scalar(e.instance)
+    if quoted:
+        # `--config 'flow={angle_deg: 30}'`: Snakemake reads the values inside as strings
+        out.append("(a number or switch in quotes: `snakemake --config` reads values nested in a "
+                   "section as strings; give them in a --configfile overlay, README 'The study')")
     return out + non_finite_problems(config)
+
+
+def _reads_as_scalar(value):
+    """A string that YAML would read as a number or a boolean ('30', '0.7', 'true')."""
+    import yaml
+    if not isinstance(value, str):
+        return False
+    try:
+        return isinstance(yaml.safe_load(value), (int, float, bool))
+    except yaml.YAMLError:
+        return False
 
 
 def non_finite_problems(node, where=""):
