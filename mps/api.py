@@ -186,12 +186,18 @@ def _check_types(function, sig, given):
             check(name, sig.parameters[name].default, v)
 
 
-def _check_vtk_dt(vtk_dir, vtk_dt_s, default_s):
-    """vtk_dt_s other than its default without vtk_dir would be ignored: refused, as the
-    command line refuses --vtk-dt without --vtk."""
-    if vtk_dir is None and vtk_dt_s != default_s:
-        raise P.ParameterError(f"vtk_dt_s = {vtk_dt_s!r} s is the interval of the vtk_dir frames: "
-                               "give vtk_dir with it")
+def _check_vtk(vtk_dir, vtk_dt_s, default_s, dt_s):
+    """The ParaView frames' settings of a run: vtk_dt_s other than its default without vtk_dir
+    would be ignored (refused, as the command line refuses --vtk-dt without --vtk); with
+    vtk_dir, at least one step apart, and a directory that can be written (a file or a
+    device there: refused, not an OSError)."""
+    if vtk_dir is None:
+        if vtk_dt_s != default_s:
+            raise P.ParameterError(f"vtk_dt_s = {vtk_dt_s!r} s is the interval of the vtk_dir "
+                                   "frames: give vtk_dir with it")
+        return
+    P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
+    check_writable(vtk_dir, "directory")
 
 
 # Params fields that a run sets from its own arguments, refused as extra keywords
@@ -453,10 +459,7 @@ def run_droplet(l0_mm, k, angle_deg=ALPHA_REFERENCE_DEG, t_end_s=P.T_END_S, dt_s
         if len(np.unique(pos0, axis=0)) < len(pos0):
             raise P.ParameterError(f"positions: {len(pos0) - len(np.unique(pos0, axis=0))} particle(s) "
                                    "at the same spot as another: give distinct positions")
-    _check_vtk_dt(vtk_dir, vtk_dt_s, P.VTK_DT_DROPLET_S)
-    if vtk_dir is not None:
-        P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")
-        check_writable(vtk_dir, "directory")   # a file or a device there: refused, not an OSError
+    _check_vtk(vtk_dir, vtk_dt_s, P.VTK_DT_DROPLET_S, dt_s)
     if perturb_l0 > 0.0:
         rng = np.random.default_rng(seed)
         pos0 = pos0 + rng.uniform(-perturb_l0, perturb_l0, size=pos0.shape) * p.l0_m
@@ -560,10 +563,7 @@ def run_flow(l0_mm, k, inflow_mm2_s, seed, angle_deg=ALPHA_REFERENCE_DEG, t_end_
                                f"{P.FLOW_PORTS})")
     validate_flow(l0_mm, inflow_mm2_s, line_mm, n_ports, clearance_l0, t_end_s, inlet,
                   inlet_droplet_diameter_mm, inlet_velocity_m_s, angle_deg=angle_deg)
-    _check_vtk_dt(vtk_dir, vtk_dt_s, P.VTK_DT_FLOW_S)
-    if vtk_dir is not None:
-        P.check_range("vtk_dt", vtk_dt_s, lo=dt_s * (1 - 1e-9), unit=" s")   # as run_droplet
-        check_writable(vtk_dir, "directory")
+    _check_vtk(vtk_dir, vtk_dt_s, P.VTK_DT_FLOW_S, dt_s)
     if frame_dt_s is not None:
         P.check_frame_interval(frame_dt_s, dt_s, t_end_s)
     if frame_x_range_mm is not None:

@@ -321,8 +321,9 @@ def cmd_droplet(a):
     else:
         # the samples of (start, end]: datasets.terminal_velocity
         window_text = f"mean over t in ({w['window_start_s']:g}, {w['window_end_s']:g}] s"
-    if ds.attrs["status"] == "ok" and not math.isfinite(float(ds.terminal_velocity)):
-        print(f"note: {w['no_value_note']}".replace("a longer t_end or a shorter sample_dt",
+    if "no_value_note" in w:
+        from .datasets import NO_VALUE_REMEDY
+        print(f"note: {w['no_value_note']}".replace(NO_VALUE_REMEDY,
                                                       "a longer --t-end or a shorter --sample-dt"),
               file=sys.stderr)
     for key in ("k_map_note", "lattice_volume_note"):

@@ -5,6 +5,7 @@ run_flow; metadata from mps.variables)."""
 import numpy as np
 import xarray as xr
 
+from . import params as P
 from .linefit import line_fit
 from .scenes.droplet_observables import SAMPLE_FIELDS, SAMPLE_FIELDS_3D
 from .variables import describe, finish_dataset
@@ -16,6 +17,8 @@ FLOW_SAMPLE_FIELDS = ("n_alive", "n_created", "n_crossed", "mean_vx")
 # terminal window has broken apart: its terminal velocity is a fragment's (a 9.6 mm droplet at
 # l0 = 0.5 mm, k = 17.6 ends as 86 of 290 particles), said in the file and by `mps droplet`.
 BREAKUP_NOTE_FRACTION = 0.9
+# what gives a run without a terminal velocity one (`mps droplet` puts its options' names in)
+NO_VALUE_REMEDY = "a longer t_end or a shorter sample_dt"
 
 
 def terminal_velocity(times, vx, window_s):
@@ -62,7 +65,7 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
     status, div_step = sim.status()
     three = sim.cfg.dim == 3
     fields = SAMPLE_FIELDS_3D if three else SAMPLE_FIELDS
-    window = min(terminal_window_s, 0.5 * t_end_s)
+    window = P.terminal_window(terminal_window_s, t_end_s)
     vx = rows[:, SAMPLE_FIELDS.index("vx")]
     if status == "ok":
         u_term, drift, w_start = terminal_velocity(times, vx, window)
@@ -105,7 +108,7 @@ def droplet_dataset(sim, p, times, rows, t_end_s, sample_dt_s, terminal_window_s
         # said in the file, not only by `mps droplet`: an API user reads a NaN without a why
         ds["terminal_velocity"].attrs["no_value_note"] = (
             f"the terminal window ({w_start:g}, {w_end:g}] s holds fewer than 2 samples, so no "
-            "terminal velocity: a longer t_end or a shorter sample_dt gives one")
+            f"terminal velocity: {NO_VALUE_REMEDY} gives one")
     ds["terminal_drift"] = ((), drift)
     ds["contact_fraction_terminal"] = ((), float(np.mean(contact[sel])) if sel.any() else np.nan)
     ds["n_particles"] = ((), sim.n)

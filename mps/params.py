@@ -360,6 +360,13 @@ def validate(p: Params, z_max: float | None = None) -> None:
 T_END_S = 2.0
 SAMPLE_DT_S = 0.005
 TERMINAL_WINDOW_S = 0.5
+
+
+def terminal_window(window_s, t_end_s):
+    """The terminal-velocity window a run takes: the one asked for, at most half the run (a
+    droplet's first half is its start, not its terminal state)."""
+    return min(window_s, 0.5 * t_end_s)
+
 U_F_REFERENCE_M_S = 0.47
 ALPHA_REFERENCE_DEG = Physics.angle_deg
 # the water flow (paper 4): the measurement line 500 mm down the slope; the inlet

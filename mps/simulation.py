@@ -65,16 +65,17 @@ def par_min_particles(dim):
     return PAR_MIN_PARTICLES
 
 
-def _numba_threads():
-    """The threads numba started with (NUMBA_NUM_THREADS; by default the machine's cores)."""
+def capped_threads(threads):
+    """The threads a request runs on: at least 1, at most what numba started with
+    (NUMBA_NUM_THREADS; by default the machine's cores)."""
     import numba
-    return int(numba.config.NUMBA_NUM_THREADS)
+    return max(1, min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))
 
 
 def set_threads(threads):
-    """numba's thread count for the threaded step, capped at what numba started with."""
+    """numba's thread count for the threaded step, capped (capped_threads)."""
     import numba
-    k = max(1, min(int(threads), _numba_threads()))
+    k = capped_threads(threads)
     numba.set_num_threads(k)
     return k
 
@@ -228,7 +229,7 @@ class Simulation:
             "collision_pairs": int(c[C_COLLISIONS]),
             # the threads the threaded step runs on: the count asked for, capped at numba's
             # (param_threads keeps what was asked; 4 asked on 2 cores runs on 2)
-            "threads": max(1, min(self.threads, _numba_threads())),
+            "threads": capped_threads(self.threads),
             "threaded_steps": int(c[C_PAR_STEPS]),
             "retried_steps": int(c[C_RETRIED]),
             "retry_depth_max": int(c[C_RETRY_DEPTH]),

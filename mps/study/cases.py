@@ -434,7 +434,7 @@ def _window_problems(kw):
     the run: mps.datasets) and needs two samples there; the optimal-k search refuses a run
     without (check_search_case). A sample_dt_s of 0.3 s had run every droplet to a NaN and then
     failed every search."""
-    window = min(kw["terminal_window_s"], 0.5 * kw["t_end_s"])
+    window = P.terminal_window(kw["terminal_window_s"], kw["t_end_s"])
     if math.floor(window / kw["sample_dt_s"] + 1e-9) >= 2:
         return []
     return [f"sample_dt_s = {kw['sample_dt_s']:g} s leaves fewer than 2 samples in the droplets' terminal "
@@ -454,10 +454,10 @@ def run_notes(config):
         notes.append(f"angle_k.snapshot_time_s = {float(snap):g} s is past t_end_s = {t_end:g} s: the "
                      f"angle x k shapes are taken at {t_end:g} s")
     window = float(_get(config, "terminal_window_s"))
-    if window > 0.5 * t_end:
-        # datasets.droplet_dataset: the window is at most half the run
+    if P.terminal_window(window, t_end) < window:
         notes.append(f"terminal_window_s = {window:g} s is more than half of t_end_s = {t_end:g} s: "
-                     f"the terminal velocity is the mean over the last {0.5 * t_end:g} s")
+                     f"the terminal velocity is the mean over the last "
+                     f"{P.terminal_window(window, t_end):g} s")
     t_shape = float(_get(config, "shapes", "time_s"))
     if t_shape > t_end:
         # shape_case, reference_case: the shape is taken at time_s, so those runs go on to it
@@ -586,7 +586,7 @@ def shape_case(config, l0_mm, k, label="shape"):
     kw = run_kwargs(config)
     t_snap = float(_get(config, "shapes", "time_s"))
     kw["t_end_s"] = max(t_snap, float((config.get("shapes") or {}).get("t_end_s", t_snap)))
-    kw["terminal_window_s"] = min(kw["terminal_window_s"], 0.5 * kw["t_end_s"])
+    kw["terminal_window_s"] = P.terminal_window(kw["terminal_window_s"], kw["t_end_s"])
     angle = float(_get(config, "optimal_k", "angle_deg"))
     return DropletCase(float(l0_mm), float(k), angle, snapshot_time_s=t_snap, label=label, **kw)
 

@@ -13,6 +13,7 @@ import numpy as np
 import xarray as xr
 
 from .. import api
+from .. import params as P
 from ..provenance import provenance_attrs, write_netcdf, write_text
 from ..variables import describe
 from .analysis import contact_angles, drop_snapshots, main_cluster, side_view
@@ -125,7 +126,7 @@ def _cached_matches(ds, case):
         got = ds.attrs.get(key)
         want_v = getattr(case, key)
         if key == "terminal_window_s":
-            want_v = min(want_v, 0.5 * case.t_end_s)
+            want_v = P.terminal_window(want_v, case.t_end_s)
         if got is None or not np.isclose(float(got), float(want_v), rtol=1e-9, atol=0.0):
             return False
     return True
